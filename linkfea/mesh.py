@@ -5,8 +5,9 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 
@@ -58,3 +59,27 @@ class LinkMesh:
     def dofs(self) -> int:
         """Number of displacement degrees of freedom before constraints (3 per node)."""
         return 3 * len(self.nodes)
+
+
+@contextlib.contextmanager
+def gmsh_session(name: str = "link", *, verbosity: int = 0) -> Iterator[Any]:
+    """Open gmsh (a process-wide singleton) for one model and always close it.
+
+    >>> with gmsh_session() as gmsh:
+    ...     _ = gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
+    ...     gmsh.model.occ.synchronize()
+    ...     len(gmsh.model.getEntities(3))
+    1
+    """
+    import gmsh
+
+    if gmsh.isInitialized():
+        gmsh.finalize()
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 1 if verbosity > 0 else 0)
+        gmsh.option.setNumber("General.Verbosity", verbosity)
+        gmsh.model.add(name)
+        yield gmsh
+    finally:
+        gmsh.finalize()
