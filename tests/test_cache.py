@@ -1,0 +1,323 @@
+"""The compliance cache: keys, hits, misses, corrupt entries, atomic writes.
+
+References are structural, not numeric: a key must change when any
+result-determining input changes (and only then), a stored payload must come
+back bit-identical, a corrupted byte must never be served, and an interrupted
+write must leave no visible entry.  No FEA runs here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import warnings
+
+import pytest
+
+from linkfea import cache as cache_mod
+from linkfea.cache import Cache, CacheWarning, cache_key, library_versions
+from linkfea.errors import CacheError
+from linkfea.spec import load_link, spec_from_dict, with_overrides
+
+BOX = {
+    "link": {"family": "box", "length": 300.0, "width": 20.0, "height": 10.0},
+    "material": {"name": "steel"},
+    "mesh": {"size": 3.0, "order": 2},
+}
+
+
+def _spec(**changes):
+    data = json.loads(json.dumps(BOX))
+    for dotted, value in changes.items():
+        sec, key = dotted.split("__")
+        data.setdefault(sec, {})[key] = value
+    return spec_from_dict(data, source="box.toml")
+
+
+def _payload(i: float = 1.0):
+    # 0.1 is not exactly representable: checks round-trip precision of the stored floats.
+    return {"compliance": [[0.1 * i * (r == c) for c in range(6)] for r in range(6)],
+            "spec": {"family": "box", "reference": {"model": "rigid"}}, "provenance": {"date": "now"}}
+
+
+@pytest.fixture()
+def store(tmp_path):
+    return Cache(tmp_path / "c", bundled=())
+
+
+KEY = "a" * 64
+
+
+# -- keys -----------------------------------------------------------------------------------------
+
+def test_key_is_sha256_hex_and_deterministic():
+    k = cache_key(_spec())
+    assert len(k) == 64 and int(k, 16) >= 0
+    assert k == cache_key(_spec())
+
+
+def test_key_ignores_source_and_material_name():
+    # Same numbers from another file, material given as E/nu instead of a name: same result, same key.
+    a = _spec()
+    data = json.loads(json.dumps(BOX))
+    data["material"] = {"E": 210000.0, "nu": 0.3}
+    b = spec_from_dict(data, source="elsewhere/other.toml")
+    assert cache_key(a) == cache_key(b)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"link__length": 301.0},
+        {"link__width": 21.0},
+        {"link__height": 11.0},
+        {"material__name": "aluminium"},
+        {"mesh__size": 2.5},
+        {"mesh__order": 1},
+        {"mesh__algorithm": "delaunay"},
+        {"reference__model": "rigid"},
+        {"reference__model": "distributing"},
+        {"reference__stiffness_ratio": 1e4},
+        {"reference__block_thickness": 5.0},
+    ],
+    ids=lambda d: next(iter(d)).replace("__", "."),
+)
+def test_key_misses_on_any_spec_change(change):
+    assert cache_key(_spec(**change)) != cache_key(_spec())
+
+
+def test_key_misses_on_material_E_and_nu():
+    data = json.loads(json.dumps(BOX))
+    data["material"] = {"E": 210000.0, "nu": 0.3}
+    base = cache_key(spec_from_dict(data))
+    data["material"] = {"E": 210001.0, "nu": 0.3}
+    assert cache_key(spec_from_dict(data)) != base
+    data["material"] = {"E": 210000.0, "nu": 0.31}
+    assert cache_key(spec_from_dict(data)) != base
+
+
+def test_block_settings_do_not_change_rigid_key():
+    # With the rigid tie there is no block: its ratio and thickness cannot change the result.
+    a = _spec(reference__model="rigid")
+    b = _spec(reference__model="rigid", reference__stiffness_ratio=1e4, reference__block_thickness=3.0)
+    assert cache_key(a) == cache_key(b)
+
+
+def test_key_misses_on_overrides():
+    s = _spec()
+    assert cache_key(with_overrides(s, size=4.0)) != cache_key(s)
+    assert cache_key(with_overrides(s, reference="rigid")) != cache_key(s)
+    assert cache_key(with_overrides(s)) == cache_key(s)
+
+
+def test_key_misses_on_schema_version():
+    s = _spec()
+    assert cache_key(s, schema=cache_mod.SCHEMA_VERSION + 1) != cache_key(s)
+
+
+@pytest.mark.parametrize("lib", ["linkfea", "gmsh", "scikit-fem", "numpy", "scipy", "solver"])
+def test_key_misses_on_library_version(lib):
+    s = _spec()
+    v = library_versions()
+    assert lib in v
+    changed = dict(v, **{lib: "999.0"})
+    assert cache_key(s, versions=changed) != cache_key(s, versions=v)
+    assert cache_key(s) == cache_key(s, versions=v)
+
+
+def test_key_follows_installed_versions(monkeypatch):
+    s = _spec()
+    before = cache_key(s)
+    real = cache_mod._version
+    monkeypatch.setattr(cache_mod, "_version", lambda d: "0.0.1" if d == "scipy" else real(d))
+    assert cache_key(s) != before
+
+
+def test_key_follows_solver_backend():
+    s = _spec()
+    assert cache_key(s, solver="scipy") != cache_key(s, solver="pardiso")
+
+
+# -- hits and misses --------------------------------------------------------------------------------
+
+def test_put_get_roundtrip_exact(store):
+    store.put(KEY, _payload())
+    got = store.get(KEY)
+    assert got["compliance"] == _payload()["compliance"]  # exact: floats stored in repr precision
+    assert got["key"] == KEY
+
+
+def test_get_missing_is_none(store):
+    assert store.get(KEY) is None
+
+
+def test_hit_does_not_call_compute(store):
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return _payload()
+
+    first, hit1 = store.get_or_compute(KEY, compute)
+    second, hit2 = store.get_or_compute(KEY, compute)
+    assert (hit1, hit2) == (False, True)
+    assert calls == [1]
+    assert first["compliance"] == second["compliance"]
+
+
+def test_compute_error_stores_nothing(store):
+    def boom():
+        raise RuntimeError("solver failed")
+
+    with pytest.raises(RuntimeError):
+        store.get_or_compute(KEY, boom)
+    assert store.list() == []
+    assert not store.root.exists() or list(store.root.iterdir()) == []
+
+
+# -- corruption ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("damage", ["flip_byte", "truncate", "drop_digest", "drop_payload", "wrong_key"])
+def test_corrupt_entry_never_served_and_recomputed(store, damage):
+    entry = store.put(KEY, _payload())
+    p = entry / "payload.json"
+    if damage == "flip_byte":
+        b = bytearray(p.read_bytes())
+        i = b.index(b"0.1")
+        b[i + 2] = ord("7")  # 0.1 -> 0.7: still valid JSON, only the checksum can tell
+        p.write_bytes(bytes(b))
+    elif damage == "truncate":
+        p.write_bytes(p.read_bytes()[:40])
+    elif damage == "drop_digest":
+        (entry / "payload.sha256").unlink()
+    elif damage == "drop_payload":
+        p.unlink()
+    elif damage == "wrong_key":
+        os.rename(entry, store.root / ("b" * 64))
+        entry = store.root / ("b" * 64)
+    key = entry.name
+    with pytest.warns(CacheWarning, match="corrupt"):
+        assert store.get(key) is None
+    assert not entry.exists()  # removed
+    calls = []
+    fresh = _payload(2.0)
+    got, hit = store.get_or_compute(key, lambda: calls.append(1) or fresh)
+    assert not hit and calls == [1]
+    assert store.get(key)["compliance"] == fresh["compliance"]
+
+
+def test_verify_reports_and_removes_corrupt(store):
+    store.put(KEY, _payload())
+    bad = store.put("c" * 64, _payload())
+    (bad / "payload.json").write_text("{}")
+    rep = store.verify()
+    assert [k for k, _ in rep.ok] == [KEY]
+    assert [k for k, _, _ in rep.corrupt] == ["c" * 64]
+    assert not rep.clean
+    assert not bad.exists()
+    assert store.verify().clean
+
+
+def test_bundled_store_consulted_after_user_and_verified(tmp_path):
+    bundled = Cache(tmp_path / "bundled", bundled=())
+    bundled.put(KEY, _payload(3.0))
+    user = Cache(tmp_path / "user", bundled=(tmp_path / "bundled",))
+    assert user.get(KEY)["compliance"] == _payload(3.0)["compliance"]
+    user.put(KEY, _payload(4.0))
+    assert user.get(KEY)["compliance"] == _payload(4.0)["compliance"]  # user store first
+    # A corrupt bundled entry is reported by verify but not removed (read-only store).
+    (tmp_path / "bundled" / KEY / "payload.json").write_text("{}")
+    rep = user.verify()
+    assert any(lbl.startswith("bundled") for _, lbl, _ in rep.corrupt)
+    assert (tmp_path / "bundled" / KEY).exists()
+    user.clear()
+    with pytest.warns(CacheWarning):
+        assert user.get(KEY) is None
+
+
+# -- atomicity -------------------------------------------------------------------------------------
+
+def test_interrupted_write_leaves_no_entry(store, monkeypatch):
+    # Simulate a kill after the temp dir is fully written but before the rename.
+    def killed(src, dst):
+        assert os.path.exists(os.path.join(src, "payload.json"))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cache_mod.os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        store.put(KEY, _payload())
+    monkeypatch.undo()
+    assert store.get(KEY) is None
+    assert list(store.root.iterdir()) == []  # the temp dir was cleaned up
+    assert store.list() == []
+
+
+def test_killed_writer_leftovers_not_served_and_cleaned(store):
+    # A hard kill (no cleanup) leaves a .tmp-* dir: never listed or served; verify/clear remove it.
+    store.root.mkdir(parents=True)
+    tmp = store.root / ".tmp-dead"
+    tmp.mkdir()
+    (tmp / "payload.json").write_text(json.dumps(dict(_payload(), key=KEY)))
+    assert store.get(KEY) is None and store.list() == []
+    assert store.verify(stale_seconds=0).removed_temp == (".tmp-dead",)
+    assert list(store.root.iterdir()) == []
+
+
+def test_put_over_existing_entry(store):
+    store.put(KEY, _payload(1.0))
+    store.put(KEY, _payload(5.0))  # target exists: the existing valid entry is kept
+    assert store.get(KEY) is not None
+    assert len([p for p in store.root.iterdir()]) == 1
+
+
+def test_put_refuses_bad_key(store):
+    with pytest.raises(CacheError):
+        store.put("../escape", _payload())
+
+
+# -- maintenance -------------------------------------------------------------------------------------
+
+def test_list_find_clear(store):
+    store.put(KEY, _payload())
+    store.put("ab" + "0" * 62, _payload())
+    keys = [e.key for e in store.list()]
+    assert sorted(keys) == sorted([KEY, "ab" + "0" * 62])
+    assert store.find("aaaa") == KEY
+    from linkfea.errors import InputError
+
+    with pytest.raises(InputError, match="at least 4"):
+        store.find("aa")
+    store.put("aaaa" + "1" * 60, _payload())
+    with pytest.raises(InputError, match="ambiguous"):
+        store.find("aaaa")
+    with pytest.raises(InputError, match="no cache entry"):
+        store.find("ffff")
+    assert store.clear() == 3
+    assert store.list() == []
+
+
+def test_location_precedence(tmp_path, monkeypatch):
+    from linkfea.paths import cache_dir
+
+    monkeypatch.setenv("LINKFEA_CACHE", str(tmp_path / "env"))
+    assert cache_dir() == tmp_path / "env"
+    assert cache_dir(tmp_path / "cli") == tmp_path / "cli"
+    monkeypatch.delenv("LINKFEA_CACHE")
+    assert "linkfea" in str(cache_dir())
+
+
+def test_load_compliance_by_key_and_spec(tmp_path):
+    import numpy as np
+
+    store = Cache(tmp_path / "c", bundled=())
+    s = _spec()
+    key = cache_key(s)
+    payload = dict(_payload(), frame={"origin": [0, 0, 0]}, mesh={"nodes": 1}, quality={})
+    store.put(key, payload)
+    C, frame, prov = cache_mod.load_compliance(key[:10], cache=store)
+    assert np.allclose(C, 0.1 * np.eye(6)) and prov["key"] == key
+    C2, _, _ = cache_mod.load_compliance(s, cache=store, compute=False)
+    assert np.array_equal(C, C2)
+    with pytest.raises(CacheError):
+        cache_mod.load_compliance(_spec(mesh__size=9.0), cache=store, compute=False)
