@@ -18,11 +18,28 @@ family module provides
     :class:`BlockOptions`, the auxiliary pseudo-rigid reference body
     touching the link on the reference surfaces.  It does not fragment,
     synchronise-and-mesh or add physical groups: :mod:`linkfea.mesh` does.
+
+Optional hooks of a family module: ``default_block_thickness(params) -> float``
+(mm, read by :mod:`linkfea.spec`) and ``normalise(params, *, source) -> dict``
+(called by :func:`check_params` after the per-field checks, e.g. to record a
+file's checksum in the parameters so that it enters the cache key).
+
+Parameter kinds (:class:`Param`): ``"float"``, ``"int"``, ``"str"``, ``"path"``
+(a file name, resolved relative to the directory of the definition file and
+stored as an absolute path; it must exist), ``"vector"`` (three numbers),
+``"selector"`` (a geometric selector table, see
+:func:`linkfea.shapes.selector_spec.parse_selector`) and ``"table"`` (any TOML
+table, checked by the family's ``check``/``normalise``).
+
+Bundled families: ``box``, ``tube``, ``parallelogram_bar``, ``puu_limb``,
+``delta_arm``, ``orthoglide_foot``, ``step`` (and ``taper`` when present).
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
+import math
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any, Mapping
@@ -30,7 +47,22 @@ from typing import Any, Mapping
 from ..errors import InputError
 from .selectors import Box, Cylinder, Plane, Selector  # noqa: F401  (re-export)
 
-_FAMILY_MODULES = ("box", "tube")
+logger = logging.getLogger(__name__)
+
+#: Modules of this package that define families; a name whose module does not
+#: exist (yet) is skipped, so that families written by others can be listed early.
+_FAMILY_MODULES = (
+    "box",
+    "tube",
+    "taper",
+    "parallelogram_bar",
+    "puu_limb",
+    "delta_arm",
+    "orthoglide_foot",
+    "step",
+)
+#: Parameter kinds understood by :func:`check_params`.
+PARAM_KINDS = ("float", "int", "str", "path", "vector", "selector", "table")
 
 
 @dataclass(frozen=True)
@@ -46,9 +78,12 @@ class Param:
     minimum
         Lower bound; ``exclusive`` makes it strict.
     kind
-        ``"float"``, ``"int"`` or ``"str"``.
+        One of :data:`PARAM_KINDS`.
     choices
         Allowed values for ``"str"`` parameters.
+    optional
+        The parameter may be left out although it has no default; it is then
+        ``None`` in the validated parameters.
     """
 
     doc: str
@@ -57,6 +92,7 @@ class Param:
     exclusive: bool = True
     kind: str = "float"
     choices: tuple[str, ...] = ()
+    optional: bool = False
 
 
 @dataclass(frozen=True)
@@ -85,7 +121,11 @@ class ShapeBuild:
     length
         Distance from the clamped end to the reference point along x, mm.
     volume
-        Analytic volume of the link alone (without block), mm³, or ``None``.
+        Volume of the link alone (without block), mm³: the closed form where the
+        family has one, else the CAD volume (``gmsh.model.occ.getMass``), or ``None``.
+    extra
+        Family-specific facts; bundled families set ``volume_source``
+        (``"analytic"`` or ``"cad"``) and ``reference_point`` (the origin, mm).
     """
 
     link: tuple[int, ...]
@@ -113,13 +153,23 @@ def families() -> dict[str, ModuleType]:
     """All registered families, by name."""
     out = {}
     for mod in _FAMILY_MODULES:
-        m = importlib.import_module(f"{__name__}.{mod}")
+        full = f"{__name__}.{mod}"
+        try:
+            m = importlib.import_module(full)
+        except ModuleNotFoundError as exc:
+            if exc.name != full:
+                raise
+            logger.debug("family module %s not present; skipped", full)
+            continue
         out[m.NAME] = m
     return out
 
 
 def check_params(fam: ModuleType, raw: Mapping[str, Any], *, source: str | None = None) -> dict[str, Any]:
     """Validate ``raw`` against ``fam.PARAMETERS`` and ``fam.check``; fill defaults.
+
+    Validation is idempotent: the result passes ``check_params`` again unchanged
+    (paths are already absolute, selector tables already normalised).
 
     Raises
     ------
@@ -137,28 +187,71 @@ def check_params(fam: ModuleType, raw: Mapping[str, Any], *, source: str | None 
     out: dict[str, Any] = {}
     for name, p in spec.items():
         where = f"link.{name}"
-        if name not in raw:
-            if p.default is None:
+        if name not in raw or (p.optional and raw[name] is None):
+            if p.optional:
+                out[name] = None
+            elif p.default is None:
                 raise InputError(f"missing; {p.doc}", source=source, field=where)
-            out[name] = p.default
+            else:
+                out[name] = p.default
             continue
-        v = raw[name]
-        if p.kind == "str":
-            if not isinstance(v, str) or (p.choices and v not in p.choices):
-                raise InputError(f"{v!r}: must be one of {', '.join(p.choices)}", source=source, field=where)
-            out[name] = v
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise InputError(f"{v!r}: must be a number; {p.doc}", source=source, field=where)
-        if p.kind == "int" and int(v) != v:
-            raise InputError(f"{v!r}: must be a whole number; {p.doc}", source=source, field=where)
-        if v != v or v in (float("inf"), float("-inf")):
-            raise InputError(f"{v!r}: must be a finite number; {p.doc}", source=source, field=where)
-        if p.minimum is not None and (v <= p.minimum if p.exclusive else v < p.minimum):
-            rel = ">" if p.exclusive else ">="
-            raise InputError(f"{v!r}: must be {rel} {p.minimum:g}; {p.doc}", source=source, field=where)
-        out[name] = int(v) if p.kind == "int" else float(v)
+        out[name] = _check_value(p, raw[name], where, source)
+    normalise = getattr(fam, "normalise", None)
+    if normalise is not None:
+        out = normalise(out, source=source)
     msg = fam.check(out)
     if msg:
         raise InputError(msg, source=source)
     return out
+
+
+def _check_value(p: Param, v: Any, where: str, source: str | None) -> Any:
+    if p.kind == "str":
+        if not isinstance(v, str) or (p.choices and v not in p.choices):
+            allowed = f"one of {', '.join(p.choices)}" if p.choices else "a string"
+            raise InputError(f"{v!r}: must be {allowed}", source=source, field=where)
+        return v
+    if p.kind == "path":
+        return _check_path(p, v, where, source)
+    if p.kind == "vector":
+        if not isinstance(v, (list, tuple)) or len(v) != 3:
+            raise InputError(f"{v!r}: must be a list of three numbers; {p.doc}", source=source, field=where)
+        return [_finite(x, p, where, source) for x in v]
+    if p.kind == "selector":
+        from .selector_spec import parse_selector
+
+        return parse_selector(v, field=where, source=source)
+    if p.kind == "table":
+        if not isinstance(v, Mapping):
+            raise InputError(f"{v!r}: must be a table; {p.doc}", source=source, field=where)
+        return dict(v)
+    v = _finite(v, p, where, source)
+    if p.kind == "int" and int(v) != v:
+        raise InputError(f"{v!r}: must be a whole number; {p.doc}", source=source, field=where)
+    if p.minimum is not None and (v <= p.minimum if p.exclusive else v < p.minimum):
+        rel = ">" if p.exclusive else ">="
+        raise InputError(f"{v!r}: must be {rel} {p.minimum:g}; {p.doc}", source=source, field=where)
+    return int(v) if p.kind == "int" else float(v)
+
+
+def _finite(v: Any, p: Param, where: str, source: str | None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"{v!r}: must be a number; {p.doc}", source=source, field=where)
+    if not math.isfinite(v):
+        raise InputError(f"{v!r}: must be a finite number; {p.doc}", source=source, field=where)
+    return v
+
+
+def _check_path(p: Param, v: Any, where: str, source: str | None) -> str:
+    """A file name relative to the definition file's directory -> an existing absolute path."""
+    from pathlib import Path
+
+    if not isinstance(v, str) or not v:
+        raise InputError(f"{v!r}: must be a file name (string); {p.doc}", source=source, field=where)
+    path = Path(v).expanduser()
+    if not path.is_absolute():
+        base = Path(source).parent if source and Path(source).is_file() else Path.cwd()
+        path = base / path
+    if not path.is_file():
+        raise InputError(f"{v!r}: no such file ({path})", source=source, field=where)
+    return str(path.resolve())
