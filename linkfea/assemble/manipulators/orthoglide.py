@@ -1,0 +1,89 @@
+"""The Orthoglide 3-PRPaR (section IV.B): prismatic actuators along x, y, z and parallelogram legs.
+
+Chain ``i`` (layout and axes: :mod:`._orthogonal`):
+
+    T_base · Tx(rho + θ0) · [R_f, f] · V_s(foot) · [R_fᵀ, 0] · R_z(q1)
+          · [parallelogram: R_y(q2) Tx(L) · V_s(K_Plg(q2)) · R_y(-q2)] · R_z(q4) · [R_iᵀ, t]
+
+with ``q4 = -q1``.  The first revolute's axis (local z) lies along the
+parallelogram's short side; the parallelogram's bars, ``d`` apart along that
+axis, pivot about local y.  The parallelogram is the 6×6 stiffness of
+:func:`linkfea.assemble.parallelogram.parallelogram_elements`: either the
+numeric two-chain model (eqs. 15–16, ``parallelogram="numeric"``, the default)
+or the analytic K_Plg of eq. 17 (``"analytic"``).  It is singular (rank 5): its
+free direction is the parallelogram's own mobility (the circular translation
+``q2``), which the VJM core treats as a passive coordinate.
+
+Default geometry (assumed; Orthoglide prototype): ``L = 310.25`` mm (see
+:mod:`.puu`), parallelogram width ``d = 80`` mm, tool offset 40 mm,
+``K_act = 1e4`` N/mm.  Q0 = (0, 0, 0) is the isotropic posture; Q1 =
+−73.65·(1,1,1) mm and Q2 = 126.35·(1,1,1) mm lie on the workspace diagonal.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...errors import InputError
+from ._common import InverseKinematics, check_positive, rect_bar_compliance
+from ._orthogonal import OrthogonalMachine, tool_transform
+
+logger = logging.getLogger(__name__)
+
+#: Parallelogram models.
+PARALLELOGRAM_MODELS = ("numeric", "analytic")
+
+
+@dataclass(frozen=True, eq=False)
+class Orthoglide(OrthogonalMachine):
+    """Orthoglide 3-PRPaR; ``leg_compliance`` is ONE parallelogram bar's, in its link frame.
+
+    Extra parameters: ``parallelogram_width`` d (mm, distance between the bars' axes) and
+    ``parallelogram`` (``"numeric"`` or ``"analytic"``).
+    """
+
+    parallelogram_width: float = 80.0
+    parallelogram: str = "numeric"
+
+    kind = "orthoglide"
+    passive_names = ("q1", "q2")
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "parallelogram_width",
+                           check_positive(self.parallelogram_width, "orthoglide.geometry.parallelogram_width", "mm"))
+        if self.parallelogram not in PARALLELOGRAM_MODELS:
+            raise InputError(f"parallelogram = {self.parallelogram!r}: must be one of {list(PARALLELOGRAM_MODELS)}",
+                             field="orthoglide.parallelogram")
+
+    def chains_from_ik(self, ik: InverseKinematics) -> tuple:
+        from ..chain import Chain, Joint
+        from ..parallelogram import parallelogram_elements
+        out = []
+        for i in range(3):
+            q1, q2 = ik.passive[:, i, 0], ik.passive[:, i, 1]
+            plg = parallelogram_elements(self.leg_compliance, self.leg_length, self.parallelogram_width, q2,
+                                         model=self.parallelogram)
+            els = self._head(i, ik.actuated[:, i]) + (
+                Joint("revolute", "z", q1, name="r1"),
+                *plg,
+                Joint("revolute", "z", -q1, name="r2"),
+                _tool(i, self.tool_offset),
+            )
+            out.append(Chain(els, name=f"orthoglide chain {'xyz'[i]}"))
+        return tuple(out)
+
+    @classmethod
+    def example(cls, **kw) -> "Orthoglide":
+        """Aluminium links by eq. 13 (foot 100×40×20 mm; bar 310.25 mm, 20×10 mm section)."""
+        foot = rect_bar_compliance(100.0, 40.0, 20.0)
+        bar = rect_bar_compliance(kw.get("leg_length", 310.25), 20.0, 10.0)
+        return cls(foot_compliance=kw.pop("foot_compliance", foot), leg_compliance=kw.pop("leg_compliance", bar), **kw)
+
+
+def _tool(i: int, tool_offset):
+    from ..chain import Fixed
+    return Fixed(tool_transform(i, tool_offset), name="tool")
