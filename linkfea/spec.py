@@ -54,8 +54,9 @@ DEFAULT_STIFFNESS_RATIO = 1.0e3
 FALLBACK_BLOCK_THICKNESS = 10.0
 #: Default DOF limit of a mesh (refused above unless forced).
 DEFAULT_MAX_DOFS = 1_500_000
-#: Default 3-D mesh algorithm (gmsh's HXT).
+#: Default 3-D mesh algorithm (gmsh's HXT), and the allowed ones (as :class:`linkfea.mesh.MeshOptions`).
 DEFAULT_ALGORITHM = "hxt"
+ALGORITHMS = ("hxt", "delaunay", "frontal", "mmg3d")
 
 _SECTIONS = ("link", "material", "mesh", "reference")
 _MATERIAL_KEYS = ("name", "E", "nu")
@@ -277,7 +278,7 @@ def _mesh(sec: Mapping, source) -> MeshSpec:
         raise InputError(f"{order!r}: must be 1 or 2", source=source, field="mesh.order")
     max_dofs = _number(sec.get("max_dofs", DEFAULT_MAX_DOFS), "mesh.max_dofs", source, integer=True)
     algorithm = sec.get("algorithm", DEFAULT_ALGORITHM)
-    allowed = ("hxt", "delaunay")
+    allowed = ALGORITHMS
     if algorithm not in allowed:
         raise InputError(f"{algorithm!r}: must be one of {', '.join(allowed)}", source=source,
                          field="mesh.algorithm")

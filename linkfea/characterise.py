@@ -1,0 +1,332 @@
+"""The link stage: a link definition to its 6×6 compliance, cached.
+
+``characterise`` chains the stages ``spec → mesh (gmsh) → solve (six unit
+loads) → fit (rigid motion of the reference body) → cache``; every stage is a
+function of :mod:`linkfea.mesh`, :mod:`linkfea.solve` and :mod:`linkfea.fit`.
+A cache hit (same key, see :mod:`linkfea.cache`) imports none of them.
+
+Compliance ``C`` is in the link frame about the reference point (see
+:mod:`linkfea.conventions`): rows twist ``[dx, dy, dz, rx, ry, rz]``, columns
+wrench ``[Fx, Fy, Fz, Mx, My, Mz]``; units mm/N, 1/N, rad/(N·mm).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import platform
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .cache import SCHEMA_VERSION, Cache, cache_key, default_cache, library_versions, solver_backend
+from .errors import InputError
+from .spec import LinkSpec, load_link, with_overrides
+
+logger = logging.getLogger(__name__)
+
+#: ``progress(stage, fraction)``: stage name, fraction done in [0, 1] or ``None`` if unknown.
+Progress = Callable[[str, "float | None"], None]
+
+FRAME_DESCRIPTION = ("link frame: origin at the reference point (far joint centre), x along the link "
+                     "from the clamped end; twist [dx,dy,dz,rx,ry,rz] = C [Fx,Fy,Fz,Mx,My,Mz]")
+
+
+@dataclass(frozen=True, eq=False)
+class FeaFields:
+    """What only a fresh computation has: the mesh, the six displacement fields, the fit object."""
+
+    mesh: Any        # linkfea.mesh.LinkMesh
+    cases: Any       # linkfea.solve.LoadCases
+    fit: Any         # linkfea.fit.Compliance
+
+
+@dataclass(frozen=True, eq=False)
+class LinkResult:
+    """A characterised link.
+
+    Attributes
+    ----------
+    spec
+        The link definition (after overrides).
+    compliance : (6, 6) ndarray
+        Symmetrised compliance ``C`` (mm/N, 1/N, rad/(N·mm)), link frame.
+    stiffness : (6, 6) ndarray
+        ``inv(C)``.
+    raw : (6, 6) ndarray
+        ``C`` as fitted, before symmetrisation.
+    quality
+        ``fit_residual`` (max relative RMS), ``asymmetry`` (‖C−Cᵀ‖/‖C‖), ``min_eigenvalue``, ...
+    mesh
+        Mesh figures: ``nodes``, ``elements``, ``dofs``, ``size``, ``order``, ...
+    timings
+        Seconds per stage of this call (``mesh``, ``assemble``, ``constrain``,
+        ``factorise``, ``solve``, ``fit``, ``total``; a hit has ``cache`` and ``total``).
+    key
+        The cache key.
+    cached
+        ``True`` if served from the cache.
+    provenance
+        Library versions, solver, host, date, and the timings of the original computation.
+    frame
+        Where the link frame sits (origin, axes, length, description).
+    fields
+        :class:`FeaFields` when computed in this call, else ``None``.
+    """
+
+    spec: LinkSpec
+    compliance: np.ndarray
+    stiffness: np.ndarray
+    raw: np.ndarray
+    quality: Mapping[str, Any]
+    mesh: Mapping[str, Any]
+    timings: Mapping[str, float]
+    key: str
+    cached: bool
+    provenance: Mapping[str, Any]
+    frame: Mapping[str, Any]
+    fields: FeaFields | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able result: ``compliance``, ``stiffness`` (6×6 lists), ``frame``, ``quality``, ``mesh``,
+        ``timings``, ``spec``, ``provenance``, ``key``, ``cache``, ``schema``, ``units``."""
+        from .conventions import TWIST, UNITS, WRENCH
+
+        return _jsonable({
+            "schema": SCHEMA_VERSION,
+            "key": self.key,
+            "cache": {"key": self.key, "hit": self.cached},
+            "spec": self.spec.to_dict(),
+            "compliance": self.compliance.tolist(),
+            "stiffness": self.stiffness.tolist(),
+            "compliance_raw": self.raw.tolist(),
+            "units": {"rows": list(TWIST), "columns": list(WRENCH), "compliance": [list(r) for r in UNITS]},
+            "frame": dict(self.frame),
+            "quality": dict(self.quality),
+            "mesh": dict(self.mesh),
+            "timings": dict(self.timings),
+            "provenance": dict(self.provenance),
+        })
+
+    def to_json(self, *, indent: int = 1) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def write_json(self, path: str | Path) -> None:
+        """Write :meth:`to_json` to ``path`` (``"-"`` is not handled here: the CLI prints)."""
+        _atomic_write_text(Path(path), self.to_json() + "\n")
+
+    def write_vtu(self, path: str | Path) -> None:
+        """Write the mesh and the six unit-load displacement fields (``u_Fx`` ... ``u_Mz``, mm) for ParaView.
+
+        Raises
+        ------
+        InputError
+            The result came from the cache (no fields): characterise with ``keep_fields=True``.
+        """
+        if self.fields is None:
+            raise InputError("no displacement fields in a cached result; characterise with keep_fields=True",
+                             field="vtu")
+        from .conventions import WRENCH
+        from .mesh import to_meshio
+
+        u = np.asarray(self.fields.cases.displacements)
+        data = {f"u_{name}": u[i] for i, name in enumerate(WRENCH)}
+        m = to_meshio(self.fields.mesh, point_data=data)
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+        m.write(tmp)
+        tmp.replace(path)
+
+
+def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, order: int | None = None,
+                 reference: str | None = None, stiffness_ratio: float | None = None,
+                 block_thickness: float | None = None, max_dofs: int | None = None,
+                 force: bool = False, solver: str = "auto", cache: Cache | str | Path | bool | None = None,
+                 keep_fields: bool = False, progress: Progress | None = None) -> LinkResult:
+    """The 6×6 compliance of a link, from the cache or by FEA.
+
+    Parameters
+    ----------
+    spec
+        A :class:`LinkSpec` or the path of a link definition (``geometry/*.toml``).
+    size, order, reference, stiffness_ratio, block_thickness, max_dofs
+        Overrides of the file's ``[mesh]`` and ``[reference]`` settings (see
+        :func:`linkfea.spec.with_overrides`).
+    force
+        Mesh even above the DOF limit.
+    solver
+        ``"auto"``, ``"pardiso"``, ``"cholmod"`` or ``"scipy"``.
+    cache
+        ``None``: the default cache (``$LINKFEA_CACHE`` or the per-user folder);
+        a :class:`Cache` or a folder; ``False``: neither read nor write.
+    keep_fields
+        Always compute (the cache is written but not read), keeping the mesh and
+        displacement fields in ``result.fields`` (for :meth:`LinkResult.write_vtu`).
+    progress
+        ``progress(stage, fraction)`` called as stages start and finish.
+
+    Raises
+    ------
+    InputError, GeometryError, SolverError
+        Bad input, unbuildable geometry, failed solve; nothing is cached then.
+
+    Examples
+    --------
+    >>> res = characterise("geometry/box_300x20x10.toml", size=6.0, reference="rigid")  # doctest: +SKIP
+    >>> res.compliance.shape  # doctest: +SKIP
+    (6, 6)
+    """
+    t0 = time.perf_counter()
+    if not isinstance(spec, LinkSpec):
+        spec = load_link(spec)
+    spec = with_overrides(spec, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio,
+                          block_thickness=block_thickness, max_dofs=max_dofs)
+    if solver not in ("auto", "pardiso", "cholmod", "scipy"):
+        raise InputError(f"{solver!r}: must be one of auto, pardiso, cholmod, scipy", field="solver")
+    store = _resolve_cache(cache)
+    key = cache_key(spec, solver=solver)
+
+    if store is not None and not keep_fields:
+        payload = store.get(key)
+        if payload is not None:
+            logger.info("%s: served from the cache (%s)", spec.name, key[:12])
+            return _from_payload(spec, payload, {"cache": time.perf_counter() - t0,
+                                                 "total": time.perf_counter() - t0})
+
+    result = _compute(spec, key=key, force=force, solver=solver, progress=progress)
+    if store is not None:
+        from .errors import CacheError
+
+        try:
+            store.put(key, result.to_dict())
+        except CacheError as exc:
+            logger.warning("result not cached: %s", exc)
+    timings = dict(result.timings, total=time.perf_counter() - t0)
+    return dataclasses.replace(result, timings=timings)
+
+
+def _resolve_cache(cache) -> Cache | None:
+    if cache is False:
+        return None
+    if cache is None or cache is True:
+        return default_cache()
+    if isinstance(cache, Cache):
+        return cache
+    return default_cache(cache)
+
+
+def _frame(spec: LinkSpec) -> dict[str, Any]:
+    length = spec.params.get("length")
+    return {"origin": [0.0, 0.0, 0.0], "axes": np.eye(3).tolist(), "length": length,
+            "about": "reference point", "description": FRAME_DESCRIPTION}
+
+
+def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Progress | None) -> LinkResult:
+    from .fit import compliance_from_cases
+    from .mesh import MeshOptions, generate
+    from .shapes import BlockOptions, family
+    from .solve import SolveOptions, solve_unit_loads
+
+    note = progress or (lambda stage, fraction: None)
+    fam = family(spec.family, source=spec.source)
+    block = BlockOptions(spec.reference.block_thickness) if spec.reference.model == "block" else None
+    opts = MeshOptions(size=spec.mesh.size, order=spec.mesh.order, max_dofs=spec.mesh.max_dofs,
+                       force=force, algorithm=spec.mesh.algorithm)
+    note("mesh", None)
+    t = time.perf_counter()
+    mesh = generate(fam, dict(spec.params), opts, block=block, source=spec.source)
+    t_mesh = time.perf_counter() - t
+    note("mesh", 1.0)
+    logger.info("%s: %d nodes, %d elements, %d DOFs", spec.name, mesh.stats.get("nodes", len(mesh.nodes)),
+                mesh.stats.get("elements", len(mesh.elements)), mesh.dofs)
+
+    sopts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
+                         solver=solver)
+    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, sopts, progress=progress)
+    note("fit", None)
+    t = time.perf_counter()
+    comp = compliance_from_cases(mesh, cases)
+    t_fit = time.perf_counter() - t
+    note("fit", 1.0)
+
+    predicted = solver_backend(solver)
+    if getattr(cases, "solver", predicted) != predicted:
+        logger.warning("solver %s ran, the cache key assumed %s", cases.solver, predicted)
+    timings = {"mesh": float(mesh.stats.get("seconds", t_mesh))}
+    timings.update({k: float(v) for k, v in dict(cases.timings).items()})
+    timings["fit"] = t_fit
+    stats = dict(mesh.stats)
+    stats.setdefault("nodes", len(mesh.nodes))
+    stats.setdefault("elements", len(mesh.elements))
+    stats.setdefault("dofs", mesh.dofs)
+    stats["free_dofs"] = int(cases.dofs)
+    prov = _provenance(solver, getattr(cases, "solver", predicted), timings)
+    C = np.asarray(comp.matrix, dtype=float)
+    return LinkResult(spec=spec, compliance=C, stiffness=np.asarray(comp.stiffness, dtype=float),
+                      raw=np.asarray(comp.raw, dtype=float), quality=_jsonable(dict(comp.quality)),
+                      mesh=_jsonable(stats), timings=timings, key=key, cached=False, provenance=prov,
+                      frame=_frame(spec), fields=FeaFields(mesh=mesh, cases=cases, fit=comp))
+
+
+def _provenance(requested: str, ran: str, timings: Mapping[str, float]) -> dict[str, Any]:
+    return {
+        "versions": library_versions(requested),
+        "solver": ran,
+        "host": platform.node(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "timings": dict(timings),
+    }
+
+
+def _from_payload(spec: LinkSpec, p: Mapping[str, Any], timings: Mapping[str, float]) -> LinkResult:
+    return LinkResult(spec=spec, compliance=np.asarray(p["compliance"], dtype=float),
+                      stiffness=np.asarray(p["stiffness"], dtype=float),
+                      raw=np.asarray(p.get("compliance_raw", p["compliance"]), dtype=float),
+                      quality=p.get("quality", {}), mesh=p.get("mesh", {}), timings=dict(timings),
+                      key=p["key"], cached=True, provenance=p.get("provenance", {}), frame=p.get("frame", {}))
+
+
+def principal_compliances(C) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) of the translational and rotational 3×3 diagonal blocks of ``C``.
+
+    >>> t, r = principal_compliances(np.diag([1.0, 2, 3, 4, 5, 6]))
+    >>> t.tolist(), r.tolist()
+    ([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
+    """
+    C = np.asarray(C, dtype=float)
+    sym = lambda A: 0.5 * (A + A.T)  # noqa: E731
+    return np.linalg.eigvalsh(sym(C[:3, :3])), np.linalg.eigvalsh(sym(C[3:, 3:]))
+
+
+def _jsonable(obj: Any) -> Any:
+    """Plain Python types for json: numpy scalars/arrays converted, non-finite floats to ``None``."""
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    return str(obj)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)

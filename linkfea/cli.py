@@ -1,0 +1,341 @@
+"""The ``linkfea`` command line.
+
+Commands::
+
+    linkfea link GEOMETRY.toml [--json FILE|-] [--vtu FILE] [--size MM] [--order 1|2]
+                 [--reference block|rigid|distributing] [--stiffness-ratio R] [--force]
+                 [--cache DIR] [--no-cache] [-v/-q]
+    linkfea cache list | show KEY | verify | clear [--yes]
+    linkfea assemble PIPELINE.toml          (assembly stage only)
+    linkfea run [PIPELINE.toml] [--out DIR] (the whole study)
+
+Every :class:`linkfea.errors.LinkfeaError` becomes one line ``error: <message>``
+on stderr and exit code 2 (:class:`~linkfea.errors.InputError`) or 1 (others);
+warnings are printed as ``warning: <message>``.  Only this module maps
+exceptions to exit codes.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import sys
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import typer
+
+from .errors import InputError, LinkfeaError
+
+logger = logging.getLogger(__name__)
+
+app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False,
+                  help="Link compliance by FEA and manipulator stiffness by the virtual joint method.")
+cache_app = typer.Typer(no_args_is_help=True, help="Inspect and maintain the compliance cache.")
+app.add_typer(cache_app, name="cache")
+
+_VERBOSE = typer.Option(0, "--verbose", "-v", count=True, help="More log output (-vv for debug).")
+_QUIET = typer.Option(0, "--quiet", "-q", count=True, help="Less output (no summary).")
+_CACHE_DIR = typer.Option(None, "--cache", help="Cache folder (default: $LINKFEA_CACHE or the user cache).")
+
+
+def _console(stderr: bool = False):
+    from rich.console import Console
+
+    return Console(file=sys.stderr if stderr else sys.stdout, highlight=False, soft_wrap=False)
+
+
+def _setup_logging(verbose: int, quiet: int) -> None:
+    level = logging.WARNING - 10 * verbose + 10 * quiet
+    level = min(max(level, logging.DEBUG), logging.CRITICAL)
+    log = logging.getLogger("linkfea")
+    log.setLevel(level)
+    if not any(getattr(h, "_linkfea", False) for h in log.handlers):
+        h = logging.StreamHandler()
+        h._linkfea = True  # type: ignore[attr-defined]
+        h.setFormatter(logging.Formatter("%(levelname)s: %(name)s: %(message)s"))
+        log.addHandler(h)
+        log.propagate = False
+    for h in log.handlers:
+        if getattr(h, "_linkfea", False):
+            h.setStream(sys.stderr)
+
+
+def _errors(fn: Callable) -> Callable:
+    """Turn linkfea errors into one line on stderr and an exit code; print warnings as one line each."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                result = fn(*args, **kwargs)
+            except LinkfeaError as exc:
+                _print_warnings(caught)
+                print(f"error: {_one_line(exc)}", file=sys.stderr)
+                raise typer.Exit(2 if isinstance(exc, InputError) else 1) from None
+            _print_warnings(caught)
+            return result
+
+    return wrapper
+
+
+def _print_warnings(caught: list) -> None:
+    seen = set()
+    for w in caught:
+        msg = f"warning: {_one_line(w.message)}"
+        if msg not in seen and not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning)):
+            seen.add(msg)
+            print(msg, file=sys.stderr)
+    caught.clear()
+
+
+def _one_line(exc: Any) -> str:
+    return " ".join(str(exc).split())
+
+
+# -- linkfea link ---------------------------------------------------------------------------------
+
+@app.command()
+@_errors
+def link(
+    geometry: Path = typer.Argument(..., help="Link definition file (geometry/*.toml)."),
+    json_out: Optional[str] = typer.Option(None, "--json", help="Write the result as JSON to FILE ('-': stdout)."),
+    vtu: Optional[Path] = typer.Option(None, "--vtu", help="Write the mesh and six displacement fields (ParaView)."),
+    size: Optional[float] = typer.Option(None, "--size", help="Override the file's mesh size, mm."),
+    order: Optional[int] = typer.Option(None, "--order", help="Override the file's mesh order (1 or 2)."),
+    reference: Optional[str] = typer.Option(None, "--reference",
+                                            help="Reference body: block, rigid or distributing."),
+    stiffness_ratio: Optional[float] = typer.Option(None, "--stiffness-ratio",
+                                                    help="Block modulus / link modulus (block model)."),
+    force: bool = typer.Option(False, "--force", help="Mesh even above the DOF limit."),
+    cache_dir: Optional[Path] = _CACHE_DIR,
+    no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
+    verbose: int = _VERBOSE,
+    quiet: int = _QUIET,
+):
+    """Characterise one link: its 6x6 compliance by FEA (served from the cache when unchanged)."""
+    _setup_logging(verbose, quiet)
+    from .cache import default_cache
+    from .characterise import characterise
+    from .spec import load_link
+
+    spec = load_link(geometry, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio)
+    cache = False if no_cache else default_cache(cache_dir)
+    summary_console = _console(stderr=json_out == "-")
+    with _progress(summary_console, enabled=quiet == 0) as progress:
+        res = characterise(spec, force=force, cache=cache, keep_fields=vtu is not None, progress=progress)
+    if vtu is not None:
+        res.write_vtu(vtu)
+    if json_out == "-":
+        sys.stdout.write(res.to_json() + "\n")
+    elif json_out:
+        res.write_json(json_out)
+    if quiet == 0:
+        from .summary import print_summary
+
+        print_summary(summary_console, res)
+
+
+class _progress:
+    """A rich status line fed by ``progress(stage, fraction)`` callbacks (silent when not a terminal)."""
+
+    LABELS = {"mesh": "meshing (gmsh)", "assemble": "assembling", "constrain": "constraining",
+              "factorise": "factorising", "solve": "solving six load cases", "fit": "fitting rigid motions"}
+
+    def __init__(self, console, *, enabled: bool):
+        self.console, self.enabled, self.status = console, enabled and console.is_terminal, None
+
+    def __enter__(self):
+        if self.enabled:
+            self.status = self.console.status("starting")
+            self.status.__enter__()
+        return self
+
+    def __call__(self, stage: str, fraction: float | None = None) -> None:
+        if self.status is not None:
+            label = self.LABELS.get(stage, stage)
+            self.status.update(label if fraction is None else f"{label} {100 * fraction:.0f} %")
+
+    def __exit__(self, *exc):
+        if self.status is not None:
+            self.status.__exit__(*exc)
+        return False
+
+
+# -- linkfea cache --------------------------------------------------------------------------------
+
+@cache_app.command("list")
+@_errors
+def cache_list(cache_dir: Optional[Path] = _CACHE_DIR):
+    """List the cached compliance entries (user cache, then bundled)."""
+    from rich.table import Table
+
+    from .cache import default_cache
+
+    cache = default_cache(cache_dir)
+    entries = cache.list()
+    con = _console()
+    if not entries:
+        con.print(f"no entries in {cache.root}")
+        return
+    t = Table(title=f"{cache.root}", show_edge=False)
+    for col in ("key", "name", "family", "reference", "created", "bytes", "store"):
+        t.add_column(col)
+    for e in entries:
+        t.add_row(e.key[:12], e.name, e.family, e.model, e.created, str(e.bytes), e.store)
+    con.print(t)
+
+
+@cache_app.command("show")
+@_errors
+def cache_show(key: str = typer.Argument(..., help="A key or a unique prefix (>= 4 hex digits)."),
+               cache_dir: Optional[Path] = _CACHE_DIR,
+               as_json: bool = typer.Option(False, "--json", help="Print the stored payload as JSON.")):
+    """Show one cached entry: its spec, compliance and provenance."""
+    import json
+
+    from .cache import default_cache
+
+    cache = default_cache(cache_dir)
+    full = cache.find(key)
+    payload = cache.get(full)
+    if payload is None:
+        from .errors import CacheError
+
+        raise CacheError(f"cache entry {full[:12]} is corrupt and was removed")
+    if as_json:
+        sys.stdout.write(json.dumps(payload, indent=1) + "\n")
+        return
+    from .characterise import _from_payload
+    from .spec import spec_from_dict
+    from .summary import print_summary
+
+    res = _from_payload(_spec_of_payload(payload, spec_from_dict), payload, {})
+    print_summary(_console(), res)
+
+
+def _spec_of_payload(payload, spec_from_dict):
+    s = payload["spec"]
+    data = {"link": {"family": s["family"], **s["params"]},
+            "material": {"E": s["material"]["E"], "nu": s["material"]["nu"]},
+            "mesh": {k: v for k, v in s["mesh"].items() if k in ("size", "order", "algorithm", "max_dofs")},
+            "reference": {k: v for k, v in s["reference"].items()
+                          if k in ("model", "stiffness_ratio", "block_thickness")}}
+    spec = spec_from_dict(data, source=s.get("source"))
+    import dataclasses
+
+    from .materials import Material
+
+    return dataclasses.replace(spec, material=Material(spec.material.E, spec.material.nu,
+                                                        s["material"].get("name")))
+
+
+@cache_app.command("verify")
+@_errors
+def cache_verify(cache_dir: Optional[Path] = _CACHE_DIR):
+    """Check every entry's checksum (user cache and bundled); remove corrupt user entries."""
+    from .cache import default_cache
+    from .errors import CacheError
+
+    cache = default_cache(cache_dir)
+    rep = cache.verify()
+    con = _console()
+    for key, store in rep.ok:
+        con.print(f"ok       {key[:12]}  {store}")
+    for key, store, why in rep.corrupt:
+        con.print(f"corrupt  {key[:12]}  {store}  {why}" + ("  (removed)" if store == "user" else ""))
+    for name in rep.removed_temp:
+        con.print(f"removed leftover temporary folder {name}")
+    con.print(f"{len(rep.ok)} ok, {len(rep.corrupt)} corrupt")
+    if not rep.clean:
+        raise CacheError(f"{len(rep.corrupt)} corrupt cache entries (user entries removed; they are "
+                         "recomputed on the next run)")
+
+
+@cache_app.command("clear")
+@_errors
+def cache_clear(cache_dir: Optional[Path] = _CACHE_DIR,
+                yes: bool = typer.Option(False, "--yes", "-y", help="Do not ask.")):
+    """Remove every entry of the user cache (bundled entries are never touched)."""
+    from .cache import default_cache
+
+    cache = default_cache(cache_dir)
+    if not yes and sys.stdin.isatty() and not typer.confirm(f"remove every entry in {cache.root}?"):
+        raise typer.Exit(1)
+    n = cache.clear()
+    _console().print(f"removed {n} entries from {cache.root}")
+
+
+# -- linkfea assemble / run (wired by the lead: the stages live in linkfea.pipeline) ---------------
+
+def _stage(module: str, name: str):
+    """``module.name``, imported lazily; a LinkfeaError if that stage is not installed yet."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name and module.startswith(exc.name):
+            raise LinkfeaError(f"{module} is not available in this build") from None
+        raise
+    fn = getattr(mod, name, None)
+    if fn is None:
+        raise LinkfeaError(f"{module}.{name} is not available in this build")
+    return fn
+
+
+@app.command()
+@_errors
+def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.toml)."),
+             cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
+    """Assemble the manipulators of a study from its (cached) link compliances.
+
+    LEAD: wire the final call here (linkfea.pipeline / linkfea.assemble.study).
+    """
+    _setup_logging(verbose, quiet)
+    fn = _stage("linkfea.pipeline", "assemble")
+    result = fn(pipeline, cache=cache_dir)
+    if result is not None and quiet == 0:
+        _console().print(result)
+
+
+@app.command()
+@_errors
+def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (default: the bundled study)."),
+        out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default out/<study name>)."),
+        size: Optional[float] = typer.Option(None, "--size", help="Override every link's mesh size, mm."),
+        order: Optional[int] = typer.Option(None, "--order", help="Override every link's mesh order."),
+        reference: Optional[str] = typer.Option(None, "--reference", help="Override the reference body."),
+        cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
+    """Run a whole study: links, link models, manipulators, reports.
+
+    LEAD: wire the final call here (linkfea.pipeline.run(path, out_dir, *, progress=, fea_overrides=)).
+    """
+    _setup_logging(verbose, quiet)
+    fn = _stage("linkfea.pipeline", "run")
+    overrides = {k: v for k, v in (("size", size), ("order", order), ("reference", reference)) if v is not None}
+    if cache_dir is not None:
+        import os
+
+        os.environ["LINKFEA_CACHE"] = str(cache_dir)
+    con = _console()
+    with _progress(con, enabled=quiet == 0) as progress:
+        result = fn(pipeline, out, progress=progress, fea_overrides=overrides)
+    if quiet == 0 and result is not None:
+        con.print(f"wrote {result}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``linkfea`` console script; returns the exit code."""
+    try:
+        app(args=argv, prog_name="linkfea")
+    except SystemExit as exc:
+        code = exc.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
