@@ -1,0 +1,439 @@
+"""Solve stage: linear elasticity of a clamped link under six unit loads on its reference body.
+
+The stiffness matrix is assembled by a vectorised isoparametric P1/P2 tetrahedron
+kernel (batched element matrices, one COO build of the upper triangle, no Python
+loop over elements); scikit-fem's ``linear_elasticity`` form validates it in the
+tests.  The clamp DOFs are eliminated, the matrix is factorised once (MKL PARDISO,
+symmetric positive definite, when :mod:`pypardiso` imports; else CHOLMOD from
+scikit-sparse; else SuperLU) and six right-hand sides are solved.
+
+Reference models (:data:`REFERENCE_MODELS`):
+
+``block``
+    the paper's pseudo-rigid body: elements of region 1 get ``stiffness_ratio * E``; the
+    load is ``f = Gᵀ w`` with ``G`` the least-squares rigid-fit operator of all block
+    nodes (:func:`linkfea.fit.reference_operator`), statically equivalent to the unit
+    wrench ``w`` about the reference point.  Reading with the same ``G`` gives
+    ``C = G K⁻¹ Gᵀ``: symmetric by construction.
+``rigid``
+    exact kinematic tie ``u_i = A(x_i) u_r`` of the reference nodes (and of a block, if the
+    mesh has one, which then adds no stiffness) to a 6-dof reference point, by explicit
+    reduction ``u = P u_red``, ``Pᵀ K P``; the unit wrench acts on ``u_r`` and the tip twists
+    are returned as ``compliance_direct``.
+``distributing``
+    RBE3-like: ``f = Gᵀ w`` with ``G`` the L2 rigid projection of the reference face
+    (:func:`linkfea.fit.surface_operator`), no added stiffness; read by the same ``G``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import InputError, SolverError
+
+logger = logging.getLogger(__name__)
+
+REFERENCE_MODELS = ("block", "rigid", "distributing")
+SOLVERS = ("auto", "pardiso", "cholmod", "scipy")
+
+#: Default modulus ratio block/link.  tests/test_fea_validation.py shows block → rigid as the ratio
+#: grows (relative difference ~ 1/ratio down to ~1e-5) while conditioning limits it from ~1e6 on
+#: (measurements.md: 1e6 → 1.5e-4, 1e8 → 3.7 %); 1e4 sits in the safe window 1e3–1e4.
+DEFAULT_STIFFNESS_RATIO = 1e4
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """How to constrain, load and solve.
+
+    Parameters
+    ----------
+    reference
+        One of :data:`REFERENCE_MODELS`.
+    stiffness_ratio
+        Block modulus / link modulus (``block`` only), > 1.
+    solver
+        ``"auto"`` (fastest available), ``"pardiso"``, ``"cholmod"`` or ``"scipy"``.
+    """
+
+    reference: str = "block"
+    stiffness_ratio: float = DEFAULT_STIFFNESS_RATIO
+    solver: str = "auto"
+
+
+@dataclass(frozen=True, eq=False)
+class LoadCases:
+    """Displacements of the six unit load cases.
+
+    Attributes
+    ----------
+    displacements : (6, N, 3)
+        mm, one field per unit load Fx, Fy, Fz (1 N), Mx, My, Mz (1 N·mm) about the reference point.
+    compliance_direct : (6, 6) or None
+        ``rigid``: the reference point's twist columns (exact); else ``None``.
+    options : SolveOptions
+    dofs : int
+        Free unknowns solved.
+    solver : str
+        Backend that ran: ``"pardiso"``, ``"cholmod"`` or ``"scipy"``.
+    timings : dict
+        Seconds of ``assemble``, ``constrain``, ``factorise``, ``solve``.
+    residual : float
+        Max relative residual ``‖K x − f‖/‖f‖`` of the six solves.
+    """
+
+    displacements: np.ndarray
+    compliance_direct: np.ndarray | None
+    options: SolveOptions
+    dofs: int
+    solver: str
+    timings: dict = field(default_factory=dict)
+    residual: float = float("nan")
+
+
+# --- element kernel ---------------------------------------------------------------------------
+
+_A, _B = 0.5854101966249685, 0.1381966011250105
+#: 4-point degree-2 tetrahedron rule (exact for the P2 stiffness of straight-sided elements).
+_TET_Q4 = (np.array([[_B, _B, _B], [_A, _B, _B], [_B, _A, _B], [_B, _B, _A]]), np.full(4, 1.0 / 24.0))
+_TET_Q1 = (np.array([[0.25, 0.25, 0.25]]), np.array([1.0 / 6.0]))
+_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3))  # = linkfea.mesh.TET10_EDGES
+
+
+def _shape_derivatives(order: int):
+    """Reference gradients (Q, n, 3) of the tet shape functions, and the quadrature weights."""
+    pts, w = _TET_Q4 if order == 2 else _TET_Q1
+    L = np.column_stack([1.0 - pts.sum(1), pts])  # (Q, 4)
+    dL = np.array([[-1.0, -1, -1], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    if order == 1:
+        return np.broadcast_to(dL, (len(w), 4, 3)).copy(), w
+    d = np.empty((len(w), 10, 3))
+    for a in range(4):
+        d[:, a] = (4.0 * L[:, a] - 1.0)[:, None] * dL[a]
+    for k, (a, b) in enumerate(_EDGES):
+        d[:, 4 + k] = 4.0 * (L[:, b][:, None] * dL[a] + L[:, a][:, None] * dL[b])
+    return d, w
+
+
+def tet_gradients(nodes, elements) -> tuple[np.ndarray, np.ndarray]:
+    """Physical shape-function gradients and weights at the quadrature points.
+
+    Returns
+    -------
+    grad : (M, Q, n, 3)
+        ∂N_a/∂x_i, 1/mm.
+    wdet : (M, Q)
+        Quadrature weight × |det J|, mm³ (their sum over Q is the element volume).
+    """
+    E = np.asarray(elements)
+    order = 2 if E.shape[1] == 10 else 1
+    dN, w = _shape_derivatives(order)
+    Xt = np.asarray(nodes, float)[E].transpose(0, 2, 1)  # (M, 3, n)
+    J = np.matmul(Xt[:, None], dN[None])  # (M, Q, 3, 3), J[i, j] = ∂x_i/∂ξ_j
+    det = np.linalg.det(J)
+    if np.any(det == 0):
+        raise SolverError("degenerate tetrahedron (zero Jacobian) in the mesh")
+    grad = np.matmul(dN[None], np.linalg.inv(J))  # ∂N/∂x_i = Σ_j ∂N/∂ξ_j ∂ξ_j/∂x_i
+    return grad, np.abs(det) * w
+
+
+#: Voigt rows (xx, yy, zz, yz, xz, xy) of the strain: (row, component i, derivative j) entries.
+_VOIGT = ((0, 0, 0), (1, 1, 1), (2, 2, 2), (3, 1, 2), (3, 2, 1), (4, 0, 2), (4, 2, 0), (5, 0, 1), (5, 1, 0))
+
+
+def element_stiffness(nodes, elements, lam, mu) -> np.ndarray:
+    """Element matrices (M, 3n, 3n) of isotropic linear elasticity, DOFs interleaved (3a + i).
+
+    ``K[a i, b j] = ∫ λ ∂_i N_a ∂_j N_b + μ (δ_ij ∇N_a·∇N_b + ∂_j N_a ∂_i N_b)``, computed as
+    ``λ Σ_q g gᵀ + μ Σ_q Bᵀ diag(2,2,2,1,1,1) B`` (``g`` the divergence row, ``B`` the Voigt
+    strain-displacement matrix, engineering shears); ``lam`` and ``mu`` (MPa) are scalars or
+    (M,) arrays.
+    """
+    grad, wdet = tet_gradients(nodes, elements)
+    M, Q, n, _ = grad.shape
+    grad = grad * np.sqrt(wdet)[:, :, None, None]
+    g = grad.reshape(M, Q, 3 * n)  # divergence row: entry 3a+i is ∂_i N_a
+    B = np.zeros((M, Q, 6, n, 3))
+    r2 = np.sqrt(2.0)
+    for row, i, j in _VOIGT:
+        B[:, :, row, :, i] = grad[:, :, :, j] * (r2 if row < 3 else 1.0)
+    B = B.reshape(M, Q * 6, 3 * n)
+    lam = np.broadcast_to(np.asarray(lam, float), (M,))[:, None, None]
+    mu = np.broadcast_to(np.asarray(mu, float), (M,))[:, None, None]
+    Ke = np.matmul(g.transpose(0, 2, 1), g)
+    Ke *= lam
+    Ke += mu * np.matmul(B.transpose(0, 2, 1), B)
+    return Ke
+
+
+def lame(E, nu: float):
+    """Lamé constants ``(λ, μ)`` (MPa) of Young's modulus ``E`` (MPa) and Poisson's ratio ``nu``."""
+    return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+
+
+def assemble_upper(nodes, elements, E, nu, *, chunk: int = 8192) -> sp.csr_matrix:
+    """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm.
+
+    ``E`` is a scalar or an (M,) array of element moduli (MPa).  DOF ``3 p + i`` is
+    component ``i`` of node ``p``.  Assembled by 3×3 node blocks: the element blocks of
+    the node pairs ``p <= q`` are summed by one sort of their keys and converted to CSR.
+    """
+    el = np.asarray(elements, dtype=np.int64)
+    M, n = el.shape
+    nn = len(nodes)
+    Ee = np.broadcast_to(np.asarray(E, float), (M,))
+    ia, ib = np.triu_indices(n)
+    npair = len(ia)
+    blocks = np.empty((M, npair, 3, 3))
+    for s in range(0, M, chunk):
+        e = slice(s, s + chunk)
+        lam, mu = lame(Ee[e], nu)
+        Ke = element_stiffness(nodes, el[e], lam, mu).reshape(-1, n, 3, n, 3)
+        blocks[e] = Ke.transpose(0, 1, 3, 2, 4)[:, ia, ib]
+    p, q = el[:, ia], el[:, ib]
+    swap = p > q
+    blocks[swap] = blocks[swap].transpose(0, 2, 1)  # block (q, p) = block (p, q)ᵀ
+    lo = np.where(swap, q, p).ravel()
+    hi = np.where(swap, p, q).ravel()
+    del p, q, swap
+    key = lo * nn + hi
+    del lo, hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    del key
+    first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    data = np.add.reduceat(blocks.reshape(-1, 9)[order], first, axis=0).reshape(-1, 3, 3)
+    del blocks, order
+    uk = ks[first]
+    rows, cols = uk // nn, uk % nn
+    diag = rows == cols
+    data[diag] = np.triu(data[diag])
+    indptr = np.zeros(nn + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=nn), out=indptr[1:])
+    idx = np.int32 if 3 * nn < 2**31 - 1 else np.int64
+    K = sp.bsr_matrix((data, cols.astype(idx), indptr.astype(idx)), shape=(3 * nn, 3 * nn)).tocsr()
+    K.eliminate_zeros()
+    return K
+
+
+def full_from_upper(U: sp.csr_matrix) -> sp.csr_matrix:
+    """The symmetric matrix whose upper triangle is ``U``."""
+    return (U + sp.triu(U, 1, format="csr").T).tocsr()
+
+
+# --- solvers ---------------------------------------------------------------------------------
+
+def available_solvers() -> list[str]:
+    """Solver backends importable here, fastest first."""
+    out = []
+    try:
+        import pypardiso  # noqa: F401
+        out.append("pardiso")
+    except Exception:  # ImportError, or mkl_rt not found
+        pass
+    try:
+        import sksparse.cholmod  # noqa: F401
+        out.append("cholmod")
+    except Exception:
+        pass
+    out.append("scipy")
+    return out
+
+
+def _factorise(U: sp.csr_matrix, solver: str):
+    """Factorise the SPD matrix with upper triangle ``U``; return ``solve(B) -> X``."""
+    if solver == "pardiso":
+        import pypardiso
+
+        ps = pypardiso.PyPardisoSolver(mtype=2)  # real symmetric positive definite, upper triangle
+        A = U.astype(np.float64)
+        A.sort_indices()
+        try:
+            ps.factorize(A)
+        except pypardiso.pardiso_wrapper.PyPardisoError as exc:
+            raise SolverError(f"PARDISO could not factorise the stiffness matrix: {exc}") from None
+
+        def solve(B):
+            try:
+                return ps.solve(A, np.asfortranarray(B))
+            except pypardiso.pardiso_wrapper.PyPardisoError as exc:
+                raise SolverError(f"PARDISO solve failed: {exc}") from None
+            finally:
+                pass
+
+        solve.release = ps.free_memory  # type: ignore[attr-defined]
+        return solve
+    if solver == "cholmod":
+        from sksparse.cholmod import CholmodError, cholesky
+
+        try:
+            f = cholesky(full_from_upper(U).tocsc())
+        except CholmodError as exc:
+            raise SolverError(f"CHOLMOD could not factorise the stiffness matrix: {exc}") from None
+        return lambda B: f(B)
+    import scipy.sparse.linalg as sla
+
+    try:
+        lu = sla.splu(full_from_upper(U).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True})
+    except RuntimeError as exc:
+        raise SolverError(f"SuperLU could not factorise the stiffness matrix: {exc}") from None
+    return lu.solve
+
+
+def _pick_solver(name: str) -> str:
+    avail = available_solvers()
+    if name == "auto":
+        return avail[0]
+    if name not in SOLVERS:
+        raise InputError(f"{name!r}: must be one of {', '.join(SOLVERS)}", field="solve.solver")
+    if name not in avail:
+        raise InputError(f"{name!r} is not available here; available: {', '.join(avail)}",
+                         field="solve.solver")
+    return name
+
+
+# --- the stage -------------------------------------------------------------------------------
+
+def _check(mesh, E, nu, options: SolveOptions) -> None:
+    if options.reference not in REFERENCE_MODELS:
+        raise InputError(f"{options.reference!r}: must be one of {', '.join(REFERENCE_MODELS)}",
+                         field="reference.model")
+    if not (isinstance(E, (int, float)) and math.isfinite(E) and E > 0):
+        raise InputError(f"{E!r}: must be a number > 0 (MPa)", field="material.E")
+    if not (isinstance(nu, (int, float)) and -1.0 < nu < 0.5):
+        raise InputError(f"{nu!r}: must be in (-1, 0.5)", field="material.nu")
+    r = options.stiffness_ratio
+    if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
+        raise InputError(f"{r!r}: must be a number > 0", field="reference.stiffness_ratio")
+    if options.reference == "block" and not mesh.has_block:
+        raise InputError("'block' needs a mesh generated with a pseudo-rigid block "
+                         "(linkfea.mesh.block_for)", field="reference.model")
+    if options.reference == "distributing" and mesh.has_block:
+        raise InputError("'distributing' needs a mesh without the pseudo-rigid block",
+                         field="reference.model")
+
+
+def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOptions(), *,
+                     progress: Callable[[str], None] | None = None) -> LoadCases:
+    """Displacements of the clamped link under the six unit loads on its reference body.
+
+    Parameters
+    ----------
+    mesh : linkfea.mesh.LinkMesh
+    E, nu
+        Young's modulus of the link (MPa) and Poisson's ratio.
+    options
+        Reference model, block stiffness ratio, solver.
+    progress
+        Called with the name of each stage as it starts (``"assemble"``, ``"constrain"``,
+        ``"factorise"``, ``"solve"``).
+
+    Returns
+    -------
+    LoadCases
+
+    Raises
+    ------
+    InputError
+        Bad material, options, or a mesh that does not fit the reference model.
+    SolverError
+        The factorisation failed (e.g. the matrix is not positive definite).
+    """
+    from .fit import reference_operator, rigid_basis
+
+    _check(mesh, E, nu, options)
+    solver = _pick_solver(options.solver)
+    say = progress or (lambda stage: None)
+    timings: dict[str, float] = {}
+    X = np.asarray(mesh.nodes, float)
+    nn = len(X)
+    ref = options.reference
+
+    say("assemble")
+    t = time.perf_counter()
+    region = np.asarray(mesh.region)
+    if ref == "block":
+        els, Ee = mesh.elements, np.where(region == 1, E * options.stiffness_ratio, E)
+    else:  # the block, if any, is tied rigidly by 'rigid' and adds no stiffness
+        els, Ee = np.asarray(mesh.elements)[region == 0], E
+    U = assemble_upper(X, els, Ee, nu)
+    timings["assemble"] = time.perf_counter() - t
+
+    say("constrain")
+    t = time.perf_counter()
+    fixed = np.zeros(3 * nn, bool)
+    fixed[(3 * np.asarray(mesh.clamp_nodes)[:, None] + np.arange(3)).ravel()] = True
+    direct = None
+    if ref == "rigid":
+        slave_nodes = np.union1d(mesh.reference_nodes, mesh.block_nodes)
+        if np.intersect1d(slave_nodes, mesh.clamp_nodes).size:
+            raise InputError("the reference surface touches the clamp; cannot tie it rigidly",
+                             field="reference.model")
+        sdofs = (3 * slave_nodes[:, None] + np.arange(3)).ravel()
+        free_mask = ~fixed
+        free_mask[sdofs] = False
+        free = np.flatnonzero(free_mask)
+        Amat = rigid_basis(X[slave_nodes]).reshape(-1, 6)  # u_s = Amat u_r
+        Uff = U[free][:, free]
+        Kfs = (U[free][:, sdofs] + U[sdofs][:, free].T).tocsr()
+        Uss = U[sdofs][:, sdofs]
+        Kss = full_from_upper(Uss.tocsr())
+        KfsA = sp.csr_matrix(Kfs @ Amat)
+        Krr = Amat.T @ (Kss @ Amat)
+        Kr = sp.bmat([[Uff, KfsA], [None, sp.csr_matrix(np.triu(Krr))]], format="csr")
+        rhs = np.zeros((len(free) + 6, 6))
+        rhs[-6:] = np.eye(6)
+    else:
+        free = np.flatnonzero(~fixed)
+        ids, G = reference_operator(mesh, ref)
+        F = np.zeros((3 * nn, 6))
+        F[(3 * ids[:, None] + np.arange(3)).ravel()] = G.T  # f = Gᵀ w for w = e_k
+        Kr = U[free][:, free]
+        rhs = F[free]
+    Kr = Kr.tocsr()
+    Kr.sort_indices()
+    del U
+    timings["constrain"] = time.perf_counter() - t
+    if np.any(np.diff(Kr.indptr) == 0):
+        raise SolverError("the stiffness matrix has empty rows (nodes attached to no element)")
+
+    say("factorise")
+    t = time.perf_counter()
+    solve = _factorise(Kr, solver)
+    timings["factorise"] = time.perf_counter() - t
+
+    say("solve")
+    t = time.perf_counter()
+    Xs = np.asarray(solve(rhs)).reshape(rhs.shape)
+    timings["solve"] = time.perf_counter() - t
+    res = _residual(Kr, Xs, rhs)
+    if hasattr(solve, "release"):
+        solve.release()
+    if not np.all(np.isfinite(Xs)):
+        raise SolverError("the solution is not finite (singular stiffness matrix?)")
+
+    u = np.zeros((6, 3 * nn))
+    if ref == "rigid":
+        ur = Xs[-6:]  # (6 dofs, 6 cases)
+        u[:, free] = Xs[:-6].T
+        u[:, sdofs] = (Amat @ ur).T
+        direct = ur
+    else:
+        u[:, free] = Xs.T
+    logger.info("solved %d DOFs with %s (%s)", len(rhs), solver,
+                ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
+    return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res)
+
+
+def _residual(U, X, B) -> float:
+    KX = U @ X + U.T @ X - U.diagonal()[:, None] * X
+    nb = np.linalg.norm(B, axis=0)
+    return float(np.max(np.linalg.norm(KX - B, axis=0) / np.where(nb > 0, nb, 1.0)))
