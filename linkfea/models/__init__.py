@@ -1,0 +1,29 @@
+"""Beam and multi-beam link models from real cross-sections (eq. 13 and section III.B).
+
+Stages: :func:`surface.link_sections` cuts the link's solid by planes ``x = const``;
+:func:`sections.section_properties` computes the constants of each cut;
+:func:`beam.beam_compliance` / :func:`beam.single_beam` and :func:`multibeam.multibeam`
+turn them into 6×6 compliances in the link frame (:mod:`linkfea.conventions`).
+"""
+
+from __future__ import annotations
+
+from .beam import BeamModel, beam_compliance, section_compliance, segment_compliance, single_beam
+from .multibeam import chain_compliance, multibeam
+from .sections import SectionProperties, section_properties
+from .surface import link_sections, link_surface, slice_section
+
+__all__ = [
+    "BeamModel",
+    "SectionProperties",
+    "beam_compliance",
+    "chain_compliance",
+    "link_sections",
+    "link_surface",
+    "multibeam",
+    "section_compliance",
+    "section_properties",
+    "segment_compliance",
+    "single_beam",
+    "slice_section",
+]

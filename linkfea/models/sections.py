@@ -1,0 +1,167 @@
+"""Cross-section constants of a shapely polygon, by sectionproperties (FE warping solution).
+
+The polygon lies in the section plane of a link, in its ``(y, z)`` coordinates
+(see :mod:`linkfea.conventions`); sectionproperties' ``(x, y)`` are these
+``(y, z)``.  Hence its ``ixx_c = ∫ z² dA`` is our ``Iy`` and its ``iyy_c =
+∫ y² dA`` our ``Iz``; its shear area ``a_sx`` (shear force along its x) gives
+our ``ky = a_sx / A`` and ``a_sy`` our ``kz``.
+
+The shear areas depend on Poisson's ratio; sectionproperties computes them from
+the Saint-Venant flexure solution by the energy method of Pilkey (*Analysis and
+Design of Elastic Beams*, 2002).  At ν = 0 they equal Cowper's coefficients
+(5/6 for a rectangle, 6/7 for a circle); at ν = 0.3 they are a few per cent
+below Cowper's (a 2:1 rectangle: 0.833/0.784 vs 0.850; a circle: 0.851 vs
+0.886) because the two definitions differ.  The material is applied with
+``E = 1`` so that modulus-weighted results equal the geometric ones.
+
+A disconnected section (a :class:`shapely.MultiPolygon`, e.g. the two bars of
+a parallelogram) is computed part by part and combined: areas and shear areas
+add, second moments add by the parallel-axis theorem about the common
+centroid, torsion constants add (each part's Saint-Venant warping is
+independent; the bending of the parts about the common axis is not torsion
+and is not included), the shear centre is taken as the area-weighted mean of
+the parts' shear centres.
+
+Results are cached by the polygon's WKB, ν and the mesh setting.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import GeometryError, InputError
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SectionProperties:
+    """Constants of a cross-section in the link's ``(y, z)`` plane.
+
+    Attributes
+    ----------
+    area : float
+        mm².
+    iy, iz, iyz : float
+        ``∫ z² dA``, ``∫ y² dA`` and ``∫ y z dA`` about the centroid, mm⁴.
+    j : float
+        Saint-Venant torsion constant (from the warping solution), mm⁴.
+    ky, kz : float
+        Shear coefficients (shear area / area) for shear along y and along z.
+    centroid : (float, float)
+        ``(y, z)`` of the centroid, mm.
+    shear_centre : (float, float)
+        ``(y, z)`` of the shear centre (elasticity approach), mm.
+    nu : float
+        Poisson's ratio the shear coefficients were computed with.
+    elements : int
+        Number of 6-node triangles of the section mesh (sum over parts).
+    """
+
+    area: float
+    iy: float
+    iz: float
+    iyz: float
+    j: float
+    ky: float
+    kz: float
+    centroid: tuple[float, float]
+    shear_centre: tuple[float, float]
+    nu: float
+    elements: int
+
+
+def section_properties(polygon, *, nu: float = 0.3, elements: int = 600) -> SectionProperties:
+    """Section constants of ``polygon`` (mm, in the link's ``(y, z)`` plane).
+
+    Parameters
+    ----------
+    polygon : shapely.Polygon or shapely.MultiPolygon
+        The cross-section, holes included.
+    nu : float
+        Poisson's ratio, for the shear coefficients.
+    elements : int
+        Target number of section mesh triangles per part: the largest triangle area is
+        ``1.5 A / elements`` (the mesher's quality constraint adds more near small features).
+        600 gives the torsion constant of a rectangle within about 3e-5.
+
+    Raises
+    ------
+    InputError
+        If ``nu`` or ``elements`` is out of range.
+    GeometryError
+        If the polygon is empty or invalid.
+    """
+    if not -1.0 < nu < 0.5:
+        raise InputError(f"nu = {nu!r}: must be in (-1, 0.5)", field="material.nu")
+    if int(elements) != elements or elements < 10:
+        raise InputError(f"elements = {elements!r}: must be a whole number >= 10", field="section.elements")
+    if polygon.is_empty or not polygon.is_valid or polygon.area <= 0:
+        raise GeometryError(f"the section polygon is empty or invalid (area {polygon.area:g} mm²)")
+    return _cached(polygon.wkb, float(nu), int(elements))
+
+
+@functools.lru_cache(maxsize=512)
+def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
+    from shapely import wkb as shapely_wkb
+
+    shape = shapely_wkb.loads(wkb)
+    parts = list(getattr(shape, "geoms", [shape]))
+    props = [_single(p, nu, elements) for p in parts]
+    return props[0] if len(props) == 1 else _combine(props, nu)
+
+
+def _single(poly, nu: float, elements: int) -> SectionProperties:
+    from sectionproperties.analysis.section import Section
+    from sectionproperties.pre.geometry import Geometry
+    from sectionproperties.pre.pre import Material
+
+    mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
+                   density=1.0, color="w")
+    geom = Geometry(poly, material=mat)
+    geom.create_mesh(mesh_sizes=1.5 * poly.area / elements)
+    sec = Section(geom)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        sec.calculate_geometric_properties()
+        sec.calculate_warping_properties()
+    area = sec.get_ea()
+    ixx, iyy, ixy = sec.get_eic()
+    asx, asy = sec.get_eas()
+    out = SectionProperties(
+        area=float(area), iy=float(ixx), iz=float(iyy), iyz=float(ixy), j=float(sec.get_ej()),
+        ky=float(asx / area), kz=float(asy / area),
+        centroid=tuple(float(c) for c in sec.get_c()),
+        shear_centre=tuple(float(c) for c in sec.get_sc()),
+        nu=nu, elements=len(sec.elements),
+    )
+    logger.debug("section A=%.6g Iy=%.6g Iz=%.6g J=%.6g (%d elements)", out.area, out.iy, out.iz, out.j, out.elements)
+    return out
+
+
+def _combine(props: list[SectionProperties], nu: float) -> SectionProperties:
+    a = np.array([p.area for p in props])
+    c = np.array([p.centroid for p in props])
+    cg = (a[:, None] * c).sum(0) / a.sum()
+    d = c - cg
+    iy = sum(p.iy for p in props) + float(np.sum(a * d[:, 1] ** 2))
+    iz = sum(p.iz for p in props) + float(np.sum(a * d[:, 0] ** 2))
+    iyz = sum(p.iyz for p in props) + float(np.sum(a * d[:, 0] * d[:, 1]))
+    sc = (a[:, None] * np.array([p.shear_centre for p in props])).sum(0) / a.sum()
+    return SectionProperties(
+        area=float(a.sum()), iy=iy, iz=iz, iyz=iyz, j=sum(p.j for p in props),
+        ky=float(sum(p.ky * p.area for p in props) / a.sum()),
+        kz=float(sum(p.kz * p.area for p in props) / a.sum()),
+        centroid=(float(cg[0]), float(cg[1])), shear_centre=(float(sc[0]), float(sc[1])),
+        nu=nu, elements=sum(p.elements for p in props),
+    )
+
+
+def clear_cache() -> None:
+    """Forget the cached section results (for tests and benchmarks)."""
+    _cached.cache_clear()
