@@ -46,20 +46,28 @@ def _console(stderr: bool = False):
     return Console(file=sys.stderr if stderr else sys.stdout, highlight=False, soft_wrap=False)
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is now (test runners swap it)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
 def _setup_logging(verbose: int, quiet: int) -> None:
     level = logging.WARNING - 10 * verbose + 10 * quiet
     level = min(max(level, logging.DEBUG), logging.CRITICAL)
     log = logging.getLogger("linkfea")
     log.setLevel(level)
-    if not any(getattr(h, "_linkfea", False) for h in log.handlers):
-        h = logging.StreamHandler()
-        h._linkfea = True  # type: ignore[attr-defined]
+    if not any(isinstance(h, _StderrHandler) for h in log.handlers):
+        h = _StderrHandler()
         h.setFormatter(logging.Formatter("%(levelname)s: %(name)s: %(message)s"))
         log.addHandler(h)
         log.propagate = False
-    for h in log.handlers:
-        if getattr(h, "_linkfea", False):
-            h.setStream(sys.stderr)
 
 
 def _errors(fn: Callable) -> Callable:

@@ -1,0 +1,247 @@
+"""The command line through typer's CliRunner (and ``main(argv)``): output, exit codes, JSON keys,
+one-line errors with nothing cached, cache maintenance commands.
+
+FEA runs here use a coarse P2 mesh (size 8 mm on the 300x20x10 bar, a few thousand DOFs, ~1 s):
+the CLI is under test, not the accuracy (that is tests/test_fea_validation.py).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from linkfea import characterise as char_mod
+from linkfea.cli import app, main
+from test_spec import BAD_INPUTS, BOX
+
+runner = CliRunner()
+COARSE = ["--size", "8", "--reference", "rigid"]
+
+
+def _entries(root):
+    return [p for p in root.iterdir()] if root.exists() else []
+
+
+@pytest.fixture(scope="module")
+def box_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("geo") / "bar.toml"
+    p.write_text(BOX)
+    return p
+
+
+@pytest.fixture(scope="module")
+def filled(tmp_path_factory, box_file):
+    """A cache holding the coarse bar, and the JSON of that first (computed) run."""
+    root = tmp_path_factory.mktemp("cli-cache")
+    out = tmp_path_factory.mktemp("out") / "bar.json"
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--cache", str(root), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    return root, json.loads(out.read_text()), r
+
+
+# -- errors ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("case_id, text, field, fragments", BAD_INPUTS, ids=[c[0] for c in BAD_INPUTS])
+def test_bad_input_exit_2_one_line_nothing_cached(tmp_path, case_id, text, field, fragments):
+    geo = tmp_path / "bad_link.toml"
+    if text is not None:
+        geo.write_text(text)
+    root = tmp_path / "cache"
+    r = runner.invoke(app, ["link", str(geo), "--cache", str(root)])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr  # one line, no traceback
+    assert lines[0].startswith(f"error: {geo}: ")
+    if field is not None:
+        assert f": {field}" in lines[0]
+    for frag in fragments:
+        assert frag in lines[0]
+    assert "Traceback" not in r.output
+    assert _entries(root) == []
+
+
+@pytest.mark.parametrize(
+    "args, field, fragment",
+    [
+        (["--size", "-1"], "mesh.size", "-1.0"),
+        (["--order", "3"], "mesh.order", "1 or 2"),
+        (["--reference", "glue"], "reference.model", "block, rigid, distributing"),
+        (["--stiffness-ratio", "0"], "reference.stiffness_ratio", "> 0"),
+    ],
+    ids=["size", "order", "reference", "ratio"],
+)
+def test_bad_override_exit_2(tmp_path, box_file, args, field, fragment):
+    r = runner.invoke(app, ["link", str(box_file), *args, "--cache", str(tmp_path / "c")])
+    assert r.exit_code == 2
+    assert r.stderr.strip() == r.stderr.strip().splitlines()[0]
+    assert f"command line: {field}" in r.stderr and fragment in r.stderr
+    assert _entries(tmp_path / "c") == []
+
+
+def test_dof_limit_refused_unless_forced(tmp_path, box_file):
+    geo = tmp_path / "limited.toml"
+    geo.write_text(BOX.replace("order = 2", "order = 2\nmax_dofs = 1000"))
+    root = tmp_path / "c"
+    r = runner.invoke(app, ["link", str(geo), *COARSE, "--cache", str(root)])
+    assert r.exit_code == 2
+    assert "mesh.size" in r.stderr and "1,000" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert _entries(root) == []
+    r = runner.invoke(app, ["link", str(geo), *COARSE, "--cache", str(root), "--force", "-q"])
+    assert r.exit_code == 0, r.output
+    assert len(_entries(root)) == 1
+
+
+def _patched_build(monkeypatch, how):
+    from linkfea.shapes import Plane, box
+
+    orig = box.build
+
+    def build(p, *, block=None):
+        if how == "gmsh-fails":
+            import gmsh
+
+            gmsh.model.occ.addBox(0, 0, 0, 0, 0, 0)  # a degenerate box: OCC refuses it
+        b = orig(p, block=block)
+        far = Plane((1000.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+        if how == "no-clamp":
+            return type(b)(**{**b.__dict__, "clamp": far})
+        if how == "no-reference":
+            return type(b)(**{**b.__dict__, "reference": far})
+        return b
+
+    monkeypatch.setattr(box, "build", build)
+
+
+@pytest.mark.parametrize("how, fragment", [("gmsh-fails", "gmsh could not build"),
+                                           ("no-clamp", "clamp"), ("no-reference", "reference")])
+def test_geometry_errors_exit_1_one_line(tmp_path, box_file, monkeypatch, how, fragment):
+    _patched_build(monkeypatch, how)
+    root = tmp_path / "c"
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--cache", str(root)])
+    assert r.exit_code == 1, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and fragment in lines[0], r.stderr
+    assert "Traceback" not in r.output
+    assert _entries(root) == []
+
+
+def test_main_returns_exit_codes(tmp_path, capsys):
+    assert main(["link", str(tmp_path / "nope.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == f"error: {tmp_path / 'nope.toml'}: file not found"
+    assert main(["--help"]) == 0
+    assert main(["link"]) == 2  # usage error: missing argument
+
+
+# -- a successful run --------------------------------------------------------------------------------
+
+def test_link_summary_output(filled):
+    _, _, r = filled
+    out = r.stdout
+    for text in ("compliance C", "Fx", "Mz", "dx", "rz", "mm/N", "rad/(N·mm)", "principal compliances",
+                 "quality:", "fit residual", "asymmetry", "mesh:", "nodes", "DOFs", "time:", "factorise",
+                 "(computed)"):
+        assert text in out, text
+
+
+def test_json_keys_and_content(filled):
+    _, data, _ = filled
+    for key in ("compliance", "stiffness", "frame", "quality", "mesh", "timings", "spec", "provenance", "key"):
+        assert key in data
+    import numpy as np
+
+    C, K = np.array(data["compliance"]), np.array(data["stiffness"])
+    assert C.shape == K.shape == (6, 6)
+    assert np.allclose(C @ K, np.eye(6), atol=1e-6)  # K = inv(C), checked independently of the code
+    assert C[1, 5] > 0 and C[2, 4] < 0  # eq. 13 signs: C[uy,Mz] = +L²/2EIz, C[uz,My] = -L²/2EIy
+    assert data["spec"]["family"] == "box" and data["spec"]["mesh"]["size"] == 8.0
+    assert data["mesh"]["dofs"] > 0 and data["mesh"]["nodes"] * 3 == data["mesh"]["dofs"]
+    assert data["frame"]["origin"] == [0.0, 0.0, 0.0]
+    assert data["cache"] == {"key": data["key"], "hit": False}
+
+
+def test_second_run_served_from_cache_without_fea(filled, box_file, monkeypatch, tmp_path):
+    root, first, _ = filled
+
+    def no_fea(*a, **k):
+        raise AssertionError("FEA ran on a cache hit")
+
+    monkeypatch.setattr(char_mod, "_compute", no_fea)
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--cache", str(root), "--json", "-", "-q"])
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.stdout)
+    assert data["compliance"] == first["compliance"]  # bit-identical
+    assert data["cache"]["hit"] is True
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--cache", str(root)])
+    assert "served from the cache" in r.stdout
+
+
+def test_json_stdout_keeps_summary_off_stdout(filled, box_file):
+    root, _, _ = filled
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--cache", str(root), "--json", "-"])
+    assert r.exit_code == 0
+    json.loads(r.stdout)  # stdout is pure JSON, the summary went to stderr
+    assert "principal compliances" in r.stderr
+
+
+def test_no_cache_writes_nothing(tmp_path, box_file):
+    root = tmp_path / "c"
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--no-cache", "--cache", str(root), "-q"])
+    assert r.exit_code == 0 and r.stdout == ""
+    assert _entries(root) == []
+
+
+def test_vtu_has_six_displacement_fields(tmp_path, box_file):
+    import meshio
+    import numpy as np
+
+    vtu = tmp_path / "bar.vtu"
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--no-cache", "--vtu", str(vtu), "-q"])
+    assert r.exit_code == 0, r.output
+    m = meshio.read(vtu)
+    names = ["u_Fx", "u_Fy", "u_Fz", "u_Mx", "u_My", "u_Mz"]
+    assert all(n in m.point_data for n in names)
+    u = m.point_data["u_Fy"]
+    assert u.shape == (len(m.points), 3)
+    # A tip force Fy bends the bar in +y: the far end (x = 0) moves most, the clamp (x = -300) not at all.
+    tip, root_ = np.isclose(m.points[:, 0], 0.0), np.isclose(m.points[:, 0], -300.0)
+    assert u[tip, 1].mean() > 0 and np.abs(u[root_]).max() == 0.0
+
+
+# -- cache commands ----------------------------------------------------------------------------------
+
+def test_cache_list_show_verify_clear(filled, tmp_path):
+    import shutil
+
+    src, data, _ = filled
+    root = tmp_path / "copy"
+    shutil.copytree(src, root)
+    key = data["key"]
+    r = runner.invoke(app, ["cache", "list", "--cache", str(root)])
+    assert r.exit_code == 0 and key[:12] in r.stdout and "bar" in r.stdout
+    r = runner.invoke(app, ["cache", "show", key[:8], "--cache", str(root)])
+    assert r.exit_code == 0, r.output
+    assert "compliance C" in r.stdout and "served from the cache" in r.stdout
+    r = runner.invoke(app, ["cache", "show", key[:8], "--cache", str(root), "--json"])
+    assert json.loads(r.stdout)["compliance"] == data["compliance"]
+    r = runner.invoke(app, ["cache", "show", "ffff", "--cache", str(root)])
+    assert r.exit_code == 2 and "no cache entry" in r.stderr
+    r = runner.invoke(app, ["cache", "verify", "--cache", str(root)])
+    assert r.exit_code == 0 and "1 ok, 0 corrupt" in r.stdout
+    (root / key / "payload.json").write_text("{}")
+    r = runner.invoke(app, ["cache", "verify", "--cache", str(root)])
+    assert r.exit_code == 1 and "corrupt" in r.stdout and r.stderr.startswith("error: 1 corrupt")
+    assert not (root / key).exists()
+    shutil.rmtree(root)
+    shutil.copytree(src, root)
+    r = runner.invoke(app, ["cache", "clear", "--yes", "--cache", str(root)])
+    assert r.exit_code == 0 and "removed 1" in r.stdout
+    assert _entries(root) == []
+
+
+def test_commands_listed():
+    r = runner.invoke(app, ["--help"])
+    for cmd in ("link", "cache", "assemble", "run"):
+        assert cmd in r.stdout
