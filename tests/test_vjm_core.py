@@ -58,8 +58,11 @@ def _spd(rng, scale_t=1e-4, scale_r=1e-7, L=150.0):
     return D @ C @ D
 
 
-def generic_chain(P=3, seed=1):
-    """Every element type, at generic values with end orientation R != I."""
+def generic_chain(P=3, seed=1, singular_spring=True):
+    """Every element type, at generic values with end orientation R != I.
+
+    5 passive coordinates (4 joints + the free direction of the singular-stiffness spring), or 4
+    with ``singular_spring=False`` (then three such chains make a regular manipulator)."""
     rng = np.random.default_rng(seed)
     q = lambda lo, hi: rng.uniform(lo, hi, P)  # noqa: E731
     K_sing = np.linalg.inv(_spd(rng))
@@ -78,7 +81,7 @@ def generic_chain(P=3, seed=1):
         Joint("prismatic", "-z", q(-5, 5), name="pz"),
         Joint("revolute", "z", q(-1, 1), role="actuated", stiffness=5e7, name="ract"),
         Fixed(translation(5, 6, 7), name="mid"),
-        Spring(stiffness=K_sing, name="sing"),
+        Spring(stiffness=K_sing, name="sing") if singular_spring else Spring(compliance=_spd(rng), name="sing"),
         Joint("revolute", "y", 0.2, role="locked", name="lock"),
         Fixed(rotation("z", 1.1) @ translation(30, -10, 20), name="tool"),
     ), name="generic")
@@ -228,3 +231,241 @@ def test_singular_stiffness_spring_null_direction():
     np.testing.assert_allclose(K @ s.compliance_range @ K, K, rtol=1e-9, atol=1e-9 * np.abs(K).max())
     with pytest.raises(InputError, match="not positive semi-definite"):
         Spring(stiffness=K - 2 * np.abs(K).max() * np.diag([1, 0, 0, 0, 0, 0]))
+
+
+# --------------------------------------------------------------------------------------------
+# chain stiffness (eq 11)
+# --------------------------------------------------------------------------------------------
+from linkfea.assemble.stiffness import (chain_response, chain_stiffness, deflection,  # noqa: E402
+                                        manipulator_stiffness, manipulator_stiffness_eq12,
+                                        principal_compliances, spring_compliance_at_end)
+from linkfea.conventions import transform_stiffness  # noqa: E402
+from linkfea.errors import SingularityWarning  # noqa: E402
+
+LINALG_RTOL = 1e-9
+
+
+def _bordered_K(jac, p):
+    S = spring_compliance_at_end(jac)[p]
+    Jq = jac.J_q[p]
+    m = Jq.shape[1]
+    A = np.block([[S, Jq], [Jq.T, np.zeros((m, m))]])
+    return np.linalg.inv(A)[:6, :6], np.linalg.cond(A)
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / np.abs(b).max()
+
+
+def test_chain_stiffness_equals_direct_bordered_inversion():
+    ch = generic_chain(3)
+    jac = chain_jacobian(ch)
+    cs = chain_stiffness(jac)
+    assert jac.J_q.shape[2] == 5 and np.all(cs.rank_q == 5)
+    for p in range(3):
+        Kd, cond = _bordered_K(jac, p)
+        # the 11×11 bordered matrix mixes 1e-4 mm/N with lever arms ~ 300 mm: its condition number
+        # is ~3e7 here, and the direct inverse carries a forward error up to cond · eps
+        assert _rel(cs.K[p], Kd) < max(1e-12, cond * np.finfo(float).eps)
+
+
+def test_chain_stiffness_annihilates_passive_motions():
+    jac = chain_jacobian(generic_chain(3))
+    cs = chain_stiffness(jac)
+    KJ = cs.K @ jac.J_q                       # wrench from a passive motion: zero (f ⊥ range J_q)
+    scale = np.abs(cs.K).max() * np.abs(jac.J_q).max()
+    assert np.abs(KJ).max() < 1e-10 * scale
+    lam = np.linalg.eigvalsh(cs.K)
+    assert np.all(lam[:, :5] / lam[:, -1:] < 1e-12)   # rank 6 - 5 = 1 ...
+    assert np.all(lam[:, -1] > 0)
+
+
+def test_springs_only_chain_is_series_combination():
+    """No passive joints: C = Σ Ad_k C_k Ad_kᵀ with Ad_k from each spring frame to the end point."""
+    rng = np.random.default_rng(7)
+    Cs = [_spd(rng) for _ in range(3)]
+    G = [rotation([1, 0, 1], 0.5) @ translation(100, 0, 20), rotation("y", -0.8) @ translation(0, 80, 0),
+         rotation([0, 1, 1], 1.2) @ translation(30, -40, 150)]
+    tool = rotation("x", 0.3) @ translation(10, 20, 30)
+    ch = Chain((Fixed(G[0]), Spring(compliance=Cs[0]), Fixed(G[1]), Spring(compliance=Cs[1]),
+                Fixed(G[2]), Spring(compliance=Cs[2]), Fixed(tool)))
+    cs = chain_stiffness(chain_jacobian(ch))
+    T, ref = np.eye(4), np.zeros((6, 6))
+    frames = []
+    for g in G:
+        T = T @ g
+        frames.append(T.copy())
+    p_end = (T @ tool)[:3, 3]
+    for F, C in zip(frames, Cs):
+        ref += transform_compliance(C, F[:3, :3], F[:3, 3] - p_end)
+    assert _rel(np.linalg.inv(cs.K[0]), ref) < LINALG_RTOL
+
+
+def test_serial_singularity_unique_stiffness():
+    """A spherical wrist z-y-z at its singularity (middle angle 0): axes 1 and 3 coincide.
+
+    J_q loses rank (3 columns, rank 2) and the bordered matrix is singular; the rank-aware
+    stiffness must equal that of the same chain without the redundant third joint.
+    """
+    rng = np.random.default_rng(11)
+    C = _spd(rng)
+    head = (Fixed(translation(0, 0, 200)), Spring(compliance=C), Fixed(translation(50, 0, 0)))
+    tail = (Fixed(rotation("x", 0.4) @ translation(0, 0, 60)),)
+    sing = Chain(head + (Joint("revolute", "z", 0.3), Joint("revolute", "y", 0.0),
+                         Joint("revolute", "z", -0.7)) + tail)
+    reduced = Chain(head + (Joint("revolute", "z", 0.3), Joint("revolute", "y", 0.0),
+                            Fixed(rotation("z", -0.7))) + tail)
+    js, jr = chain_jacobian(sing), chain_jacobian(reduced)
+    cs, cr = chain_stiffness(js), chain_stiffness(jr)
+    assert cs.rank_q[0] == 2 and cr.rank_q[0] == 2
+    S = spring_compliance_at_end(js)[0]
+    A = np.block([[S, js.J_q[0]], [js.J_q[0].T, np.zeros((3, 3))]])
+    assert np.linalg.matrix_rank(A) < 9                  # eq 11 cannot be inverted directly
+    assert np.all(np.isfinite(cs.K))
+    assert _rel(cs.K[0], cr.K[0]) < LINALG_RTOL
+
+
+# --------------------------------------------------------------------------------------------
+# manipulator
+# --------------------------------------------------------------------------------------------
+def _closed_chains(P=2, seeds=(1, 2, 3), target=None):
+    """Three generic chains extended by a (batched) fixed transform to a common end pose."""
+    target = np.eye(4) if target is None else target
+    out = []
+    for s in seeds:
+        ch = generic_chain(P, seed=s, singular_spring=False)
+        T = chain_pose(ch)
+        out.append(Chain(ch.elements + (Fixed(np.linalg.inv(T) @ target),), name=f"c{s}"))
+    return out
+
+
+def _km(chains, **kw):
+    return manipulator_stiffness([chain_stiffness(chain_jacobian(c)) for c in chains], **kw)
+
+
+def test_manipulator_spd_and_order_invariant():
+    chains = _closed_chains(P=2)
+    m1 = _km(chains)
+    m2 = _km(chains[::-1])
+    np.testing.assert_allclose(m2.K, m1.K, rtol=0, atol=1e-12 * np.abs(m1.K).max())
+    assert np.all(m1.rank == 6) and not np.any(m1.singular)
+    np.testing.assert_allclose(m1.K, np.swapaxes(m1.K, 1, 2), atol=0)
+    assert np.all(np.linalg.eigvalsh(m1.K) > 0)
+    np.testing.assert_allclose(m1.C @ m1.K, np.broadcast_to(np.eye(6), (2, 6, 6)), atol=1e-9)
+
+
+def test_manipulator_world_redescription_invariance():
+    target = rotation([1, 1, 1], 0.3) @ translation(5, -3, 8)
+    chains = _closed_chains(P=2, target=target)
+    G = rotation([2, -1, 0.5], 0.9) @ translation(100, -50, 30)
+    moved = [Chain((Fixed(G),) + c.elements, name=c.name) for c in chains]
+    m0, m1 = _km(chains), _km(moved)
+    ref = np.stack([transform_stiffness(K, G[:3, :3], np.zeros(3)) for K in m0.K])
+    assert _rel(m1.K, ref) < LINALG_RTOL
+    np.testing.assert_allclose(m1.point, (G[:3, :3] @ m0.point.T).T + G[:3, 3], atol=1e-9)
+
+
+def test_chains_must_share_the_platform_point():
+    chains = _closed_chains(P=1)
+    bad = Chain(chains[2].elements + (Fixed(translation(1, 0, 0)),), name="bad")
+    with pytest.raises(Exception, match="end at different points"):
+        _km(chains[:2] + [bad])
+
+
+def _star(k_soft=None):
+    """Three chains ending in a passive revolute about world z through the platform point (origin):
+    the platform rotation about z is unresisted (rank 5), or resisted by a soft spring only."""
+    rng = np.random.default_rng(5)
+    chains = []
+    for i, ax in enumerate("xyz"):
+        base = rotation("z", 2 * np.pi * i / 3) @ translation(-300, 0, 0)
+        if k_soft is None:
+            end = (Joint("revolute", "z", 0.0, name=f"rz{i}"),)
+        else:
+            C = np.diag([1e-12] * 5 + [1.0 / k_soft])
+            end = (Spring(compliance=C, name=f"soft{i}"),)
+        chains.append(Chain((Fixed(base), Joint("prismatic", "x", 0.0, role="actuated", stiffness=1e4),
+                             Spring(compliance=_spd(rng), name=f"leg{i}"), Fixed(translation(300, 0, 0)))
+                            + end, name=f"s{i}"))
+    return chains
+
+
+def test_parallel_singularity_rank5_with_warning():
+    with pytest.warns(SingularityWarning, match="rank 5"):
+        m = _km(_star())
+    assert m.rank[0] == 5 and m.singular[0]
+    np.testing.assert_allclose(np.abs(m.soft_direction[0]), [0, 0, 0, 0, 0, 1], atol=1e-9)
+    assert np.all(np.isfinite(m.C))
+    assert np.abs(m.C @ np.array([0, 0, 0, 0, 0, 1.0])).max() < 1e-12 * np.abs(m.C).max()
+
+
+def test_near_singular_large_finite_compliance_with_warning():
+    k_soft = 1.0    # N·mm/rad, each of three chains: C_rz = 1 / (3 k_soft) in parallel
+    with pytest.warns(SingularityWarning, match="ill-conditioned"):
+        m = _km(_star(k_soft))
+    assert m.rank[0] == 6 and np.isfinite(m.cond[0]) and m.cond[0] > 1e6
+    # the legs' own rz compliance (~1e-8 rad/(N·mm)) adds in series: relative 1e-7 of 1/(3 k_soft)
+    np.testing.assert_allclose(m.C[0, 5, 5], 1.0 / (3 * k_soft), rtol=1e-6)
+
+
+def test_response_equilibrium_and_compatibility():
+    chains = _closed_chains(P=2)
+    jacs = [chain_jacobian(c) for c in chains]
+    css = [chain_stiffness(j) for j in jacs]
+    m = manipulator_stiffness(css)
+    w = np.array([10.0, -20.0, 5.0, 300.0, -100.0, 50.0])
+    t = deflection(m.C, w)
+    total = np.zeros((2, 6))
+    for j, cs in zip(jacs, css):
+        r = chain_response(j, cs, t)
+        total += r.wrench
+        assert np.all(r.residual < 1e-9 * (1 + np.abs(t).max()))      # J_θ δθ + J_q δq = δt
+        # δθ = K_θ⁻¹ J_θᵀ f: each spring's generalised force is the transported wrench
+        np.testing.assert_allclose(np.einsum("pij,pj->pi", j.J_theta, r.dtheta)
+                                   + np.einsum("pij,pj->pi", j.J_q, r.dq), t, atol=1e-9)
+    np.testing.assert_allclose(total, np.broadcast_to(w, (2, 6)), rtol=1e-8, atol=1e-8 * np.abs(w).max())
+
+
+def test_principal_compliances_rotation_invariant():
+    m = _km(_closed_chains(P=1))
+    pc = principal_compliances(m.C)
+    R = rotation([0.2, 1, -0.4], 1.3)[:3, :3]
+    Rb = np.kron(np.eye(2), R)
+    pr = principal_compliances(Rb @ m.C[0] @ Rb.T)
+    np.testing.assert_allclose(pr.translational, pc.translational, rtol=1e-10)
+    np.testing.assert_allclose(pr.rotational, pc.rotational, rtol=1e-10)
+    v = pc.translational_directions[0][:, 0]
+    np.testing.assert_allclose(m.C[0, :3, :3] @ v, pc.translational[0, 0] * v, rtol=1e-9, atol=1e-18)
+
+
+# --------------------------------------------------------------------------------------------
+# eq 12
+# --------------------------------------------------------------------------------------------
+def _puu_like(P=2):
+    """Three chains with 4 passive joints each (two U-joints): 18×18 in eq 12."""
+    rng = np.random.default_rng(21)
+    out = []
+    for i in range(3):
+        q = lambda: rng.uniform(-0.4, 0.4, P)  # noqa: E731
+        base = rotation([1, 1, 1], 2 * np.pi * i / 3) @ translation(-250, 30, 0)
+        ch = Chain((Fixed(base), Joint("prismatic", "x", rng.uniform(-20, 20, P), role="actuated", stiffness=1e4),
+                    Fixed(translation(0, 40, 0)), Spring(compliance=_spd(rng)), *universal("y", "z", q(), q()),
+                    Fixed(translation(200, 0, 0)), Spring(compliance=_spd(rng)), *universal("z", "y", q(), q())))
+        T = chain_pose(ch)
+        out.append(Chain(ch.elements + (Fixed(np.linalg.inv(T)),), name=f"leg{i}"))
+    return out
+
+
+def test_eq12_equals_eq11_when_square():
+    chains = _puu_like()
+    jacs = [chain_jacobian(c) for c in chains]
+    K11 = manipulator_stiffness([chain_stiffness(j) for j in jacs]).K
+    K12 = manipulator_stiffness_eq12(jacs)
+    assert _rel(K12, K11) < 1e-10   # two routes; scaled cond(K_m) ~ 1e2-1e3: round-off ~ 1e-13
+
+
+def test_eq12_refuses_overconstrained():
+    chains = [Chain(tuple(e for e in c.elements if not (isinstance(e, Joint) and e.name == "rv")))
+              for c in _closed_chains(P=1)]        # 3 passive coordinates each: 18 × 15
+    with pytest.raises(InputError, match=r"18×15.*overconstrained"):
+        manipulator_stiffness_eq12([chain_jacobian(c) for c in chains])

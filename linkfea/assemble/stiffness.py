@@ -1,0 +1,434 @@
+"""Chain stiffness from the bordered system (eq. 11), aggregation K_m = Σ K_i, and eq. 12.
+
+Chain stiffness (rank-aware)
+    Eq. 11 reads ``[[S, J_q], [J_qᵀ, 0]] [f; δq] = [δt; 0]`` with
+    ``S = J_θ K_θ⁻¹ J_θᵀ``.  Its second row says ``f ⊥ range(J_q)``.  With ``U`` an
+    orthonormal basis of ``null(J_qᵀ)`` write ``f = U a``; the first row projected on
+    ``U`` gives ``Uᵀ S U a = Uᵀ δt``, hence::
+
+        K_i = U (Uᵀ S U)⁻¹ Uᵀ .
+
+    This is the 6×6 block of the inverse of the bordered matrix wherever that is
+    regular, and it stays unique when ``J_q`` loses rank (a serial singularity of
+    the chain: ``U`` gains a column, the chain becomes stiffer in that direction),
+    where the bordered matrix is singular.  ``U`` comes from the SVD of the
+    length-scaled, column-normalised ``J_q`` with the rank decided by a relative
+    tolerance.  At a posture where ``J_q`` loses rank the result is the stiffness AT
+    that posture; it is not the limit from neighbouring postures.
+
+Length scale
+    Twists mix mm and rad, wrenches N and N·mm.  Ranks, condition numbers and
+    "soft directions" are computed on matrices whose rotational parts are scaled
+    by a length ℓ (mm) so that every entry has one unit: for K_m,
+    ``ℓ = sqrt(tr K_rr / tr K_tt)`` unless given, i.e. ``K_s = D K D`` with
+    ``D = diag(1, 1, 1, 1/ℓ, 1/ℓ, 1/ℓ)``; directions are reported back in twist
+    units (mm, rad), normalised.
+
+Manipulator
+    ``K_m = Σ K_i`` requires every chain's end point to be the same platform point,
+    in the same world frame (checked).  At a parallel singularity K_m is rank
+    deficient: the rank, the null twist directions and a :class:`SingularityWarning`
+    are reported, ``C_m`` is the pseudo-inverse and ``null_mask`` flags the infinite
+    directions.  A scaled condition number above ``cond_warn`` (default 1e6) also
+    warns: the compliance is finite but large.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import InputError, KinematicsError, SingularityWarning, SolverError
+from .jacobian import ChainJacobian
+
+logger = logging.getLogger(__name__)
+
+#: Default relative singular-value tolerance for the rank of J_q.
+RANK_RTOL = 1e-9
+#: Default scaled condition number of K_m above which a SingularityWarning is issued.
+COND_WARN = 1e6
+
+
+def _T(a: np.ndarray) -> np.ndarray:
+    return np.swapaxes(a, -1, -2)
+
+
+def _sym(a: np.ndarray) -> np.ndarray:
+    return 0.5 * (a + _T(a))
+
+
+def _scale_vec(ell: np.ndarray) -> np.ndarray:
+    D = np.ones(ell.shape + (6,))
+    D[..., 3:] = 1.0 / ell[..., None]
+    return D
+
+
+def _trace_ratio(A: np.ndarray, num: slice, den: slice) -> np.ndarray:
+    """sqrt(tr A[num] / tr A[den]) per posture, 1 where undefined."""
+    n = np.trace(A[:, num, num], axis1=1, axis2=2)
+    d = np.trace(A[:, den, den], axis1=1, axis2=2)
+    ok = (n > 0) & (d > 0)
+    return np.where(ok, np.sqrt(np.where(ok, n, 1.0) / np.where(ok, d, 1.0)), 1.0)
+
+
+_TR, _ROT = slice(0, 3), slice(3, 6)
+
+
+def _length_from_compliance(S: np.ndarray) -> np.ndarray:
+    """ℓ = sqrt(tr S_tt / tr S_rr), mm."""
+    return _trace_ratio(S, _TR, _ROT)
+
+
+def _length_from_stiffness(K: np.ndarray) -> np.ndarray:
+    """ℓ = sqrt(tr K_rr / tr K_tt), mm."""
+    return _trace_ratio(K, _ROT, _TR)
+
+
+# ---------------------------------------------------------------------------------------------
+# one chain
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ChainStiffness:
+    """Stiffness of one chain at P postures (world frame, about the chain's end point).
+
+    Attributes
+    ----------
+    K : (P, 6, 6)
+        Chain stiffness, ``f = K δt`` (N/mm, N, N·mm/rad blocks); rank ``6 - rank_q`` normally.
+    S : (P, 6, 6)
+        Spring compliance seen at the end point, ``J_θ K_θ⁻¹ J_θᵀ``.
+    rank_q : (P,) int
+        Rank of ``J_q`` (length-scaled, relative tolerance).
+    point : (P, 3)
+        End point, mm.
+    name : str
+    """
+
+    K: np.ndarray
+    S: np.ndarray
+    rank_q: np.ndarray
+    point: np.ndarray
+    name: str = ""
+
+
+def spring_compliance_at_end(jac: ChainJacobian) -> np.ndarray:
+    """``S = J_θ C_θ J_θᵀ`` (P, 6, 6)."""
+    S = np.einsum("pik,pkl,pjl->pij", jac.J_theta, jac.C_theta, jac.J_theta, optimize=True)
+    return _sym(S)
+
+
+def _null_basis_of_JqT(J_q: np.ndarray, ell: np.ndarray, rtol: float):
+    """Orthonormal-in-scaled-metric basis of null(J_qᵀ) as masked columns.
+
+    Returns (N (P, 6, 6) with zero columns where masked, mask (P, 6) bool, rank (P,)).
+    The columns are wrench directions f (N, N·mm).
+    """
+    P, _, m = J_q.shape
+    D = _scale_vec(ell)                                       # twist t = D t_s
+    if m == 0:
+        return np.broadcast_to(np.eye(6), (P, 6, 6)).copy(), np.ones((P, 6), bool), np.zeros(P, int)
+    Js = J_q / D[:, :, None]                                  # t_s = D⁻¹ t
+    nrm = np.linalg.norm(Js, axis=1, keepdims=True)
+    Js = Js / np.where(nrm > 0, nrm, 1.0)
+    U, s, _ = np.linalg.svd(Js, full_matrices=True)           # U (P, 6, 6), s (P, min(6, m))
+    smax = s[:, :1]
+    rank = (s > rtol * np.where(smax > 0, smax, 1.0)).sum(axis=1) * (smax[:, 0] > 0)
+    mask = np.arange(6)[None, :] >= rank[:, None]
+    # a wrench f pairs with a twist t as f·t = f_s·t_s with f_s = D f: f = D⁻¹ f_s
+    N = (U / D[:, :, None]) * mask[:, None, :]
+    return N, mask, rank
+
+
+def chain_stiffness(jac: ChainJacobian, *, rtol: float = RANK_RTOL) -> ChainStiffness:
+    """Rank-aware chain stiffness ``K_i = U (Uᵀ S U)⁻¹ Uᵀ`` (eq. 11).
+
+    Parameters
+    ----------
+    jac
+        The chain's Jacobians (:func:`~linkfea.assemble.jacobian.chain_jacobian`).
+    rtol
+        Relative singular-value tolerance for the rank of ``J_q`` (scaled, column-normalised).
+
+    Raises
+    ------
+    SolverError
+        If the springs leave a constrained direction rigid (``Uᵀ S U`` singular): the chain
+        would be infinitely stiff there — add a 6-dof spring to the chain.
+    """
+    S = spring_compliance_at_end(jac)
+    ell = _length_from_compliance(S)
+    N, mask, rank = _null_basis_of_JqT(jac.J_q, ell, rtol)
+    M = _T(N) @ S @ N                                         # = Uᵀ S_s U, mm/N throughout
+    # fill the masked (range-of-J_q) diagonal so that one batched solve serves every rank
+    free = mask.sum(axis=1)
+    scale = np.trace(M, axis1=1, axis2=2) / np.maximum(free, 1)
+    scale = np.where(scale > 0, scale, 1.0)
+    Mf = M + (np.where(mask, 0.0, 1.0) * scale[:, None])[:, :, None] * np.eye(6)[None]
+    lam = np.linalg.eigvalsh(Mf)
+    if np.any(lam[:, 0] <= 1e-12 * lam[:, -1]):
+        bad = int(np.argmin(lam[:, 0] / lam[:, -1]))
+        raise SolverError(f"chain {jac.name!r}: the virtual springs leave a constrained direction rigid "
+                          f"at posture {bad} (relative eigenvalue {lam[bad, 0] / lam[bad, -1]:.3g}): the "
+                          f"chain stiffness is infinite there; add a 6-dof spring to the chain")
+    K = N @ np.linalg.solve(Mf, _T(N))
+    return ChainStiffness(K=_sym(K), S=S, rank_q=rank, point=jac.point.copy(), name=jac.name)
+
+
+@dataclass(frozen=True, eq=False)
+class ChainResponse:
+    """The designer's information after eq. 9, per chain.
+
+    Attributes
+    ----------
+    wrench : (P, 6)
+        Wrench the chain carries at the end point, ``f_i = K_i δt`` (N, N·mm).
+    dtheta : (P, n_theta)
+        Virtual-spring deflections ``K_θ⁻¹ J_θᵀ f`` (local frames; mm, rad).
+    dq : (P, n_q)
+        Passive-joint motions solving ``J_q δq = δt − J_θ δθ`` (minimum norm if not unique).
+    residual : (P,)
+        ``|J_θ δθ + J_q δq − δt|`` (mm-scaled): ~0 when ``δt`` is compatible with the chain.
+    """
+
+    wrench: np.ndarray
+    dtheta: np.ndarray
+    dq: np.ndarray
+    residual: np.ndarray
+
+
+def chain_response(jac: ChainJacobian, cs: ChainStiffness, twist) -> ChainResponse:
+    """Spring deflections and passive-joint motions of one chain for a platform twist (P, 6) or (6,)."""
+    t = np.broadcast_to(np.asarray(twist, dtype=float), (jac.batch, 6))
+    f = np.einsum("pij,pj->pi", cs.K, t)
+    tau = np.einsum("pji,pj->pi", jac.J_theta, f)
+    dth = np.einsum("pij,pj->pi", jac.C_theta, tau)
+    rest = t - np.einsum("pij,pj->pi", jac.J_theta, dth)
+    if jac.J_q.shape[2]:
+        dq = np.einsum("pij,pj->pi", np.linalg.pinv(jac.J_q, rcond=1e-12), rest)
+        rest = rest - np.einsum("pij,pj->pi", jac.J_q, dq)
+    else:
+        dq = np.zeros((jac.batch, 0))
+    return ChainResponse(wrench=f, dtheta=dth, dq=dq, residual=np.linalg.norm(rest, axis=1))
+
+
+# ---------------------------------------------------------------------------------------------
+# manipulator
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ManipulatorStiffness:
+    """Cartesian stiffness of the platform at P postures (world frame, about the platform point).
+
+    Attributes
+    ----------
+    K, C : (P, 6, 6)
+        ``K_m = Σ K_i`` and ``C_m = K_m⁻¹`` (pseudo-inverse at singular postures).
+    rank : (P,) int
+        Numerical rank of K_m (length-scaled, relative tolerance).
+    cond : (P,)
+        Scaled condition number (``inf`` when singular).
+    soft_direction : (P, 6)
+        Unit twist (mm, rad) of the smallest scaled eigenvalue: the softest direction, and the
+        null direction at a singular posture.
+    eigenvalues : (P, 6)
+        Scaled eigenvalues of K_m (N/mm), ascending.
+    eigenvectors : (P, 6, 6)
+        Their directions as normalised twists (columns).
+    null_mask : (P, 6) bool
+        True for eigen-directions that are infinite-compliance (not resisted).
+    singular : (P,) bool
+        ``rank < 6``.
+    length_scale : (P,)
+        ℓ used for the scaling, mm.
+    point : (P, 3)
+        Platform point, mm.
+    """
+
+    K: np.ndarray
+    C: np.ndarray
+    rank: np.ndarray
+    cond: np.ndarray
+    soft_direction: np.ndarray
+    eigenvalues: np.ndarray
+    eigenvectors: np.ndarray
+    null_mask: np.ndarray
+    singular: np.ndarray
+    length_scale: np.ndarray
+    point: np.ndarray
+
+    def null_space(self, p: int) -> np.ndarray:
+        """Unresisted twist directions at posture ``p`` as columns (6, k)."""
+        return self.eigenvectors[p][:, self.null_mask[p]]
+
+
+def stiffness_report(K, *, point=None, rank_rtol: float = RANK_RTOL, cond_warn: float = COND_WARN,
+                     length_scale=None, stacklevel: int = 2) -> ManipulatorStiffness:
+    """Rank-aware inverse and diagnostics of a platform stiffness ``K`` (P, 6, 6) or (6, 6)."""
+    K = np.asarray(K, dtype=float)
+    if K.ndim == 2:
+        K = K[None]
+    if K.shape[1:] != (6, 6):
+        raise InputError(f"stiffness has shape {K.shape}: must be (6, 6) or (P, 6, 6)")
+    K = _sym(K)
+    P = K.shape[0]
+    ell = (_length_from_stiffness(K) if length_scale is None
+           else np.broadcast_to(np.asarray(length_scale, dtype=float), (P,)))
+    D = _scale_vec(ell)
+    Ks = D[:, :, None] * K * D[:, None, :]
+    lam, V = np.linalg.eigh(Ks)
+    lmax = lam[:, -1]
+    null = lam <= rank_rtol * np.where(lmax > 0, lmax, 1.0)[:, None]
+    rank = 6 - null.sum(axis=1)
+    inv = np.where(null, 0.0, 1.0 / np.where(null, 1.0, lam))
+    Cs = (V * inv[:, None, :]) @ _T(V)
+    C = _sym(D[:, :, None] * Cs * D[:, None, :])
+    with np.errstate(divide="ignore"):
+        cond = np.where(null[:, 0], np.inf, lmax / np.where(null[:, 0], 1.0, lam[:, 0]))
+    vec = D[:, :, None] * V
+    vec = vec / np.linalg.norm(vec, axis=1, keepdims=True)
+    singular = rank < 6
+    if np.any(singular):
+        p = int(np.argmax(singular))
+        warnings.warn(f"K_m is rank-deficient at {int(singular.sum())} of {P} posture(s): e.g. posture {p} "
+                      f"has rank {rank[p]} with unresisted twist {np.round(vec[p][:, 0], 4).tolist()}; "
+                      f"C_m is the pseudo-inverse there (see null_mask)", SingularityWarning,
+                      stacklevel=stacklevel)
+    near = ~singular & (cond > cond_warn)
+    if np.any(near):
+        p = int(np.argmax(np.where(near, cond, 0)))
+        warnings.warn(f"K_m is ill-conditioned at {int(near.sum())} of {P} posture(s): scaled condition "
+                      f"number up to {cond[p]:.3g} > {cond_warn:.3g} (posture {p}); the compliance is large "
+                      f"along {np.round(vec[p][:, 0], 4).tolist()}", SingularityWarning, stacklevel=stacklevel)
+    pt = np.zeros((P, 3)) if point is None else np.asarray(point, dtype=float)
+    return ManipulatorStiffness(K=K, C=C, rank=rank, cond=cond, soft_direction=vec[:, :, 0].copy(),
+                                eigenvalues=lam, eigenvectors=vec, null_mask=null, singular=singular,
+                                length_scale=ell, point=pt)
+
+
+def manipulator_stiffness(chains: Sequence[ChainStiffness], *, rank_rtol: float = RANK_RTOL,
+                          cond_warn: float = COND_WARN, length_scale=None,
+                          point_atol: float = 1e-6) -> ManipulatorStiffness:
+    """``K_m = Σ K_i`` with rank-aware inverse and diagnostics.
+
+    Parameters
+    ----------
+    chains
+        Chain stiffnesses at the same P postures, all about the same platform point.
+    rank_rtol
+        Relative (scaled) eigenvalue tolerance for the rank of K_m.
+    cond_warn
+        Scaled condition number above which a :class:`SingularityWarning` is issued.
+    length_scale
+        ℓ (mm) for the scaling; default ``sqrt(tr K_rr / tr K_tt)`` per posture.
+    point_atol
+        Allowed distance between the chains' end points, mm (relative to 1 + |p|).
+
+    Raises
+    ------
+    KinematicsError
+        If the chains do not end at the same point.
+    """
+    if not chains:
+        raise InputError("manipulator_stiffness needs at least one chain")
+    p0 = chains[0].point
+    for c in chains[1:]:
+        gap = np.linalg.norm(c.point - p0, axis=1)
+        if np.any(gap > point_atol * (1 + np.linalg.norm(p0, axis=1))):
+            p = int(np.argmax(gap))
+            raise KinematicsError(f"chains {chains[0].name!r} and {c.name!r} end at different points at "
+                                  f"posture {p}: {p0[p].tolist()} vs {c.point[p].tolist()} (gap {gap[p]:.3g} mm)")
+    K = sum(c.K for c in chains)
+    return stiffness_report(K, point=p0, rank_rtol=rank_rtol, cond_warn=cond_warn,
+                            length_scale=length_scale, stacklevel=3)
+
+
+# ---------------------------------------------------------------------------------------------
+# outputs
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class PrincipalCompliances:
+    """Eigen-decomposition of the 3×3 blocks of C_m, largest first.
+
+    Attributes
+    ----------
+    translational : (P, 3)  mm/N
+    translational_directions : (P, 3, 3)  unit vectors as columns
+    rotational : (P, 3)  rad/(N·mm)
+    rotational_directions : (P, 3, 3)
+    """
+
+    translational: np.ndarray
+    translational_directions: np.ndarray
+    rotational: np.ndarray
+    rotational_directions: np.ndarray
+
+
+def principal_compliances(C) -> PrincipalCompliances:
+    """Principal translational and rotational compliances of C (P, 6, 6) or (6, 6).
+
+    >>> pc = principal_compliances(np.diag([1.0, 3, 2, 4, 6, 5]))
+    >>> pc.translational.tolist(), pc.rotational.tolist()
+    ([[3.0, 2.0, 1.0]], [[6.0, 5.0, 4.0]])
+    """
+    C = np.asarray(C, dtype=float)
+    C = C[None] if C.ndim == 2 else C
+    lt, vt = np.linalg.eigh(_sym(C[:, :3, :3]))
+    lr, vr = np.linalg.eigh(_sym(C[:, 3:, 3:]))
+    return PrincipalCompliances(lt[:, ::-1], vt[:, :, ::-1], lr[:, ::-1], vr[:, :, ::-1])
+
+
+def deflection(C, wrench) -> np.ndarray:
+    """Platform twist ``C w`` (P, 6) for a wrench (6,) or (P, 6) (N, N·mm) -> (mm, rad)."""
+    C = np.asarray(C, dtype=float)
+    C = C[None] if C.ndim == 2 else C
+    w = np.broadcast_to(np.asarray(wrench, dtype=float), (C.shape[0], 6))
+    return np.einsum("pij,pj->pi", C, w)
+
+
+# ---------------------------------------------------------------------------------------------
+# eq. 12
+# ---------------------------------------------------------------------------------------------
+def manipulator_stiffness_eq12(jacobians: Sequence[ChainJacobian], *, cond_max: float = 1e12) -> np.ndarray:
+    """K_m by the Gosselin-type elimination of eq. 12 (non-overconstrained machines only).
+
+    Solves ``[I −J_q^1 ..; I .. −J_q^2; ..] [δt; δq_1; ..] = blkdiag(J_θ^i) δθ`` for
+    ``δt = G δθ`` and returns ``K_m = (G K_θ⁻¹ Gᵀ)⁻¹`` (P, 6, 6).
+
+    Raises
+    ------
+    InputError
+        If the left matrix is not square (overconstrained: e.g. 18×15 with parallelogram legs).
+    SolverError
+        If it is singular (condition number above ``cond_max``) or ``G K_θ⁻¹ Gᵀ`` is.
+    """
+    n = len(jacobians)
+    P = jacobians[0].batch
+    m = [j.J_q.shape[2] for j in jacobians]
+    nt = [j.J_theta.shape[2] for j in jacobians]
+    rows, cols = 6 * n, 6 + sum(m)
+    if rows != cols:
+        raise InputError(f"eq 12 needs a square matrix but it is {rows}×{cols} ({n} chains, passive "
+                         f"coordinates {m}): the mechanism is {'over' if rows > cols else 'under'}constrained; "
+                         f"use the bordered system (eq 11, manipulator_stiffness)")
+    A = np.zeros((P, rows, cols))
+    B = np.zeros((P, rows, sum(nt)))
+    Ct = np.zeros((P, sum(nt), sum(nt)))
+    c, t = 6, 0
+    for i, j in enumerate(jacobians):
+        A[:, 6 * i:6 * i + 6, :6] = np.eye(6)
+        A[:, 6 * i:6 * i + 6, c:c + m[i]] = -j.J_q
+        B[:, 6 * i:6 * i + 6, t:t + nt[i]] = j.J_theta
+        Ct[:, t:t + nt[i], t:t + nt[i]] = j.C_theta
+        c += m[i]
+        t += nt[i]
+    cond = np.linalg.cond(A)
+    if np.any(~np.isfinite(cond) | (cond > cond_max)):
+        p = int(np.argmax(np.where(np.isfinite(cond), cond, np.inf)))
+        raise SolverError(f"eq 12: the left matrix is singular at posture {p} (condition number "
+                          f"{cond[p]:.3g}); use the rank-aware eq 11 route")
+    G = np.linalg.solve(A, B)[:, :6, :]
+    Cm = _sym(G @ Ct @ _T(G))
+    return _sym(np.linalg.inv(Cm))
