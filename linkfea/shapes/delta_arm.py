@@ -31,6 +31,10 @@ from . import BlockOptions, Param, ShapeBuild
 from ._eyebar import Eye, bore_selector, build_eyebar, check_eyes, pin, volume
 
 NAME = "delta_arm"
+#: The plausible dimensions of the docstring (mm), as parameters.
+EXAMPLE = {"length": 250.0, "bar_width": 12.0, "bar_height": 20.0, "hub_diameter": 50.0,
+           "hub_bore": 16.0, "hub_length": 30.0, "end_diameter": 26.0, "end_bore": 10.0,
+           "end_length": 70.0}
 PARAMETERS = {
     "length": Param("motor axis to the far joint centre along x, mm"),
     "bar_width": Param("arm section along y (the motor axis), mm; <= hub_length and end_length"),

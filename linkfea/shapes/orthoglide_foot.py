@@ -41,6 +41,11 @@ from .selector_spec import AnyOf
 from .selectors import Cylinder
 
 NAME = "orthoglide_foot"
+#: The plausible dimensions of the docstring (mm), as parameters.
+EXAMPLE = {"length": 110.0, "base_thickness": 10.0, "base_width": 70.0, "base_height": 56.0,
+           "bolt_diameter": 6.6, "bolt_spacing_y": 50.0, "bolt_spacing_z": 36.0, "web_thickness": 8.0,
+           "web_root_height": 56.0, "web_tip_height": 24.0, "holes": 2, "hole_diameter": 14.0,
+           "boss_diameter": 30.0, "boss_length": 20.0, "boss_bore": 12.0, "clamp": "face"}
 #: Smallest wall left between holes and edges, mm (a machinable ligament).
 MIN_LIGAMENT = 2.0
 

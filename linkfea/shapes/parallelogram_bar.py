@@ -30,6 +30,9 @@ from . import BlockOptions, Param, ShapeBuild
 from ._eyebar import Eye, bore_selector, build_eyebar, check_eyes, pin, volume
 
 NAME = "parallelogram_bar"
+#: The plausible dimensions of the docstring (mm), as parameters.
+EXAMPLE = {"length": 310.0, "bar_width": 12.0, "bar_height": 16.0, "eye_diameter": 28.0,
+           "eye_bore": 12.0, "eye_length": 16.0}
 PARAMETERS = {
     "length": Param("distance between the eye centres (joint to joint) along x, mm"),
     "bar_width": Param("bar section along y (the joint axis), mm"),

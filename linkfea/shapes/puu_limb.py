@@ -29,6 +29,8 @@ from . import parallelogram_bar as _bar
 from ._eyebar import Eye, bore_selector, build_eyebar, pin, volume
 
 NAME = "puu_limb"
+#: The plausible dimensions of the docstring (mm), as parameters.
+EXAMPLE = dict(_bar.EXAMPLE, area_factor=2.0)
 PARAMETERS = dict(_bar.PARAMETERS)
 PARAMETERS["area_factor"] = Param(
     "ratio of the limb's section area to one parallelogram bar's (widens the bar and the eyes along y)",
