@@ -1,0 +1,195 @@
+"""``results.json``: every number of a study, keyed by names a person can read.
+
+Schema ``linkfea.results``, version :data:`SCHEMA_VERSION` (described in full in
+``docs/results-schema.md``).  Matrices are 6×6 nested lists (rows: twist
+``dx dy dz rx ry rz``, columns: wrench ``Fx Fy Fz Mx My Mz``), compliances in mm/N, 1/N,
+rad/(N·mm), stiffnesses their inverse; points in mm (world frame); ``null`` stands for a
+number that does not exist (a relative error of a structural zero, a posture outside the
+workspace).  Top-level keys::
+
+    schema, schema_version, study{name,title,source}, units,
+    postures{NAME: [x,y,z]},
+    links{LINK: {MODEL: {compliance, stiffness, principal_compliances{translational,rotational},
+                         provenance}}},
+    link_comparisons{LINK: {MODEL: {reference_model, headline_accuracy, headline_definition,
+                         generalised_eigenvalues, worst_load_scaled, worst_principal_error,
+                         worst_diagonal_error, relative_error, normalised_error,
+                         principal_compliance_error{translational,rotational}}}},
+    manipulators{MANIP: {type, links{foot,leg}, link_models,
+                         results{LINK_MODEL: {POSTURE: {point, stiffness, compliance,
+                              principal_compliances{translational{values,directions},
+                                                    rotational{values,directions}},
+                              rank, condition_number, singular}}}}},
+    table1[{manipulator, type, link_model, posture, quantity, computed, paper, ratio}],
+    rotational_ratio[{puu, prpar, link_model, posture, ratio, paper}],
+    workspace{MANIP: {LINK_MODEL: {diagonal|slice: {points, translational, rotational, valid,
+                         coordinate | (axis, value, u, v, shape)}}}},
+    provenance{...}
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+#: Name and version of the results schema (bump the version on any change of meaning).
+SCHEMA = "linkfea.results"
+SCHEMA_VERSION = 1
+#: Definition of the headline accuracy, repeated in every results.json.
+HEADLINE_DEFINITION = (
+    "max over load directions w of |w'(C_model - C_fea)w| / (w'C_fea w) = max_i |lambda_i - 1|, "
+    "lambda_i the generalised eigenvalues of (C_model, C_fea); unit- and frame-invariant; bounds the "
+    "relative error of every diagonal entry and every principal compliance"
+)
+UNITS = {
+    "compliance": "rows dx,dy,dz [mm], rx,ry,rz [rad]; columns Fx,Fy,Fz [N], Mx,My,Mz [N*mm]",
+    "translational_compliance": "mm/N",
+    "rotational_compliance": "rad/(N*mm)",
+    "point": "mm, world frame",
+}
+
+
+def plain(x: Any) -> Any:
+    """Convert numpy arrays/scalars, mappings and sequences to JSON values (NaN/inf -> None)."""
+    if isinstance(x, np.ndarray):
+        return plain(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, dict) or hasattr(x, "items"):
+        return {str(k): plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain(v) for v in x]
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def _principal(p, with_directions: bool) -> dict:
+    if not with_directions:
+        return {"translational": p.translational, "rotational": p.rotational}
+    return {
+        "translational": {"values": p.translational, "directions": p.translational_directions.T},
+        "rotational": {"values": p.rotational, "directions": p.rotational_directions.T},
+    }
+
+
+def _comparison(c) -> dict:
+    return {
+        "reference_model": c.reference_model,
+        "headline_accuracy": c.headline,
+        "headline_definition": HEADLINE_DEFINITION,
+        "generalised_eigenvalues": c.generalised,
+        "worst_load_scaled": c.worst_load,
+        "worst_principal_error": c.worst_principal,
+        "worst_diagonal_error": c.worst_diagonal,
+        "relative_error": c.relative,
+        "normalised_error": c.normalised,
+        "principal_compliance_error": dict(c.principal_error),
+        "notes": list(c.notes),
+    }
+
+
+def _map(wm) -> dict:
+    d = {"points": wm.points, "translational": wm.translational, "rotational": wm.rotational, "valid": wm.valid}
+    if wm.kind == "diagonal":
+        d["coordinate"] = wm.coordinate
+    else:
+        d.update(axis=wm.axis, value=wm.value, u=wm.u, v=wm.v, shape=list(wm.shape))
+    return d
+
+
+def to_dict(result) -> dict:
+    """The ``results.json`` document of a :class:`linkfea.pipeline.StudyResult`."""
+    from ..compare import principal_compliances
+
+    st = result.study
+    links = {
+        ln: {
+            m: {
+                "compliance": r.compliance,
+                "stiffness": r.stiffness,
+                "principal_compliances": _principal(principal_compliances(r.compliance), False),
+                "provenance": dict(r.provenance),
+            }
+            for m, r in per.items()
+        }
+        for ln, per in result.links.items()
+    }
+    comps = {ln: {m: _comparison(c) for m, c in per.items()} for ln, per in result.comparisons.items()}
+    manips = {}
+    for name, entry in st.manipulators.items():
+        res = result.assembly.get(name, {})
+        manips[name] = {
+            "type": entry.type,
+            "links": dict(entry.links),
+            "link_models": list(entry.link_models),
+            "results": {
+                lm: {
+                    pn: {
+                        "point": pr.point,
+                        "stiffness": pr.K,
+                        "compliance": pr.C,
+                        "principal_compliances": _principal(pr.principal, True),
+                        "rank": pr.rank,
+                        "condition_number": pr.condition,
+                        "singular": pr.singular,
+                    }
+                    for pn, pr in per_p.items()
+                }
+                for lm, per_p in res.items()
+            },
+        }
+    table1 = [
+        {
+            "manipulator": r.manipulator,
+            "type": st.manipulators[r.manipulator].type if r.manipulator in st.manipulators else None,
+            "link_model": r.link_model,
+            "posture": r.posture,
+            "quantity": r.quantity,
+            "computed": r.computed,
+            "paper": r.paper,
+            "ratio": r.ratio,
+        }
+        for r in result.reference_rows
+    ]
+    ratios = [
+        {"puu": r.puu, "prpar": r.prpar, "link_model": r.link_model, "posture": r.posture, "ratio": r.ratio,
+         "paper": r.paper}
+        for r in result.ratios
+    ]
+    ws = {mn: {lm: {k: _map(wm) for k, wm in maps.items()} for lm, maps in per.items()}
+          for mn, per in result.workspace.items()}
+    doc = {
+        "schema": SCHEMA,
+        "schema_version": SCHEMA_VERSION,
+        "study": {"name": st.name, "title": st.title, "source": str(st.source)},
+        "units": UNITS,
+        "postures": dict(st.postures),
+        "links": links,
+        "link_comparisons": comps,
+        "manipulators": manips,
+        "table1": table1,
+        "rotational_ratio": ratios,
+        "workspace": ws,
+        "provenance": dict(result.provenance),
+    }
+    return plain(doc)
+
+
+def write(result, path: Path) -> Path:
+    """Write ``results.json`` (strict JSON: no NaN) to ``path``."""
+    path = Path(path)
+    path.write_text(json.dumps(to_dict(result), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    return path

@@ -1,0 +1,175 @@
+"""PNG plots of a study (matplotlib, Agg canvas; no pyplot state).
+
+* :func:`link_heatmap` — per link, one 6×6 panel per model: the element-wise error of the
+  model's compliance against FEA, normalised by ``sqrt(C_f,ii C_f,jj)`` (see
+  :mod:`linkfea.compare`), annotated in per cent;
+* :func:`diagonal_plot` — per manipulator, the largest principal translational (mm/N) and
+  rotational (rad/(N·mm)) compliance along the workspace diagonal x = y = z, one line per
+  link model, the named postures marked;
+* :func:`slice_plot` — per manipulator and link model, the same two figures over a plane
+  slice of the workspace (filled contours; postures outside the workspace blank).
+
+:func:`draw_all` draws every plot of a :class:`linkfea.pipeline.StudyResult` into a folder
+and returns a list of :class:`Figure` (file name, title, caption) for the reports.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ..conventions import TWIST, WRENCH
+
+logger = logging.getLogger(__name__)
+
+#: Resolution of the PNG files, dots per inch.
+DPI = 90
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A drawn plot: ``file`` (name inside the output folder), ``title``, ``caption``, ``group``."""
+
+    file: str
+    title: str
+    caption: str
+    group: str
+
+
+def _figure(w, h):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure as MplFigure
+
+    fig = MplFigure(figsize=(w, h), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, format="png", dpi=DPI)
+    return path
+
+
+def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
+    """6×6 heat maps of the normalised element-wise error of each model vs FEA.
+
+    Parameters
+    ----------
+    link
+        Link name (title).
+    comparisons
+        ``model -> LinkComparison``.
+    path
+        PNG file to write.
+    """
+    models = list(comparisons)
+    n = max(len(models), 1)
+    fig = _figure(4.2 * n, 4.0)
+    axes = fig.subplots(1, n, squeeze=False)[0]
+    vmax = max([float(np.max(np.abs(c.normalised))) for c in comparisons.values()] + [1e-3])
+    im = None
+    for ax, m in zip(axes, models):
+        c = comparisons[m]
+        E = c.normalised
+        im = ax.imshow(E, cmap="RdBu_r", vmin=-vmax, vmax=vmax)
+        for i in range(6):
+            for j in range(6):
+                ax.text(j, i, f"{100 * E[i, j]:.0f}", ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(6), WRENCH, fontsize=8)
+        ax.set_yticks(range(6), TWIST, fontsize=8)
+        ax.set_title(f"{m} vs {c.reference_model}: headline {100 * c.headline:.1f} %", fontsize=9)
+    if im is not None:
+        fig.colorbar(im, ax=list(axes), shrink=0.8, label="(C_model − C_fea)_ij / √(C_ii C_jj)")
+    fig.suptitle(f"link {link}: element-wise error (per cent)", fontsize=10)
+    return _save(fig, path)
+
+
+def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapping | None = None) -> Path:
+    """Largest principal compliances along the workspace diagonal, one line per link model.
+
+    Parameters
+    ----------
+    maps
+        ``link_model -> WorkspaceMap`` of kind ``"diagonal"``.
+    postures
+        Optional ``name -> (3,) point`` marked on the curves when on the diagonal.
+    """
+    fig = _figure(9.0, 3.6)
+    ax_t, ax_r = fig.subplots(1, 2)
+    for model, wm in maps.items():
+        s = wm.coordinate
+        ax_t.plot(s, wm.translational[:, -1], label=model)
+        ax_r.plot(s, wm.rotational[:, -1], label=model)
+    for name, p in (postures or {}).items():
+        p = np.asarray(p, float)
+        if np.allclose(p, p[0]):
+            for ax in (ax_t, ax_r):
+                ax.axvline(p[0], color="0.6", lw=0.8, ls=":")
+                ax.text(p[0], 1.0, name, transform=ax.get_xaxis_transform(), fontsize=7, ha="center", va="bottom")
+    ax_t.set_ylabel("max translational compliance, mm/N")
+    ax_r.set_ylabel("max rotational compliance, rad/(N·mm)")
+    for ax in (ax_t, ax_r):
+        ax.set_xlabel("x = y = z, mm")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{manipulator}: principal compliances along the workspace diagonal", fontsize=10)
+    return _save(fig, path)
+
+
+def slice_plot(manipulator: str, model: str, wm, path: Path) -> Path:
+    """Largest principal compliances over a plane slice (log10 colour scale)."""
+    fig = _figure(9.0, 3.8)
+    axes = fig.subplots(1, 2)
+    nv, nu = wm.shape
+    U = wm.u.reshape(nv, nu)
+    V = wm.v.reshape(nv, nu)
+    other = [a for a in "xyz" if a != wm.axis]
+    for ax, vals, label in (
+        (axes[0], wm.translational[:, -1], "log10 max translational compliance, mm/N"),
+        (axes[1], wm.rotational[:, -1], "log10 max rotational compliance, rad/(N·mm)"),
+    ):
+        Z = np.where(wm.valid, vals, np.nan).reshape(nv, nu)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            Z = np.log10(Z)
+        if np.any(np.isfinite(Z)):
+            cs = ax.contourf(U, V, np.ma.masked_invalid(Z), levels=15, cmap="viridis")
+            fig.colorbar(cs, ax=ax, label=label, shrink=0.9)
+        ax.set_xlabel(f"{other[0]}, mm")
+        ax.set_ylabel(f"{other[1]}, mm")
+        ax.set_aspect("equal")
+    fig.suptitle(f"{manipulator} ({model} links): slice {wm.axis} = {wm.value:g} mm", fontsize=10)
+    return _save(fig, path)
+
+
+def draw_all(result, out_dir: Path) -> list[Figure]:
+    """Draw every plot of a study result into ``out_dir``; return the figures drawn."""
+    out_dir = Path(out_dir)
+    figs: list[Figure] = []
+    for link, comps in result.comparisons.items():
+        if not comps:
+            continue
+        f = f"link_{link}_errors.png"
+        link_heatmap(link, comps, out_dir / f)
+        figs.append(Figure(f, f"Link {link}: model vs FEA",
+                           "Element-wise error (C_model − C_fea)_ij / √(C_fea,ii C_fea,jj), per cent.", "links"))
+    for manip, per_model in result.workspace.items():
+        diag = {m: maps["diagonal"] for m, maps in per_model.items() if "diagonal" in maps}
+        if diag:
+            f = f"{manip}_diagonal.png"
+            diagonal_plot(manip, diag, out_dir / f, postures=result.study.postures)
+            figs.append(Figure(f, f"{manip}: along the workspace diagonal",
+                               "Largest principal translational and rotational compliance of C_m, "
+                               "per link model.", "workspace"))
+        for m, maps in per_model.items():
+            if "slice" in maps:
+                f = f"{manip}_{m}_slice.png"
+                slice_plot(manip, m, maps["slice"], out_dir / f)
+                figs.append(Figure(f, f"{manip} with {m} links: workspace slice",
+                                   "Largest principal compliances over a plane slice (log10).", "workspace"))
+    logger.info("drew %d plots into %s", len(figs), out_dir)
+    return figs
