@@ -151,7 +151,7 @@ def beam_compliance(length: float, section: SectionProperties, E: float, nu: flo
 
 def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
                 theory: str = "timoshenko", at: str | float = "mid", segments: int = 128,
-                elements: int = 600) -> BeamModel:
+                elements: int = 300) -> BeamModel:
     """The link ``fam(params)`` as one beam (eq. 13) with the section cut from its own geometry.
 
     Parameters

@@ -53,7 +53,7 @@ def chain_compliance(breaks: Sequence[float], sections: Sequence, E: float, nu: 
 
 def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
               n: int = 4, breaks: Sequence[float] | None = None, stations: Sequence[float] | None = None,
-              theory: str = "timoshenko", segments: int = 128, elements: int = 600) -> BeamModel:
+              theory: str = "timoshenko", segments: int = 128, elements: int = 300) -> BeamModel:
     """The link ``fam(params)`` as a serial chain of beam segments with sections cut from its geometry.
 
     Parameters

@@ -76,7 +76,7 @@ class SectionProperties:
     elements: int
 
 
-def section_properties(polygon, *, nu: float = 0.3, elements: int = 600) -> SectionProperties:
+def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> SectionProperties:
     """Section constants of ``polygon`` (mm, in the link's ``(y, z)`` plane).
 
     Parameters
@@ -88,7 +88,7 @@ def section_properties(polygon, *, nu: float = 0.3, elements: int = 600) -> Sect
     elements : int
         Target number of section mesh triangles per part: the largest triangle area is
         ``1.5 A / elements`` (the mesher's quality constraint adds more near small features).
-        600 gives the torsion constant of a rectangle within about 3e-5.
+        300 gives the torsion constant of a rectangle within about 2e-4 (600: 3e-5).
 
     Raises
     ------
