@@ -11,3 +11,25 @@ try:
     __version__ = _version("linkfea")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0+unknown"
+
+# The function shadows its module's name on purpose: ``linkfea.characterise(path, **overrides)``.
+# Reach the module itself with ``from linkfea.characterise import ...`` or
+# ``importlib.import_module("linkfea.characterise")``.
+from .characterise import LinkResult, characterise  # noqa: E402
+
+_LAZY = {
+    "load_link": ("linkfea.spec", "load_link"),
+    "LinkSpec": ("linkfea.spec", "LinkSpec"),
+    "Cache": ("linkfea.cache", "Cache"),
+    "load_compliance": ("linkfea.cache", "load_compliance"),
+}
+
+
+def __getattr__(name):
+    """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``, ``load_compliance``)."""
+    if name in _LAZY:
+        import importlib
+
+        mod, attr = _LAZY[name]
+        return getattr(importlib.import_module(mod), attr)
+    raise AttributeError(f"module 'linkfea' has no attribute {name!r}")

@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import json
 
+import importlib
+
 import pytest
 from typer.testing import CliRunner
 
-from linkfea import characterise as char_mod
 from linkfea.cli import app, main
 from test_spec import BAD_INPUTS, BOX
 
+char_mod = importlib.import_module("linkfea.characterise")
 runner = CliRunner()
 COARSE = ["--size", "8", "--reference", "rigid"]
 
