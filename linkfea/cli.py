@@ -298,10 +298,9 @@ def _stage(module: str, name: str):
 @_errors
 def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.toml)."),
              cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
-    """Assemble the manipulators of a study from its (cached) link compliances.
-
-    LEAD: wire the final call here (linkfea.pipeline / linkfea.assemble.study).
-    """
+    """Assemble the manipulators of a study from its (cached) link compliances."""
+    # LEAD: wire the final call here (linkfea.pipeline.load_study / resolve_links / assemble_study);
+    # until then this calls linkfea.pipeline.assemble(path, cache=...) if it exists.
     _setup_logging(verbose, quiet)
     fn = _stage("linkfea.pipeline", "assemble")
     result = fn(pipeline, cache=cache_dir)
@@ -317,22 +316,20 @@ def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (defaul
         order: Optional[int] = typer.Option(None, "--order", help="Override every link's mesh order."),
         reference: Optional[str] = typer.Option(None, "--reference", help="Override the reference body."),
         cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
-    """Run a whole study: links, link models, manipulators, reports.
-
-    LEAD: wire the final call here (linkfea.pipeline.run(path, out_dir, *, progress=, fea_overrides=)).
-    """
+    """Run a whole study: links, link models, manipulators, reports."""
+    # LEAD: wired to linkfea.pipeline.run(path, out_dir, *, progress=, fea_overrides=, cache=) (H6's API).
     _setup_logging(verbose, quiet)
     fn = _stage("linkfea.pipeline", "run")
     overrides = {k: v for k, v in (("size", size), ("order", order), ("reference", reference)) if v is not None}
-    if cache_dir is not None:
-        import os
+    from .cache import default_cache
 
-        os.environ["LINKFEA_CACHE"] = str(cache_dir)
     con = _console()
     with _progress(con, enabled=quiet == 0) as progress:
-        result = fn(pipeline, out, progress=progress, fea_overrides=overrides)
+        result = fn(pipeline, out, progress=progress, fea_overrides=overrides, cache=default_cache(cache_dir))
     if quiet == 0 and result is not None:
-        con.print(f"wrote {result}")
+        where = getattr(result, "out_dir", result)
+        files = getattr(result, "files", ())
+        con.print(f"wrote {where}" + (f" ({len(files)} files)" if files else ""))
 
 
 def main(argv: list[str] | None = None) -> int:
