@@ -32,10 +32,11 @@ TRI6_EDGES = ((0, 1), (1, 2), (2, 0))
 #: Column permutation from gmsh's tetra10 order to VTK's (used by meshio's VTU writer).
 GMSH_TO_VTK_TET10 = (0, 1, 2, 3, 4, 5, 6, 7, 9, 8)
 
-#: Empirical P2 node count per unit of ``volume / size³`` (gmsh HXT, box and tube bars, 2026-12),
-#: used to refuse an oversized mesh before meshing; P1 has about 1/7.5 of it.
-_NODES_PER_CELL_P2 = 11.0
-_NODES_PER_CELL_P1 = 1.5
+#: Empirical P2 node count ≈ a·V/h³ + b·S/h² (V volume, S boundary area, h size), fitted to gmsh
+#: HXT meshes of the 300×20×10 box at h = 2…6 mm (within 4 %); P1 has about 1/7 of the nodes.
+_NODES_VOLUME_P2 = 4.9
+_NODES_AREA_P2 = 4.5
+_P1_FRACTION = 1.0 / 7.0
 
 _ALGORITHMS = {"hxt": 10, "delaunay": 1, "frontal": 4, "mmg3d": 7}
 
@@ -135,10 +136,11 @@ def check_options(options: MeshOptions, *, source: str | None = None) -> None:
                          source=source, field="mesh.algorithm")
 
 
-def estimate_dofs(volume: float, size: float, order: int) -> int:
-    """Rough number of displacement DOFs gmsh will produce for ``volume`` (mm³) at ``size`` (mm)."""
-    per = _NODES_PER_CELL_P2 if order == 2 else _NODES_PER_CELL_P1
-    return int(3 * per * volume / size**3)
+def estimate_dofs(volume: float, area: float, size: float, order: int) -> int:
+    """Rough number of displacement DOFs gmsh produces for a solid of ``volume`` (mm³) and
+    boundary ``area`` (mm²) at element ``size`` (mm)."""
+    nodes = _NODES_VOLUME_P2 * volume / size**3 + _NODES_AREA_P2 * area / size**2
+    return int(3 * nodes * (1.0 if order == 2 else _P1_FRACTION))
 
 
 def block_for(family_module, params: Mapping[str, Any], reference: str):
@@ -200,9 +202,12 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not build the geometry of {source or 'the link'}: "
                                 f"{_one_line(exc)}") from None
-        volume = sum(gmsh.model.occ.getMass(3, t) for t in link_vols)
-        vol_all = volume + sum(gmsh.model.occ.getMass(3, t) for t in block_vols)
-        est = estimate_dofs(vol_all, float(options.size), options.order)
+        occ = gmsh.model.occ
+        volume = sum(occ.getMass(3, t) for t in link_vols)
+        vol_all = volume + sum(occ.getMass(3, t) for t in block_vols)
+        skin = gmsh.model.getBoundary([(3, t) for t in link_vols + block_vols], combined=False)
+        area = sum(occ.getMass(2, abs(t)) for _, t in skin)
+        est = estimate_dofs(vol_all, area, float(options.size), options.order)
         _check_limit(est, options, source, "estimated")
         clamp_s, ref_s = _select(gmsh, build, link_vols, source)
         _groups(gmsh, link_vols, block_vols, clamp_s, ref_s)
