@@ -215,5 +215,5 @@ def test_unknown_geometry_parameter():
 
 
 def test_unknown_parallelogram_model():
-    with pytest.raises(InputError, match=r"'exact'.*\['numeric', 'analytic'\]"):
+    with pytest.raises(InputError, match=r"'exact'.*\['numeric', 'analytic', 'closed-form'\]"):
         build("orthoglide", foot_compliance=None, leg_compliance=None, parallelogram="exact")

@@ -39,6 +39,9 @@ from ._common import fail_outside, homogeneous
 
 #: Chain frames: columns are the chain's local x, y, z axes in machine coordinates.
 CHAIN_FRAMES = np.array([np.eye(3)[:, [0, 1, 2]], np.eye(3)[:, [1, 2, 0]], np.eye(3)[:, [2, 0, 1]]])
+#: Default foot link frame in chain axes (columns): x along the actuator, y = local z (the first
+#: joint's axis), z = -local y, i.e. R_x(+90°).
+FOOT_FRAME = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 #: Names of the chains (the direction of their actuator).
 CHAIN_NAMES = ("x", "y", "z")
 
@@ -132,7 +135,10 @@ class OrthogonalMachine:
         From the carriage's reference point to the leg's first joint centre, chain axes, mm.
         (For a prismatic actuator it only shifts the carriage; kept for completeness.)
     foot_frame
-        Axes of the foot's link frame as columns in chain axes (3×3 rotation).
+        Axes of the foot's link frame as columns in chain axes (3×3 rotation).  Default
+        :data:`FOOT_FRAME` (assumed): the foot's x along the actuator towards the platform, its y
+        (the axis of its far joint boss, see :mod:`linkfea.shapes.orthoglide_foot`) along the
+        leg's first joint axis, local z.
     tool_offset
         From the centre of the leg's last joint to the platform reference point, chain axes, mm.
     placement
@@ -146,7 +152,7 @@ class OrthogonalMachine:
     actuator_stiffness: float = 1.0e4
     leg_length: float = 310.25
     foot_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    foot_frame: np.ndarray = field(default_factory=lambda: np.eye(3))
+    foot_frame: np.ndarray = field(default_factory=lambda: FOOT_FRAME.copy())
     tool_offset: np.ndarray = field(default_factory=lambda: np.array([40.0, 0.0, 0.0]))
     placement: np.ndarray = field(default_factory=lambda: np.eye(4))
     stroke: tuple | None = None
@@ -187,6 +193,21 @@ class OrthogonalMachine:
         rho, q, u = inverse_kinematics(pm, self.leg_length, self.kind, pw, self.stroke)
         return InverseKinematics(points=pw, actuated=rho, passive=q, passive_names=self.passive_names,
                                  leg_directions=u @ self.placement[:3, :3].T)
+
+    def reachable(self, points) -> np.ndarray:
+        """``(P,)`` bool: True where :meth:`inverse_kinematics` has a solution."""
+        pw = check_points(points, self.kind)
+        pm = machine_points(pw, self.placement)
+        L = self.leg_length
+        ok = np.ones(len(pw), bool)
+        for i in range(3):
+            d = pm @ CHAIN_FRAMES[i]
+            perp2 = d[:, 1] ** 2 + d[:, 2] ** 2
+            ok &= perp2 < L * L
+            if self.stroke is not None:
+                rho = d[:, 0] + L - np.sqrt(np.maximum(L * L - perp2, 0.0))
+                ok &= (rho >= self.stroke[0]) & (rho <= self.stroke[1])
+        return ok
 
     def _head(self, i: int, rho: np.ndarray) -> tuple:
         """Base, actuator, foot and foot spring of chain ``i`` (shared by both machines)."""

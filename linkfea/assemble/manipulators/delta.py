@@ -108,8 +108,9 @@ class Delta:
         for name in ("base_radius", "arm_length", "forearm_length", "parallelogram_width", "platform_radius"):
             s(self, name, check_positive(getattr(self, name), f"{k}.geometry.{name}", "mm"))
         s(self, "placement", check_placement(self.placement, f"{k}.geometry.placement"))
-        if self.parallelogram not in ("numeric", "analytic"):
-            raise InputError(f"parallelogram = {self.parallelogram!r}: must be one of ['numeric', 'analytic']",
+        from .orthoglide import PARALLELOGRAM_MODELS
+        if self.parallelogram not in PARALLELOGRAM_MODELS:
+            raise InputError(f"parallelogram = {self.parallelogram!r}: must be one of {list(PARALLELOGRAM_MODELS)}",
                              field=f"{k}.parallelogram")
         if self.base_height is None:
             bx = self.base_radius + self.arm_length * np.cos(self.reference_arm_angle) - self.platform_radius
@@ -129,6 +130,26 @@ class Delta:
         ph = self.azimuths[i]
         return np.array([self.base_radius * np.cos(ph), self.base_radius * np.sin(ph), self.base_height])
 
+    def _closure(self, pm, i):
+        Rz = rot3("z", self.azimuths[i])
+        c = (pm - self._actuator_point(i)) @ Rz
+        c[:, 0] += self.platform_radius
+        E, F = c[:, 0], -c[:, 2]
+        La, Lb = self.arm_length, self.forearm_length
+        G = (np.einsum("pi,pi->p", c, c) + La**2 - Lb**2) / (2 * La)
+        rho = np.hypot(E, F)
+        return Rz, c, E, F, G, rho
+
+    def reachable(self, points) -> np.ndarray:
+        """``(P,)`` bool: True where :meth:`inverse_kinematics` has a solution."""
+        pw = check_points(points, self.kind)
+        pm = (pw - self.placement[:3, 3]) @ self.placement[:3, :3]
+        ok = np.ones(len(pw), bool)
+        for i in range(3):
+            *_, G, rho = self._closure(pm, i)
+            ok &= np.abs(G) < rho * (1 - 1e-12)
+        return ok
+
     def inverse_kinematics(self, points) -> InverseKinematics:
         """Arm angles (rad, down positive) and passive angles ``q1, q2, q4`` at world points (P, 3)."""
         pw = check_points(points, self.kind)
@@ -140,12 +161,7 @@ class Delta:
         q = np.empty((P, 3, 3))
         u = np.empty((P, 3, 3))
         for i, ph in enumerate(self.azimuths):
-            Rz = rot3("z", ph)
-            c = (pm - self._actuator_point(i)) @ Rz
-            c[:, 0] += self.platform_radius
-            E, F = c[:, 0], -c[:, 2]
-            G = (np.einsum("pi,pi->p", c, c) + La**2 - Lb**2) / (2 * La)
-            rho = np.hypot(E, F)
+            Rz, c, E, F, G, rho = self._closure(pm, i)
             bad = np.abs(G) >= rho * (1 - 1e-12)
             if np.any(bad):
                 fail_outside(self.kind, str(i), pw, bad,

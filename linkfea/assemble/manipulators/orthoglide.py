@@ -33,8 +33,8 @@ from ._orthogonal import OrthogonalMachine, tool_transform
 
 logger = logging.getLogger(__name__)
 
-#: Parallelogram models.
-PARALLELOGRAM_MODELS = ("numeric", "analytic")
+#: Parallelogram models (of :mod:`linkfea.assemble.parallelogram`).
+PARALLELOGRAM_MODELS = ("numeric", "analytic", "closed-form")
 
 
 @dataclass(frozen=True, eq=False)
