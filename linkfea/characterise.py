@@ -248,7 +248,9 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
 
     sopts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
                          solver=solver)
-    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, sopts, progress=progress)
+    # linkfea.solve reports ``progress(stage)``; our contract is ``progress(stage, fraction)``.
+    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, sopts,
+                             progress=lambda stage, fraction=None: note(stage, fraction))
     note("fit", None)
     t = time.perf_counter()
     comp = compliance_from_cases(mesh, cases)

@@ -204,3 +204,28 @@ def test_package_level_api():
 def test_bad_solver_name():
     with pytest.raises(InputError, match="solver"):
         characterise(_spec(BAR), solver="magic", cache=False)
+
+
+def test_progress_called_with_stage_and_fraction():
+    seen = []
+    characterise(_spec(BAR), size=10.0, cache=False, progress=lambda stage, fraction: seen.append(stage))
+    assert seen[0] == "mesh" and "factorise" in seen and seen[-1] == "fit"
+
+
+def test_hit_path_imports_no_mesher_or_solver(bar, store):
+    # The fast path of a hit is structural: neither gmsh, scikit-fem, the solver nor linkfea's
+    # mesh/solve/fit stages are imported (checked in a fresh interpreter, not by timing).
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, json; import linkfea; from linkfea.cache import Cache; from linkfea.spec import spec_from_dict\n"
+        f"spec = spec_from_dict(json.loads({json.dumps(json.dumps(BAR))}))\n"
+        f"r = linkfea.characterise(spec, cache=Cache({str(store.root)!r}, bundled=()))\n"
+        "assert r.cached\n"
+        "heavy = [m for m in ('gmsh', 'skfem', 'pypardiso', 'meshio', 'linkfea.mesh', 'linkfea.solve', 'linkfea.fit')"
+        " if m in sys.modules]\n"
+        "print(heavy)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
