@@ -298,7 +298,7 @@ def _mesh(gmsh, options: MeshOptions, source) -> None:
     opt.setNumber("Mesh.Algorithm3D", _ALGORITHMS[options.algorithm])
     opt.setNumber("Mesh.ElementOrder", int(options.order))
     opt.setNumber("Mesh.HighOrderOptimize", 0)
-    opt.setNumber("General.NumThreads", 2)
+    opt.setNumber("General.NumThreads", 1)  # HXT with more threads is not deterministic
     try:
         gmsh.model.mesh.generate(3)
     except Exception as exc:
