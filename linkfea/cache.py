@@ -109,10 +109,14 @@ def key_material(spec, *, solver: str = "auto", schema: int = SCHEMA_VERSION,
 def cache_key(spec, *, solver: str = "auto", schema: int = SCHEMA_VERSION,
               versions: Mapping[str, Any] | None = None) -> str:
     """The hex sha256 key of a :class:`linkfea.spec.LinkSpec` (see the module docstring)."""
+    return key_of(key_material(spec, solver=solver, schema=schema, versions=versions))
+
+
+def key_of(material: Mapping[str, Any]) -> str:
+    """The hex sha256 of the canonical JSON of a :func:`key_material` dict."""
     from .spec import canonical_json
 
-    blob = canonical_json(key_material(spec, solver=solver, schema=schema, versions=versions))
-    return hashlib.sha256(blob.encode("ascii")).hexdigest()
+    return hashlib.sha256(canonical_json(material).encode("ascii")).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -202,6 +206,9 @@ class Cache:
             raise CacheError(f"{entry}: unreadable payload ({exc})") from None
         if payload.get("key") != entry.name:
             raise CacheError(f"{entry}: payload is for key {payload.get('key')!r}")
+        km = payload.get("provenance", {}).get("key_material") if isinstance(payload, dict) else None
+        if km is not None and key_of(km) != entry.name:
+            raise CacheError(f"{entry}: the key does not match the inputs recorded in the entry")
         return payload
 
     def get(self, key: str) -> dict[str, Any] | None:
@@ -369,6 +376,14 @@ class Cache:
                 n += _is_key(entry.name)
                 shutil.rmtree(entry, ignore_errors=True)
         return n
+
+    def export(self, key: str, dest: str | os.PathLike) -> Path:
+        """Copy the (verified) entry ``key`` into the store at ``dest``, e.g. the bundled
+        ``<data>/compliance`` folder; return the new entry's path."""
+        payload = self.get(key)
+        if payload is None:
+            raise CacheError(f"no valid cache entry {key[:12]} in {self.root} to export")
+        return Cache(dest, bundled=()).put(key, payload)
 
 
 def default_cache(root: str | os.PathLike | None = None) -> Cache:

@@ -25,7 +25,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .cache import SCHEMA_VERSION, Cache, cache_key, default_cache, library_versions, solver_backend
+from .cache import SCHEMA_VERSION, Cache, default_cache, key_material, key_of, library_versions, solver_backend
 from .errors import InputError
 from .spec import LinkSpec, load_link, with_overrides
 
@@ -190,7 +190,8 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
     if solver not in ("auto", "pardiso", "cholmod", "scipy"):
         raise InputError(f"{solver!r}: must be one of auto, pardiso, cholmod, scipy", field="solver")
     store = _resolve_cache(cache)
-    key = cache_key(spec, solver=solver)
+    material = key_material(spec, solver=solver)
+    key = key_of(material)
 
     if store is not None and not keep_fields:
         payload = store.get(key)
@@ -200,6 +201,7 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
                                                  "total": time.perf_counter() - t0})
 
     result = _compute(spec, key=key, force=force, solver=solver, progress=progress)
+    result = dataclasses.replace(result, provenance={**result.provenance, "key_material": material})
     if store is not None:
         from .errors import CacheError
 

@@ -276,6 +276,25 @@ def cache_clear(cache_dir: Optional[Path] = _CACHE_DIR,
     _console().print(f"removed {n} entries from {cache.root}")
 
 
+@cache_app.command("export")
+@_errors
+def cache_export(items: list[str] = typer.Argument(..., help="Keys (or prefixes) or link definition files."),
+                 to: Optional[Path] = typer.Option(None, "--to", help="Destination store (default: data/compliance)."),
+                 cache_dir: Optional[Path] = _CACHE_DIR):
+    """Copy cached entries into a read-only bundled store (default data/compliance) with their keys."""
+    from .cache import cache_key, default_cache
+    from .paths import bundled_compliance_dir
+    from .spec import load_link
+
+    cache = default_cache(cache_dir)
+    dest = to or bundled_compliance_dir()
+    con = _console()
+    for item in items:
+        key = cache_key(load_link(item)) if Path(item).is_file() else cache.find(item)
+        entry = cache.export(key, dest)
+        con.print(f"exported {key[:12]} -> {entry}")
+
+
 # -- linkfea assemble / run (wired by the lead: the stages live in linkfea.pipeline) ---------------
 
 def _stage(module: str, name: str):

@@ -321,3 +321,19 @@ def test_load_compliance_by_key_and_spec(tmp_path):
     assert np.array_equal(C, C2)
     with pytest.raises(CacheError):
         cache_mod.load_compliance(_spec(mesh__size=9.0), cache=store, compute=False)
+
+
+def test_entry_whose_key_does_not_match_its_inputs_is_corrupt(store):
+    # An entry records what was hashed; a payload filed under another key (a bad copy into a
+    # bundled store, a hand edit) is refused even with a valid checksum.
+    from linkfea.cache import key_material, key_of
+
+    km = key_material(_spec())
+    good = key_of(km)
+    assert good == cache_key(_spec())
+    store.put(good, dict(_payload(), provenance={"key_material": km}))
+    assert store.get(good) is not None
+    wrong = "d" * 64
+    store.put(wrong, dict(_payload(), provenance={"key_material": km}))
+    with pytest.warns(CacheWarning, match="does not match"):
+        assert store.get(wrong) is None

@@ -108,7 +108,6 @@ def test_box_torsion_distributing_coarse(store):
     assert res.compliance[3, 3] > characterise(_spec(BAR), cache=store).compliance[3, 3]  # no added stiffness
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("model", ["rigid", "distributing"])
 def test_rod_matches_closed_form_coarse(model):
     res = characterise(_spec(ROD, model=model), cache=False)

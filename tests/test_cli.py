@@ -247,3 +247,18 @@ def test_commands_listed():
     r = runner.invoke(app, ["--help"])
     for cmd in ("link", "cache", "assemble", "run"):
         assert cmd in r.stdout
+
+
+def test_cache_export_to_bundled_store(filled, tmp_path, box_file):
+    from linkfea.cache import Cache
+
+    src, data, _ = filled
+    dest = tmp_path / "bundled"
+    r = runner.invoke(app, ["cache", "export", data["key"][:10], "--to", str(dest), "--cache", str(src)])
+    assert r.exit_code == 0, r.output
+    # The exported entry is served from the bundled store when the user cache is empty.
+    user = Cache(tmp_path / "empty", bundled=(dest,))
+    assert user.get(data["key"])["compliance"] == data["compliance"]
+    assert user.verify().ok == ((data["key"], f"bundled:{dest}"),)
+    r = runner.invoke(app, ["cache", "export", "ffff", "--to", str(dest), "--cache", str(src)])
+    assert r.exit_code == 2 and r.stderr.startswith("error: key: 'ffff'")
