@@ -217,27 +217,26 @@ def cache_show(key: str = typer.Argument(..., help="A key or a unique prefix (>=
         sys.stdout.write(json.dumps(payload, indent=1) + "\n")
         return
     from .characterise import _from_payload
-    from .spec import spec_from_dict
     from .summary import print_summary
 
-    res = _from_payload(_spec_of_payload(payload, spec_from_dict), payload, {})
+    res = _from_payload(_spec_of_payload(payload), payload, {})
     print_summary(_console(), res)
 
 
-def _spec_of_payload(payload, spec_from_dict):
-    s = payload["spec"]
-    data = {"link": {"family": s["family"], **s["params"]},
-            "material": {"E": s["material"]["E"], "nu": s["material"]["nu"]},
-            "mesh": {k: v for k, v in s["mesh"].items() if k in ("size", "order", "algorithm", "max_dofs")},
-            "reference": {k: v for k, v in s["reference"].items()
-                          if k in ("model", "stiffness_ratio", "block_thickness")}}
-    spec = spec_from_dict(data, source=s.get("source"))
-    import dataclasses
-
+def _spec_of_payload(payload):
+    """The stored spec as a :class:`LinkSpec`, for display only (not re-validated: its files may be elsewhere)."""
     from .materials import Material
+    from .spec import LinkSpec, MeshSpec, ReferenceSpec
 
-    return dataclasses.replace(spec, material=Material(spec.material.E, spec.material.nu,
-                                                        s["material"].get("name")))
+    s = payload["spec"]
+    ref = s.get("reference", {})
+    return LinkSpec(
+        family=s["family"], params=s.get("params", {}),
+        material=Material(s["material"]["E"], s["material"]["nu"], s["material"].get("name")),
+        mesh=MeshSpec(**{k: v for k, v in s["mesh"].items() if k in ("size", "order", "max_dofs", "algorithm")}),
+        reference=ReferenceSpec(**{k: v for k, v in ref.items()
+                                   if k in ("model", "stiffness_ratio", "block_thickness")}),
+        source=s.get("source"))
 
 
 @cache_app.command("verify")

@@ -129,7 +129,7 @@ class LinkSpec:
             ref["block_thickness"] = float(self.reference.block_thickness)
         return {
             "family": self.family,
-            "params": {k: self.params[k] for k in sorted(self.params)},
+            "params": _canonical_params(self.family, self.params),
             "material": {"E": float(self.material.E), "nu": float(self.material.nu)},
             "mesh": {"size": float(self.mesh.size), "order": int(self.mesh.order),
                      "algorithm": self.mesh.algorithm},
@@ -143,11 +143,37 @@ class LinkSpec:
     def to_dict(self) -> dict[str, Any]:
         """Everything, for reports: :meth:`canonical` plus material name, DOF limit and source."""
         d = self.canonical()
+        d["params"] = {k: self.params[k] for k in sorted(self.params)}  # as given (paths absolute)
         d["material"]["name"] = self.material.name
         d["mesh"]["max_dofs"] = self.mesh.max_dofs
         d["reference"] = dataclasses.asdict(self.reference)
         d["source"] = self.source
         return d
+
+
+def _canonical_params(family: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """Parameters as hashed: a ``"path"`` parameter by its file name and content sha256 (not its
+    absolute location, so the key is the same on every machine and changes with the file)."""
+    from .shapes import family as get_family
+
+    kinds = {k: getattr(p, "kind", "float") for k, p in get_family(family).PARAMETERS.items()}
+    out = {}
+    for k in sorted(params):
+        v = params[k]
+        if kinds.get(k) == "path" and isinstance(v, str):
+            v = {"name": Path(v).name, "sha256": _file_sha256(v)}
+        out[k] = v
+    return out
+
+
+def _file_sha256(path: str) -> str | None:
+    import hashlib
+
+    try:
+        with open(path, "rb") as fh:
+            return hashlib.sha256(fh.read()).hexdigest()
+    except OSError:
+        return None
 
 
 def canonical_json(obj: Any) -> str:

@@ -337,3 +337,24 @@ def test_entry_whose_key_does_not_match_its_inputs_is_corrupt(store):
     store.put(wrong, dict(_payload(), provenance={"key_material": km}))
     with pytest.warns(CacheWarning, match="does not match"):
         assert store.get(wrong) is None
+
+
+def test_path_parameter_keyed_by_content_not_location(tmp_path):
+    # A CAD file enters the key by its name and sha256: the same file in two folders gives one key
+    # (bundled entries work on every machine), an edited file gives another.
+    import shutil
+
+    from linkfea.paths import repo_root
+
+    geo = repo_root() / "geometry"
+    keys = []
+    for sub in ("a", "b"):
+        d = tmp_path / sub
+        (d / "cad").mkdir(parents=True)
+        shutil.copy(geo / "cad" / "orthoglide_foot.step", d / "cad")
+        shutil.copy(geo / "orthoglide_foot_step.toml", d)
+        keys.append(cache_key(load_link(d / "orthoglide_foot_step.toml")))
+    assert keys[0] == keys[1]
+    step = tmp_path / "b" / "cad" / "orthoglide_foot.step"
+    step.write_bytes(step.read_bytes() + b"\n")
+    assert cache_key(load_link(tmp_path / "b" / "orthoglide_foot_step.toml")) != keys[0]
