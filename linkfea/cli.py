@@ -118,6 +118,7 @@ def link(
     stiffness_ratio: Optional[float] = typer.Option(None, "--stiffness-ratio",
                                                     help="Block modulus / link modulus (block model)."),
     force: bool = typer.Option(False, "--force", help="Mesh even above the DOF limit."),
+    solver: str = typer.Option("auto", "--solver", help="Sparse solver: auto, pardiso, cholmod or scipy."),
     cache_dir: Optional[Path] = _CACHE_DIR,
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     verbose: int = _VERBOSE,
@@ -130,10 +131,13 @@ def link(
     from .spec import load_link
 
     spec = load_link(geometry, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio)
+    _check_output(json_out if json_out != "-" else None, "--json", (".json",))
+    _check_output(vtu, "--vtu", (".vtu", ".vtk", ".xdmf"))
     cache = False if no_cache else default_cache(cache_dir)
     summary_console = _console(stderr=json_out == "-")
     with _progress(summary_console, enabled=quiet == 0) as progress:
-        res = characterise(spec, force=force, cache=cache, keep_fields=vtu is not None, progress=progress)
+        res = characterise(spec, force=force, solver=solver, cache=cache, keep_fields=vtu is not None,
+                           progress=progress)
     if vtu is not None:
         res.write_vtu(vtu)
     if json_out == "-":
@@ -144,6 +148,17 @@ def link(
         from .summary import print_summary
 
         print_summary(summary_console, res)
+
+
+def _check_output(path, option: str, suffixes: tuple[str, ...]) -> None:
+    """Refuse, before any computation, an output file whose folder is missing or whose type is unknown."""
+    if path is None:
+        return
+    path = Path(path)
+    if path.suffix.lower() not in suffixes:
+        raise InputError(f"{path.name!r}: the file name must end in {' or '.join(suffixes)}", field=option)
+    if not path.parent.is_dir():
+        raise InputError(f"{str(path)!r}: folder {str(path.parent)!r} does not exist", field=option)
 
 
 class _progress:

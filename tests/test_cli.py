@@ -262,3 +262,24 @@ def test_cache_export_to_bundled_store(filled, tmp_path, box_file):
     assert user.verify().ok == ((data["key"], f"bundled:{dest}"),)
     r = runner.invoke(app, ["cache", "export", "ffff", "--to", str(dest), "--cache", str(src)])
     assert r.exit_code == 2 and r.stderr.startswith("error: key: 'ffff'")
+
+
+@pytest.mark.parametrize("opt, value, fragment", [
+    ("--json", "nowhere/out.json", "does not exist"),
+    ("--vtu", "nowhere/out.vtu", "does not exist"),
+    ("--vtu", "out.png", ".vtu"),
+], ids=["json-folder", "vtu-folder", "vtu-type"])
+def test_bad_output_refused_before_fea(tmp_path, box_file, monkeypatch, opt, value, fragment):
+    def no_fea(*a, **k):
+        raise AssertionError("FEA ran before the output was checked")
+
+    monkeypatch.setattr(char_mod, "_compute", no_fea)
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--no-cache", opt, value])
+    assert r.exit_code == 2 and r.stderr.startswith(f"error: {opt}: ") and fragment in r.stderr, r.stderr
+
+
+def test_unknown_solver_refused(tmp_path, box_file):
+    r = runner.invoke(app, ["link", str(box_file), *COARSE, "--solver", "magic", "--cache", str(tmp_path / "c")])
+    assert r.exit_code == 2 and "solver" in r.stderr and "pardiso" in r.stderr
+    assert _entries(tmp_path / "c") == []
