@@ -258,3 +258,26 @@ def test_block_that_would_overlap_the_part_is_refused(tmp_path):
         generate(fam, p, MeshOptions(size=5.0), block=BlockOptions(thickness=10.0))
     msg = _one_line(e)
     assert "overlap" in msg and "rigid" in msg
+
+
+#: The foot has 6.6 mm bolt holes and an 8 mm web: at 8 mm elements its mesh-to-mesh noise is larger
+#: than the bar's; measured: the family against itself at sizes 8 and 8.16 mm differs by 3.5e-4
+#: (1e-3 at 6 mm), the STEP copy against the family by 1.5e-3 (8 mm) and 7.8e-4 (6 mm).  3e-3
+#: keeps a 2x margin; a misplaced part or a wrong frame changes entries by O(1).
+FOOT_RTOL = 3e-3
+
+
+@pytest.mark.slow
+def test_bundled_step_example_equals_its_family():
+    # geometry/orthoglide_foot_step.toml: the foot exported upright in a CAD frame, placed back.
+    from pathlib import Path
+
+    from linkfea.spec import load_link
+
+    root = Path(__file__).resolve().parents[1] / "geometry"
+    spec = load_link(root / "orthoglide_foot_step.toml")
+    foot = load_link(root / "orthoglide_foot.toml")
+    blk = BlockOptions(thickness=1.0)
+    a = compliance(family("step"), spec.params, size=8.0, reference="block", block=blk)
+    b = compliance(family("orthoglide_foot"), foot.params, size=8.0, reference="block", block=blk)
+    assert_same_compliance(a, b, rtol=FOOT_RTOL)
