@@ -1,0 +1,167 @@
+"""Multi-beam model (section III.B) vs closed forms: N = 1, prismatic bars, a stepped and a tapered bar.
+
+Tolerances
+----------
+- Entries built from A, Iy, Iz only on polygon-exact sections (boxes, the OCC cut of a taper):
+  sectionproperties integrates them exactly, so 1e-9 relative; the taper's cut coordinates
+  carry OpenCASCADE's ~1e-10 mm intersection tolerance, still < 1e-9 relative.
+- The torsion entry uses J from the warping FE: 1e-3 (see test_sections.py).
+- With analytic sections (no FE), every N reproduces eq. 13 to round-off: 1e-12.
+- The taper: the multi-beam is the midpoint rule of the Castigliano integral, so its error must
+  fall as N⁻² (observed rate from N = 4 to 8 within 2 ± 0.2; measured 1.95, and 1.84 from 2 to 4,
+  pre-asymptotic).
+"""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+import pytest
+
+import closed_form as cf
+from linkfea.conventions import skew
+from linkfea.errors import InputError
+from linkfea.models import SectionProperties, chain_compliance, multibeam, single_beam
+
+E, NU = 2.1e5, 0.3
+G = E / (2 * (1 + NU))
+BOX = {"length": 300.0, "width": 20.0, "height": 10.0}
+
+
+def _rel_nonzero(C, ref, *, skip=()):
+    m = np.abs(ref) > 0
+    for ij in skip:
+        m[ij] = False
+    return float(np.max(np.abs(C - ref)[m] / np.abs(ref)[m]))
+
+
+def test_n1_equals_single_beam():
+    a = single_beam("box", BOX, E, NU, theory="timoshenko")
+    b = multibeam("box", BOX, E, NU, n=1, theory="timoshenko")
+    np.testing.assert_allclose(b.matrix, a.matrix, rtol=1e-12, atol=1e-12 * np.abs(a.matrix).max())
+
+
+@pytest.mark.parametrize("theory", ["euler", "timoshenko"])
+def test_prismatic_analytic_sections_every_n_exact(theory):
+    # Same section in every segment: the segments' integrals add up to the whole-length integral.
+    s = cf.rectangle(20.0, 10.0, NU)
+    sec = SectionProperties(area=s.A, iy=s.Iy, iz=s.Iz, iyz=0.0, j=s.J, ky=s.ky, kz=s.kz,
+                            centroid=(0.0, 0.0), shear_centre=(0.0, 0.0), nu=NU, elements=0)
+    k = (s.ky, s.kz) if theory == "timoshenko" else (None, None)
+    ref = cf.cantilever_compliance(300.0, E, G, s.A, s.Iy, s.Iz, s.J, *k)
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 7, 50):
+        b = np.linspace(-300.0, 0.0, n + 1)
+        if n > 2:   # uneven breaks too
+            b[1:-1] += rng.uniform(-0.3, 0.3, n - 1) * 300.0 / n
+        C = chain_compliance(b, [sec] * n, E, NU, theory=theory)
+        np.testing.assert_allclose(C, ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
+
+
+def test_prismatic_box_from_geometry_every_n():
+    s = cf.rectangle(20.0, 10.0, NU)
+    ref = cf.cantilever_compliance(300.0, E, G, s.A, s.Iy, s.Iz, s.J)
+    for n in (1, 3, 6):
+        m = multibeam("box", BOX, E, NU, n=n, theory="euler")
+        assert len(m.sections) == n
+        assert _rel_nonzero(m.matrix, ref, skip=[(3, 3)]) < 1e-9
+        assert m.matrix[3, 3] == pytest.approx(ref[3, 3], rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- stepped bar
+# Segment 1 (clamp side): x in [-L, -L2], b1 × h1; segment 2 (tip side): x in [-L2, 0], b2 × h2
+# centred on the x axis; segment 1 sits on the same bottom face z = -h2/2, so its centroid is at
+# z1 = -h2/2 + h1/2 (an offset axis).
+L, L2 = 240.0, 90.0
+B1, H1, B2, H2 = 24.0, 16.0, 14.0, 8.0
+Z1 = -H2 / 2 + H1 / 2
+
+
+def _stepped_build(p, *, block=None):
+    import gmsh
+
+    from linkfea.shapes import Plane, ShapeBuild
+
+    occ = gmsh.model.occ
+    a = occ.addBox(-L, -B1 / 2, -H2 / 2, L - L2, B1, H1)
+    b = occ.addBox(-L2, -B2 / 2, -H2 / 2, L2, B2, H2)
+    return ShapeBuild(link=(a, b), clamp=Plane((-L, 0, 0), (1, 0, 0)), reference=Plane((0, 0, 0), (1, 0, 0)),
+                      length=L, volume=(L - L2) * B1 * H1 + L2 * B2 * H2)
+
+
+STEPPED = types.SimpleNamespace(NAME="stepped", PARAMETERS={}, check=lambda p: None, build=_stepped_build)
+
+
+def _transport(C, p):
+    """C about point p → about the origin: a twist (d, r) at p is d + p × r at the origin."""
+    T = np.eye(6)
+    T[:3, 3:] = skew(p)
+    return T @ C @ T.T
+
+
+def _stepped_reference(jscale=1.0):
+    s1, s2 = cf.rectangle(B1, H1, NU), cf.rectangle(B2, H2, NU)
+    C1 = cf.cantilever_compliance(L - L2, E, G, s1.A, s1.Iy, s1.Iz, jscale * s1.J)   # about its own tip
+    C2 = cf.cantilever_compliance(L2, E, G, s2.A, s2.Iy, s2.Iz, jscale * s2.J)
+    return _transport(C2, (0.0, 0.0, 0.0)) + _transport(C1, (-L2, 0.0, Z1))
+
+
+def test_stepped_bar_equals_series_of_cantilevers():
+    m = multibeam(STEPPED, {"length": L}, E, NU, breaks=(-L, -L2, 0.0), theory="euler")
+    ref = _stepped_reference()
+    assert m.sections[0].centroid == pytest.approx((0.0, Z1), abs=1e-9)
+    # Entries fed by the torsion of the offset segment 1 (its twist moves the origin) carry the
+    # J accuracy (1e-3): allow, per entry, the change a 1e-3 error of J would make, plus 1e-9.
+    # Entries zero in theory see the FE noise of the shear centre (~1e-6 of the section size,
+    # see test_sections.py), which couples shear and twist: 1e-6 of sqrt(C_ii C_jj).
+    slack = np.abs(_stepped_reference(1.0 / (1.0 + 1e-3)) - ref) + 1e-9 * np.abs(ref)
+    slack += 1e-6 * np.sqrt(np.outer(np.diag(ref), np.diag(ref))) * (ref == 0)
+    assert np.all(np.abs(m.matrix - ref) <= slack)
+    # the offset axis couples axial force and bending about y: a check that the transport is in
+    assert ref[0, 4] != 0 and m.matrix[0, 4] == pytest.approx(ref[0, 4], rel=1e-9)
+    # breaking away from the step (equal halves) is a different, wrong model: ~10 % off here
+    off = multibeam(STEPPED, {"length": L}, E, NU, n=2, theory="euler")
+    assert abs(off.matrix[2, 2] / ref[2, 2] - 1) > 0.05
+
+
+# ----------------------------------------------------------------------------- tapered bar
+TAPER = {"length": 200.0, "width_root": 30.0, "height_root": 12.0, "width_tip": 15.0, "height_tip": 8.0}
+
+
+def _taper_reference():
+    Lt = TAPER["length"]
+    b = lambda x: TAPER["width_root"] + (TAPER["width_tip"] - TAPER["width_root"]) * (x + Lt) / Lt  # noqa: E731
+    h = lambda x: TAPER["height_root"] + (TAPER["height_tip"] - TAPER["height_root"]) * (x + Lt) / Lt  # noqa: E731
+    J = np.vectorize(lambda x: cf.rectangle_torsion(b(x), h(x)))
+    return cf.castigliano_compliance(Lt, E, G, lambda x: b(x) * h(x), lambda x: b(x) * h(x) ** 3 / 12,
+                                     lambda x: h(x) * b(x) ** 3 / 12, J)
+
+
+def test_taper_converges_as_n_squared():
+    ref = _taper_reference()
+    ns = np.array([2, 4, 8])
+    entries = [(0, 0), (1, 1), (2, 2), (5, 5), (1, 5), (2, 4)]
+    errs = []
+    for n in ns:
+        C = multibeam("taper", TAPER, E, NU, n=int(n), theory="euler", elements=60).matrix
+        errs.append([abs(C[ij] / ref[ij] - 1) for ij in entries])
+    errs = np.array(errs)
+    for k, ij in enumerate(entries):
+        rate = -np.polyfit(np.log(ns[1:]), np.log(errs[1:, k]), 1)[0]   # the asymptotic range 4 → 8
+        assert 1.8 < rate < 2.2, (ij, errs[:, k], rate)
+    assert np.all(np.diff(errs, axis=0) < 0)
+    assert errs[-1].max() < 0.01
+    # torsion: the same trend until the section FE noise (~2e-3 at 60 triangles)
+    assert C[3, 3] == pytest.approx(ref[3, 3], rel=0.01)
+
+
+def test_bad_settings():
+    with pytest.raises(InputError, match="n = 0"):
+        multibeam("box", BOX, E, NU, n=0)
+    with pytest.raises(InputError, match="breaks"):
+        multibeam("box", BOX, E, NU, breaks=(-300.0, -100.0, -200.0, 0.0))
+    with pytest.raises(InputError, match="breaks"):
+        multibeam("box", BOX, E, NU, breaks=(-250.0, 0.0))
+    with pytest.raises(InputError, match="stations"):
+        multibeam("box", BOX, E, NU, breaks=(-300.0, 0.0), stations=(-310.0,))
