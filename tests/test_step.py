@@ -3,8 +3,8 @@ family's compliance; placement, the block reference body, and one-line errors.
 
 Reference: the same solid built by the family itself (box, parallelogram_bar), meshed with the
 same settings and solved with the same reference model.  The two runs mesh the same CAD but not
-the same mesh (the STEP round trip renumbers and re-orients the OCC entities, and gmsh's HXT is
-not bit-reproducible on 2 threads), so they differ by the FE discretisation noise of the coarse
+the same mesh (the STEP round trip renumbers and re-orients the OCC entities and surfaces, so
+gmsh meshes them in another order), so they differ by the FE discretisation noise of the coarse
 mesh, not by a modelling difference.  Measured on the 300×20×10 bar at 5 mm (≈ 17 k DOF, P2):
 ≤ 3e-4 on torsion, ≤ 2e-5 elsewhere.  We compare the compliances scaled to unit diagonal
 (``C_ij / √(C_ii C_jj)``, unit-consistent across the force/moment blocks) with
