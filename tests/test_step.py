@@ -281,3 +281,27 @@ def test_bundled_step_example_equals_its_family():
     a = compliance(family("step"), spec.params, size=8.0, reference="block", block=blk)
     b = compliance(family("orthoglide_foot"), foot.params, size=8.0, reference="block", block=blk)
     assert_same_compliance(a, b, rtol=FOOT_RTOL)
+
+
+def test_several_solids_are_made_conformal(tmp_path, box_rigid):
+    # Two boxes of 150 mm sharing a face (an assembly of two bodies) act as the one 300 mm bar.
+    def make(occ):
+        occ.addBox(-L, -B / 2, -H / 2, L / 2, B, H)
+        occ.addBox(-L / 2, -B / 2, -H / 2, L / 2, B, H)
+
+    path = write_step(tmp_path / "two.step", make)
+    fam = family("step")
+    p = check_params(fam, _raw(path))
+    assert_same_compliance(compliance(fam, p, size=5.0, reference="rigid"), box_rigid)
+
+
+def test_any_selector_takes_the_union(box_step):
+    fam = family("step")
+    p = check_params(fam, _raw(box_step, clamp={"any": [plane((-L, 0, 0), (1, 0, 0)),
+                                                        plane((0, -B / 2, 0), (0, 1, 0))]}))
+    mesh = generate(fam, p, MeshOptions(size=10.0))
+    xyz = mesh.nodes[mesh.clamp_nodes]
+    on_end = np.abs(xyz[:, 0] + L) < 1e-6
+    on_side = np.abs(xyz[:, 1] + B / 2) < 1e-6
+    assert np.all(on_end | on_side)  # nothing else clamped
+    assert on_end.sum() > 4 and (on_side & ~on_end).sum() > 4  # both faces clamped
