@@ -165,3 +165,31 @@ def test_bad_settings():
         multibeam("box", BOX, E, NU, breaks=(-250.0, 0.0))
     with pytest.raises(InputError, match="stations"):
         multibeam("box", BOX, E, NU, breaks=(-300.0, 0.0), stations=(-310.0,))
+
+
+@pytest.mark.slow
+def test_taper_multibeam_tends_to_fea():
+    # Reference: P2 FEA of the tapered bar (clamp at the root face, stiff pseudo-rigid block on the
+    # tip face), ~25 k DOF.  The multi-beam error must fall with N on the axial and bending
+    # entries and end within 2.5 % at N = 8: what is left is beam theory's own error on a 3-D
+    # tapered solid (root restraint of Poisson contraction ~0.5 %, see measurements.md; the
+    # taper's slanted faces; the shear coefficient ~1 % of the shear share); measured ≤ 1.5 %.
+    # Torsion is not monotone (the FEA restrains warping at both ends): within 5 % at N = 8.
+    from linkfea.fit import compliance_from_cases
+    from linkfea.mesh import MeshOptions, block_for, generate
+    from linkfea.shapes import check_params, family
+    from linkfea.solve import SolveOptions, solve_unit_loads
+
+    fam = family("taper")
+    p = check_params(fam, TAPER)
+    mesh = generate(fam, p, MeshOptions(size=4.0, order=2), block=block_for(fam, p, "block"))
+    fea = compliance_from_cases(mesh, solve_unit_loads(mesh, E, NU, SolveOptions(reference="block"))).matrix
+    entries = [(0, 0), (1, 1), (2, 2), (4, 4), (5, 5), (1, 5), (2, 4)]
+    errs = []
+    for n in (1, 2, 4, 8):
+        C = multibeam(fam, p, E, NU, n=n, theory="timoshenko", elements=100).matrix
+        errs.append([abs(C[ij] / fea[ij] - 1) for ij in entries])
+    errs = np.array(errs)
+    assert np.all(np.diff(errs.max(axis=1)) < 0), errs
+    assert errs[-1].max() < 0.025, errs[-1]
+    assert C[3, 3] == pytest.approx(fea[3, 3], rel=0.05)
