@@ -130,6 +130,7 @@ class EntryInfo:
     model: str
     created: str
     bytes: int
+    mesh: str = "?"
 
 
 @dataclass(frozen=True)
@@ -329,9 +330,11 @@ class Cache:
                     p = self._read(entry)
                     spec = p.get("spec", {})
                     src = spec.get("source")
+                    m = spec.get("mesh", {})
+                    mesh = f"P{m.get('order', '?')} {m.get('size', '?'):g} mm" if "size" in m else "?"
                     out.append(EntryInfo(entry.name, label, Path(src).stem if src else spec.get("family", "?"),
                                          spec.get("family", "?"), spec.get("reference", {}).get("model", "?"),
-                                         p.get("provenance", {}).get("date", "?"), size))
+                                         p.get("provenance", {}).get("date", "?"), size, mesh))
                 except CacheError:
                     out.append(EntryInfo(entry.name, label, "<corrupt>", "?", "?", "?", size))
         return out

@@ -193,22 +193,21 @@ class _progress:
 @_errors
 def cache_list(cache_dir: Optional[Path] = _CACHE_DIR):
     """List the cached compliance entries (user cache, then bundled)."""
-    from rich.table import Table
-
     from .cache import default_cache
 
     cache = default_cache(cache_dir)
     entries = cache.list()
-    con = _console()
     if not entries:
-        con.print(f"no entries in {cache.root}")
+        print(f"no entries in {cache.root}")
         return
-    t = Table(title=f"{cache.root}", show_edge=False)
-    for col in ("key", "name", "family", "reference", "created", "bytes", "store"):
-        t.add_column(col)
-    for e in entries:
-        t.add_row(e.key[:12], e.name, e.family, e.model, e.created, str(e.bytes), e.store)
-    con.print(t)
+    rows = [("key", "name", "family", "mesh", "reference", "created", "bytes", "store")]
+    rows += [(e.key[:12], e.name, e.family, e.mesh, e.model, e.created.replace("T", " ")[:16], str(e.bytes),
+              e.store)
+             for e in entries]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    print(f"cache {cache.root}")
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
 
 
 @cache_app.command("show")
