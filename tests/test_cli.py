@@ -283,3 +283,17 @@ def test_unknown_solver_refused(tmp_path, box_file):
     r = runner.invoke(app, ["link", str(box_file), *COARSE, "--solver", "magic", "--cache", str(tmp_path / "c")])
     assert r.exit_code == 2 and "solver" in r.stderr and "pardiso" in r.stderr
     assert _entries(tmp_path / "c") == []
+
+
+def test_real_unbuildable_geometry_exit_1(tmp_path):
+    # A wall of 5e-9 mm: OpenCASCADE's cut leaves no solid; one line naming the file and the field.
+    geo = tmp_path / "thin.toml"
+    geo.write_text('[link]\nfamily = "tube"\nlength = 100.0\nouter_diameter = 20.0\ninner_diameter = 19.99999999\n'
+                   '[material]\nname = "steel"\n[mesh]\nsize = 5.0\n')
+    root = tmp_path / "c"
+    r = runner.invoke(app, ["link", str(geo), "--reference", "rigid", "--cache", str(root)])
+    assert r.exit_code == 1
+    line = r.stderr.strip()
+    assert "\n" not in line and line.startswith("error: gmsh could not build") and str(geo) in line
+    assert "link.inner_diameter" in line
+    assert _entries(root) == []

@@ -42,7 +42,11 @@ def _ring(occ, x0: float, dx: float, ro: float, ri: float) -> int:
         return outer
     inner = occ.addCylinder(x0, 0.0, 0.0, dx, 0.0, 0.0, ri)
     out, _ = occ.cut([(3, outer)], [(3, inner)])
-    return out[0][1]
+    vols = [t for d, t in out if d == 3]
+    if len(vols) != 1:
+        raise RuntimeError(f"cutting the bore left {len(vols)} solids (link.inner_diameter = {2 * ri!r} "
+                           f"too close to outer_diameter = {2 * ro!r}?)")
+    return vols[0]
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
