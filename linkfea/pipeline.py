@@ -67,8 +67,6 @@ logger = logging.getLogger(__name__)
 LINK_MODELS = ("fea", "beam", "beam_euler", "multibeam", "explicit")
 #: Models built by default for a link given by its geometry.
 DEFAULT_GEOMETRY_MODELS = ("fea", "beam", "multibeam")
-#: Manipulator types when the assembly registry cannot be imported.
-FALLBACK_MANIPULATOR_TYPES = ("puu", "orthoglide", "delta")
 #: Parallelogram models of the parallelogram machines.
 PARALLELOGRAM_MODELS = ("numeric", "analytic")
 #: Default number of multi-beam segments.
@@ -233,20 +231,10 @@ def _matrix6(v, src, fld) -> np.ndarray:
 
 
 def manipulator_types() -> tuple[str, ...]:
-    """Valid manipulator types: the assembly registry's when it is importable."""
-    try:
-        from .assemble import manipulators as reg  # noqa: WPS433
+    """Valid manipulator types (the registry :data:`linkfea.assemble.manipulators.MANIPULATORS`)."""
+    from .assemble.manipulators import MANIPULATORS
 
-        names = getattr(reg, "NAMES", None) or getattr(reg, "TYPES", None)
-        if names is None and hasattr(reg, "names"):
-            names = reg.names()
-        if names is None and hasattr(reg, "REGISTRY"):
-            names = tuple(reg.REGISTRY)
-        if names:
-            return tuple(names)
-    except ImportError:
-        pass
-    return FALLBACK_MANIPULATOR_TYPES
+    return tuple(MANIPULATORS)
 
 
 def _study_section(raw, src):
@@ -635,25 +623,78 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
     return LinkModelResult(entry.name, "fea", np.asarray(res.compliance, float), MappingProxyType(prov))
 
 
-def _beam(entry: LinkEntry, model: str) -> LinkModelResult:
-    from . import models
+#: Version of the cached beam-model payloads (bump when the beam models change meaning).
+BEAM_CACHE_SCHEMA = 1
+#: Libraries whose versions key the cached beam models.
+BEAM_KEY_LIBRARIES = ("linkfea", "sectionproperties", "trimesh", "shapely", "gmsh", "numpy", "scipy")
+
+
+def _beam_store(cache):
+    """The store of beam-model results: ``<cache root>/models`` (not listed by ``linkfea cache list``)."""
+    if cache is False:
+        return None
+    from .cache import Cache, default_cache
+
+    if isinstance(cache, Cache):
+        root = cache.root
+    elif cache is None:
+        root = default_cache().root
+    else:
+        root = Path(cache)
+    return Cache(root / "models", bundled=())
+
+
+def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from .cache import key_of
+
+    vers = {}
+    for d in BEAM_KEY_LIBRARIES:
+        try:
+            vers[d] = version(d)
+        except PackageNotFoundError:
+            vers[d] = None
+    c = spec.canonical()
+    return key_of({"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
+                   "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
+                   "versions": vers})
+
+
+def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     from .shapes import family
 
     spec = _link_spec(entry)
-    fam = family(spec.family)
     t0 = time.perf_counter()
     E, nu = spec.material.E, spec.material.nu
     if model == "multibeam":
-        C = models.multibeam_compliance(fam, dict(spec.params), E, nu, segments=entry.multibeam_segments)
         settings = {"segments": entry.multibeam_segments, "theory": "timoshenko"}
     else:
-        theory = "euler" if model == "beam_euler" else "timoshenko"
-        C = models.single_beam(fam, dict(spec.params), E, nu, theory=theory)
-        settings = {"theory": theory}
-    C = np.asarray(getattr(C, "compliance", C), float)
-    prov = {"source": str(entry.geometry), "settings": settings, "E": E, "nu": nu,
-            "seconds": time.perf_counter() - t0}
-    return LinkModelResult(entry.name, model, C, MappingProxyType(prov))
+        settings = {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
+    store = _beam_store(cache)
+    key = _beam_key(spec, model, settings)
+    payload = store.get(key) if store is not None else None
+    cached = payload is not None
+    if payload is None:
+        from . import models
+
+        fam = family(spec.family)
+        if model == "multibeam":
+            bm = models.multibeam(fam, dict(spec.params), E, nu, n=entry.multibeam_segments, theory="timoshenko")
+        else:
+            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
+        payload = {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
+                   "spec": spec.to_dict(), "model": model, "settings": settings}
+        if store is not None:
+            from .errors import CacheError
+
+            try:
+                store.put(key, payload)
+            except CacheError as exc:  # pragma: no cover - disk trouble: compute next time
+                logger.warning("beam model not cached: %s", exc)
+    prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
+            "nu": nu, "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
+    return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))
 
 
 def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = None, cache=None,
@@ -687,7 +728,7 @@ def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = Non
         elif m == "fea":
             r = _fea(e, fea, cache, progress)
         else:
-            r = _beam(e, m)
+            r = _beam(e, m, cache)
         logger.info("link %s, model %s: C resolved (%.2f s)", e.name, m, r.provenance.get("seconds", 0.0))
         out.setdefault(e.name, {})[m] = r
     _tick(progress, "links", 1.0)
@@ -712,136 +753,62 @@ def compare_links(links: Mapping[str, Mapping[str, LinkModelResult]]) -> dict[st
 # ----------------------------------------------------------------------------- assembly
 
 
-def _machine_class(mtype: str):
-    from .assemble import manipulators as reg
-
-    for name in ("manipulator_class", "get", "manipulator"):
-        fn = getattr(reg, name, None)
-        if callable(fn):
-            try:
-                return fn(mtype)
-            except TypeError:
-                continue
-    table = getattr(reg, "REGISTRY", None) or getattr(reg, "MANIPULATORS", None)
-    if table is not None:
-        return table[mtype]
-    raise ImportError("linkfea.assemble.manipulators has no registry lookup")  # pragma: no cover
-
-
 def build_machine(study: Study, entry: ManipulatorEntry, links: Mapping[str, Mapping[str, LinkModelResult]],
                   link_model: str):
     """The manipulator object of ``entry`` with the link compliances of ``link_model``.
 
     A link with the single model ``explicit`` supplies it whatever ``link_model`` is.
+    Built by :func:`linkfea.assemble.manipulators.build` (which validates the geometry keys).
     """
+    from .assemble.manipulators import build
+
     comp = {}
     for role, ln in entry.links.items():
         per = links[ln]
         comp[role] = (per[link_model] if link_model in per else per["explicit"]).compliance
-    kw = dict(entry.table.get("geometry", {}))
-    if "actuator_stiffness" in entry.table:
-        kw["actuator_stiffness"] = float(entry.table["actuator_stiffness"])
-    if "parallelogram" in entry.table:
-        kw["parallelogram"] = entry.table["parallelogram"]
-    for k, v in list(kw.items()):
-        if isinstance(v, list):
-            kw[k] = np.asarray(v, dtype=float)
-    cls = _machine_class(entry.type)
-    try:
-        return cls(foot_compliance=comp["foot"], leg_compliance=comp["leg"], **kw)
-    except TypeError as exc:  # an unknown geometry key
-        import dataclasses as dc
-
-        valid = [f.name for f in dc.fields(cls) if f.name not in ("foot_compliance", "leg_compliance")]
-        bad = [k for k in kw if k not in valid]
-        raise InputError(f"unknown key {bad[0] if bad else '?'!r} for a {entry.type} manipulator; valid keys: "
-                         f"{_choices(valid)}", source=str(study.source),
-                         field=f"manipulators.{entry.name}.geometry") from exc
-    except InputError as exc:
-        if exc.source is None:
-            raise InputError(exc.detail, source=str(study.source),
-                             field=f"manipulators.{entry.name}.{(exc.field or '').split('.', 1)[-1]}") from None
-        raise
+    t = entry.table
+    return build(entry.type, foot_compliance=comp["foot"], leg_compliance=comp["leg"],
+                 actuator_stiffness=t.get("actuator_stiffness"), parallelogram=t.get("parallelogram"),
+                 geometry=t.get("geometry"), source=str(study.source), field=f"manipulators.{entry.name}")
 
 
-def evaluate(machine, points) -> dict[str, np.ndarray]:
-    """K_m, C_m, rank, condition number and singular flag of ``machine`` at world ``points`` (P, 3).
-
-    Raises :class:`~linkfea.errors.KinematicsError` (posture and chain named) for a posture
-    outside the workspace.
-    """
-    from .assemble.jacobian import chain_jacobian
-    from .assemble.stiffness import chain_stiffness, manipulator_stiffness
-
-    chains = machine.chains(np.atleast_2d(np.asarray(points, float)))
-    ms = manipulator_stiffness([chain_stiffness(chain_jacobian(c)) for c in chains])
-    return {"K": np.asarray(ms.K), "C": np.asarray(ms.C), "rank": np.asarray(ms.rank),
-            "cond": np.asarray(ms.cond), "singular": np.asarray(ms.singular)}
+def _ascending(a: np.ndarray) -> np.ndarray:
+    return np.sort(np.asarray(a, float), axis=-1)
 
 
-def reachable(machine, points) -> np.ndarray:
-    """Boolean mask of the world ``points`` (P, 3) inside the workspace (rigid inverse kinematics)."""
-    from .errors import KinematicsError
-
-    pts = np.atleast_2d(np.asarray(points, float))
-    try:
-        machine.inverse_kinematics(pts)
-        return np.ones(len(pts), bool)
-    except KinematicsError:
-        pass
-    ok = np.zeros(len(pts), bool)
-    for i, p in enumerate(pts):  # only when some point is outside: IK alone, cheap
-        try:
-            machine.inverse_kinematics(p[None, :])
-            ok[i] = True
-        except KinematicsError:
-            pass
-    return ok
+def _convert_map(wm) -> WorkspaceMap:
+    """A :class:`linkfea.assemble.workspace.WorkspaceMap` as this module's flat :class:`WorkspaceMap`."""
+    shape = wm.reachable.shape
+    P = np.asarray(wm.points, float).reshape(-1, 3)
+    tr = _ascending(wm.translational.reshape(-1, 3))
+    rot = _ascending(wm.rotational.reshape(-1, 3))
+    ok = np.asarray(wm.reachable).reshape(-1)
+    if wm.kind == "diagonal":
+        return WorkspaceMap("diagonal", P, tr, rot, ok, coordinate=np.asarray(wm.coordinates[0], float))
+    axis = next(a for a in "xyz" if a not in wm.axes)
+    iu, iv = ("xyz".index(a) for a in wm.axes)
+    value = float(P[0, "xyz".index(axis)])
+    return WorkspaceMap("slice", P, tr, rot, ok, u=P[:, iu], v=P[:, iv], axis=axis, value=value,
+                        shape=tuple(shape))
 
 
-def _workspace_points(ws: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+def workspace_maps(machine, ws: Mapping[str, Any]) -> dict[str, WorkspaceMap]:
+    """The study's workspace maps of one machine (batched; points outside the workspace are NaN)."""
+    import warnings
+
+    from .assemble.workspace import diagonal_map, slice_map
+    from .errors import SingularityWarning
+
     out = {}
-    if "diagonal" in ws:
-        d = ws["diagonal"]
-        s = np.linspace(d["start"], d["stop"], d["points"])
-        out["diagonal"] = {"points": np.repeat(s[:, None], 3, axis=1), "coordinate": s}
-    if "slice" in ws:
-        d = ws["slice"]
-        g = np.linspace(d["range"][0], d["range"][1], d["points"])
-        U, V = np.meshgrid(g, g)
-        ax = "xyz".index(d["axis"])
-        others = [i for i in range(3) if i != ax]
-        P = np.empty((U.size, 3))
-        P[:, ax] = d["value"]
-        P[:, others[0]] = U.ravel()
-        P[:, others[1]] = V.ravel()
-        out["slice"] = {"points": P, "u": U.ravel(), "v": V.ravel(), "axis": d["axis"], "value": d["value"],
-                        "shape": U.shape}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SingularityWarning)  # a map may graze singular postures
+        if "diagonal" in ws:
+            d = ws["diagonal"]
+            out["diagonal"] = _convert_map(diagonal_map(machine, d["start"], d["stop"], d["points"]))
+        if "slice" in ws:
+            d = ws["slice"]
+            out["slice"] = _convert_map(slice_map(machine, d["axis"], d["value"], d["range"], d["points"]))
     return out
-
-
-def _principal_batch(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    Cs = 0.5 * (C + np.swapaxes(C, -1, -2))
-    return np.linalg.eigvalsh(Cs[:, :3, :3]), np.linalg.eigvalsh(Cs[:, 3:, 3:])
-
-
-def workspace_map(machine, spec: Mapping[str, Any], kind: str) -> WorkspaceMap:
-    """Principal compliances of ``machine`` over one workspace set (from :func:`_workspace_points`)."""
-    P = spec["points"]
-    ok = reachable(machine, P)
-    tr = np.full((len(P), 3), np.nan)
-    rot = np.full((len(P), 3), np.nan)
-    if np.any(ok):
-        import warnings
-
-        from .errors import SingularityWarning
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SingularityWarning)  # maps may graze singularities
-            res = evaluate(machine, P[ok])
-        tr[ok], rot[ok] = _principal_batch(res["C"])
-    extra = {k: spec[k] for k in ("coordinate", "u", "v", "axis", "value", "shape") if k in spec}
-    return WorkspaceMap(kind, P, tr, rot, ok, **extra)
 
 
 def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResult]], *,
@@ -854,13 +821,19 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
         ``assembly[manipulator][link_model][posture]`` -> :class:`PostureResult`.
     workspace : dict
         ``workspace[manipulator][link_model][kind]`` -> :class:`WorkspaceMap`.
+
+    Raises
+    ------
+    KinematicsError
+        A named posture is outside a manipulator's workspace (the study file, the manipulator,
+        the posture and the chain are named).
     """
+    from .assemble.workspace import evaluate
     from .compare import principal_compliances
     from .errors import KinematicsError
 
     assembly: dict = {}
     workspace: dict = {}
-    sets = _workspace_points(study.workspace)
     jobs = [(e, lm) for e in study.manipulators.values() for lm in e.link_models]
     for i, (e, lm) in enumerate(jobs):
         _tick(progress, f"assemble {e.name} with {lm} links", i / max(len(jobs), 1))
@@ -869,13 +842,16 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
         try:
             res = evaluate(machine, pts)
         except KinematicsError as exc:
-            raise KinematicsError(f"{study.source}: manipulators.{e.name}: {exc}") from None
+            raise KinematicsError(f"{study.source}: manipulators.{e.name} (postures {', '.join(e.postures)}): "
+                                  f"{exc}") from None
+        ms = res.stiffness
         per = {}
         for j, pn in enumerate(e.postures):
-            per[pn] = PostureResult(pn, pts[j], res["K"][j], res["C"][j], principal_compliances(res["C"][j]),
-                                    int(res["rank"][j]), float(res["cond"][j]), bool(res["singular"][j]))
+            C = np.asarray(ms.C[j], float)
+            per[pn] = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, principal_compliances(C),
+                                    int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]))
         assembly.setdefault(e.name, {})[lm] = per
-        workspace.setdefault(e.name, {})[lm] = {k: workspace_map(machine, v, k) for k, v in sets.items()}
+        workspace.setdefault(e.name, {})[lm] = workspace_maps(machine, study.workspace)
     _tick(progress, "assemble", 1.0)
     return assembly, workspace
 
@@ -1046,10 +1022,8 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
     out = Path(out_dir) if out_dir is not None else default_out_dir(study)
     t = time.perf_counter()
     _tick(progress, "reports", None)
-    timings["report"] = 0.0
-    timings["total"] = time.perf_counter() - t0
+    timings["total_before_reports"] = time.perf_counter() - t0
     prov["timings"] = timings
     files = write_outputs(result, out)
-    timings["report"] = time.perf_counter() - t
     logger.info("study %s written to %s in %.1f s", study.name, out, time.perf_counter() - t0)
     return RunOutput(result, out.resolve(), tuple(files))

@@ -6,8 +6,8 @@
 * :func:`diagonal_plot` — per manipulator, the largest principal translational (mm/N) and
   rotational (rad/(N·mm)) compliance along the workspace diagonal x = y = z, one line per
   link model, the named postures marked;
-* :func:`slice_plot` — per manipulator and link model, the same two figures over a plane
-  slice of the workspace (filled contours; postures outside the workspace blank).
+* :func:`slice_plot` — per manipulator, the same two figures over a plane slice of the
+  workspace, one column per link model (filled contours; postures outside the workspace blank).
 
 :func:`draw_all` draws every plot of a :class:`linkfea.pipeline.StudyResult` into a folder
 and returns a list of :class:`Figure` (file name, title, caption) for the reports.
@@ -44,7 +44,7 @@ def _figure(w, h):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure as MplFigure
 
-    fig = MplFigure(figsize=(w, h), dpi=DPI, layout="constrained")
+    fig = MplFigure(figsize=(w, h), dpi=DPI)  # no layout engine: constrained layout costs ~1 s a figure
     FigureCanvasAgg(fig)
     return fig
 
@@ -68,8 +68,9 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
     """
     models = list(comparisons)
     n = max(len(models), 1)
-    fig = _figure(4.2 * n, 4.0)
+    fig = _figure(3.6 * n + 1.0, 3.9)
     axes = fig.subplots(1, n, squeeze=False)[0]
+    fig.subplots_adjust(left=0.07, right=0.86, bottom=0.12, top=0.84, wspace=0.3)
     vmax = max([float(np.max(np.abs(c.normalised))) for c in comparisons.values()] + [1e-3])
     im = None
     for ax, m in zip(axes, models):
@@ -83,7 +84,8 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
         ax.set_yticks(range(6), TWIST, fontsize=8)
         ax.set_title(f"{m} vs {c.reference_model}: headline {100 * c.headline:.1f} %", fontsize=9)
     if im is not None:
-        fig.colorbar(im, ax=list(axes), shrink=0.8, label="(C_model − C_fea)_ij / √(C_ii C_jj)")
+        cax = fig.add_axes([0.89, 0.15, 0.015, 0.66])
+        fig.colorbar(im, cax=cax).set_label("(C_model − C_fea)_ij / √(C_ii C_jj)", fontsize=7)
     fig.suptitle(f"link {link}: element-wise error (per cent)", fontsize=10)
     return _save(fig, path)
 
@@ -100,6 +102,7 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
     """
     fig = _figure(9.0, 3.6)
     ax_t, ax_r = fig.subplots(1, 2)
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.85, wspace=0.3)
     for model, wm in maps.items():
         s = wm.coordinate
         ax_t.plot(s, wm.translational[:, -1], label=model)
@@ -121,28 +124,49 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
     return _save(fig, path)
 
 
-def slice_plot(manipulator: str, model: str, wm, path: Path) -> Path:
-    """Largest principal compliances over a plane slice (log10 colour scale)."""
-    fig = _figure(9.0, 3.8)
-    axes = fig.subplots(1, 2)
-    nv, nu = wm.shape
-    U = wm.u.reshape(nv, nu)
-    V = wm.v.reshape(nv, nu)
-    other = [a for a in "xyz" if a != wm.axis]
-    for ax, vals, label in (
-        (axes[0], wm.translational[:, -1], "log10 max translational compliance, mm/N"),
-        (axes[1], wm.rotational[:, -1], "log10 max rotational compliance, rad/(N·mm)"),
-    ):
-        Z = np.where(wm.valid, vals, np.nan).reshape(nv, nu)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            Z = np.log10(Z)
-        if np.any(np.isfinite(Z)):
-            cs = ax.contourf(U, V, np.ma.masked_invalid(Z), levels=15, cmap="viridis")
-            fig.colorbar(cs, ax=ax, label=label, shrink=0.9)
-        ax.set_xlabel(f"{other[0]}, mm")
-        ax.set_ylabel(f"{other[1]}, mm")
-        ax.set_aspect("equal")
-    fig.suptitle(f"{manipulator} ({model} links): slice {wm.axis} = {wm.value:g} mm", fontsize=10)
+def slice_plot(manipulator: str, maps: Mapping, path: Path) -> Path:
+    """Largest principal compliances over a plane slice (log10 colour scale), one column per link model.
+
+    Parameters
+    ----------
+    maps
+        ``link_model -> WorkspaceMap`` of kind ``"slice"`` (same plane and grid).
+    """
+    models = list(maps)
+    n = len(models)
+    fig = _figure(3.0 * n + 1.2, 5.6)
+    axes = fig.subplots(2, n, squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.86, bottom=0.09, top=0.88, wspace=0.35, hspace=0.45)
+    first = maps[models[0]]
+    other = [a for a in "xyz" if a != first.axis]
+    for row, (attr, label) in enumerate((("translational", "log10 max translational compliance, mm/N"),
+                                         ("rotational", "log10 max rotational compliance, rad/(N·mm)"))):
+        Zs = []
+        for m in models:
+            wm = maps[m]
+            vals = np.where(wm.valid, getattr(wm, attr)[:, -1], np.nan)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                Zs.append(np.log10(vals).reshape(wm.shape))
+        finite = np.concatenate([z[np.isfinite(z)] for z in Zs] + [np.array([])])
+        if finite.size == 0:
+            continue
+        lo, hi = float(finite.min()), float(finite.max())
+        levels = np.linspace(lo, hi if hi > lo else lo + 1e-9, 15)
+        cs = None
+        for col, (m, Z) in enumerate(zip(models, Zs)):
+            wm = maps[m]
+            ax = axes[row, col]
+            U, V = wm.u.reshape(wm.shape), wm.v.reshape(wm.shape)
+            cs = ax.contourf(U, V, np.ma.masked_invalid(Z), levels=levels, cmap="viridis")
+            ax.set_title(f"{m} links", fontsize=8)
+            ax.set_xlabel(f"{other[0]}, mm", fontsize=7)
+            ax.set_ylabel(f"{other[1]}, mm", fontsize=7)
+            ax.tick_params(labelsize=7)
+            ax.set_aspect("equal")
+        if cs is not None:
+            cax = fig.add_axes([0.89, 0.55 - 0.47 * row, 0.02, 0.33])
+            fig.colorbar(cs, cax=cax).set_label(label, fontsize=7)
+    fig.suptitle(f"{manipulator}: workspace slice {first.axis} = {first.value:g} mm", fontsize=10)
     return _save(fig, path)
 
 
@@ -165,11 +189,12 @@ def draw_all(result, out_dir: Path) -> list[Figure]:
             figs.append(Figure(f, f"{manip}: along the workspace diagonal",
                                "Largest principal translational and rotational compliance of C_m, "
                                "per link model.", "workspace"))
-        for m, maps in per_model.items():
-            if "slice" in maps:
-                f = f"{manip}_{m}_slice.png"
-                slice_plot(manip, m, maps["slice"], out_dir / f)
-                figs.append(Figure(f, f"{manip} with {m} links: workspace slice",
-                                   "Largest principal compliances over a plane slice (log10).", "workspace"))
+        sl = {m: maps["slice"] for m, maps in per_model.items() if "slice" in maps}
+        if sl:
+            f = f"{manip}_slice.png"
+            slice_plot(manip, sl, out_dir / f)
+            figs.append(Figure(f, f"{manip}: workspace slice",
+                               "Largest principal translational (top) and rotational (bottom) compliance over a "
+                               "plane slice, log10, per link model; blank: outside the workspace.", "workspace"))
     logger.info("drew %d plots into %s", len(figs), out_dir)
     return figs
