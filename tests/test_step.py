@@ -305,3 +305,29 @@ def test_any_selector_takes_the_union(box_step):
     on_side = np.abs(xyz[:, 1] + B / 2) < 1e-6
     assert np.all(on_end | on_side)  # nothing else clamped
     assert on_end.sum() > 4 and (on_side & ~on_end).sum() > 4  # both faces clamped
+
+
+def test_box_selector_with_an_oblique_placement_is_refused(box_step):
+    # A box selector cannot be rotated into the link frame exactly: refused, not enlarged.
+    c = np.cos(0.3)
+    s = np.sin(0.3)
+    placement = {"origin": [0, 0, 0], "x_axis": [c, s, 0]}
+    with pytest.raises(InputError) as e:
+        check_params(family("step"), _raw(box_step, placement=placement,
+                                           clamp={"box": {"lo": [-301, -11, -6], "hi": [-299, 11, 6]}}))
+    assert "link.clamp" in _one_line(e)
+
+
+def test_length_defaults_to_the_parts_extent(placed_box_step):
+    # The placed box reaches x = -300 in the link frame: the default length is 300 mm (tight bounds).
+    fam = family("step")
+    p = check_params(fam, {
+        "file": placed_box_step,
+        "clamp": plane(O_CAD + R_CAD @ [-L, 0, 0], R_CAD[:, 0]),
+        "reference": plane(O_CAD, R_CAD[:, 0]),
+        "placement": {"origin": list(O_CAD), "x_axis": list(R_CAD[:, 0]), "y_axis": list(R_CAD[:, 1])},
+    })
+    with gmsh_session():
+        sb = fam.build(p)
+    assert sb.length == pytest.approx(L, abs=1e-6)
+    assert sb.volume == pytest.approx(L * B * H, rel=1e-9)

@@ -88,6 +88,13 @@ def normalise(p: dict, *, source: str | None = None) -> dict:
     out["file_sha256"] = digest
     if p["placement"] is not None:
         out["placement"] = _check_placement(p["placement"], source)
+        R, o = frame(out["placement"])
+        for name in ("clamp", "reference"):
+            try:
+                transform_selector(make_selector(out[name]), R, o)
+            except ValueError as exc:
+                raise InputError(f"{exc}; use a plane or cylinder selector, or a placement whose axes "
+                                 "are CAD axes", source=source, field=f"link.{name}") from None
     return out
 
 
@@ -177,6 +184,7 @@ def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
         if not matched[name]:
             raise GeometryError(f"{path}: link.{name}: the selector {p[name]} matches none of the "
                                 f"part's {len(cands)} boundary surfaces")
+    gmsh.option.setNumber("Geometry.OCCBoundsUseStl", 1)  # tight boxes (OCC's own are padded)
     xmin = min(gmsh.model.getBoundingBox(3, t)[0] for t in vols)
     length = p["length"] if p["length"] is not None else -xmin
     if length <= 0:
