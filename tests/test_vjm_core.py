@@ -469,3 +469,32 @@ def test_eq12_refuses_overconstrained():
               for c in _closed_chains(P=1)]        # 3 passive coordinates each: 18 × 15
     with pytest.raises(InputError, match=r"18×15.*overconstrained"):
         manipulator_stiffness_eq12([chain_jacobian(c) for c in chains])
+
+
+# --------------------------------------------------------------------------------------------
+# batching: blocks of postures and the two rank-aware routes give the same numbers
+# --------------------------------------------------------------------------------------------
+def test_chunked_evaluation_equals_single_block():
+    chains = _puu_like(P=7)
+    for ch in chains:
+        a, b = chain_jacobian(ch, chunk=3), chain_jacobian(ch)
+        np.testing.assert_array_equal(a.J_theta, b.J_theta)
+        np.testing.assert_array_equal(a.J_q, b.J_q)
+        ka, kb = chain_stiffness(a, chunk=2), chain_stiffness(b)
+        np.testing.assert_allclose(ka.K, kb.K, rtol=0, atol=1e-12 * np.abs(kb.K).max())
+
+
+@pytest.mark.parametrize("case", ["generic", "wrist-singular", "puu"])
+def test_projector_route_equals_svd_route(case):
+    if case == "generic":
+        jac = chain_jacobian(generic_chain(3))
+    elif case == "puu":
+        jac = chain_jacobian(_puu_like(P=4)[1])
+    else:
+        rng = np.random.default_rng(11)
+        jac = chain_jacobian(Chain((Fixed(translation(0, 0, 200)), Spring(compliance=_spd(rng)),
+                                    Fixed(translation(50, 0, 0)), Joint("revolute", "z", 0.3),
+                                    Joint("revolute", "y", 0.0), Joint("revolute", "z", -0.7))))
+    a, b = chain_stiffness(jac, method="projector"), chain_stiffness(jac, method="svd")
+    np.testing.assert_array_equal(a.rank_q, b.rank_q)
+    assert _rel(a.K, b.K) < LINALG_RTOL

@@ -94,12 +94,22 @@ def rotation(axis, angle) -> np.ndarray:
     """
     a = axis_vector(axis)
     ang = np.asarray(angle, dtype=float)
-    K = _skew_batch(a)
-    s, c = np.sin(ang)[..., None, None], np.cos(ang)[..., None, None]
-    R = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    s, c = np.sin(ang), np.cos(ang)
     T = np.zeros(ang.shape + (4, 4))
-    T[..., :3, :3] = R
     T[..., 3, 3] = 1.0
+    k = np.flatnonzero(np.abs(a) == 1.0)
+    if k.size == 1:                                   # ±x, ±y, ±z: fill the plane rotation
+        i = int(k[0])
+        j, l = (i + 1) % 3, (i + 2) % 3
+        sg = a[i]
+        T[..., i, i] = 1.0
+        T[..., j, j] = T[..., l, l] = c
+        T[..., j, l] = -sg * s
+        T[..., l, j] = sg * s
+        return T
+    K = _skew_batch(a)
+    T[..., :3, :3] = (c[..., None, None] * np.eye(3) + s[..., None, None] * K
+                      + (1.0 - c)[..., None, None] * np.outer(a, a))
     return T
 
 

@@ -44,9 +44,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chain import SPRING_COORDS, Chain, Fixed, Joint, Spring
+from .chain import SPRING_COORDS, Chain, Fixed, Joint, Spring, rotation, translation
 
 logger = logging.getLogger(__name__)
+
+#: Postures per block in the batched kernels (cache-sized; a speed setting only).
+CHUNK = 2048
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,13 +64,14 @@ class ChainJacobian:
         Twist of the end point per virtual-spring coordinate (world, see module docstring).
     J_q : (P, 6, n_q)
         Twist per passive coordinate.
-    C_theta : (P, n_theta, n_theta)
-        Block-diagonal compliance of the virtual springs (``K_θ⁻¹``; the pseudo-inverse
-        on the range for singular stiffness springs), local frames.
+    C_blocks : tuple of (1 or P, k, k) arrays
+        The compliance blocks of ``K_θ⁻¹`` (k = 1 for an actuator, 6 for a spring; the
+        pseudo-inverse on the range for singular stiffness springs), local frames;
+        ``C_theta`` assembles the full (P, n_theta, n_theta) block-diagonal matrix.
     theta_labels, q_labels : tuple of str
         ``"<element name>:<coordinate>"`` per column.
     theta_blocks : tuple of (element index, slice)
-        Which columns of ``J_theta`` belong to which element.
+        Which columns of ``J_theta`` belong to which element (same order as ``C_blocks``).
     name : str
         The chain's name.
     """
@@ -75,7 +79,7 @@ class ChainJacobian:
     pose: np.ndarray
     J_theta: np.ndarray
     J_q: np.ndarray
-    C_theta: np.ndarray
+    C_blocks: tuple
     theta_labels: tuple
     q_labels: tuple
     theta_blocks: tuple
@@ -90,6 +94,15 @@ class ChainJacobian:
     def batch(self) -> int:
         return self.pose.shape[0]
 
+    @property
+    def C_theta(self) -> np.ndarray:
+        """Full block-diagonal ``K_θ⁻¹`` (P, n_theta, n_theta) (memory: P n² floats)."""
+        n = self.J_theta.shape[2]
+        C = np.zeros((self.batch, n, n))
+        for (_, sl), c in zip(self.theta_blocks, self.C_blocks):
+            C[:, sl, sl] = c
+        return C
+
 
 def _label(e, i: int) -> str:
     return e.name or f"{type(e).__name__.lower()}{i}"
@@ -99,13 +112,18 @@ def _bcast(a: np.ndarray, P: int, tail: tuple) -> np.ndarray:
     return np.broadcast_to(a, (P,) + tail)
 
 
-def _element_transforms(chain: Chain, P: int, dtheta=None, dq=None):
-    """Per-element transforms (P, 4, 4), with optional perturbations of the coordinates."""
+def _sl(a: np.ndarray, sl, batched_ndim: int) -> np.ndarray:
+    """Slice a possibly batched element array."""
+    return a[sl] if (sl is not None and a.ndim == batched_ndim) else a
+
+
+def _element_transforms(chain: Chain, P: int, dtheta=None, dq=None, sl=None):
+    """Per-element transforms ((P|1), 4, 4) for postures ``sl``, optionally perturbed."""
     it, iq = 0, 0
     out = []
     for i, e in enumerate(chain.elements):
         if isinstance(e, Fixed):
-            T = e.T
+            T = _sl(e.T, sl, 3)
         elif isinstance(e, Joint):
             dv = 0.0
             if e.role == "actuated":
@@ -116,19 +134,20 @@ def _element_transforms(chain: Chain, P: int, dtheta=None, dq=None):
                 if dq is not None:
                     dv = dq[:, iq]
                 iq += 1
-            T = e.transform(dv)
+            v = _sl(e.value, sl, 1) + dv
+            T = rotation(e.axis, v) if e.kind == "revolute" else translation(*(e.axis[k] * v for k in range(3)))
         else:
             m = e.null.shape[-1]
             th = None
             if dtheta is not None:
                 th = dtheta[:, it:it + 6]
             if dq is not None and m:
-                extra = np.einsum("...ij,pj->pi", e.null, dq[:, iq:iq + m])
+                extra = np.einsum("...ij,pj->pi", _sl(e.null, sl, 3), dq[:, iq:iq + m])
                 th = extra if th is None else th + extra
             it += 6
             iq += m
             T = e.transform(th)
-        out.append(_bcast(T, P, (4, 4)))
+        out.append(T)
     return out
 
 
@@ -159,11 +178,18 @@ def chain_pose(chain: Chain, *, dtheta=None, dq=None) -> np.ndarray:
     T = np.broadcast_to(np.eye(4), (P, 4, 4))
     for E in _element_transforms(chain, P, dtheta, dq):
         T = T @ E
-    return T
+    return np.ascontiguousarray(T)
 
 
-def chain_jacobian(chain: Chain) -> ChainJacobian:
+def chain_jacobian(chain: Chain, *, chunk: int = CHUNK) -> ChainJacobian:
     """J_θ, J_q and the spring compliances of ``chain`` at its (batched) nominal values.
+
+    Parameters
+    ----------
+    chain
+        The chain (batched or not).
+    chunk
+        Postures per block: the work is done in cache-sized blocks (a speed setting only).
 
     Returns
     -------
@@ -183,60 +209,101 @@ def chain_jacobian(chain: Chain) -> ChainJacobian:
     ([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     """
     P = chain.batch
-    Ts = _element_transforms(chain, P)
-    # prefix products: A[k] = E_1 ... E_k (frame after element k at its nominal value)
-    A = []
-    T = np.broadcast_to(np.eye(4), (P, 4, 4))
-    for E in Ts:
-        T = T @ E
-        A.append(T)
-    p_end = T[:, :3, 3]
-
-    th_cols, q_cols, th_labels, q_labels, blocks, comps = [], [], [], [], [], []
-    it = 0
+    n_th = n_q = 0
+    th_labels, q_labels, blocks, comps = [], [], [], []
     for i, e in enumerate(chain.elements):
         lab = _label(e, i)
-        if isinstance(e, Fixed) or (isinstance(e, Joint) and e.role == "locked"):
-            continue
-        R1, p1 = A[i][:, :3, :3], A[i][:, :3, 3]
-        if isinstance(e, Joint):
-            cols = _world_columns(R1, p1, p_end, e.twist[None, :, None])
-            if e.role == "actuated":
-                th_cols.append(cols)
-                th_labels.append(f"{lab}:q")
-                comps.append(np.full((P, 1, 1), 1.0 / e.stiffness))
-                blocks.append((i, slice(it, it + 1)))
-                it += 1
-            else:
-                q_cols.append(cols)
-                q_labels.append(f"{lab}:q")
-            continue
-        th_cols.append(_world_columns(R1, p1, p_end, np.eye(6)[None]))
-        th_labels.extend(f"{lab}:{c}" for c in SPRING_COORDS)
-        comps.append(_bcast(e.compliance_range, P, (6, 6)))
-        blocks.append((i, slice(it, it + 6)))
-        it += 6
-        m = e.null.shape[-1]
-        if m:
-            N = e.null if e.null.ndim == 3 else e.null[None]
-            q_cols.append(_world_columns(R1, p1, p_end, N))
+        if isinstance(e, Joint) and e.role == "actuated":
+            th_labels.append(f"{lab}:q")
+            comps.append(np.full((1, 1, 1), 1.0 / e.stiffness))
+            blocks.append((i, slice(n_th, n_th + 1)))
+            n_th += 1
+        elif isinstance(e, Joint) and e.role == "passive":
+            q_labels.append(f"{lab}:q")
+            n_q += 1
+        elif isinstance(e, Spring):
+            th_labels.extend(f"{lab}:{c}" for c in SPRING_COORDS)
+            Cr = e.compliance_range
+            comps.append(Cr if Cr.ndim == 3 else Cr[None])
+            blocks.append((i, slice(n_th, n_th + 6)))
+            n_th += 6
+            m = e.null.shape[-1]
             q_labels.extend(f"{lab}:free{j}" for j in range(m))
-
-    J_theta = np.concatenate(th_cols, axis=2) if th_cols else np.zeros((P, 6, 0))
-    J_q = np.concatenate(q_cols, axis=2) if q_cols else np.zeros((P, 6, 0))
-    n = J_theta.shape[2]
-    C = np.zeros((P, n, n))
-    for (_, sl), c in zip(blocks, comps):
-        C[:, sl, sl] = c
-    return ChainJacobian(pose=np.ascontiguousarray(T), J_theta=J_theta, J_q=J_q, C_theta=C,
+            n_q += m
+    pose = np.empty((P, 4, 4))
+    J_theta, J_q = np.empty((P, 6, n_th)), np.empty((P, 6, n_q))
+    for start in range(0, P, chunk):
+        sl = slice(start, min(P, start + chunk))
+        _fill(chain, sl, pose[sl], J_theta[sl], J_q[sl])
+    return ChainJacobian(pose=pose, J_theta=J_theta, J_q=J_q, C_blocks=tuple(comps),
                          theta_labels=tuple(th_labels), q_labels=tuple(q_labels),
                          theta_blocks=tuple(blocks), name=chain.name)
 
 
-def _world_columns(R1, p1, p_end, B) -> np.ndarray:
-    """Local unit twists ``B`` (·, 6, m) at frame (R1, p1) -> world twists of the end point (P, 6, m)."""
-    v = np.einsum("pij,qjm->pim", R1, B[:, :3, :]) if B.shape[0] == 1 else R1 @ B[:, :3, :]
-    w = np.einsum("pij,qjm->pim", R1, B[:, 3:, :]) if B.shape[0] == 1 else R1 @ B[:, 3:, :]
-    r = (p_end - p1)[:, :, None]                                        # (P, 3, 1)
-    cross = np.cross(w, r, axis=1)
-    return np.concatenate([v + cross, w], axis=1)
+def _fill(chain: Chain, sl: slice, pose, J_theta, J_q) -> None:
+    """Jacobian columns for the postures ``sl`` (written into the given views)."""
+    Pc = pose.shape[0]
+    T = None
+    A = []
+    for E in _element_transforms(chain, Pc, sl=sl if chain.batch > 1 else None):
+        T = E if T is None else T @ E
+        A.append(T)
+    T = np.eye(4) if T is None else T
+    pose[...] = T
+    p_end = pose[:, :3, 3]
+    it = iq = 0
+    for i, e in enumerate(chain.elements):
+        if isinstance(e, Fixed) or (isinstance(e, Joint) and e.role == "locked"):
+            continue
+        R1, p1 = A[i][..., :3, :3], A[i][..., :3, 3]
+        if isinstance(e, Joint):
+            B = e.twist[:, None]
+            if e.role == "actuated":
+                _world_columns(R1, p1, p_end, B, J_theta[:, :, it:it + 1])
+                it += 1
+            else:
+                _world_columns(R1, p1, p_end, B, J_q[:, :, iq:iq + 1])
+                iq += 1
+            continue
+        _world_columns(R1, p1, p_end, np.eye(6), J_theta[:, :, it:it + 6])
+        it += 6
+        m = e.null.shape[-1]
+        if m:
+            _world_columns(R1, p1, p_end, _sl(e.null, sl if chain.batch > 1 else None, 3), J_q[:, :, iq:iq + m])
+            iq += m
+
+
+def _world_columns(R1, p1, p_end, B, out) -> None:
+    """Local unit twists ``B`` at frame (R1, p1) -> world twists of the end point, into ``out``.
+
+    ``B`` is ``np.eye(6)`` (a spring), a (6, 1) joint twist, or (P, 6, m) / (6, m) null directions.
+    ``out`` is a (P, 6, m) view.
+    """
+    R1 = np.broadcast_to(R1, (out.shape[0], 3, 3))
+    r = p_end - p1                                                      # (P, 3)
+    rx, ry, rz = r[:, 0, None], r[:, 1, None], r[:, 2, None]
+    if B.ndim == 2 and B.shape == (6, 6) and np.array_equal(B, np.eye(6)):
+        out[:, :3, :3] = R1
+        out[:, 3:, :3] = 0.0
+        w = R1
+        out[:, 3:, 3:] = w
+        out[:, :3, 3:] = 0.0
+        dst = out[:, :3, 3:]
+    elif B.ndim == 2 and B.shape[1] == 1:
+        v, a = B[:3, 0], B[3:, 0]
+        out[:, :3, :] = (R1 @ v)[:, :, None] if np.any(v) else 0.0
+        if not np.any(a):
+            out[:, 3:, :] = 0.0
+            return
+        w = (R1 @ a)[:, :, None]
+        out[:, 3:, :] = w
+        dst = out[:, :3, :]
+    else:
+        w = R1 @ B[..., 3:, :]
+        out[:, :3, :] = R1 @ B[..., :3, :]
+        out[:, 3:, :] = w
+        dst = out[:, :3, :]
+    wx, wy, wz = w[:, 0, :], w[:, 1, :], w[:, 2, :]
+    dst[:, 0, :] += wy * rz - wz * ry                                   # ω × r
+    dst[:, 1, :] += wz * rx - wx * rz
+    dst[:, 2, :] += wx * ry - wy * rx

@@ -43,7 +43,8 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import InputError, KinematicsError, SingularityWarning, SolverError
-from .jacobian import ChainJacobian
+from .jacobian import CHUNK, ChainJacobian
+from .smalllinalg import spd_inverse
 
 logger = logging.getLogger(__name__)
 
@@ -115,9 +116,18 @@ class ChainStiffness:
     name: str = ""
 
 
-def spring_compliance_at_end(jac: ChainJacobian) -> np.ndarray:
-    """``S = J_θ C_θ J_θᵀ`` (P, 6, 6)."""
-    S = np.einsum("pik,pkl,pjl->pij", jac.J_theta, jac.C_theta, jac.J_theta, optimize=True)
+def spring_compliance_at_end(jac: ChainJacobian, sl: slice | None = None) -> np.ndarray:
+    """``S = J_θ C_θ J_θᵀ`` (P, 6, 6) (for the postures ``sl`` if given)."""
+    Jt = jac.J_theta if sl is None else jac.J_theta[sl]
+    S = np.zeros((Jt.shape[0], 6, 6))
+    for (_, cs), C in zip(jac.theta_blocks, jac.C_blocks):
+        J = Jt[:, :, cs]
+        if sl is not None and C.shape[0] > 1:
+            C = C[sl]
+        if cs.stop - cs.start == 1:
+            S += C * (J * _T(J))                               # 1-dof spring: c J Jᵀ
+        else:
+            S += (J @ C) @ _T(J)
     return _sym(S)
 
 
@@ -143,7 +153,29 @@ def _null_basis_of_JqT(J_q: np.ndarray, ell: np.ndarray, rtol: float):
     return N, mask, rank
 
 
-def chain_stiffness(jac: ChainJacobian, *, rtol: float = RANK_RTOL) -> ChainStiffness:
+def _gram_schmidt(Js: np.ndarray, rtol: float):
+    """Orthonormal basis of range(Js) (P, 6, m) as masked columns, twice-iterated Gram-Schmidt.
+
+    Columns are normalised first; a column whose residual norm is <= rtol is dependent (zero)."""
+    P, _, m = Js.shape
+    Q = np.zeros((P, 6, m))
+    rank = np.zeros(P, int)
+    for j in range(m):
+        v = Js[:, :, j].copy()
+        n0 = np.linalg.norm(v, axis=1)
+        v /= np.where(n0 > 0, n0, 1.0)[:, None]
+        if j:
+            for _ in range(2):
+                v -= (Q[:, :, :j] @ (_T(Q[:, :, :j]) @ v[:, :, None]))[:, :, 0]
+        n = np.linalg.norm(v, axis=1)
+        keep = (n > rtol) & (n0 > 0)
+        Q[:, :, j] = np.where(keep[:, None], v / np.where(keep, n, 1.0)[:, None], 0.0)
+        rank += keep
+    return Q, rank
+
+
+def chain_stiffness(jac: ChainJacobian, *, rtol: float = RANK_RTOL, method: str = "projector",
+                    chunk: int = CHUNK) -> ChainStiffness:
     """Rank-aware chain stiffness ``K_i = U (Uᵀ S U)⁻¹ Uᵀ`` (eq. 11).
 
     Parameters
@@ -151,7 +183,14 @@ def chain_stiffness(jac: ChainJacobian, *, rtol: float = RANK_RTOL) -> ChainStif
     jac
         The chain's Jacobians (:func:`~linkfea.assemble.jacobian.chain_jacobian`).
     rtol
-        Relative singular-value tolerance for the rank of ``J_q`` (scaled, column-normalised).
+        Relative tolerance for the rank of ``J_q`` (length-scaled, column-normalised).
+    method
+        ``"projector"`` (default, fast): Gram-Schmidt basis ``Q`` of range(J_q), projector
+        ``Π = I − QQᵀ`` onto null(J_qᵀ), ``K = Π (Π S Π + α QQᵀ)⁻¹ Π`` (equal to
+        ``U (UᵀSU)⁻¹ Uᵀ`` for any α > 0), batched Cholesky.  ``"svd"``: ``U`` from the SVD of
+        J_q, rank by relative singular values (the reference route).
+    chunk
+        Postures per block (cache-sized; a speed setting only).
 
     Raises
     ------
@@ -159,9 +198,37 @@ def chain_stiffness(jac: ChainJacobian, *, rtol: float = RANK_RTOL) -> ChainStif
         If the springs leave a constrained direction rigid (``Uᵀ S U`` singular): the chain
         would be infinitely stiff there — add a 6-dof spring to the chain.
     """
-    S = spring_compliance_at_end(jac)
+    if method not in ("projector", "svd"):
+        raise InputError(f"method = {method!r}: must be 'projector' or 'svd'")
+    P = jac.batch
+    K, S, rank = np.empty((P, 6, 6)), np.empty((P, 6, 6)), np.empty(P, int)
+    for start in range(0, P, chunk):
+        sl = slice(start, min(P, start + chunk))
+        K[sl], S[sl], rank[sl] = _chain_stiffness_block(jac, sl, rtol, method, start)
+    return ChainStiffness(K=K, S=S, rank_q=rank, point=jac.point.copy(), name=jac.name)
+
+
+def _chain_stiffness_block(jac: ChainJacobian, sl: slice, rtol: float, method: str, offset: int):
+    S = spring_compliance_at_end(jac, sl)
+    J_q = jac.J_q[sl]
     ell = _length_from_compliance(S)
-    N, mask, rank = _null_basis_of_JqT(jac.J_q, ell, rtol)
+    D = _scale_vec(ell)                                       # t = D t_s, f = D⁻¹ f_s
+    if method == "projector":
+        Di = 1.0 / D
+        F = Di[:, :, None] * Di[:, None, :]
+        Ss = S * F                                            # D⁻¹ S D⁻¹
+        Q, rank = _gram_schmidt(J_q * Di[:, :, None], rtol)
+        QQ = Q @ _T(Q)
+        Pi = np.eye(6) - QQ
+        alpha = np.trace(Ss, axis1=1, axis2=2) / 6.0
+        M = Pi @ Ss @ Pi + alpha[:, None, None] * QQ
+        Minv, piv = spd_inverse(M)
+        if np.all(piv > 1e-14):
+            # M⁻¹ = U (UᵀS_sU)⁻¹ Uᵀ + QQᵀ/α (block-diagonal in the basis [U, Q])
+            Ks = Minv - QQ / alpha[:, None, None]
+            return Ks * F, S, rank
+        logger.debug("chain %r: Cholesky route failed, falling back to SVD", jac.name)
+    N, mask, rank = _null_basis_of_JqT(J_q, ell, rtol)
     M = _T(N) @ S @ N                                         # = Uᵀ S_s U, mm/N throughout
     # fill the masked (range-of-J_q) diagonal so that one batched solve serves every rank
     free = mask.sum(axis=1)
@@ -172,10 +239,10 @@ def chain_stiffness(jac: ChainJacobian, *, rtol: float = RANK_RTOL) -> ChainStif
     if np.any(lam[:, 0] <= 1e-12 * lam[:, -1]):
         bad = int(np.argmin(lam[:, 0] / lam[:, -1]))
         raise SolverError(f"chain {jac.name!r}: the virtual springs leave a constrained direction rigid "
-                          f"at posture {bad} (relative eigenvalue {lam[bad, 0] / lam[bad, -1]:.3g}): the "
-                          f"chain stiffness is infinite there; add a 6-dof spring to the chain")
+                          f"at posture {offset + bad} (relative eigenvalue {lam[bad, 0] / lam[bad, -1]:.3g}): "
+                          f"the chain stiffness is infinite there; add a 6-dof spring to the chain")
     K = N @ np.linalg.solve(Mf, _T(N))
-    return ChainStiffness(K=_sym(K), S=S, rank_q=rank, point=jac.point.copy(), name=jac.name)
+    return _sym(K), S, rank
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,7 +272,9 @@ def chain_response(jac: ChainJacobian, cs: ChainStiffness, twist) -> ChainRespon
     t = np.broadcast_to(np.asarray(twist, dtype=float), (jac.batch, 6))
     f = np.einsum("pij,pj->pi", cs.K, t)
     tau = np.einsum("pji,pj->pi", jac.J_theta, f)
-    dth = np.einsum("pij,pj->pi", jac.C_theta, tau)
+    dth = np.zeros_like(tau)
+    for (_, sl), C in zip(jac.theta_blocks, jac.C_blocks):
+        dth[:, sl] = (C @ tau[:, sl, None])[:, :, 0]
     rest = t - np.einsum("pij,pj->pi", jac.J_theta, dth)
     if jac.J_q.shape[2]:
         dq = np.einsum("pij,pj->pi", np.linalg.pinv(jac.J_q, rcond=1e-12), rest)
