@@ -204,8 +204,13 @@ def cache_list(cache_dir: Optional[Path] = _CACHE_DIR):
     rows += [(e.key[:12], e.name, e.family, e.mesh, e.model, e.created.replace("T", " ")[:16], str(e.bytes),
               e.store)
              for e in entries]
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     print(f"cache {cache.root}")
+    _print_columns(rows)
+
+
+def _print_columns(rows) -> None:
+    """Plain text columns (no wrapping, whatever the terminal width), first row a header."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
 
@@ -329,15 +334,34 @@ def _stage(module: str, name: str):
 @app.command()
 @_errors
 def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.toml)."),
+             size: Optional[float] = typer.Option(None, "--size", help="Override every link's mesh size, mm."),
              cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
-    """Assemble the manipulators of a study from its (cached) link compliances."""
-    # LEAD: wire the final call here (linkfea.pipeline.load_study / resolve_links / assemble_study);
-    # until then this calls linkfea.pipeline.assemble(path, cache=...) if it exists.
+    """Assemble the manipulators of a study from its (cached) link compliances; print the principal
+    compliances at each posture (no report files: that is `linkfea run`)."""
+    # LEAD: wired to H6's linkfea.pipeline.load_study / resolve_links / assemble_study; adjust if they change.
     _setup_logging(verbose, quiet)
-    fn = _stage("linkfea.pipeline", "assemble")
-    result = fn(pipeline, cache=cache_dir)
-    if result is not None and quiet == 0:
-        _console().print(result)
+    load_study = _stage("linkfea.pipeline", "load_study")
+    resolve_links = _stage("linkfea.pipeline", "resolve_links")
+    assemble_study = _stage("linkfea.pipeline", "assemble_study")
+    from .cache import default_cache
+
+    con = _console()
+    study = load_study(pipeline)
+    overrides = {"size": size} if size is not None else {}
+    with _progress(con, enabled=quiet == 0) as progress:
+        links = resolve_links(study, fea_overrides=overrides, cache=default_cache(cache_dir), progress=progress)
+        assembly, _ = assemble_study(study, links, progress=progress)
+    if quiet:
+        return
+    rows = [("manipulator", "links", "posture", "principal translational, mm/N",
+             "principal rotational, rad/(N·mm)", "")]
+    for man, by_model in assembly.items():
+        for model, by_posture in by_model.items():
+            for posture, r in by_posture.items():
+                p = r.principal
+                rows.append((man, model, posture, " ".join(f"{v:.3e}" for v in p.translational),
+                             " ".join(f"{v:.3e}" for v in p.rotational), "singular" if r.singular else ""))
+    _print_columns(rows)
 
 
 @app.command()

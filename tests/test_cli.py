@@ -297,3 +297,14 @@ def test_real_unbuildable_geometry_exit_1(tmp_path):
     assert "\n" not in line and line.startswith("error: gmsh could not build") and str(geo) in line
     assert "link.inner_diameter" in line
     assert _entries(root) == []
+
+
+def test_assemble_and_run_report_bad_study_in_one_line(tmp_path):
+    # The study commands are wired to linkfea.pipeline; a bad study file is one line, exit 2, no output.
+    bad = tmp_path / "study.toml"
+    bad.write_text("[study\n")
+    for cmd in (["assemble", str(bad)], ["run", str(bad), "--out", str(tmp_path / "out")]):
+        r = runner.invoke(app, cmd)
+        assert r.exit_code == 2, r.output
+        assert r.stderr.startswith(f"error: {bad}: ") and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
