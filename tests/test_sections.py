@@ -128,7 +128,7 @@ def test_disconnected_parts_combine():
     assert s2.area == pytest.approx(2 * ref.A, rel=EXACT)
     assert s2.iy == pytest.approx(2 * ref.Iy, rel=EXACT)
     assert s2.iz == pytest.approx(2 * (ref.Iz + ref.A * 15.0**2), rel=EXACT)
-    assert s2.j == pytest.approx(2 * s1.j, rel=1e-4)
+    assert s2.j == pytest.approx(2 * ref.J, rel=J_TOL) and s1.j == pytest.approx(ref.J, rel=J_TOL)
     assert s2.centroid == pytest.approx((0.0, 0.0), abs=1e-9)
 
 

@@ -87,8 +87,9 @@ def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> Sect
     nu : float
         Poisson's ratio, for the shear coefficients.
     elements : int
-        Target number of section mesh triangles per part: the largest triangle area is
-        ``1.5 A / elements`` (the mesher's quality constraint adds more near small features).
+        Target number of section mesh triangles (all parts together): the largest triangle
+        area is ``1.5 A / elements`` (the mesher's quality constraint adds more near small
+        features).
         300 gives the torsion constant of a rectangle within about 2e-4 (600: 3e-5).
 
     Raises
@@ -113,11 +114,12 @@ def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
 
     shape = shapely_wkb.loads(wkb)
     parts = list(getattr(shape, "geoms", [shape]))
-    props = [_single(p, nu, elements) for p in parts]
+    max_area = 1.5 * shape.area / elements
+    props = [_single(p, nu, max_area) for p in parts]
     return props[0] if len(props) == 1 else _combine(props, nu)
 
 
-def _single(poly, nu: float, elements: int) -> SectionProperties:
+def _single(poly, nu: float, max_area: float) -> SectionProperties:
     from sectionproperties.analysis.section import Section
     from sectionproperties.pre.geometry import Geometry
     from sectionproperties.pre.pre import Material
@@ -125,7 +127,7 @@ def _single(poly, nu: float, elements: int) -> SectionProperties:
     mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
                    density=1.0, color="w")
     geom = Geometry(poly, material=mat)
-    geom.create_mesh(mesh_sizes=1.5 * poly.area / elements)
+    geom.create_mesh(mesh_sizes=max_area)
     sec = Section(geom)
     with warnings.catch_warnings(), _superlu():
         warnings.simplefilter("ignore", RuntimeWarning)
