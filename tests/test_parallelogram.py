@@ -161,3 +161,27 @@ def test_bad_geometry():
         parallelogram_stiffness(beam_compliance(), L, -1.0, 0.1)
     with pytest.raises(InputError, match="shape"):
         parallelogram_stiffness(np.eye(5), L, D, 0.1)
+
+
+def test_batched_parallelogram_chain_jacobian_vs_fd():
+    """A leg with the batched analytic K_Plg (singular stiffness, null (P,6,1)): J_q and J_θ vs
+    central differences of chain_pose (tolerances as in test_vjm_core: h = 1e-5, 1e-6)."""
+    from linkfea.assemble.chain import Fixed, Joint, Spring, rotation, translation
+
+    ch = Chain((Fixed(rotation([1, 2, 0.5], 0.4)), Joint("prismatic", "x", 10 + QS, role="actuated", stiffness=1e4),
+                Spring(compliance=beam_compliance(100.0)), Joint("revolute", "z", 0.3 * QS),
+                *parallelogram_elements(beam_compliance(), L, D, QS), Joint("revolute", "z", -0.3 * QS),
+                Fixed(translation(20, 30, -10))))
+    jac = chain_jacobian(ch)
+    h = 1e-5
+    for which, J in (("dq", jac.J_q), ("dtheta", jac.J_theta)):
+        for j in range(J.shape[2]):
+            e = np.zeros((QS.size, J.shape[2]))
+            e[:, j] = h
+            Tp, Tm = chain_pose(ch, **{which: e}), chain_pose(ch, **{which: -e})
+            dp = (Tp[:, :3, 3] - Tm[:, :3, 3]) / (2 * h)
+            M = Tp[:, :3, :3] @ np.swapaxes(Tm[:, :3, :3], 1, 2)
+            A = 0.5 * (M - np.swapaxes(M, 1, 2))
+            dphi = np.stack([A[:, 2, 1], A[:, 0, 2], A[:, 1, 0]], 1) / (2 * h)
+            fd = np.concatenate([dp, dphi], 1)
+            assert np.all(np.abs(J[:, :, j] - fd) <= 1e-6 * (1 + np.abs(fd))), (which, j)

@@ -142,7 +142,8 @@ def _element_transforms(chain: Chain, P: int, dtheta=None, dq=None, sl=None):
             if dtheta is not None:
                 th = dtheta[:, it:it + 6]
             if dq is not None and m:
-                extra = np.einsum("...ij,pj->pi", _sl(e.null, sl, 3), dq[:, iq:iq + m])
+                N = _sl(e.null, sl, 3)
+                extra = np.einsum("ij,pj->pi" if N.ndim == 2 else "pij,pj->pi", N, dq[:, iq:iq + m])
                 th = extra if th is None else th + extra
             it += 6
             iq += m
