@@ -4,8 +4,9 @@ Key
     ``sha256`` of the canonical JSON of the link spec's result-determining part
     (:meth:`linkfea.spec.LinkSpec.canonical`: family, parameters, E and nu, mesh
     options, reference model and its settings), :data:`SCHEMA_VERSION`, the
-    versions of the libraries that change results (:func:`library_versions`)
-    and the solver backend that will run (:func:`solver_backend`).
+    versions of the libraries that change results and a fingerprint of linkfea's
+    own mesh/solve/fit/family sources (:func:`library_versions`), and the solver
+    backend that will run (:func:`solver_backend`).
 Entry
     A directory ``<root>/<key>/`` with ``payload.json`` (matrices as 6×6 lists
     in round-trip float precision, the spec, frame, quality, mesh figures,
@@ -85,10 +86,32 @@ def solver_backend(requested: str = "auto") -> str:
     return "scipy"
 
 
+#: linkfea's own modules whose code determines a computed compliance (relative to the package).
+RESULT_SOURCES = ("mesh.py", "solve.py", "fit.py", "shapes/*.py")
+
+
+def source_fingerprint() -> str:
+    """sha256 over linkfea's result-determining source files (:data:`RESULT_SOURCES`).
+
+    An editable install keeps its version number while its code changes; this keys the
+    cache on the code itself so that a changed mesher, solver, fit or family never serves
+    an old result.
+    """
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for pattern in RESULT_SOURCES:
+        for f in sorted(root.glob(pattern)):
+            h.update(f.relative_to(root).as_posix().encode() + b"\0")
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def library_versions(solver: str = "auto") -> dict[str, str | None]:
-    """Versions of the libraries that change results, plus the solver backend's distribution."""
+    """Versions of the libraries that change results, linkfea's source fingerprint, and the solver
+    backend (with its distribution's version)."""
     backend = solver_backend(solver)
     out = {name: _version(name) for name in KEY_LIBRARIES}
+    out["linkfea-source"] = source_fingerprint()
     dist = SOLVER_LIBRARIES.get(backend)
     if dist and dist not in out:
         out[dist] = _version(dist)

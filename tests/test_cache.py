@@ -116,7 +116,7 @@ def test_key_misses_on_schema_version():
     assert cache_key(s, schema=cache_mod.SCHEMA_VERSION + 1) != cache_key(s)
 
 
-@pytest.mark.parametrize("lib", ["linkfea", "gmsh", "scikit-fem", "numpy", "scipy", "solver"])
+@pytest.mark.parametrize("lib", ["linkfea", "linkfea-source", "gmsh", "scikit-fem", "numpy", "scipy", "solver"])
 def test_key_misses_on_library_version(lib):
     s = _spec()
     v = library_versions()
@@ -358,3 +358,26 @@ def test_path_parameter_keyed_by_content_not_location(tmp_path):
     step = tmp_path / "b" / "cad" / "orthoglide_foot.step"
     step.write_bytes(step.read_bytes() + b"\n")
     assert cache_key(load_link(tmp_path / "b" / "orthoglide_foot_step.toml")) != keys[0]
+
+
+def test_source_fingerprint_follows_result_code(tmp_path, monkeypatch):
+    # Editing a result-determining module (here: a copy of the package's files) changes the key.
+    import shutil
+    from pathlib import Path
+
+    import linkfea
+
+    pkg = Path(linkfea.__file__).parent
+    fake = tmp_path / "linkfea"
+    (fake / "shapes").mkdir(parents=True)
+    for pattern in cache_mod.RESULT_SOURCES:
+        for f in pkg.glob(pattern):
+            shutil.copy(f, fake / f.relative_to(pkg))
+    monkeypatch.setattr(cache_mod, "__file__", str(fake / "cache.py"))
+    same = cache_mod.source_fingerprint()
+    monkeypatch.undo()
+    assert same == cache_mod.source_fingerprint()  # an identical copy: the same fingerprint
+    monkeypatch.setattr(cache_mod, "__file__", str(fake / "cache.py"))
+    with open(fake / "solve.py", "a") as fh:
+        fh.write("\n# changed\n")
+    assert cache_mod.source_fingerprint() != same
