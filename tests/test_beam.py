@@ -193,3 +193,25 @@ def test_trimesh_slice_of_short_tube():
     t = cf.tube(20.0, 12.0)
     assert len(poly.interiors) == 1
     assert t.A * (1 - 1.5 * (2 * math.pi / 64) ** 2 / 6) < poly.area < t.A
+
+
+def test_cut_of_a_link_built_from_touching_volumes():
+    # Two 10×10 boxes side by side (touching along y = 0) are one 20×10 link: one section.
+    import types
+
+    from linkfea.shapes import Plane, ShapeBuild
+
+    def build(p, *, block=None):
+        import gmsh
+
+        occ = gmsh.model.occ
+        a = occ.addBox(-100, -10, -5, 100, 10, 10)
+        b = occ.addBox(-100, 0, -5, 100, 10, 10)
+        return ShapeBuild(link=(a, b), clamp=Plane((-100, 0, 0), (1, 0, 0)),
+                          reference=Plane((0, 0, 0), (1, 0, 0)), length=100.0)
+
+    fam = types.SimpleNamespace(NAME="two", build=build)
+    (q,) = link_sections(fam, {"length": 100.0}, [-50.0])
+    assert q.geom_type == "Polygon" and not q.interiors
+    assert q.area == pytest.approx(200.0, rel=EXACT)
+    assert q.bounds == pytest.approx((-10.0, -5.0, 10.0, 5.0), abs=EXACT)

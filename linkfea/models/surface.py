@@ -222,12 +222,13 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
                 if not faces:
                     raise GeometryError(f"the plane x = {x:g} mm does not cut the {fam.NAME!r} link "
                                         f"(its x range is {xmin:g} to {xmax:g} mm)")
-                segs = []
+                # Boundary edges of all the faces' triangles together: an edge shared by two
+                # faces of the cut (a fused multi-volume link) is interior and drops out.
+                tris = []
                 for f in faces:
                     _, _, nodes = gmsh.model.mesh.getElements(2, f)
-                    tri = np.asarray(nodes[0], dtype=int).reshape(-1, 3)
-                    segs.append(_boundary_edges(tri))
-                edges = np.vstack(segs)
+                    tris.append(np.asarray(nodes[0], dtype=int).reshape(-1, 3))
+                edges = _boundary_edges(np.vstack(tris))
                 tags, coords, _ = gmsh.model.mesh.getNodes()
                 index = np.full(int(np.max(tags)) + 1, -1)
                 index[np.asarray(tags, dtype=int)] = np.arange(len(tags))
