@@ -498,3 +498,33 @@ def test_projector_route_equals_svd_route(case):
     a, b = chain_stiffness(jac, method="projector"), chain_stiffness(jac, method="svd")
     np.testing.assert_array_equal(a.rank_q, b.rank_q)
     assert _rel(a.K, b.K) < LINALG_RTOL
+
+
+def test_slightly_asymmetric_compliance_warns_and_is_symmetrised():
+    from linkfea.errors import FitQualityWarning
+    C = np.diag([1e-4, 2e-4, 3e-4, 1e-7, 2e-7, 3e-7])
+    C[1, 5] = 1e-6
+    C[5, 1] = 1e-6 * (1 + 1e-4)         # normalised asymmetry 1e-10/sqrt(6e-11) ~ 1.3e-5
+    with pytest.warns(FitQualityWarning, match="asymmetry"):
+        s = Spring(compliance=C)
+    np.testing.assert_array_equal(s.compliance, s.compliance.T)
+
+
+def test_batched_stiffness_with_posture_dependent_rank():
+    """Posture 0 has a free direction, posture 1 none: J_q gets a column that is zero at
+    posture 1, and posture 1's chain stiffness equals the compliance-spring chain."""
+    rng = np.random.default_rng(8)
+    C = _spd(rng)
+    K1 = np.linalg.inv(C)
+    K0 = K1.copy()
+    K0[2, :] = K0[:, 2] = 0.0
+    head = (Fixed(rotation("x", 0.3) @ translation(0, 0, 120)),)
+    tail = (Joint("revolute", "y", 0.2), Fixed(translation(80, 10, 0)))
+    jac = chain_jacobian(Chain(head + (Spring(stiffness=np.stack([K0, K1])),) + tail))
+    assert jac.J_q.shape == (2, 6, 2)
+    assert jac.q_labels[0].endswith(":free0")             # chain order: the spring comes first
+    assert np.abs(jac.J_q[1, :, 0]).max() == 0.0 and np.abs(jac.J_q[0, :, 0]).max() > 0.1
+    cs = chain_stiffness(jac)
+    np.testing.assert_array_equal(cs.rank_q, [2, 1])
+    ref = chain_stiffness(chain_jacobian(Chain(head + (Spring(compliance=C),) + tail)))
+    assert _rel(cs.K[1], ref.K[0]) < LINALG_RTOL

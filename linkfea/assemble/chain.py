@@ -45,12 +45,13 @@ Singular stiffness
 from __future__ import annotations
 
 import logging
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import FitQualityWarning, InputError
 
 logger = logging.getLogger(__name__)
 
@@ -66,8 +67,11 @@ SPRING_COORDS = ("dx", "dy", "dz", "rx", "ry", "rz")
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
          "-x": (-1.0, 0.0, 0.0), "-y": (0.0, -1.0, 0.0), "-z": (0.0, 0.0, -1.0)}
 
-#: Tolerance on the normalised asymmetry ``|A_ij - A_ji| / sqrt(A_ii A_jj)`` of a spring matrix.
-ASYMMETRY_TOL = 1e-6
+#: Normalised asymmetry ``|A_ij - A_ji| / sqrt(A_ii A_jj)`` of a spring matrix above which a
+#: FitQualityWarning is issued (the matrix is then symmetrised) ...
+ASYMMETRY_WARN = 1e-6
+#: ... and above which it is refused (InputError).
+ASYMMETRY_TOL = 1e-2
 #: Relative eigenvalue below which a (length-scaled) stiffness direction counts as free.
 NULL_RTOL = 1e-9
 
@@ -272,6 +276,9 @@ class Spring:
         if asym > ASYMMETRY_TOL:
             raise InputError(f"{who}: {what} is not symmetric: normalised asymmetry "
                              f"max|A_ij - A_ji|/sqrt(A_ii A_jj) = {asym:.3g} > {ASYMMETRY_TOL:g}")
+        if asym > ASYMMETRY_WARN:
+            warnings.warn(f"{who}: {what} asymmetry {asym:.3g} > {ASYMMETRY_WARN:g}; using (A + Aᵀ)/2",
+                          FitQualityWarning, stacklevel=3)
         A = 0.5 * (A + np.swapaxes(A, -1, -2))
         if is_c:
             # Jacobi scaling: definiteness is invariant, units drop out
