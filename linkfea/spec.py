@@ -327,6 +327,11 @@ def _reference(sec: Mapping, fam, params: Mapping, source) -> ReferenceSpec:
 
 
 def default_block_thickness(fam, params: Mapping) -> float:
-    """The family's ``default_block_thickness(params)`` if it has one, else the fallback (mm)."""
+    """Block thickness, mm: the family's ``default_block_thickness(params)`` if it has one, else half
+    the smallest of ``width``, ``height``, ``outer_diameter`` among the parameters, else
+    :data:`FALLBACK_BLOCK_THICKNESS` (the rule of :func:`linkfea.mesh.block_for`)."""
     fn = getattr(fam, "default_block_thickness", None)
-    return float(fn(params)) if fn is not None else FALLBACK_BLOCK_THICKNESS
+    if fn is not None:
+        return float(fn(params))
+    dims = [float(params[k]) for k in ("width", "height", "outer_diameter") if k in params]
+    return 0.5 * min(dims) if dims else FALLBACK_BLOCK_THICKNESS

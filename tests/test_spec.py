@@ -231,3 +231,15 @@ def test_tube_build_volume():
     assert b.volume == pytest.approx(v, rel=1e-9)
     assert vb == pytest.approx(math.pi / 4 * (400 - 144) * 5, rel=1e-9)
     assert b.length == 100.0
+
+
+def test_block_thickness_default_same_as_mesh_stage():
+    # The spec's default block (what gets cached) is the one linkfea.mesh.block_for would build.
+    from linkfea.mesh import block_for
+    from linkfea.paths import repo_root
+    from linkfea.shapes import family
+
+    for f in sorted((repo_root() / "geometry").glob("*.toml")):
+        s = load_link(f)
+        fam = family(s.family)
+        assert s.reference.block_thickness == block_for(fam, dict(s.params), "block").thickness, f
