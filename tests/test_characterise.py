@@ -13,8 +13,10 @@ are in tests/test_fea_validation.py):
 * torsion, ``distributing``: 3 % on the rectangle at 11 k DOF (torsion is P2's slowest term:
   0.6 % at 29 k DOF, roughly h³); exact to 0.1 % on the circular section (no warping, and
   the P2 curved boundary is close to the circle at 12 elements per turn).
-* torsion, ``rigid``: the tie restrains warping of the rectangle's far face: FEA 2-5 % stiffer
-  than Saint-Venant (documented excess), never softer.
+* torsion, ``rigid``: the tie restrains warping of the rectangle's far face (about 1.5 % stiffer
+  than Saint-Venant on fine meshes, measurements.md), and the coarse P2 mesh adds about 1.5 %
+  more stiffness (measured ratio 0.967 at 11 k DOF): the window 0.95-0.98 accepts both and
+  rejects a free-warping (ratio ~1) or a wrongly tied (ratio << 0.95) result.
 """
 
 from __future__ import annotations
@@ -97,7 +99,7 @@ def test_box_matches_timoshenko_coarse(bar):
     for i, j in BEAM_TERMS:
         assert C[i, j] == pytest.approx(R[i, j], rel=0.01), (i, j, C[i, j] / R[i, j])
     assert C[1, 5] > 0 and C[2, 4] < 0  # eq. 13 signs in the link frame
-    # Rigid tie: torsion stiffer than Saint-Venant by the warping restraint (2-5 %), never softer.
+    # Rigid tie: torsion stiffer than Saint-Venant by warping restraint + coarse mesh (see the top).
     assert 0.95 < C[3, 3] / R[3, 3] < 0.98
 
 
