@@ -4,12 +4,34 @@ Pipeline: chains as data (:mod:`.chain`) → Jacobians J_θ, J_q (:mod:`.jacobia
 chain stiffness from the bordered system (11) and aggregation K_m = Σ K_i
 (:mod:`.stiffness`); the parallelogram leg (eqs. 14–17) in :mod:`.parallelogram`.
 Everything is batched over postures (leading axis P).
+
+Errata of the paper found and resolved here (details in the module docstrings):
+
+* eqs. 4–5: ``V'_Rotx`` has the sign of a passive rotation, and reading φ from ``T'``
+  directly is valid only when the end orientation is the identity (:mod:`.jacobian`);
+* section II.D: ``K_θ`` need not be non-singular — the analytic parallelogram stiffness
+  (eq. 17) has rank 5; its null direction is treated as a passive coordinate (:mod:`.chain`);
+  ``J_θ`` is 6×n, "non-singular" can only mean full row rank;
+* eq. 11 cannot be inverted directly when ``J_q`` loses rank; ``K_i = U (UᵀSU)⁻¹Uᵀ`` is
+  unique there (:mod:`.stiffness`);
+* eq. 12 is referred to as "(14)" in the text; its matrix is 18×15 for parallelogram legs;
+* eq. 14 places ``V_s`` after ``R_y(-q2)`` (base frame), but eq. 17 holds in the bar frame;
+  eq. 17 is exact only for beam-type bar compliances; it is a stiffness, not a compliance
+  (:mod:`.parallelogram`).
 """
 
 from .chain import Chain, Fixed, Joint, Spring, chain_from_dict, rotation, translation, universal
 from .jacobian import ChainJacobian, chain_jacobian, chain_pose
+from .parallelogram import parallelogram_chains, parallelogram_elements, parallelogram_stiffness
+from .stiffness import (ChainResponse, ChainStiffness, ManipulatorStiffness, PrincipalCompliances,
+                        chain_response, chain_stiffness, deflection, manipulator_stiffness,
+                        manipulator_stiffness_eq12, principal_compliances, stiffness_report)
 
 __all__ = [
     "Chain", "Fixed", "Joint", "Spring", "chain_from_dict", "rotation", "translation", "universal",
     "ChainJacobian", "chain_jacobian", "chain_pose",
+    "parallelogram_chains", "parallelogram_elements", "parallelogram_stiffness",
+    "ChainResponse", "ChainStiffness", "ManipulatorStiffness", "PrincipalCompliances",
+    "chain_response", "chain_stiffness", "deflection", "manipulator_stiffness",
+    "manipulator_stiffness_eq12", "principal_compliances", "stiffness_report",
 ]
