@@ -215,3 +215,12 @@ def test_cut_of_a_link_built_from_touching_volumes():
     assert q.geom_type == "Polygon" and not q.interiors
     assert q.area == pytest.approx(200.0, rel=EXACT)
     assert q.bounds == pytest.approx((-10.0, -5.0, 10.0, 5.0), abs=EXACT)
+
+
+def test_doctests():
+    import doctest
+
+    import linkfea.models.beam as beam
+
+    res = doctest.testmod(beam)
+    assert res.attempted > 0 and res.failed == 0
