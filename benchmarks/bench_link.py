@@ -1,0 +1,205 @@
+"""Benchmark of the link stage: the 300×20×10 mm steel box bar over a ladder of mesh sizes.
+
+Each ladder point runs in its own subprocess (so its peak resident memory, ``ru_maxrss``, is its
+own) and prints DOFs, seconds per stage (mesh, assemble, constrain, factorise, solve, fit), the
+end-to-end time and the peak memory.  Where CalculiX (``ccx``) is on PATH, the same bare mesh with
+an exact rigid tie (*RIGID BODY) and six *STEPs is solved by ccx too, printing the time ratio and
+the compliance difference to linkfea's ``rigid`` model on that mesh.
+
+Usage::
+
+    python benchmarks/bench_link.py                      # ladder up to 1.1 M DOF
+    python benchmarks/bench_link.py --max-dofs 200000    # quick run
+    python benchmarks/bench_link.py --ccx-max-dofs 0     # no CalculiX
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+BAR = {"length": 300.0, "width": 20.0, "height": 10.0}
+E, NU = 210000.0, 0.3
+TARGETS = (10_000, 30_000, 100_000, 180_000, 350_000, 600_000, 1_000_000)
+
+
+def size_for(dofs: int, block: bool) -> float:
+    """Mesh size (mm) whose estimated P2 DOF count is ``dofs`` (bisection on the estimate)."""
+    from linkfea.mesh import estimate_dofs
+
+    L, b, h = BAR["length"], BAR["width"], BAR["height"]
+    t = 5.0 if block else 0.0
+    V, S = (L + t) * b * h, 2 * ((L + t) * (b + h) + b * h)
+    lo, hi = 0.05, 50.0
+    for _ in range(60):
+        mid = (lo * hi) ** 0.5
+        if estimate_dofs(V, S, mid, 2) > dofs:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def run_point(size: float, reference: str) -> dict:
+    """One ladder point, in this process."""
+    from linkfea import shapes
+    from linkfea.fit import compliance_from_cases
+    from linkfea.mesh import MeshOptions, block_for, generate
+    from linkfea.solve import SolveOptions, solve_unit_loads
+
+    fam = shapes.family("box")
+    t0 = time.perf_counter()
+    mesh = generate(fam, BAR, MeshOptions(size, max_dofs=10**8), block=block_for(fam, BAR, reference))
+    t_mesh = time.perf_counter() - t0
+    cases = solve_unit_loads(mesh, E, NU, SolveOptions(reference=reference))
+    t = time.perf_counter()
+    comp = compliance_from_cases(mesh, cases)
+    t_fit = time.perf_counter() - t
+    total = time.perf_counter() - t0
+    return {"size": size, "dofs": mesh.dofs, "free": cases.dofs, "solver": cases.solver,
+            "mesh": t_mesh, **cases.timings, "fit": t_fit, "total": total,
+            "rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+            "C": comp.matrix.tolist()}
+
+
+# --- CalculiX ---------------------------------------------------------------------------------
+
+def _ccx_input(mesh, path: str) -> tuple[int, int]:
+    """Write a ccx deck: C3D10, clamp, *RIGID BODY on the reference face, six unit-load steps."""
+    X, el = mesh.nodes, mesh.elements
+    v = X[el[:, 1]] - X[el[:, 0]], X[el[:, 2]] - X[el[:, 0]], X[el[:, 3]] - X[el[:, 0]]
+    det = np.einsum("ij,ij->i", np.cross(v[0], v[1]), v[2])
+    el = el.copy()
+    neg = det < 0  # ccx wants det(x1-x0, x2-x0, x3-x0) > 0: swap vertices 1, 2 (and their edges)
+    el[neg] = el[neg][:, [0, 2, 1, 3, 6, 5, 4, 7, 9, 8]]
+    ccx = el[:, [0, 1, 2, 3, 4, 5, 6, 7, 9, 8]] + 1  # gmsh → Abaqus/ccx C3D10 order, 1-based
+    n = len(X)
+    ref, rot = n + 1, n + 2
+    with open(path, "w") as f:
+        f.write("*NODE, NSET=NALL\n")
+        np.savetxt(f, np.column_stack([np.arange(1, n + 1), X]), fmt="%d, %.12g, %.12g, %.12g")
+        f.write(f"{ref}, 0, 0, 0\n{rot}, 0, 0, 0\n")
+        f.write("*ELEMENT, TYPE=C3D10, ELSET=EALL\n")
+        np.savetxt(f, np.column_stack([np.arange(1, len(ccx) + 1), ccx]), fmt="%d", delimiter=", ")
+        for name, ids in (("NCLAMP", mesh.clamp_nodes), ("NTIE", mesh.reference_nodes)):
+            f.write(f"*NSET, NSET={name}\n")
+            ids = np.asarray(ids) + 1
+            for k in range(0, len(ids), 12):
+                f.write(", ".join(map(str, ids[k:k + 12])) + "\n")
+        f.write(f"*NSET, NSET=NRP\n{ref}, {rot}\n")
+        f.write("*MATERIAL, NAME=STEEL\n*ELASTIC\n%g, %g\n" % (E, NU))
+        f.write("*SOLID SECTION, ELSET=EALL, MATERIAL=STEEL\n")
+        f.write(f"*RIGID BODY, NSET=NTIE, REF NODE={ref}, ROT NODE={rot}\n")
+        f.write("*BOUNDARY\nNCLAMP, 1, 3, 0.\n")
+        for k in range(6):
+            node, dof = (ref, k + 1) if k < 3 else (rot, k - 2)
+            f.write("*STEP\n*STATIC, SOLVER=SPOOLES\n*CLOAD, OP=NEW\n")
+            f.write(f"{node}, {dof}, 1.0\n*NODE PRINT, NSET=NRP\nU\n*END STEP\n")
+    return ref, rot
+
+
+def _ccx_read(dat: str, ref: int, rot: int) -> np.ndarray:
+    C = np.zeros((6, 6))
+    blocks = re.split(r"displacements \(vx,vy,vz\) for set NRP and time", open(dat).read())[1:]
+    for k, blk in enumerate(blocks[:6]):
+        vals = {}
+        for line in blk.strip().splitlines():
+            parts = line.split()
+            if len(parts) == 4 and parts[0].isdigit():
+                vals[int(parts[0])] = [float(p) for p in parts[1:]]
+        C[:3, k], C[3:, k] = vals[ref], vals[rot]
+    return C
+
+
+def run_ccx(size: float) -> dict:
+    from linkfea import shapes
+    from linkfea.fit import compliance_from_cases
+    from linkfea.mesh import MeshOptions, generate
+    from linkfea.solve import SolveOptions, solve_unit_loads
+
+    mesh = generate(shapes.family("box"), BAR, MeshOptions(size, max_dofs=10**8))
+    t = time.perf_counter()
+    comp = compliance_from_cases(mesh, solve_unit_loads(mesh, E, NU, SolveOptions(reference="rigid")))
+    t_lf = time.perf_counter() - t
+    with tempfile.TemporaryDirectory() as d:
+        deck = os.path.join(d, "bar")
+        ref, rot = _ccx_input(mesh, deck + ".inp")
+        env = dict(os.environ, OMP_NUM_THREADS="2", CCX_NPROC_STIFFNESS="2", CCX_NPROC_EQUATION_SOLVER="2")
+        t = time.perf_counter()
+        proc = subprocess.run(["ccx", "-i", "bar"], cwd=d, env=env, capture_output=True, text=True)
+        t_ccx = time.perf_counter() - t
+        if proc.returncode != 0 or not os.path.exists(deck + ".dat"):
+            return {"error": (proc.stdout + proc.stderr)[-400:]}
+        Cc = _ccx_read(deck + ".dat", ref, rot)
+    D = np.diag([1.0, 1, 1, 300, 300, 300])
+    diff = np.linalg.norm(D @ (Cc - comp.matrix) @ D) / np.linalg.norm(D @ comp.matrix @ D)
+    return {"dofs": mesh.dofs, "linkfea": t_lf, "ccx": t_ccx, "ratio": t_ccx / t_lf, "diff": diff,
+            "ccx_rss_gib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20}
+
+
+def _child(kind: str, size: float, reference: str) -> dict:
+    cmd = [sys.executable, __file__, "--one", kind, str(size), reference]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "failed"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-dofs", type=int, default=1_100_000, help="skip ladder points above this")
+    ap.add_argument("--reference", default="block", choices=("block", "rigid", "distributing"))
+    ap.add_argument("--ccx-max-dofs", type=int, default=200_000, help="run CalculiX up to this many DOFs")
+    ap.add_argument("--one", nargs=3, metavar=("KIND", "SIZE", "REF"), help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.one:
+        kind, size, ref = a.one
+        out = run_point(float(size), ref) if kind == "point" else run_ccx(float(size))
+        print(json.dumps(out))
+        return
+    targets = [t for t in TARGETS if t <= a.max_dofs]
+    print(f"box 300x20x10 steel, P2, reference={a.reference}; {os.cpu_count()} cores")
+    head = ("size", "DOF", "mesh", "assemble", "constrain", "factorise", "solve", "fit", "total", "GiB", "solver")
+    print(("{:>7} {:>9}" + " {:>9}" * 8 + " {:>8}").format(*head))
+    rows = []
+    for tgt in targets:
+        s = size_for(tgt, a.reference == "block")
+        r = _child("point", s, a.reference)
+        if "error" in r:
+            print(f"{s:7.3f} failed: {r['error']}")
+            continue
+        rows.append(r)
+        print(("{:7.3f} {:9d}" + " {:9.2f}" * 7 + " {:9.2f} {:>8}").format(
+            s, r["dofs"], r["mesh"], r["assemble"], r["constrain"], r["factorise"], r["solve"], r["fit"],
+            r["total"], r["rss_gib"], r["solver"]), flush=True)
+    if len(rows) >= 3:
+        d = np.log([r["dofs"] for r in rows])
+        for k in ("mesh", "assemble", "factorise", "total"):
+            p = np.polyfit(d, np.log([max(r[k], 1e-3) for r in rows]), 1)[0]
+            print(f"scaling exponent (time ∝ DOF^p) {k}: {p:.2f}")
+    if shutil.which("ccx") is None:
+        print("CalculiX not found: install it with `apt-get install calculix-ccx` to compare; skipped")
+        return
+    print("\nCalculiX 2 threads (SPOOLES, *RIGID BODY, six *STEPs) vs linkfea rigid on the same mesh")
+    print("{:>9} {:>10} {:>9} {:>8} {:>12} {:>8}".format("DOF", "linkfea s", "ccx s", "ratio", "|dC|/|C|", "ccx GiB"))
+    for tgt in [t for t in targets if t <= a.ccx_max_dofs]:
+        r = _child("ccx", size_for(tgt, False), "rigid")
+        if "error" in r:
+            print(f"ccx failed: {r['error']}")
+            continue
+        print(f"{r['dofs']:9d} {r['linkfea']:10.2f} {r['ccx']:9.2f} {r['ratio']:8.1f} {r['diff']:12.2e} "
+              f"{r['ccx_rss_gib']:8.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
