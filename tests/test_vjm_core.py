@@ -528,3 +528,29 @@ def test_batched_stiffness_with_posture_dependent_rank():
     np.testing.assert_array_equal(cs.rank_q, [2, 1])
     ref = chain_stiffness(chain_jacobian(Chain(head + (Spring(compliance=C),) + tail)))
     assert _rel(cs.K[1], ref.K[0]) < LINALG_RTOL
+
+
+def test_chain_from_dict_parallelogram_element():
+    from linkfea.assemble.parallelogram import parallelogram_elements
+    C = np.diag([1e-4, 2e-3, 3e-3, 1e-6, 2e-7, 3e-7])
+    C[1, 5] = C[5, 1] = 1e-6
+    d = {"elements": [{"type": "prismatic", "axis": "x", "role": "actuated", "stiffness": 1e4},
+                      {"type": "parallelogram", "bar_compliance": C.tolist(), "length": 300, "width": 80,
+                       "q": 0.3, "model": "numeric"}]}
+    a = chain_stiffness(chain_jacobian(chain_from_dict(d)))
+    b = chain_stiffness(chain_jacobian(Chain((Joint("prismatic", "x", role="actuated", stiffness=1e4),)
+                                             + parallelogram_elements(C, 300.0, 80.0, 0.3, model="numeric"))))
+    np.testing.assert_array_equal(a.K, b.K)
+    with pytest.raises(InputError, match=r"elements\[0\].*needs \['width'\]"):
+        chain_from_dict({"elements": [{"type": "parallelogram", "bar_compliance": C.tolist(), "length": 3}]})
+
+
+def test_manipulator_response_sums_to_the_wrench():
+    from linkfea.assemble.stiffness import manipulator_response
+    chains = _puu_like(P=2)
+    jacs = [chain_jacobian(c) for c in chains]
+    css = [chain_stiffness(j) for j in jacs]
+    m = manipulator_stiffness(css)
+    w = np.array([0.0, 5.0, -3.0, 100.0, 0.0, -40.0])
+    rs = manipulator_response(jacs, css, m, w)
+    np.testing.assert_allclose(sum(r.wrench for r in rs), np.broadcast_to(w, (2, 6)), atol=1e-8 * 100)

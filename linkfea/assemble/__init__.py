@@ -24,7 +24,7 @@ from .chain import Chain, Fixed, Joint, Spring, chain_from_dict, rotation, trans
 from .jacobian import ChainJacobian, chain_jacobian, chain_pose
 from .parallelogram import parallelogram_chains, parallelogram_elements, parallelogram_stiffness
 from .stiffness import (ChainResponse, ChainStiffness, ManipulatorStiffness, PrincipalCompliances,
-                        chain_response, chain_stiffness, deflection, manipulator_stiffness,
+                        chain_response, chain_stiffness, deflection, manipulator_response, manipulator_stiffness,
                         manipulator_stiffness_eq12, principal_compliances, stiffness_report)
 
 __all__ = [
@@ -32,6 +32,6 @@ __all__ = [
     "ChainJacobian", "chain_jacobian", "chain_pose",
     "parallelogram_chains", "parallelogram_elements", "parallelogram_stiffness",
     "ChainResponse", "ChainStiffness", "ManipulatorStiffness", "PrincipalCompliances",
-    "chain_response", "chain_stiffness", "deflection", "manipulator_stiffness",
+    "chain_response", "chain_stiffness", "deflection", "manipulator_response", "manipulator_stiffness",
     "manipulator_stiffness_eq12", "principal_compliances", "stiffness_report",
 ]

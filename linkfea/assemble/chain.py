@@ -60,7 +60,7 @@ JOINT_KINDS = ("revolute", "prismatic")
 #: Joint roles.
 JOINT_ROLES = ("passive", "actuated", "locked")
 #: Element types understood by :func:`chain_from_dict`.
-ELEMENT_TYPES = ("fixed", "revolute", "prismatic", "universal", "spring")
+ELEMENT_TYPES = ("fixed", "revolute", "prismatic", "universal", "spring", "parallelogram")
 #: Names of the six coordinates of a 6-dof spring.
 SPRING_COORDS = ("dx", "dy", "dz", "rx", "ry", "rz")
 
@@ -395,6 +395,7 @@ _KEYS = {
     "prismatic": {"type", "name", "axis", "value", "role", "stiffness"},
     "universal": {"type", "name", "axes", "values"},
     "spring": {"type", "name", "compliance", "stiffness"},
+    "parallelogram": {"type", "name", "bar_compliance", "length", "width", "q", "model"},
 }
 
 
@@ -420,6 +421,13 @@ def chain_from_dict(d: Mapping, source: str | None = None) -> Chain:
         [[elements]]
         type = "spring"
         compliance = [[...6 rows of 6...]]   # or stiffness = ...
+        [[elements]]
+        type = "parallelogram"    # eq. 14 done right, see linkfea.assemble.parallelogram
+        bar_compliance = [[...]]  # ONE bar, its link frame
+        length = 310.0            # mm
+        width = 80.0              # mm, distance between the bars
+        q = 0.2                   # rad
+        model = "analytic"        # "numeric" | "analytic" (eq. 17) | "closed-form"
 
     Errors are :class:`~linkfea.errors.InputError` naming ``source`` and the field
     (``elements[3].type``) and listing the valid choices.
@@ -459,8 +467,16 @@ def chain_from_dict(d: Mapping, source: str | None = None) -> Chain:
                 if not isinstance(axes, Sequence) or len(axes) != 2 or len(vals) != 2:
                     raise InputError("a universal joint needs axes = [a1, a2] and values = [q1, q2]")
                 out.extend(universal(axes[0], axes[1], vals[0], vals[1], name=ename))
-            else:
+            elif typ == "spring":
                 out.append(Spring(compliance=e.get("compliance"), stiffness=e.get("stiffness"), name=ename))
+            else:
+                from .parallelogram import parallelogram_elements   # (imports this module)
+                missing = [k for k in ("bar_compliance", "length", "width") if k not in e]
+                if missing:
+                    raise InputError(f"a parallelogram needs {missing}")
+                out.extend(parallelogram_elements(e["bar_compliance"], float(e["length"]), float(e["width"]),
+                                                  float(e.get("q", 0.0)), model=e.get("model", "analytic"),
+                                                  name=ename))
         except InputError as err:
             if err.source is None and err.field is None:
                 raise InputError(err.detail, source=source, field=fld) from None

@@ -284,6 +284,14 @@ def chain_response(jac: ChainJacobian, cs: ChainStiffness, twist) -> ChainRespon
     return ChainResponse(wrench=f, dtheta=dth, dq=dq, residual=np.linalg.norm(rest, axis=1))
 
 
+def manipulator_response(jacobians: Sequence[ChainJacobian], chains: Sequence[ChainStiffness],
+                         manip: "ManipulatorStiffness", wrench) -> list[ChainResponse]:
+    """Per-chain responses to a platform wrench (6,) or (P, 6): ``δt = C_m w``, then
+    :func:`chain_response` for every chain (the wrenches of the chains sum to ``w``)."""
+    t = deflection(manip.C, wrench)
+    return [chain_response(j, c, t) for j, c in zip(jacobians, chains)]
+
+
 # ---------------------------------------------------------------------------------------------
 # manipulator
 # ---------------------------------------------------------------------------------------------
