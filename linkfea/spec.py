@@ -18,7 +18,7 @@ File format (one table per section; every key outside these is refused)::
 
     [reference]            # optional
     model = "block"        # "block" (default), "rigid" or "distributing"
-    stiffness_ratio = 1e3  # block modulus / link modulus (block model only)
+    stiffness_ratio = 1e4  # block modulus / link modulus (block model only)
     block_thickness = 10.0 # mm (block model only; default from the family)
 
 :meth:`LinkSpec.canonical` is the part of a spec that changes the computed
@@ -45,11 +45,11 @@ logger = logging.getLogger(__name__)
 
 #: Reference-body models (the same names as :data:`linkfea.solve.REFERENCE_MODELS`).
 REFERENCE_MODELS = ("block", "rigid", "distributing")
-#: Default modulus ratio of the pseudo-rigid block to the link.  Measured on the
-#: 300×20×10 mm bar: block vs exact rigid tie differ by 4e-5 at 1e3 and ≤ 9e-6
-#: at 1e4, while conditioning spoils 1e6 and above; 1e3 sits inside the useful
-#: window with a margin against ill-conditioning (see tests of linkfea.solve).
-DEFAULT_STIFFNESS_RATIO = 1.0e3
+#: Default modulus ratio of the pseudo-rigid block to the link: the value of
+#: :data:`linkfea.solve.DEFAULT_STIFFNESS_RATIO` (justified there by the block → rigid test;
+#: the safe window is 1e3–1e4, conditioning spoils 1e6 and above), repeated here so that
+#: reading a spec does not import the solver (tests/test_spec.py checks they agree).
+DEFAULT_STIFFNESS_RATIO = 1.0e4
 #: Block thickness when the family gives no ``default_block_thickness(params)``, mm.
 FALLBACK_BLOCK_THICKNESS = 10.0
 #: Default DOF limit of a mesh (refused above unless forced).
@@ -318,7 +318,7 @@ def _reference(sec: Mapping, fam, params: Mapping, source) -> ReferenceSpec:
         raise InputError(f"{model!r}: must be one of {', '.join(REFERENCE_MODELS)}", source=source,
                          field="reference.model")
     ratio = _number(sec.get("stiffness_ratio", DEFAULT_STIFFNESS_RATIO), "reference.stiffness_ratio",
-                    source)
+                    source, unit=" (block modulus / link modulus)")
     if "block_thickness" in sec:
         thick = _number(sec["block_thickness"], "reference.block_thickness", source, unit=" (mm)")
     else:

@@ -78,7 +78,7 @@ def test_key_ignores_source_and_material_name():
         {"mesh__algorithm": "delaunay"},
         {"reference__model": "rigid"},
         {"reference__model": "distributing"},
-        {"reference__stiffness_ratio": 1e4},
+        {"reference__stiffness_ratio": 1e3},
         {"reference__block_thickness": 7.0},
     ],
     ids=lambda d: next(iter(d)).replace("__", "."),

@@ -192,6 +192,7 @@ def test_choices_match_the_solver_and_mesher():
     from linkfea import mesh, solve
 
     assert tuple(REFERENCE_MODELS) == tuple(solve.REFERENCE_MODELS)
+    assert DEFAULT_STIFFNESS_RATIO == solve.DEFAULT_STIFFNESS_RATIO == solve.SolveOptions().stiffness_ratio
     assert set(ALGORITHMS) == set(mesh._ALGORITHMS)
 
 
