@@ -554,3 +554,14 @@ def test_manipulator_response_sums_to_the_wrench():
     w = np.array([0.0, 5.0, -3.0, 100.0, 0.0, -40.0])
     rs = manipulator_response(jacs, css, m, w)
     np.testing.assert_allclose(sum(r.wrench for r in rs), np.broadcast_to(w, (2, 6)), atol=1e-8 * 100)
+
+
+def test_library_fd_checker_agrees():
+    """linkfea.assemble.jacobian.finite_difference_jacobian (offered to the manipulator tests)
+    against the analytic Jacobians, same tolerance as above."""
+    from linkfea.assemble.jacobian import finite_difference_jacobian
+    ch = generic_chain(4, seed=9)
+    jac = chain_jacobian(ch)
+    Jt, Jq = finite_difference_jacobian(ch)
+    for J, F in ((jac.J_theta, Jt), (jac.J_q, Jq)):
+        assert np.all(np.abs(J - F) <= FD_TOL * (1 + np.abs(F)))
