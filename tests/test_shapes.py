@@ -137,12 +137,12 @@ CASES = {
         ({"holes": 6}, "link.holes"),
         ({"holes": 1, "hole_diameter": 34.0}, "link.hole_diameter"),
         ({"holes": 1.5}, "link.holes"),
-        ({"boss_bore": 30.0}, "link.boss_bore"),
-        ({"web_tip_height": 31.0}, "link.web_tip_height"),
-        ({"bolt_spacing_y": 68.0}, "link.bolt_spacing_y"),
+        ({"boss_bore": 36.0}, "link.boss_bore"),
+        ({"web_tip_height": 37.0}, "link.web_tip_height"),
+        ({"bolt_spacing_y": 76.0}, "link.bolt_spacing_y"),
         ({"bolt_spacing_y": 12.0}, "link.bolt_spacing_y"),
         ({"clamp": "glue"}, "link.clamp"),
-        ({"web_thickness": 25.0}, "link.web_thickness"),
+        ({"web_thickness": 32.0}, "link.web_thickness"),
     ]),
 }
 #: Families whose cases are built in tests/test_step.py (they need a file).

@@ -260,10 +260,11 @@ def test_block_that_would_overlap_the_part_is_refused(tmp_path):
     assert "overlap" in msg and "rigid" in msg
 
 
-#: The foot has 6.6 mm bolt holes and an 8 mm web: at 8 mm elements its mesh-to-mesh noise is larger
-#: than the bar's; measured: the family against itself at sizes 8 and 8.16 mm differs by 3.5e-4
-#: (1e-3 at 6 mm), the STEP copy against the family by 1.5e-3 (8 mm) and 7.8e-4 (6 mm).  3e-3
-#: keeps a 2x margin; a misplaced part or a wrong frame changes entries by O(1).
+#: The foot has 6.6 mm bolt holes and 14 mm lightening holes: at 8 mm elements its mesh-to-mesh
+#: noise is larger than the bar's; measured: the family against itself at sizes 8 and 8.16 mm
+#: differs by 1.5e-3 (3.6e-4 at 6 mm), the STEP copy against the family by 4.8e-4 (8 mm) and
+#: 6.1e-4 (6 mm).  3e-3 keeps a 2x margin over the worst; a misplaced part or a wrong frame
+#: changes entries by O(1).
 FOOT_RTOL = 3e-3
 
 

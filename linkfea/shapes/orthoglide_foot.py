@@ -25,10 +25,14 @@ more realistic support).  Reference: the boss bore.  Block: a pin filling it
 (``BlockOptions.thickness`` is not used).
 
 Plausible dimensions (aluminium; the Orthoglide prototype's feet are brackets
-of about this size carrying the parallelogram's first joint):
-``length = 110``, base 10 x 70 x 56 with four Ø6.6 holes (M6) at 50 x 36,
-web 8 thick tapering 56 -> 24, two Ø14 lightening holes, boss Ø30 x 20 with a
-Ø12 bore.
+of about this size carrying the parallelogram's first joint; a machining PKM
+needs a foot much stiffer than its actuator, hence the thick web):
+``length = 110``, base 10 x 80 x 56 with four Ø6.6 holes (M6) at 60 x 36,
+web 20 thick tapering 56 -> 24, two Ø14 lightening holes, boss Ø36 x 30 with a
+Ø14 bore.  Measured on it (P2 FEA, 5 mm, block reference): the single beam of
+its mid-length section misses the FEA compliance by up to ~50 % (bending in
+the web plane), four beams by up to ~100 % (torsion: two of the four sections
+cut through lightening holes) — the paper's "visibly approximate".
 
 Volume: no closed form is written (the tapered web meets the round boss);
 the build returns the CAD volume (``gmsh.model.occ.getMass``).
@@ -42,10 +46,10 @@ from .selectors import Cylinder
 
 NAME = "orthoglide_foot"
 #: The plausible dimensions of the docstring (mm), as parameters.
-EXAMPLE = {"length": 110.0, "base_thickness": 10.0, "base_width": 70.0, "base_height": 56.0,
-           "bolt_diameter": 6.6, "bolt_spacing_y": 50.0, "bolt_spacing_z": 36.0, "web_thickness": 8.0,
+EXAMPLE = {"length": 110.0, "base_thickness": 10.0, "base_width": 80.0, "base_height": 56.0,
+           "bolt_diameter": 6.6, "bolt_spacing_y": 60.0, "bolt_spacing_z": 36.0, "web_thickness": 20.0,
            "web_root_height": 56.0, "web_tip_height": 24.0, "holes": 2, "hole_diameter": 14.0,
-           "boss_diameter": 30.0, "boss_length": 20.0, "boss_bore": 12.0, "clamp": "face"}
+           "boss_diameter": 36.0, "boss_length": 30.0, "boss_bore": 14.0, "clamp": "face"}
 #: Smallest wall left between holes and edges, mm (a machinable ligament).
 MIN_LIGAMENT = 2.0
 
