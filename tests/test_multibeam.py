@@ -86,8 +86,9 @@ def _stepped_build(p, *, block=None):
     occ = gmsh.model.occ
     a = occ.addBox(-L, -B1 / 2, -H2 / 2, L - L2, B1, H1)
     b = occ.addBox(-L2, -B2 / 2, -H2 / 2, L2, B2, H2)
+    blocks = () if block is None else (occ.addBox(0.0, -B2 / 2, -H2 / 2, block.thickness, B2, H2),)
     return ShapeBuild(link=(a, b), clamp=Plane((-L, 0, 0), (1, 0, 0)), reference=Plane((0, 0, 0), (1, 0, 0)),
-                      length=L, volume=(L - L2) * B1 * H1 + L2 * B2 * H2)
+                      length=L, block=blocks, volume=(L - L2) * B1 * H1 + L2 * B2 * H2)
 
 
 STEPPED = types.SimpleNamespace(NAME="stepped", PARAMETERS={}, check=lambda p: None, build=_stepped_build)
@@ -193,3 +194,28 @@ def test_taper_multibeam_tends_to_fea():
     assert np.all(np.diff(errs.max(axis=1)) < 0), errs
     assert errs[-1].max() < 0.025, errs[-1]
     assert C[3, 3] == pytest.approx(fea[3, 3], rel=0.05)
+
+
+@pytest.mark.slow
+def test_stepped_bar_multibeam_vs_fea():
+    # P2 FEA of the stepped bar (~33 k DOF, stiff block on the tip face).  The two-segment model
+    # broken at the step ignores the step's local flexibility (the load spreads into the larger
+    # section over a Saint-Venant length, so the larger segment is not fully effective next to
+    # the step): it is stiffer than the solid by a few per cent (measured 1-4 %); allow 6 % on
+    # the diagonal and the bending couplings.  A single beam cut at mid-length (in the larger
+    # section) is far off (20-80 %): the break at the step must be at least 5× better.
+    from linkfea.fit import compliance_from_cases
+    from linkfea.mesh import MeshOptions, generate
+    from linkfea.shapes import BlockOptions
+    from linkfea.solve import SolveOptions, solve_unit_loads
+
+    p = {"length": L}
+    mesh = generate(STEPPED, p, MeshOptions(size=4.0, order=2), block=BlockOptions(8.0))
+    fea = compliance_from_cases(mesh, solve_unit_loads(mesh, E, NU, SolveOptions(reference="block"))).matrix
+    entries = [(i, i) for i in range(6)] + [(1, 5), (2, 4), (0, 4)]
+    step = multibeam(STEPPED, p, E, NU, breaks=(-L, -L2, 0.0), theory="timoshenko").matrix
+    one = multibeam(STEPPED, p, E, NU, n=1, theory="timoshenko").matrix
+    e_step = np.array([abs(step[ij] / fea[ij] - 1) for ij in entries])
+    e_one = np.array([abs(one[ij] / fea[ij] - 1) for ij in entries])
+    assert e_step.max() < 0.06, e_step
+    assert e_step.max() * 5 < e_one.max(), (e_step, e_one)
