@@ -132,7 +132,7 @@ def link(
 
     spec = load_link(geometry, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio)
     _check_output(json_out if json_out != "-" else None, "--json", (".json",))
-    _check_output(vtu, "--vtu", (".vtu", ".vtk", ".xdmf"))
+    _check_output(vtu, "--vtu", (".vtu", ".vtk"))
     cache = False if no_cache else default_cache(cache_dir)
     summary_console = _console(stderr=json_out == "-")
     with _progress(summary_console, enabled=quiet == 0) as progress:
