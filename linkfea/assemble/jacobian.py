@@ -308,3 +308,28 @@ def _world_columns(R1, p1, p_end, B, out) -> None:
     dst[:, 0, :] += wy * rz - wz * ry                                   # ω × r
     dst[:, 1, :] += wz * rx - wx * rz
     dst[:, 2, :] += wx * ry - wy * rx
+
+
+def finite_difference_jacobian(chain: Chain, *, h: float = 1e-5):
+    """Central-difference J_θ and J_q of ``chain`` (P, 6, n) from :func:`chain_pose`.
+
+    The twist convention of this module: ``δp`` from the end point, ``δφ`` from
+    ``vee(skew part of R(+h) R(-h)ᵀ) / 2h``.  Truncation error ~ h² |T‴|, round-off
+    ~ eps |p| / h: with h = 1e-5 and |p| ~ 1e3 mm both are below 1e-7.  For tests.
+    """
+    P = chain.batch
+    jac = chain_jacobian(chain)
+    out = []
+    for key, n in (("dtheta", jac.J_theta.shape[2]), ("dq", jac.J_q.shape[2])):
+        J = np.zeros((P, 6, n))
+        for j in range(n):
+            e = np.zeros((P, n))
+            e[:, j] = h
+            Tp, Tm = chain_pose(chain, **{key: e}), chain_pose(chain, **{key: -e})
+            J[:, :3, j] = (Tp[:, :3, 3] - Tm[:, :3, 3]) / (2 * h)
+            M = Tp[:, :3, :3] @ np.swapaxes(Tm[:, :3, :3], 1, 2)
+            J[:, 3, j] = (M[:, 2, 1] - M[:, 1, 2]) / (4 * h)
+            J[:, 4, j] = (M[:, 0, 2] - M[:, 2, 0]) / (4 * h)
+            J[:, 5, j] = (M[:, 1, 0] - M[:, 0, 1]) / (4 * h)
+        out.append(J)
+    return tuple(out)

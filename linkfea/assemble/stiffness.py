@@ -11,10 +11,14 @@ Chain stiffness (rank-aware)
     This is the 6×6 block of the inverse of the bordered matrix wherever that is
     regular, and it stays unique when ``J_q`` loses rank (a serial singularity of
     the chain: ``U`` gains a column, the chain becomes stiffer in that direction),
-    where the bordered matrix is singular.  ``U`` comes from the SVD of the
-    length-scaled, column-normalised ``J_q`` with the rank decided by a relative
-    tolerance.  At a posture where ``J_q`` loses rank the result is the stiffness AT
-    that posture; it is not the limit from neighbouring postures.
+    where the bordered matrix is singular.  The default route never forms ``U``: with
+    ``Q`` an orthonormal basis of range(J_q) (Gram-Schmidt of the length-scaled,
+    column-normalised ``J_q``, rank by a relative tolerance) and ``Π = I − QQᵀ``,
+    ``K_i = (Π S Π + α QQᵀ)⁻¹ − QQᵀ/α`` for any α > 0 (the matrix is block-diagonal in
+    the basis ``[U, Q]``), one batched Cholesky per posture.  The reference route
+    (``method="svd"``) takes ``U`` from the SVD of ``J_q``.  At a posture where ``J_q``
+    loses rank the result is the stiffness AT that posture; it is not the limit from
+    neighbouring postures.
 
 Length scale
     Twists mix mm and rad, wrenches N and N·mm.  Ranks, condition numbers and
@@ -226,7 +230,7 @@ def _chain_stiffness_block(jac: ChainJacobian, sl: slice, rtol: float, method: s
         if np.all(piv > 1e-14):
             # M⁻¹ = U (UᵀS_sU)⁻¹ Uᵀ + QQᵀ/α (block-diagonal in the basis [U, Q])
             Ks = Minv - QQ / alpha[:, None, None]
-            return Ks * F, S, rank
+            return _sym(Ks * F), S, rank
         logger.debug("chain %r: Cholesky route failed, falling back to SVD", jac.name)
     N, mask, rank = _null_basis_of_JqT(J_q, ell, rtol)
     M = _T(N) @ S @ N                                         # = Uᵀ S_s U, mm/N throughout
