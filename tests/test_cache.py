@@ -381,3 +381,33 @@ def test_source_fingerprint_follows_result_code(tmp_path, monkeypatch):
     with open(fake / "solve.py", "a") as fh:
         fh.write("\n# changed\n")
     assert cache_mod.source_fingerprint() != same
+
+
+def test_sigkill_during_write_leaves_no_entry(tmp_path):
+    # A real kill: a child process stops (SIGKILL) between writing its temp dir and the rename.
+    import signal
+    import subprocess
+    import sys
+
+    root = tmp_path / "c"
+    code = (
+        "import os, sys, time\n"
+        "from linkfea import cache as cm\n"
+        "def stall(src, dst):\n"
+        "    print('written', flush=True); time.sleep(60)\n"
+        "cm.os.replace = stall\n"
+        f"cm.Cache({str(root)!r}, bundled=()).put({KEY!r}, {{'compliance': [[1.0]]}})\n"
+    )
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "written"
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=30)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    store = Cache(root, bundled=())
+    assert store.get(KEY) is None and store.list() == []  # nothing visible
+    assert len(list(root.iterdir())) == 1  # only the dead writer's .tmp-* folder
+    assert len(store.verify(stale_seconds=0).removed_temp) == 1
+    assert list(root.iterdir()) == []
