@@ -10,7 +10,14 @@ section's ``(y, z)`` coordinates.
 Curved faces are triangulated with vertices on the true surface, so a sliced
 section is an inscribed polygon of the true one: its area and moments are
 smaller by about ``θ²/6`` and ``θ²/3`` (relative), ``θ = 2π/segments`` the
-angle a mesh edge subtends (see ``segments``).
+angle a mesh edge subtends (see ``segments``).  gmsh's curvature sizing is
+isotropic, so a long curved link needs many triangles (a 300 mm Ø20 tube at
+128 segments: 444 k triangles, 28 s).
+
+:func:`link_sections` is the faster and exact route used by the beam models:
+it cuts the OpenCASCADE solid itself and meshes only the planar cut faces
+(about 0.05 s per cut).  (trimesh's own ``Path2D.polygons_full`` needs
+networkx, which linkfea does not depend on; loops are closed here with shapely.)
 """
 
 from __future__ import annotations
@@ -49,7 +56,7 @@ class LinkSurface:
     stats: Mapping[str, Any] = field(default_factory=dict)
 
 
-def link_surface(fam: ModuleType, params: Mapping[str, Any], *, segments: int = 128,
+def link_surface(fam: ModuleType, params: Mapping[str, Any], *, segments: int = 64,
                  size: float | None = None) -> LinkSurface:
     """Triangulate the boundary of ``fam``'s link solid built from ``params``.
 
