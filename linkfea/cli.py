@@ -288,8 +288,11 @@ def cache_clear(cache_dir: Optional[Path] = _CACHE_DIR,
     from .cache import default_cache
 
     cache = default_cache(cache_dir)
-    if not yes and sys.stdin.isatty() and not typer.confirm(f"remove every entry in {cache.root}?"):
-        raise typer.Exit(1)
+    if not yes:
+        if not sys.stdin.isatty():
+            raise InputError("not a terminal: add --yes to clear the cache without asking", field="--yes")
+        if not typer.confirm(f"remove every entry in {cache.root}?"):
+            raise typer.Exit(1)
     n = cache.clear()
     _console().print(f"removed {n} entries from {cache.root}")
 

@@ -238,6 +238,8 @@ def test_cache_list_show_verify_clear(filled, tmp_path):
     assert not (root / key).exists()
     shutil.rmtree(root)
     shutil.copytree(src, root)
+    r = runner.invoke(app, ["cache", "clear", "--cache", str(root)])  # no terminal, no --yes: refused
+    assert r.exit_code == 2 and "--yes" in r.stderr and len(_entries(root)) == 1
     r = runner.invoke(app, ["cache", "clear", "--yes", "--cache", str(root)])
     assert r.exit_code == 0 and "removed 1" in r.stdout
     assert _entries(root) == []
