@@ -15,8 +15,8 @@ pin filling the far bore (the ``thickness`` of :class:`BlockOptions` is not
 used: the pin is as long as the eye).
 
 Plausible dimensions (the Orthoglide's aluminium parallelogram bars, after
-the prototype of Chablat & Wenger's reference [15]: leg length ~310 mm):
-``length = 310``, ``bar_width = 12``, ``bar_height = 16``, ``eye_diameter =
+the prototype of Chablat & Wenger's reference [15]: leg length 310.25 mm):
+``length = 310.25``, ``bar_width = 12``, ``bar_height = 16``, ``eye_diameter =
 28``, ``eye_bore = 12`` (a Ø12 mm pin or bearing seat), ``eye_length = 16``.
 The Delta forearm uses the same family with ``length = 500``, a 10 x 10 bar
 and Ø20/Ø8 x 12 eyes (``geometry/delta_forearm.toml``).
@@ -31,7 +31,7 @@ from ._eyebar import Eye, bore_selector, build_eyebar, check_eyes, pin, volume
 
 NAME = "parallelogram_bar"
 #: The plausible dimensions of the docstring (mm), as parameters.
-EXAMPLE = {"length": 310.0, "bar_width": 12.0, "bar_height": 16.0, "eye_diameter": 28.0,
+EXAMPLE = {"length": 310.25, "bar_width": 12.0, "bar_height": 16.0, "eye_diameter": 28.0,
            "eye_bore": 12.0, "eye_length": 16.0}
 PARAMETERS = {
     "length": Param("distance between the eye centres (joint to joint) along x, mm"),

@@ -18,7 +18,7 @@ plus ``area_factor``.  Link frame, clamp (near bore), reference (far bore),
 block (a pin filling the far bore): as ``parallelogram_bar``.
 
 Plausible dimensions: the Orthoglide bar of ``parallelogram_bar``
-(``length = 310``, 12 x 16 bar, Ø28/Ø12 x 16 eyes) with ``area_factor = 2``:
+(``length = 310.25``, 12 x 16 bar, Ø28/Ø12 x 16 eyes) with ``area_factor = 2``:
 a 24 x 16 limb with 32 mm long eyes.
 """
 
