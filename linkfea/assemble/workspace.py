@@ -20,12 +20,15 @@ True
 from __future__ import annotations
 
 import logging
+import os
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InputError
+from . import _fastkernel as _fk
 from .jacobian import chain_jacobian
 from .stiffness import (COND_WARN, RANK_RTOL, ManipulatorStiffness, PrincipalCompliances, chain_response,
                         chain_stiffness, deflection, manipulator_stiffness, principal_compliances)
@@ -158,6 +161,89 @@ def evaluate(machine, points, *, wrench=None, rank_rtol: float = RANK_RTOL,
                           chains=details, actuated=ik.actuated, passive=ik.passive)
 
 
+@dataclass(frozen=True, eq=False)
+class FastResults:
+    """K_m, C_m and principal compliances at P postures from :func:`evaluate_fast`.
+
+    Attributes
+    ----------
+    points : (P, 3)
+    K, C : (P, 6, 6)
+    condition : (P,)
+        Scaled condition number of K_m: the Frobenius-norm estimate ``|K_s|_F |C_s|_F`` (between 1 and 6
+        times the 2-norm one) on the fast path, the 2-norm one (``inf`` if singular) where the posture
+        was re-evaluated on the robust path.
+    rank : (P,)
+        6 on the fast path; the numerical rank where re-evaluated.
+    robust : (P,) bool
+        Postures re-evaluated on the rank-aware path (singular, near-singular or not safely regular).
+    translational, rotational : (P, 3)
+        Principal compliances, largest first (mm/N, rad/(N·mm)).
+    translational_directions, rotational_directions : (P, 3, 3) or None
+        Unit eigenvectors as columns (only with ``directions=True``).
+    """
+
+    points: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    condition: np.ndarray
+    rank: np.ndarray
+    robust: np.ndarray
+    translational: np.ndarray
+    rotational: np.ndarray
+    translational_directions: np.ndarray | None
+    rotational_directions: np.ndarray | None
+
+
+def _fast_chunk(machine, pts, cond_warn):
+    ik = machine.inverse_kinematics(pts)
+    chains = machine.chains_from_ik(ik, fast=True)
+    return _fk.manipulator_KC(chains, len(pts), cond_max=cond_warn)
+
+
+def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float = RANK_RTOL,
+                  cond_warn: float = COND_WARN, chunk: int = 4096, threads: int | None = None) -> FastResults:
+    """K_m, C_m and principal compliances at many postures — the fast batched path for maps.
+
+    Same quantities as :func:`evaluate` (equal to rounding, see ``tests/test_workspace.py``) without the
+    per-chain details: chunks of ``chunk`` postures go through the closed-form kernel of
+    :mod:`linkfea.assemble._fastkernel` (batched matmuls and closed-form small inverses instead of
+    LAPACK calls per tiny matrix), on ``threads`` threads (default: up to 2, numpy releases the GIL);
+    postures where that kernel is not safely regular are re-evaluated by :func:`evaluate` (rank-aware,
+    with its warnings).  Raises :class:`~linkfea.errors.KinematicsError` for postures outside the
+    workspace (filter with ``machine.reachable`` first).
+    """
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    P = len(pts)
+    if threads is None:
+        threads = min(2, os.cpu_count() or 1) if P > 2 * chunk else 1
+    bounds = [(a, min(a + chunk, P)) for a in range(0, P, chunk)]
+    if threads > 1 and len(bounds) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as ex:
+            parts = list(ex.map(lambda b: _fast_chunk(machine, pts[b[0]:b[1]], cond_warn), bounds))
+    else:
+        parts = [_fast_chunk(machine, pts[a:b], cond_warn) for a, b in bounds]
+    K = np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, 6, 6))
+    C = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 6, 6))
+    cond = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
+    ok = np.concatenate([p[3] for p in parts]) if parts else np.zeros(0, bool)
+    rank = np.full(P, 6)
+    bad = ~ok
+    if np.any(bad):
+        logger.info("fast path: %d of %d postures re-evaluated on the rank-aware path", int(bad.sum()), P)
+        res = evaluate(machine, pts[bad], rank_rtol=rank_rtol, cond_warn=cond_warn)
+        K[bad], C[bad] = res.K, res.C
+        cond[bad], rank[bad] = res.stiffness.cond, res.stiffness.rank
+    tr = _fk.eigvalsh3(C[:, :3, :3])
+    ro = _fk.eigvalsh3(C[:, 3:, 3:])
+    trd = rod = None
+    if directions:
+        pc = principal_compliances(C)
+        tr, ro, trd, rod = pc.translational, pc.rotational, pc.translational_directions, pc.rotational_directions
+    return FastResults(points=pts, K=K, C=C, condition=cond, rank=rank, robust=bad, translational=tr,
+                       rotational=ro, translational_directions=trd, rotational_directions=rod)
+
+
 def evaluate_per_posture(machine, points, **kw) -> list[PostureResults]:
     """The same as :func:`evaluate`, one posture at a time (the reference path of the benchmark)."""
     pts = np.atleast_2d(np.asarray(points, dtype=float))
@@ -187,7 +273,7 @@ class WorkspaceMap:
         Principal compliances, largest first (mm/N, rad/(N·mm)).
     translational_directions, rotational_directions : shape + (3, 3)
     condition : shape
-        Scaled condition number of K_m.
+        Scaled condition number of K_m (see :class:`FastResults`).
     rank : shape
         Rank of K_m (-1 where unreachable).
     compliance : shape + (6, 6)
@@ -238,10 +324,10 @@ def _map(machine, kind, coords, axes, points, **kw) -> WorkspaceMap:
     rank = np.full(n, -1)
     C = np.full((n, 6, 6), np.nan)
     if np.any(ok):
-        res = evaluate(machine, flat[ok], **kw)
-        tr[ok], rot[ok] = res.principal.translational, res.principal.rotational
-        trd[ok], rod[ok] = res.principal.translational_directions, res.principal.rotational_directions
-        cond[ok], rank[ok], C[ok] = res.stiffness.cond, res.stiffness.rank, res.stiffness.C
+        res = evaluate_fast(machine, flat[ok], directions=True, **kw)
+        tr[ok], rot[ok] = res.translational, res.rotational
+        trd[ok], rod[ok] = res.translational_directions, res.rotational_directions
+        cond[ok], rank[ok], C[ok] = res.condition, res.rank, res.C
     if not np.all(ok):
         logger.info("%s map: %d of %d points outside the workspace", kind, int((~ok).sum()), n)
     return WorkspaceMap(kind=kind, coordinates=coords, axes=axes, points=points, reachable=ok.reshape(shape),

@@ -226,5 +226,5 @@ class OrthogonalMachine:
         ik = self.inverse_kinematics(points)
         return self.chains_from_ik(ik)
 
-    def chains_from_ik(self, ik: InverseKinematics) -> tuple:  # pragma: no cover - abstract
+    def chains_from_ik(self, ik: InverseKinematics, *, fast: bool = False) -> tuple:  # pragma: no cover
         raise NotImplementedError

@@ -184,9 +184,12 @@ class Delta:
     def chains(self, points) -> tuple:
         return self.chains_from_ik(self.inverse_kinematics(points))
 
-    def chains_from_ik(self, ik: InverseKinematics) -> tuple:
+    def chains_from_ik(self, ik: InverseKinematics, *, fast: bool = False) -> tuple:
+        """Chains at the IK's postures; ``fast`` builds the parallelogram springs in closed form (maps)."""
         from ..chain import Chain, Fixed, Joint, Spring
-        from ..parallelogram import parallelogram_elements
+        from ..parallelogram import parallelogram_elements as _plg
+        from .._fastkernel import parallelogram_elements as _plg_fast
+        plg_fn = _plg_fast if fast else _plg
         out = []
         for i, ph in enumerate(self.azimuths):
             Rz = rot3("z", ph)
@@ -199,7 +202,7 @@ class Delta:
                 Spring(compliance=self.foot_compliance, name="foot"),
                 Joint("revolute", "y", q[:, 0], name="r1"),
                 Fixed(homogeneous(_RX_M90), name="plg_frame"),
-                *parallelogram_elements(self.leg_compliance, self.forearm_length, self.parallelogram_width,
+                *plg_fn(self.leg_compliance, self.forearm_length, self.parallelogram_width,
                                         q[:, 1], model=self.parallelogram),
                 Joint("revolute", "z", q[:, 2], name="r2"),
                 Fixed(homogeneous(_RX_P90 @ Rz.T, [-self.platform_radius, 0.0, 0.0]), name="tool"),

@@ -59,13 +59,16 @@ class Orthoglide(OrthogonalMachine):
             raise InputError(f"parallelogram = {self.parallelogram!r}: must be one of {list(PARALLELOGRAM_MODELS)}",
                              field="orthoglide.parallelogram")
 
-    def chains_from_ik(self, ik: InverseKinematics) -> tuple:
+    def chains_from_ik(self, ik: InverseKinematics, *, fast: bool = False) -> tuple:
+        """Chains at the IK's postures; ``fast`` builds the parallelogram springs in closed form (maps)."""
         from ..chain import Chain, Joint
-        from ..parallelogram import parallelogram_elements
+        from ..parallelogram import parallelogram_elements as _plg
+        from .._fastkernel import parallelogram_elements as _plg_fast
+        plg_fn = _plg_fast if fast else _plg
         out = []
         for i in range(3):
             q1, q2 = ik.passive[:, i, 0], ik.passive[:, i, 1]
-            plg = parallelogram_elements(self.leg_compliance, self.leg_length, self.parallelogram_width, q2,
+            plg = plg_fn(self.leg_compliance, self.leg_length, self.parallelogram_width, q2,
                                          model=self.parallelogram)
             els = self._head(i, ik.actuated[:, i]) + (
                 Joint("revolute", "z", q1, name="r1"),

@@ -1,0 +1,290 @@
+"""Fast batched VJM kernel for workspace maps (private to :mod:`linkfea.assemble.workspace`).
+
+The robust path (:mod:`.jacobian`, :mod:`.stiffness`) calls LAPACK through numpy's
+batched ``linalg`` functions (SVD, eigh, solve), which cost several µs per tiny
+matrix.  This kernel evaluates the same quantities with batched ``matmul`` and
+closed-form small inverses (adjugates of 2×2 and 3×3 blocks, Schur complements
+above), which are about two orders of magnitude cheaper per posture:
+
+* prefix frames of the chain's elements; ``S = Σ_k A_k C_k A_kᵀ + Σ_act c j jᵀ``
+  with ``A_k = [[R, skew(p - p_end) R], [0, R]]`` the spring's frame moved to the
+  end point (the same ``J_θ C_θ J_θᵀ`` as :func:`~.stiffness.spring_compliance_at_end`);
+* ``J_q`` columns from the joint axes and the null vectors of singular springs;
+* ``K_i = S⁻¹ − S⁻¹ J_q (J_qᵀ S⁻¹ J_q)⁻¹ J_qᵀ S⁻¹`` — eq. 11's Schur form, valid
+  where ``S`` is regular and ``J_q`` has full column rank (the 10×10 bordered matrix
+  is then regular and this is its 6×6 block);
+* ``K_m = Σ K_i``, ``C_m = K_m⁻¹``.
+
+Every posture where one of these steps is not safely regular (scaled determinants
+of ``S`` or ``J_qᵀ S⁻¹ J_q`` below a threshold, an estimated condition number of
+``K_m`` above the warning threshold, or a residual ``C_m K_m ≠ I``) is flagged;
+the caller re-evaluates the flagged postures on the robust, rank-aware path
+(which also issues the warnings).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .chain import Fixed, Joint, Spring
+
+#: Scaled-determinant threshold below which a posture is sent to the robust path.
+DET_MIN = 1e-12
+
+
+def _mT(a):
+    """Contiguous transpose of the last two axes (numpy's matmul is ~10× slower on strided operands)."""
+    return np.ascontiguousarray(np.swapaxes(a, -1, -2))
+
+
+# ---------------------------------------------------------------------------------------------
+# small batched inverses (P, n, n), closed form
+# ---------------------------------------------------------------------------------------------
+def _inv2(A):
+    a, b, c, d = A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1]
+    det = a * d - b * c
+    out = np.empty_like(A)
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = d, -b, -c, a
+    return out / det[:, None, None], det
+
+
+def _inv3(A):
+    a = A
+    c00 = a[:, 1, 1] * a[:, 2, 2] - a[:, 1, 2] * a[:, 2, 1]
+    c01 = a[:, 1, 2] * a[:, 2, 0] - a[:, 1, 0] * a[:, 2, 2]
+    c02 = a[:, 1, 0] * a[:, 2, 1] - a[:, 1, 1] * a[:, 2, 0]
+    det = a[:, 0, 0] * c00 + a[:, 0, 1] * c01 + a[:, 0, 2] * c02
+    out = np.empty_like(A)
+    out[:, 0, 0] = c00
+    out[:, 1, 0] = c01
+    out[:, 2, 0] = c02
+    out[:, 0, 1] = a[:, 0, 2] * a[:, 2, 1] - a[:, 0, 1] * a[:, 2, 2]
+    out[:, 1, 1] = a[:, 0, 0] * a[:, 2, 2] - a[:, 0, 2] * a[:, 2, 0]
+    out[:, 2, 1] = a[:, 0, 1] * a[:, 2, 0] - a[:, 0, 0] * a[:, 2, 1]
+    out[:, 0, 2] = a[:, 0, 1] * a[:, 1, 2] - a[:, 0, 2] * a[:, 1, 1]
+    out[:, 1, 2] = a[:, 0, 2] * a[:, 1, 0] - a[:, 0, 0] * a[:, 1, 2]
+    out[:, 2, 2] = a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] * a[:, 1, 0]
+    return out / det[:, None, None], det
+
+
+def inv_spd(A):
+    """Inverse of symmetric positive definite matrices (P, n, n), n <= 8, and a regularity measure.
+
+    Jacobi-scaled first (``A_s = D A D``, unit diagonal) so that mixed units do not matter;
+    returns ``(A⁻¹, det(A_s))`` with ``det(A_s)`` in (0, 1] for SPD input (small: ill-conditioned).
+    """
+    n = A.shape[-1]
+    dg = np.einsum("pii->pi", A)
+    d = 1.0 / np.sqrt(np.where(dg > 0, dg, np.nan))
+    As = A * d[:, :, None] * d[:, None, :]
+    Ai, det = _inv_rec(As)
+    return Ai * d[:, :, None] * d[:, None, :], det
+
+
+def _inv_rec(A):
+    n = A.shape[-1]
+    if n == 1:
+        return 1.0 / A, A[:, 0, 0].copy()
+    if n == 2:
+        return _inv2(A)
+    if n == 3:
+        return _inv3(A)
+    k = n // 2
+    A11, A12, A21, A22 = A[:, :k, :k], A[:, :k, k:], A[:, k:, :k], A[:, k:, k:]
+    B11, d1 = _inv_rec(np.ascontiguousarray(A11))
+    X = B11 @ A12                                  # A11⁻¹ A12
+    Sc = A22 - A21 @ X                             # Schur complement
+    B22, d2 = _inv_rec(Sc)
+    Y = X @ B22
+    out = np.empty_like(A)
+    out[:, :k, :k] = B11 + Y @ (A21 @ B11)
+    out[:, :k, k:] = -Y
+    out[:, k:, :k] = -B22 @ (A21 @ B11)
+    out[:, k:, k:] = B22
+    return out, d1 * d2
+
+
+def eigvalsh3(A):
+    """Eigenvalues of symmetric 3×3 matrices (P, 3, 3), largest first (closed form, trigonometric)."""
+    a00, a11, a22 = A[:, 0, 0], A[:, 1, 1], A[:, 2, 2]
+    a01, a02, a12 = A[:, 0, 1], A[:, 0, 2], A[:, 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    ps = np.where(p > 0, p, 1.0)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
+    r = np.clip(det / (2.0 * ps**3), -1.0, 1.0)
+    phi = np.arccos(r) / 3.0
+    l1 = q + 2.0 * p * np.cos(phi)
+    l3 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    l2 = 3.0 * q - l1 - l3
+    return np.stack([l1, l2, l3], -1)
+
+
+# ---------------------------------------------------------------------------------------------
+# chain quantities
+# ---------------------------------------------------------------------------------------------
+def _joint_T(e: Joint, P: int) -> np.ndarray:
+    return np.broadcast_to(e.transform(), (P, 4, 4)) if e.value.ndim else e.transform()
+
+
+def _adjoint_to_end(R, p, p_end):
+    """A = [[R, skew(p - p_end) R], [0, R]] (P, 6, 6)."""
+    P = R.shape[0]
+    r = p - p_end
+    A = np.zeros((P, 6, 6))
+    A[:, :3, :3] = R
+    A[:, 3:, 3:] = R
+    # skew(r) @ R row-wise: (r × R[:, :, j]) for each column j
+    A[:, :3, 3:] = np.cross(r[:, :, None], R, axis=1)
+    return A
+
+
+def chain_S_Jq(chain, P: int):
+    """``S`` (P, 6, 6) and ``J_q`` (P, 6, m) of one chain, world frame, about its end point."""
+    # prefix frames; consecutive constant factors are merged
+    frames = []             # (element, T after it)
+    T = np.broadcast_to(np.eye(4), (P, 4, 4))
+    pending = None
+    for e in chain.elements:
+        if isinstance(e, Fixed) and e.T.ndim == 2:
+            pending = e.T if pending is None else pending @ e.T
+            continue
+        if pending is not None:
+            T = T @ pending
+            pending = None
+        if isinstance(e, Fixed):
+            T = T @ e.T
+        elif isinstance(e, Joint):
+            T = T @ e.transform()
+            if e.role != "locked":
+                frames.append((e, T))
+        else:
+            frames.append((e, T))
+    if pending is not None:
+        T = T @ pending
+    p_end = T[:, :3, 3]
+    S = np.zeros((P, 6, 6))
+    cols = []
+    for e, F in frames:
+        R, p = F[:, :3, :3], F[:, :3, 3]
+        if isinstance(e, Joint):
+            a = R @ e.axis                                    # (P, 3)
+            if e.kind == "revolute":
+                col = np.concatenate([np.cross(a, p_end - p), a], 1)
+            else:
+                col = np.concatenate([a, np.zeros_like(a)], 1)
+            if e.role == "actuated":
+                S += (1.0 / e.stiffness) * col[:, :, None] * col[:, None, :]
+            else:
+                cols.append(col[:, :, None])
+            continue
+        A = _adjoint_to_end(R, p, p_end)
+        S += (A @ e.compliance_range) @ _mT(A)
+        if e.null.shape[-1]:
+            cols.append(A @ e.null)
+    Jq = np.concatenate(cols, axis=2) if cols else np.zeros((P, 6, 0))
+    return 0.5 * (S + _mT(S)), Jq, p_end
+
+
+def chain_K(chain, P: int):
+    """Chain stiffness by the Schur form of eq. 11; returns ``(K (P,6,6), ok (P,), p_end)``."""
+    S, Jq, p_end = chain_S_Jq(chain, P)
+    Si, dS = inv_spd(S)
+    ok = np.isfinite(dS) & (dS > DET_MIN)
+    if Jq.shape[2] == 0:
+        return Si, ok, p_end
+    G = Si @ Jq
+    H = _mT(Jq) @ G
+    Hi, dH = inv_spd(H)
+    ok &= np.isfinite(dH) & (dH > DET_MIN)
+    K = Si - (G @ Hi) @ _mT(G)
+    return 0.5 * (K + _mT(K)), ok, p_end
+
+
+def manipulator_KC(chains, P: int, *, cond_max: float):
+    """``K_m``, ``C_m`` (P, 6, 6), Frobenius condition estimate (scaled) and the ok flags."""
+    K = np.zeros((P, 6, 6))
+    ok = np.ones(P, bool)
+    for ch in chains:
+        Ki, oki, _ = chain_K(ch, P)
+        K += Ki
+        ok &= oki
+    C, dK = inv_spd(K)
+    ok &= np.isfinite(dK) & (dK > DET_MIN)
+    # length scale sqrt(tr K_rr / tr K_tt) and the scaled Frobenius condition number (>= cond_2, <= 6 cond_2)
+    trt = np.einsum("pii->p", K[:, :3, :3])
+    trr = np.einsum("pii->p", K[:, 3:, 3:])
+    ell = np.sqrt(np.abs(trr / np.where(trt != 0, trt, 1.0)))
+    D = np.ones((P, 6))
+    D[:, 3:] = 1.0 / np.where(ell > 0, ell, 1.0)[:, None]
+    DD = D[:, :, None] * D[:, None, :]
+    Ks, Cs = K * DD, C / DD
+    cond = np.sqrt((Ks * Ks).sum((1, 2)) * (Cs * Cs).sum((1, 2)))
+    res = np.abs(Cs @ Ks - np.eye(6)).max((1, 2))
+    ok &= np.isfinite(cond) & (cond < cond_max) & (res < 1e-6)
+    return K, 0.5 * (C + _mT(C)), cond, ok
+
+
+# ---------------------------------------------------------------------------------------------
+# parallelogram springs without per-posture eigen-decompositions
+# ---------------------------------------------------------------------------------------------
+from dataclasses import dataclass  # noqa: E402
+
+_KEPT = [0, 1, 3, 5]          # ux, uy, rx, rz: what the bar keeps between two revolutes about y
+_RANGE = [0, 1, 3, 4, 5]      # K_Plg's range: everything but the bar-frame z translation
+
+
+@dataclass(frozen=True, eq=False)
+class TrustedSpring(Spring):
+    """A singular-stiffness spring whose null direction and range compliance are known in closed form.
+
+    Built only by :func:`parallelogram_elements` (no per-posture eigen-decomposition); the VJM core
+    treats it as any :class:`~linkfea.assemble.chain.Spring`.
+    """
+
+    def __post_init__(self):
+        pass
+
+
+def parallelogram_stiffness_bar(bar_compliance, length, width, q, model: str) -> np.ndarray:
+    """K_Plg (P, 6, 6) in the bar frame: the exact closed form (``"numeric"``, ``"closed-form"``; it equals
+    the two-chain model of eqs. 15–16 for any bar compliance) or eq. 17 literally (``"analytic"``)."""
+    C = 0.5 * (np.asarray(bar_compliance, dtype=float) + np.asarray(bar_compliance, dtype=float).T)
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    d = float(width)
+    P = q.size
+    s, c = np.sin(q), np.cos(q)
+    if model == "analytic":
+        from .parallelogram import analytic_stiffness
+        return analytic_stiffness(C, length, width, q)
+    Kb = np.zeros((6, 6))
+    Kb[np.ix_(_KEPT, _KEPT)] = np.linalg.inv(C[np.ix_(_KEPT, _KEPT)])
+    r = 0.5 * d * np.stack([-s, np.zeros_like(s), c], -1)             # (P, 3)
+    X = np.zeros((P, 3, 3))
+    X[:, 0, 1], X[:, 0, 2], X[:, 1, 0] = -r[:, 2], r[:, 1], r[:, 2]
+    X[:, 1, 2], X[:, 2, 0], X[:, 2, 1] = -r[:, 0], -r[:, 1], r[:, 0]
+    K = np.broadcast_to(Kb, (P, 6, 6)).copy()
+    K[:, 3:, 3:] += _mT(X) @ Kb[:3, :3] @ X
+    return 2.0 * K
+
+
+def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name: str = "plg") -> tuple:
+    """Fast equivalent of :func:`linkfea.assemble.parallelogram.parallelogram_elements` (batched q)."""
+    from .chain import rotation, translation
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    K = parallelogram_stiffness_bar(bar_compliance, length, width, q, model)
+    K = 0.5 * (K + _mT(K))
+    Kr = np.ascontiguousarray(K[:, _RANGE][:, :, _RANGE])
+    Cr5, _ = inv_spd(Kr)
+    Cr = np.zeros_like(K)
+    Cr[:, np.array(_RANGE)[:, None], np.array(_RANGE)[None, :]] = Cr5
+    null = np.zeros((q.size, 6, 1))
+    null[:, 2, 0] = 1.0
+    sp = TrustedSpring(stiffness=K, name=name)
+    object.__setattr__(sp, "compliance_range", Cr)
+    object.__setattr__(sp, "null", null)
+    return (Fixed(rotation("y", q) @ translation(float(length), 0, 0), name=f"{name}_bar"), sp,
+            Fixed(rotation("y", -q), name=f"{name}_back"))
