@@ -100,6 +100,10 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
         raise InputError(f"stations = {list(map(float, np.atleast_1d(st)))}: need one inside each "
                          f"segment of {list(map(float, b))}", field="model.stations")
     polys = link_sections(fam, params, st, segments=segments)
+    for x, q in zip(st, polys):
+        if q.geom_type == "MultiPolygon":
+            logger.info("%s: the cut at x = %g mm has %d disconnected parts; their torsion constants "
+                        "and shear areas are added", fam.NAME, x, len(q.geoms))
     secs = tuple(section_properties(p, nu=nu, elements=elements) for p in polys)
     C = chain_compliance(b, secs, E, nu, theory=theory)
     logger.info("%s multi-beam, %d segment(s), %s", fam.NAME, len(secs), theory)

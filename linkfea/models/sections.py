@@ -126,13 +126,18 @@ def _single(poly, nu: float, max_area: float) -> SectionProperties:
 
     mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
                    density=1.0, color="w")
-    geom = Geometry(poly, material=mat)
-    geom.create_mesh(mesh_sizes=max_area)
-    sec = Section(geom)
-    with warnings.catch_warnings(), _superlu():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        sec.calculate_geometric_properties()
-        sec.calculate_warping_properties()
+    try:
+        geom = Geometry(poly, material=mat)
+        geom.create_mesh(mesh_sizes=max_area)
+        sec = Section(geom)
+        with warnings.catch_warnings(), _superlu():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            sec.calculate_geometric_properties()
+            sec.calculate_warping_properties()
+    except Exception as exc:  # triangle / sectionproperties raise plain exceptions
+        b = ", ".join(f"{v:.6g}" for v in poly.bounds)
+        raise GeometryError(f"sectionproperties failed on a section part of area {poly.area:.6g} mm² "
+                            f"(bounds y, z: {b} mm): {exc}") from exc
     area = sec.get_ea()
     ixx, iyy, ixy = sec.get_eic()
     asx, asy = sec.get_eas()
