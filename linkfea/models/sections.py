@@ -76,6 +76,11 @@ class SectionProperties:
     nu: float
     elements: int
 
+    @property
+    def shear_areas(self) -> tuple[float, float]:
+        """``(ky A, kz A)``, mm²."""
+        return self.ky * self.area, self.kz * self.area
+
 
 def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> SectionProperties:
     """Section constants of ``polygon`` (mm, in the link's ``(y, z)`` plane).
