@@ -16,10 +16,11 @@ Clamp: the hub bore (the arm keyed on a rigid shaft).  Reference: the end
 tube's bore.  Block: a pin filling that bore (``BlockOptions.thickness`` is
 not used).
 
-Plausible dimensions (an aluminium arm of a Clavel-type Delta of ~1 m reach,
-close to ABB FlexPicker proportions): ``length = 250``, ``bar_width = 12``,
-``bar_height = 20``, hub Ø50 x 30 with a Ø16 bore, end tube Ø26 x 70 with a
-Ø10 bore.
+Plausible dimensions (an aluminium arm of a mid-size Clavel-type Delta, the
+default machine of :mod:`linkfea.assemble.manipulators.delta`: arm 350 mm,
+forearm 800 mm, parallelogram width 100 mm): ``length = 350``, ``bar_width =
+16``, ``bar_height = 30``, hub Ø60 x 40 with a Ø20 bore, end tube Ø36 x 120
+(the forearm pair 100 mm apart plus their bearings) with a Ø14 bore.
 
 Volume: closed form of :mod:`linkfea.shapes._eyebar` (hub and end tube are
 its two "eyes").
@@ -32,9 +33,9 @@ from ._eyebar import Eye, bore_selector, build_eyebar, check_eyes, pin, volume
 
 NAME = "delta_arm"
 #: The plausible dimensions of the docstring (mm), as parameters.
-EXAMPLE = {"length": 250.0, "bar_width": 12.0, "bar_height": 20.0, "hub_diameter": 50.0,
-           "hub_bore": 16.0, "hub_length": 30.0, "end_diameter": 26.0, "end_bore": 10.0,
-           "end_length": 70.0}
+EXAMPLE = {"length": 350.0, "bar_width": 16.0, "bar_height": 30.0, "hub_diameter": 60.0,
+           "hub_bore": 20.0, "hub_length": 40.0, "end_diameter": 36.0, "end_bore": 14.0,
+           "end_length": 120.0}
 PARAMETERS = {
     "length": Param("motor axis to the far joint centre along x, mm"),
     "bar_width": Param("arm section along y (the motor axis), mm; <= hub_length and end_length"),
