@@ -1,0 +1,157 @@
+"""Tests of the batched evaluation and the workspace maps (linkfea.assemble.workspace).
+
+The fast path (closed-form small inverses, closed-form parallelogram springs) is checked against the
+robust rank-aware path of the VJM core (SVD null spaces, the numeric two-chain parallelogram of eqs.
+15-16), which shares no linear algebra with it; maps against symmetry and the inverse kinematics.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from linkfea.assemble.manipulators import MANIPULATORS, Orthoglide, PUU
+from linkfea.assemble.workspace import (diagonal_map, evaluate, evaluate_fast, evaluate_per_posture,
+                                        plot_map, slice_map)
+from linkfea.errors import InputError, KinematicsError, SingularityWarning
+
+#: length used to scale rotations so that K entries share units (mm): the legs' size
+ELL = 300.0
+_D = np.array([1, 1, 1, 1 / ELL, 1 / ELL, 1 / ELL])
+
+
+def _rel(a, b):
+    """Max relative difference of stiffness matrices on the length-scaled entries."""
+    A, B = a * _D * _D[:, None], b * _D * _D[:, None]
+    return np.abs(A - B).max() / np.abs(B).max()
+
+
+CASES = [("puu", None), ("orthoglide", "numeric"), ("orthoglide", "analytic"), ("delta", "numeric"),
+         ("delta", "analytic")]
+
+
+def _machine(kind, model, **kw):
+    cls = MANIPULATORS[kind]
+    return cls.example(**kw) if model is None else cls.example(parallelogram=model, **kw)
+
+
+@pytest.mark.parametrize("kind, model", CASES, ids=[f"{k}-{m}" for k, m in CASES])
+def test_fast_path_equals_robust_path(kind, model):
+    """Same K_m, C_m and principal compliances to 1e-10 relative (scaled): different algorithms (Schur
+    form with adjugate inverses vs SVD null space and LAPACK), both exact up to rounding at regular
+    postures with scaled condition numbers ~1e2-1e4; for "numeric" the fast path uses the exact closed
+    form of the parallelogram and the robust path the two-chain model itself."""
+    m = _machine(kind, model)
+    pts = np.random.default_rng(1).uniform(-90, 90, (300, 3))
+    ref = evaluate(m, pts)
+    f = evaluate_fast(m, pts, directions=True, chunk=64)
+    assert not f.robust.any()
+    assert _rel(f.K, ref.K) < 1e-10
+    Cs = lambda C: C / _D / _D[:, None]  # noqa: E731
+    assert np.abs(Cs(f.C) - Cs(ref.C)).max() / np.abs(Cs(ref.C)).max() < 1e-10
+    assert np.allclose(f.translational, ref.principal.translational, rtol=1e-10, atol=0)
+    assert np.allclose(f.rotational, ref.principal.rotational, rtol=1e-10, atol=0)
+    # Frobenius condition estimate brackets the 2-norm condition number: cond_2 <= est <= 6 cond_2
+    assert np.all(f.condition >= ref.stiffness.cond * (1 - 1e-9))
+    assert np.all(f.condition <= 6 * ref.stiffness.cond * (1 + 1e-9))
+
+
+def test_fast_path_threads_and_chunks_do_not_change_results():
+    m = Orthoglide.example()
+    pts = np.random.default_rng(2).uniform(-90, 90, (1000, 3))
+    a = evaluate_fast(m, pts, chunk=128, threads=2)
+    b = evaluate_fast(m, pts, chunk=1000, threads=1)
+    assert np.array_equal(a.K, b.K) or _rel(a.K, b.K) < 1e-15
+
+
+def test_batched_equals_per_posture():
+    """The batched robust path and the one-posture-at-a-time path give the same K_m (rounding)."""
+    m = PUU.example()
+    pts = np.random.default_rng(3).uniform(-80, 80, (5, 3))
+    a = evaluate(m, pts).K
+    b = np.concatenate([r.K for r in evaluate_per_posture(m, pts)])
+    assert _rel(a, b) < 1e-12
+
+
+@pytest.mark.parametrize("kind", ["puu", "orthoglide"])
+def test_fast_path_falls_back_at_a_parallel_singularity(kind):
+    """At the coplanar-legs posture t = -L/sqrt(6) on the diagonal (see test_manipulators) the fast kernel
+    cannot invert K_m: that posture is re-evaluated on the rank-aware path (rank 5, finite pseudo-inverse,
+    SingularityWarning); its neighbours stay on the fast path."""
+    m = MANIPULATORS[kind].example()
+    t = -m.leg_length / np.sqrt(6)
+    pts = np.array([[0.0, 0, 0], [t, t, t], [10.0, -20, 30]])
+    with pytest.warns(SingularityWarning):
+        f = evaluate_fast(m, pts)
+    assert f.robust.tolist() == [False, True, False]
+    assert f.rank.tolist() == [6, 5, 6]
+    assert np.all(np.isfinite(f.C)) and np.isinf(f.condition[1])
+
+
+def test_fast_path_outside_workspace_raises():
+    with pytest.raises(KinematicsError, match="posture #1"):
+        evaluate_fast(Orthoglide.example(), [[0.0, 0, 0], [0, 0, 900.0]])
+
+
+@pytest.mark.parametrize("kind", ["puu", "orthoglide"])
+def test_diagonal_map_symmetry(kind):
+    """On the diagonal the machine is symmetric under the 120° rotation about (1,1,1) (it permutes the
+    chains), so C_tt commutes with it: (1,1,1)/sqrt(3) is a principal direction and the two other
+    principal compliances are equal (1e-9 relative: rounding).  The map's points are t(1,1,1)."""
+    m = MANIPULATORS[kind].example()
+    wm = diagonal_map(m, -73.65, 126.35, 9)
+    assert np.allclose(wm.points, wm.coordinates[0][:, None] * np.ones(3))
+    assert wm.reachable.all() and np.all(wm.rank == 6)
+    n = np.ones(3) / np.sqrt(3)
+    for k in range(9):
+        lam, V = wm.translational[k], wm.translational_directions[k]
+        j = int(np.argmax(np.abs(V.T @ n)))
+        assert abs(abs(V[:, j] @ n) - 1) < 1e-9
+        others = np.delete(lam, j)
+        assert abs(others[0] - others[1]) < 1e-9 * lam.max()
+    # the platform gets softer towards Q2 (legs tilting away from their actuators): Table I's trend
+    assert wm.translational[-1, 0] > wm.translational[4, 0]
+
+
+def test_slice_map_reachability_and_values():
+    """A slice wider than the legs' reach: unreachable points flagged (the IK's own criterion) with NaN
+    values, reachable ones equal to a direct evaluation."""
+    m = Orthoglide.example()
+    wm = slice_map(m, "z", 20.0, [-400.0, 400.0], 9)
+    assert wm.points.shape == (9, 9, 3) and np.all(wm.points[..., 2] == 20.0)
+    assert np.array_equal(wm.reachable, m.reachable(wm.points.reshape(-1, 3)).reshape(9, 9))
+    assert (~wm.reachable).any() and wm.reachable.any()
+    assert np.all(np.isnan(wm.translational[~wm.reachable]))
+    assert np.all(wm.rank[~wm.reachable] == -1)
+    ok = wm.reachable
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SingularityWarning)
+        ref = evaluate(m, wm.points[ok])
+    assert np.allclose(wm.translational[ok], ref.principal.translational, rtol=1e-9, atol=0)
+    d = wm.as_dict()
+    s = json.dumps(d, allow_nan=False)          # NaN -> null: strict JSON
+    assert '"reachable"' in s and d["translational"][0][0][0] is None
+
+
+def test_map_input_errors():
+    m = PUU.example()
+    with pytest.raises(InputError, match="axis"):
+        slice_map(m, "w", 0.0, [-1, 1], 3)
+    with pytest.raises(InputError, match="range"):
+        slice_map(m, "x", 0.0, [1, -1], 3)
+    with pytest.raises(InputError, match="points"):
+        diagonal_map(m, 0, 1, 1)
+
+
+def test_plot_map_draws(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    m = PUU.example()
+    ax = plot_map(diagonal_map(m, -50, 50, 5))
+    ax.figure.savefig(tmp_path / "d.png")
+    ax = plot_map(slice_map(m, "x", 0.0, [-50, 50], 5), which="rotational")
+    ax.figure.savefig(tmp_path / "s.png")
+    assert (tmp_path / "d.png").stat().st_size > 0 and (tmp_path / "s.png").stat().st_size > 0
