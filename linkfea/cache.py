@@ -28,6 +28,7 @@ The hit path imports neither gmsh nor scikit-fem nor the solver.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -90,20 +91,28 @@ def solver_backend(requested: str = "auto") -> str:
 RESULT_SOURCES = ("mesh.py", "solve.py", "fit.py", "shapes/*.py")
 
 
-def source_fingerprint() -> str:
+def source_fingerprint(root: str | os.PathLike | None = None) -> str:
     """sha256 over linkfea's result-determining source files (:data:`RESULT_SOURCES`).
 
     An editable install keeps its version number while its code changes; this keys the
     cache on the code itself so that a changed mesher, solver, fit or family never serves
-    an old result.
+    an old result.  For the installed package (``root=None``) it is computed once per
+    process, i.e. for the code this process runs.
     """
-    root = Path(__file__).resolve().parent
+    if root is None:
+        return _package_fingerprint()
+    root = Path(root)
     h = hashlib.sha256()
     for pattern in RESULT_SOURCES:
         for f in sorted(root.glob(pattern)):
             h.update(f.relative_to(root).as_posix().encode() + b"\0")
             h.update(f.read_bytes())
     return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _package_fingerprint() -> str:
+    return source_fingerprint(Path(__file__).resolve().parent)
 
 
 def library_versions(solver: str = "auto") -> dict[str, str | None]:

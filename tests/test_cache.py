@@ -360,8 +360,8 @@ def test_path_parameter_keyed_by_content_not_location(tmp_path):
     assert cache_key(load_link(tmp_path / "b" / "orthoglide_foot_step.toml")) != keys[0]
 
 
-def test_source_fingerprint_follows_result_code(tmp_path, monkeypatch):
-    # Editing a result-determining module (here: a copy of the package's files) changes the key.
+def test_source_fingerprint_follows_result_code(tmp_path):
+    # Editing a result-determining module (here: in a copy of the package's files) changes the key.
     import shutil
     from pathlib import Path
 
@@ -373,14 +373,12 @@ def test_source_fingerprint_follows_result_code(tmp_path, monkeypatch):
     for pattern in cache_mod.RESULT_SOURCES:
         for f in pkg.glob(pattern):
             shutil.copy(f, fake / f.relative_to(pkg))
-    monkeypatch.setattr(cache_mod, "__file__", str(fake / "cache.py"))
-    same = cache_mod.source_fingerprint()
-    monkeypatch.undo()
-    assert same == cache_mod.source_fingerprint()  # an identical copy: the same fingerprint
-    monkeypatch.setattr(cache_mod, "__file__", str(fake / "cache.py"))
+    same = cache_mod.source_fingerprint(fake)
+    assert same == cache_mod.source_fingerprint(pkg)  # an identical copy: the same fingerprint
     with open(fake / "solve.py", "a") as fh:
         fh.write("\n# changed\n")
-    assert cache_mod.source_fingerprint() != same
+    assert cache_mod.source_fingerprint(fake) != same
+    assert cache_mod.library_versions()["linkfea-source"] == cache_mod.source_fingerprint()
 
 
 def test_sigkill_during_write_leaves_no_entry(tmp_path):
