@@ -565,3 +565,16 @@ def test_library_fd_checker_agrees():
     Jt, Jq = finite_difference_jacobian(ch)
     for J, F in ((jac.J_theta, Jt), (jac.J_q, Jq)):
         assert np.all(np.abs(J - F) <= FD_TOL * (1 + np.abs(F)))
+
+
+def test_spring_matrix_is_in_the_local_frame():
+    """Spring(C) at frame G equals, seen from the base, Spring(Ad_G C Ad_Gᵀ) at the base
+    (conventions.transform_compliance): the local-frame convention of chain.py."""
+    rng = np.random.default_rng(13)
+    C = _spd(rng)
+    G = rotation([0.3, -1, 0.2], 0.8) @ translation(40, -25, 60)
+    tail = (Joint("revolute", "x", 0.4), Fixed(translation(100, 20, -30)))
+    a = chain_stiffness(chain_jacobian(Chain((Fixed(G), Spring(compliance=C), Fixed(np.linalg.inv(G))) + tail)))
+    b = chain_stiffness(chain_jacobian(Chain((Spring(compliance=transform_compliance(C, G[:3, :3], G[:3, 3])),)
+                                             + tail)))
+    assert _rel(a.K, b.K) < LINALG_RTOL
