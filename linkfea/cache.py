@@ -11,8 +11,9 @@ Entry
     A directory ``<root>/<key>/`` with ``payload.json`` (matrices as 6×6 lists
     in round-trip float precision, the spec, frame, quality, mesh figures,
     timings, provenance) and ``payload.sha256`` (hex digest of the payload
-    bytes).  A payload whose digest does not match is never served: it is
-    logged, removed and recomputed.
+    bytes).  A payload whose digest does not match, or whose recorded key
+    material (``provenance.key_material``) does not hash to its folder's name,
+    is never served: it is logged, removed and recomputed.
 Atomicity
     :meth:`Cache.put` writes into a fresh ``<root>/.tmp-*`` directory, fsyncs
     the files and the directory, then ``os.replace``-s it into place; an
