@@ -22,7 +22,8 @@ Study file
 ----------
 ::
 
-    [study]       name (letters, digits, ``_.-``), title
+    [study]       name (letters, digits, ``_.-``), title, notes (string or list: assumptions
+                  printed in the report)
     [fea]         study-wide FEA overrides: size (mm), order (1|2), reference
                   ("block"|"rigid"|"distributing"), stiffness_ratio, max_dofs, force
     [links.NAME]  geometry = "path.toml" (then models ⊂ fea, beam, beam_euler, multibeam;
@@ -148,6 +149,8 @@ class Study:
         Whether PNG plots are drawn.
     raw
         The parsed file (for the assembly stage, which reads its own sections).
+    notes
+        ``[study] notes``: the study's assumptions, printed in the report.
     """
 
     name: str
@@ -162,6 +165,7 @@ class Study:
     reference_path: Path | None
     plots: bool
     raw: Mapping[str, Any]
+    notes: tuple[str, ...] = ()
 
 
 def _err(msg, src, fld):
@@ -239,14 +243,18 @@ def manipulator_types() -> tuple[str, ...]:
 
 def _study_section(raw, src):
     st = _table(raw.get("study", {}), src, "study")
-    _keys(st, ("name", "title"), src, "study")
+    _keys(st, ("name", "title", "notes"), src, "study")
     name = st.get("name", src.stem)
     if not isinstance(name, str) or not _NAME.match(name):
         raise _err(f"{name!r}: must be a name of letters, digits, '_', '.', '-'", src, "study.name")
     title = st.get("title", name)
     if not isinstance(title, str):
         raise _err(f"{title!r}: must be a string", src, "study.title")
-    return name, title
+    notes = st.get("notes", [])
+    notes = [notes] if isinstance(notes, str) else notes
+    if not isinstance(notes, list) or not all(isinstance(n, str) for n in notes):
+        raise _err(f"{notes!r}: must be a string or a list of strings", src, "study.notes")
+    return name, title, tuple(notes)
 
 
 def _fea_section(raw, src) -> dict[str, Any]:
@@ -300,8 +308,8 @@ def _link_entry(name, t, src, base) -> LinkEntry:
                    f"{fld}.models")
     for m in models:
         if m not in allowed:
-            raise _err(f"{m!r}: unknown link model for a link given by {given[0]}; valid: {_choices(allowed)}",
-                       src, f"{fld}.models")
+            what = "unknown link model" if m not in LINK_MODELS else f"not a model of a link given by {given[0]}"
+            raise _err(f"{m!r}: {what}; valid here: {_choices(allowed)}", src, f"{fld}.models")
     seg = _number(t.get("multibeam_segments", DEFAULT_SEGMENTS), src, f"{fld}.multibeam_segments",
                   minimum=1, exclusive=False, integer=True)
     return LinkEntry(name, tuple(dict.fromkeys(models)), geom, explicit, seg)
@@ -431,7 +439,7 @@ def load_study(path: str | os.PathLike) -> Study:
     raw = read_toml(src)
     base = src.resolve().parent
     _keys(raw, _SECTIONS, src, "")
-    name, title = _study_section(raw, src)
+    name, title, notes = _study_section(raw, src)
     fea = _fea_section(raw, src)
     lt = _table(raw.get("links", {}), src, "links")
     if not lt:
@@ -459,7 +467,7 @@ def load_study(path: str | os.PathLike) -> Study:
     if not isinstance(plots, bool):
         raise _err(f"{plots!r}: must be true or false", src, "outputs.plots")
     return Study(name, title, src, MappingProxyType(fea), MappingProxyType(links), MappingProxyType(manips),
-                 MappingProxyType(postures), MappingProxyType(workspace), table, ref_path, plots, raw)
+                 MappingProxyType(postures), MappingProxyType(workspace), table, ref_path, plots, raw, notes)
 
 
 # ----------------------------------------------------------------------------- results

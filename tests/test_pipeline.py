@@ -255,6 +255,12 @@ def test_quick_q0_translational_equal(quick):
         K = res.study.manipulators["puu"].table["actuator_stiffness"]
         hand = 1 / K + a_foot @ foot[:3, :3] @ a_foot + limb[0, 0]
         assert np.all(np.abs(ca - hand) <= tol + coupling_bound(foot, a_foot)), (ca, hand)
+    # beam links: the limb's sliced section is exactly twice the bar's (24x16 vs 12x16 mm), so the
+    # axial compliances halve exactly and the two machines agree to round-off (1e-9 relative)
+    for lm in ("beam", "multibeam"):
+        ca = res.assembly["puu"][lm]["Q0"].principal.translational
+        cb = res.assembly["orthoglide"][lm]["Q0"].principal.translational
+        assert np.allclose(ca, cb, rtol=1e-9), (lm, ca, cb)
 
 
 @pytest.mark.slow

@@ -75,6 +75,9 @@ TABLE1_TEXT = (
 )
 
 
+_TYPE_NAMES = {"puu": "3-PUU", "orthoglide": "3-PRPaR", "delta": "Delta 3-RRPaR"}
+
+
 def _link_section(result) -> list:
     out: list = [Heading(2, "Links: single beam and multi-beam against FEA"), Paragraph(HEADLINE_TEXT)]
     rows = []
@@ -119,7 +122,7 @@ def _table1_section(result) -> list:
                     papers.setdefault(mn, {})[(p, q)] = r.paper
         rows.append(tuple(row))
     for mn, d in papers.items():
-        row = [f"{mn} (paper, {result.study.manipulators[mn].type})", "FEA"]
+        row = [f"paper: {_TYPE_NAMES.get(result.study.manipulators[mn].type, mn)}", "FEA (paper)"]
         for p in postures:
             for q in ("translational", "rotational"):
                 row.append(fmt(d.get((p, q))))
@@ -189,6 +192,9 @@ def build_document(result, figures: Sequence = ()) -> list:
                  Paragraph(f"Study `{st.name}` from `{st.source}`. Units: mm, N, rad. Frames: link frame at "
                            "the far joint centre, x along the link; manipulator compliances in the world "
                            "frame about the platform reference point.")]
+    if st.notes:
+        doc.append(Heading(2, "Assumptions"))
+        doc += [Paragraph("• " + n) for n in st.notes]
     doc += _link_section(result)
     doc += [Image(f.file, f.title, f.caption) for f in figures if f.group == "links"]
     doc += _table1_section(result)

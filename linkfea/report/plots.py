@@ -79,7 +79,8 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
         im = ax.imshow(E, cmap="RdBu_r", vmin=-vmax, vmax=vmax)
         for i in range(6):
             for j in range(6):
-                ax.text(j, i, f"{100 * E[i, j]:.0f}", ha="center", va="center", fontsize=7)
+                v = round(100 * E[i, j])
+                ax.text(j, i, f"{v:.0f}" if v else "0", ha="center", va="center", fontsize=7)
         ax.set_xticks(range(6), WRENCH, fontsize=8)
         ax.set_yticks(range(6), TWIST, fontsize=8)
         ax.set_title(f"{m} vs {c.reference_model}: headline {100 * c.headline:.1f} %", fontsize=9)
@@ -90,7 +91,8 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
     return _save(fig, path)
 
 
-def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapping | None = None) -> Path:
+def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapping | None = None,
+                  reference: Mapping | None = None) -> Path:
     """Largest principal compliances along the workspace diagonal, one line per link model.
 
     Parameters
@@ -99,16 +101,24 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
         ``link_model -> WorkspaceMap`` of kind ``"diagonal"``.
     postures
         Optional ``name -> (3,) point`` marked on the curves when on the diagonal.
+    reference
+        Optional ``posture name -> {"translational": value, "rotational": value}`` (the paper's
+        Table I for this machine type), drawn as black markers at those postures.
     """
     fig = _figure(9.0, 3.6)
     ax_t, ax_r = fig.subplots(1, 2)
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.85, wspace=0.3)
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.85, wspace=0.38)
     for model, wm in maps.items():
         s = wm.coordinate
         ax_t.plot(s, wm.translational[:, -1], label=model)
         ax_r.plot(s, wm.rotational[:, -1], label=model)
     for name, p in (postures or {}).items():
         p = np.asarray(p, float)
+        ref = (reference or {}).get(name)
+        if ref and np.allclose(p, p[0]):
+            for ax, q in ((ax_t, "translational"), (ax_r, "rotational")):
+                if q in ref:
+                    ax.plot([p[0]], [ref[q]], "kD", ms=5, label="paper, Table I" if name == next(iter(reference)) else None)
         if np.allclose(p, p[0]):
             for ax in (ax_t, ax_r):
                 ax.axvline(p[0], color="0.6", lw=0.8, ls=":")
@@ -185,7 +195,9 @@ def draw_all(result, out_dir: Path) -> list[Figure]:
         diag = {m: maps["diagonal"] for m, maps in per_model.items() if "diagonal" in maps}
         if diag:
             f = f"{manip}_diagonal.png"
-            diagonal_plot(manip, diag, out_dir / f, postures=result.study.postures)
+            mtype = result.study.manipulators[manip].type
+            ref = (result.study.reference or {}).get("values", {}).get(mtype)
+            diagonal_plot(manip, diag, out_dir / f, postures=result.study.postures, reference=ref)
             figs.append(Figure(f, f"{manip}: along the workspace diagonal",
                                "Largest principal translational and rotational compliance of C_m, "
                                "per link model.", "workspace"))
