@@ -224,3 +224,23 @@ def test_doctests():
 
     res = doctest.testmod(beam)
     assert res.attempted > 0 and res.failed == 0
+
+
+def test_length_from_the_build_when_params_have_none():
+    # (the `step` family's length is optional): the beam then spans the build's length.
+    import types
+
+    from linkfea.shapes import Plane, ShapeBuild
+
+    def build(p, *, block=None):
+        import gmsh
+
+        gmsh.model.occ.addBox(-120, -10, -5, 120, 20, 10)
+        return ShapeBuild(link=(1,), clamp=Plane((-120, 0, 0), (1, 0, 0)),
+                          reference=Plane((0, 0, 0), (1, 0, 0)), length=120.0)
+
+    fam = types.SimpleNamespace(NAME="nolength", build=build)
+    m = single_beam(fam, {"length": None}, E, NU, theory="euler")
+    s = cf.rectangle(20.0, 10.0, NU)
+    assert m.breaks == (-120.0, 0.0)
+    assert m.matrix[2, 2] == pytest.approx(120.0**3 / (3 * E * s.Iy), rel=EXACT)

@@ -196,7 +196,7 @@ def resolve_family(fam, params):
 
 def _length(fam: ModuleType, params: Mapping[str, Any]) -> float:
     """The family's link length, read from its parameters or, failing that, from a build."""
-    if "length" in params:
+    if isinstance(params.get("length"), (int, float)) and not isinstance(params.get("length"), bool):
         return float(params["length"])
     from ..mesh import gmsh_session
 
