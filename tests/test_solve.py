@@ -200,3 +200,63 @@ def test_progress_reports_stages(small_block):
     seen = []
     solve_unit_loads(small_block, E, NU, SolveOptions(reference="rigid"), progress=seen.append)
     assert seen == ["assemble", "constrain", "factorise", "solve"]
+
+
+def test_curved_rule_is_degree_five():
+    """The 14-point rule integrates every monomial of degree ≤ 5 exactly: a!b!c!/(a+b+c+3)!."""
+    from math import factorial
+
+    from linkfea.solve import _TET_Q14
+
+    pts, w = _TET_Q14
+    for a in range(6):
+        for b in range(6 - a):
+            for c in range(6 - a - b):
+                exact = factorial(a) * factorial(b) * factorial(c) / factorial(a + b + c + 3)
+                got = w @ (pts[:, 0] ** a * pts[:, 1] ** b * pts[:, 2] ** c)
+                assert got == pytest.approx(exact, rel=1e-13, abs=1e-16), (a, b, c)
+
+
+def test_curved_path_matches_closed_form_on_nearly_straight_elements():
+    """Mid-edge nodes moved by 1e-7 × h make elements 'curved' (general quadrature path); the
+    matrix then differs from the straight-sided closed form (checked against scikit-fem above)
+    only by O(1e-7)."""
+    from linkfea.solve import affine_elements, element_stiffness
+
+    m = generate(BOX, SMALL, MeshOptions(4.0))
+    el = m.elements[:200]
+    X = m.nodes.copy()
+    rng = np.random.default_rng(5)
+    mids = np.unique(el[:, 4:])
+    X2 = X.copy()
+    X2[mids] += 1e-7 * 4.0 * rng.uniform(-1, 1, (len(mids), 3))
+    assert affine_elements(X, el).all() and not affine_elements(X2, el).any()
+    K1 = element_stiffness(X, el, *lame(E, NU))
+    K2 = element_stiffness(X2, el, *lame(E, NU))
+    assert np.abs(K1 - K2).max() <= 1e-5 * np.abs(K1).max()
+
+
+def test_patch_test_on_curved_tube_elements():
+    """Isoparametric curved P2 (tube): linear fields still exact with the degree-5 rule."""
+    p = shapes.check_params(shapes.family("tube"), {"length": 30.0, "outer_diameter": 20.0,
+                                                    "inner_diameter": 12.0})
+    m = generate(shapes.family("tube"), p, MeshOptions(3.0))
+    from linkfea.solve import affine_elements
+
+    assert not affine_elements(m.nodes, m.elements).all()  # some elements are curved
+    X = m.nodes
+    K = full_from_upper(assemble_upper(X, m.elements, E, NU))
+    H = np.random.default_rng(2).normal(size=(3, 3)) * 1e-3
+    f = (K @ _linear_field(X, H)).reshape(-1, 3)
+    r = np.hypot(X[:, 1], X[:, 2])
+    interior = (X[:, 0] > -30 + 1e-6) & (X[:, 0] < -1e-6) & (r > 6 + 1e-3) & (r < 10 - 1e-3)
+    assert interior.sum() > 10
+    scale = abs(K).max() * np.abs(H).max() * np.abs(X).max()
+    assert np.abs(f[interior]).max() <= 1e-10 * scale
+    eps = 0.5 * (H + H.T)
+    lam, mu = lame(E, NU)
+    u = _linear_field(X, eps)
+    exact = m.stats["volume"] * (lam * np.trace(eps) ** 2 + 2 * mu * np.sum(eps * eps))
+    # curved elements: the energy integrand is constant but the stiffness rule (14 points) and the
+    # volume rule are the same, so equality holds to round-off
+    assert u @ (K @ u) == pytest.approx(exact, rel=1e-10)
