@@ -34,11 +34,16 @@ its mid-length section misses the FEA compliance by up to ~50 % (bending in
 the web plane), four beams by up to ~100 % (torsion: two of the four sections
 cut through lightening holes) — the paper's "visibly approximate".
 
-Volume: no closed form is written (the tapered web meets the round boss);
-the build returns the CAD volume (``gmsh.model.occ.getMass``).
+Volume (closed form, :func:`volume`): flange minus bolt holes, plus the web
+trapezoid minus the lightening holes and minus its part inside the boss, plus
+the bored boss.  The web's edge ``z = h(x)/2`` meets the boss circle once in
+``(-R, 0)``; the part of the web inside the circle is
+``2 [∫_{-R}^{x*} √(R² − x²) dx + ∫_{x*}^{0} h(x)/2 dx]``.
 """
 
 from __future__ import annotations
+
+import math
 
 from . import BlockOptions, Param, Plane, ShapeBuild
 from .selector_spec import AnyOf
@@ -131,6 +136,34 @@ def check(p: dict) -> str | None:
     return None
 
 
+def _web_in_boss(p: dict) -> float:
+    """Area of the web's outline inside the boss circle (x <= 0), mm²."""
+    R = p["boss_diameter"] / 2
+    xa = -p["length"] + p["base_thickness"]
+    a = p["web_tip_height"] / 2                                          # h(0)/2
+    b = (p["web_tip_height"] - p["web_root_height"]) / 2 / (0.0 - xa)    # d(h/2)/dx (< 0 for a taper)
+    # the edge a + b x meets √(R² − x²): (1 + b²) x² + 2ab x + a² − R² = 0, one root in (−R, 0)
+    disc = math.sqrt((a * b) ** 2 - (1 + b * b) * (a * a - R * R))
+    xs = [(-a * b + sgn * disc) / (1 + b * b) for sgn in (1, -1)]
+    x0 = next(x for x in xs if -R <= x <= 0.0)
+
+    def circle(x):  # ∫ √(R² − x²) dx
+        return 0.5 * (x * math.sqrt(max(R * R - x * x, 0.0)) + R * R * math.asin(max(-1.0, min(1.0, x / R))))
+
+    return 2 * ((circle(x0) - circle(-R)) + (-(a * x0 + 0.5 * b * x0 * x0)))
+
+
+def volume(p: dict) -> float:
+    """Closed-form volume of the foot, mm³ (see the module docstring)."""
+    tf = p["base_thickness"]
+    flange = (p["base_width"] * p["base_height"] - 4 * math.pi * (p["bolt_diameter"] / 2) ** 2) * tf
+    trapezoid = 0.5 * (p["web_root_height"] + p["web_tip_height"]) * (p["length"] - tf)
+    holes = p["holes"] * math.pi * (p["hole_diameter"] / 2) ** 2
+    web = p["web_thickness"] * (trapezoid - holes - _web_in_boss(p))
+    boss = math.pi * ((p["boss_diameter"] / 2) ** 2 - (p["boss_bore"] / 2) ** 2) * p["boss_length"]
+    return flange + web + boss
+
+
 def default_block_thickness(p: dict) -> float:
     """Not used by the pin; the boss length, mm."""
     return p["boss_length"]
@@ -176,7 +209,6 @@ def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
     if len(vols) != 1:
         raise GeometryError(f"orthoglide_foot: expected one solid after the booleans, got {len(vols)}")
     link = vols[0]
-    cad_volume = occ.getMass(3, link)
     blocks = (occ.addCylinder(0.0, -lb / 2, 0.0, 0.0, lb, 0.0, r),) if block is not None else ()
     if p["clamp"] == "face":
         clamp = Plane((-L, 0.0, 0.0), (1.0, 0.0, 0.0))
@@ -189,6 +221,6 @@ def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
         reference=Cylinder((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), r, extent=(-lb / 2, lb / 2)),
         length=L,
         block=blocks,
-        volume=cad_volume,
-        extra={"volume_source": "cad", "reference_point": (0.0, 0.0, 0.0)},
+        volume=volume(p),
+        extra={"volume_source": "analytic", "reference_point": (0.0, 0.0, 0.0)},
     )
