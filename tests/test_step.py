@@ -139,6 +139,7 @@ def test_relative_path_and_checksum_through_the_spec_loader(tmp_path, box_step):
     spec = load_link(toml)
     assert spec.params["file"] == str((tmp_path / "link.step").resolve())
     assert len(spec.params["file_sha256"]) == 64
+    assert check_params(family("step"), dict(spec.params)) == dict(spec.params)  # idempotent
     # an edited file no longer matches the recorded checksum
     (tmp_path / "link.step").write_bytes(open(box_step, "rb").read() + b"\n")
     with pytest.raises(InputError, match="link.file_sha256.*changed"):
