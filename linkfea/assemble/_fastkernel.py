@@ -73,15 +73,16 @@ def inv_spd(A):
     Jacobi-scaled first (``A_s = D A D``, unit diagonal) so that mixed units do not matter;
     returns ``(A⁻¹, det(A_s))`` with ``det(A_s)`` in (0, 1] for SPD input (small: ill-conditioned).
     """
-    n = A.shape[-1]
-    dg = np.einsum("pii->pi", A)
-    d = 1.0 / np.sqrt(np.where(dg > 0, dg, np.nan))
-    As = A * d[:, :, None] * d[:, None, :]
-    Ai, det = _inv_rec(As)
-    return Ai * d[:, :, None] * d[:, None, :], det
+    dg = np.diagonal(A, axis1=1, axis2=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = 1.0 / np.sqrt(np.where(dg > 0, dg, np.nan))
+    DD = d[:, :, None] * d[:, None, :]
+    Ai, det = _inv_rec(A * DD)
+    return Ai * DD, det
 
 
 def _inv_rec(A):
+    """Symmetric block inverse (Schur complement on halves, adjugates for n <= 3)."""
     n = A.shape[-1]
     if n == 1:
         return 1.0 / A, A[:, 0, 0].copy()
@@ -90,16 +91,16 @@ def _inv_rec(A):
     if n == 3:
         return _inv3(A)
     k = n // 2
-    A11, A12, A21, A22 = A[:, :k, :k], A[:, :k, k:], A[:, k:, :k], A[:, k:, k:]
-    B11, d1 = _inv_rec(np.ascontiguousarray(A11))
-    X = B11 @ A12                                  # A11⁻¹ A12
-    Sc = A22 - A21 @ X                             # Schur complement
-    B22, d2 = _inv_rec(Sc)
+    A11, A12, A22 = A[:, :k, :k], A[:, :k, k:], A[:, k:, k:]
+    B11, d1 = _inv_rec(A11)
+    X = B11 @ A12                                  # A11⁻¹ A12, (P, k, n-k)
+    Xt = _mT(X)
+    B22, d2 = _inv_rec(A22 - _mT(A12) @ X)         # inverse of the Schur complement
     Y = X @ B22
     out = np.empty_like(A)
-    out[:, :k, :k] = B11 + Y @ (A21 @ B11)
+    out[:, :k, :k] = B11 + Y @ Xt
     out[:, :k, k:] = -Y
-    out[:, k:, :k] = -B22 @ (A21 @ B11)
+    out[:, k:, :k] = -_mT(Y)
     out[:, k:, k:] = B22
     return out, d1 * d2
 
@@ -286,5 +287,25 @@ def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name
     sp = TrustedSpring(stiffness=K, name=name)
     object.__setattr__(sp, "compliance_range", Cr)
     object.__setattr__(sp, "null", null)
-    return (Fixed(rotation("y", q) @ translation(float(length), 0, 0), name=f"{name}_bar"), sp,
-            Fixed(rotation("y", -q), name=f"{name}_back"))
+    c, s = np.cos(q), np.sin(q)
+    Ry = np.zeros((q.size, 4, 4))
+    Ry[:, 0, 0] = Ry[:, 2, 2] = c
+    Ry[:, 0, 2], Ry[:, 2, 0] = s, -s
+    Ry[:, 1, 1] = Ry[:, 3, 3] = 1.0
+    RyL = Ry.copy()
+    RyL[:, :3, 3] = float(length) * Ry[:, :3, 0]
+    back = Ry.copy()
+    back[:, 0, 2], back[:, 2, 0] = -s, s
+    return (_trusted_fixed(RyL, f"{name}_bar"), sp, _trusted_fixed(back, f"{name}_back"))
+
+
+@dataclass(frozen=True, eq=False)
+class TrustedFixed(Fixed):
+    """A batched rigid transform built in closed form here (skips the per-posture rigidity check)."""
+
+    def __post_init__(self):
+        pass
+
+
+def _trusted_fixed(T, name):
+    return TrustedFixed(T, name=name)

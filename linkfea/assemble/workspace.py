@@ -208,7 +208,9 @@ def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float
     Same quantities as :func:`evaluate` (equal to rounding, see ``tests/test_workspace.py``) without the
     per-chain details: chunks of ``chunk`` postures go through the closed-form kernel of
     :mod:`linkfea.assemble._fastkernel` (batched matmuls and closed-form small inverses instead of
-    LAPACK calls per tiny matrix), on ``threads`` threads (default: up to 2, numpy releases the GIL);
+    LAPACK calls per tiny matrix), on ``threads`` threads (default 1; numpy releases the GIL, so 2
+    threads help on two idle cores but measured slower on a loaded machine, see
+    ``benchmarks/bench_workspace.py``);
     postures where that kernel is not safely regular are re-evaluated by :func:`evaluate` (rank-aware,
     with its warnings).  Raises :class:`~linkfea.errors.KinematicsError` for postures outside the
     workspace (filter with ``machine.reachable`` first).
@@ -216,7 +218,8 @@ def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     P = len(pts)
     if threads is None:
-        threads = min(2, os.cpu_count() or 1) if P > 2 * chunk else 1
+        threads = 1
+    threads = max(1, min(int(threads), os.cpu_count() or 1))
     bounds = [(a, min(a + chunk, P)) for a in range(0, P, chunk)]
     if threads > 1 and len(bounds) > 1:
         with ThreadPoolExecutor(max_workers=threads) as ex:
