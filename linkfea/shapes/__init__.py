@@ -253,5 +253,5 @@ def _check_path(p: Param, v: Any, where: str, source: str | None) -> str:
         base = Path(source).parent if source and Path(source).is_file() else Path.cwd()
         path = base / path
     if not path.is_file():
-        raise InputError(f"{v!r}: no such file ({path})", source=source, field=where)
+        raise InputError(f"{v!r}: no such file ({path.resolve()})", source=source, field=where)
     return str(path.resolve())
