@@ -333,3 +333,37 @@ def test_length_defaults_to_the_parts_extent(placed_box_step):
         sb = fam.build(p)
     assert sb.length == pytest.approx(L, abs=1e-6)
     assert sb.volume == pytest.approx(L * B * H, rel=1e-9)
+
+
+@pytest.mark.parametrize("table", [
+    {"plane": {"point": [1.0, 2.0, 3.0], "normal": [0.0, 1.0, 1.0]}},
+    {"cylinder": {"point": [1.0, 2.0, 3.0], "axis": [1.0, 0.0, 1.0], "radius": 4.0, "extent": [-2.0, 5.0]}},
+    {"box": {"lo": [-1.0, 0.0, 2.0], "hi": [3.0, 1.0, 4.0]}},
+    {"any": [{"plane": {"point": [0.0, 0.0, 0.0], "normal": [1.0, 0.0, 0.0]}},
+             {"cylinder": {"point": [0.0, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "radius": 2.0}}]},
+], ids=["plane", "cylinder", "box", "any"])
+def test_placed_selector_matches_the_placed_points(table):
+    # Invariance: a point satisfies a selector in CAD coordinates iff its image satisfies the placed
+    # selector in link coordinates (x' = Rᵀ(x − o)).  The rotation permutes axes so that boxes apply.
+    from linkfea.shapes.selector_spec import make_selector, parse_selector, transform_selector
+
+    sel = make_selector(parse_selector(table, field="link.clamp"))
+    placed = transform_selector(sel, R_CAD, O_CAD)
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-6.0, 6.0, size=(4000, 3))
+    # add points that do lie on each kind of surface so that both outcomes are exercised
+    if "plane" in table:
+        n = np.array(table["plane"]["normal"]) / np.linalg.norm(table["plane"]["normal"])
+        pts = np.vstack([pts, pts - ((pts - table["plane"]["point"]) @ n)[:, None] * n])
+    if "cylinder" in table:
+        c = table["cylinder"]
+        a = np.array(c["axis"]) / np.linalg.norm(c["axis"])
+        d = pts - c["point"]
+        radial = d - (d @ a)[:, None] * a
+        pts = np.vstack([pts, c["point"] + (d @ a)[:, None] * a
+                         + c["radius"] * radial / np.linalg.norm(radial, axis=1)[:, None]])
+    if "any" in table:  # on the member plane x = 0
+        pts = np.vstack([pts, pts * [0.0, 1.0, 1.0]])
+    inside = sel.contains(pts)
+    assert 0 < inside.sum() < len(pts)
+    np.testing.assert_array_equal(placed.contains((pts - O_CAD) @ R_CAD), inside)
