@@ -299,3 +299,29 @@ def test_unknown_family_lists_valid_names():
         family("gear")
     for n in ("orthoglide_foot", "parallelogram_bar", "puu_limb", "delta_arm", "step"):
         assert n in str(e.value)
+
+
+@pytest.mark.slow
+def test_foot_is_visibly_non_prismatic_for_beam_models():
+    """The foot is designed so that beam models are visibly approximate (the paper: ~50 % for one
+    beam on its foot), while the near-prismatic parallelogram bar is not.
+
+    Reference: the FEA compliance (coarse P2, block reference).  Measured (5 mm): the single beam
+    misses the foot's diagonal compliances by up to ~50 %, the bar's by ≤ 10 % (its eyes make it
+    shorter than eye-to-eye).  Thresholds: foot > 25 %, bar < 15 % — far from both figures, and
+    far above the coarse mesh's own error (≤ 1 %)."""
+    from linkfea.fit import compliance_from_cases
+    from linkfea.models.beam import single_beam
+    from linkfea.solve import SolveOptions, solve_unit_loads
+
+    worst = {}
+    for name, size in (("orthoglide_foot", 8.0), ("parallelogram_bar", 8.0)):
+        fam = family(name)
+        p = check_params(fam, fam.EXAMPLE)
+        E, nu = 70000.0, 0.33
+        mesh = generate(fam, p, MeshOptions(size=size), block=BlockOptions(thickness=1.0))
+        C = compliance_from_cases(mesh, solve_unit_loads(mesh, E, nu, SolveOptions(reference="block"))).matrix
+        beam = single_beam(fam, p, E, nu).matrix
+        worst[name] = float(np.max(np.abs(np.diag(beam) / np.diag(C) - 1.0)))
+    assert worst["orthoglide_foot"] > 0.25, worst
+    assert worst["parallelogram_bar"] < 0.15, worst
