@@ -143,34 +143,77 @@ def _adjoint_to_end(R, p, p_end):
     return A
 
 
+def _coord_axis(axis):
+    """(k, sign) if ``axis`` is ±e_k, else None."""
+    k = int(np.argmax(np.abs(axis)))
+    if abs(abs(axis[k]) - 1.0) < 1e-15 and np.count_nonzero(axis) == 1:
+        return k, float(np.sign(axis[k]))
+    return None
+
+
+def _apply(R, p, e: Joint, P: int):
+    """(R, p) · V(value) for a joint: column mixing for coordinate axes (no matmul)."""
+    ca = _coord_axis(e.axis)
+    v = np.broadcast_to(e.value, (P,))
+    if ca is None:
+        T = np.broadcast_to(e.transform(), (P, 4, 4))
+        return R @ T[:, :3, :3], p + np.einsum("pij,pj->pi", R, T[:, :3, 3])
+    k, sg = ca
+    if e.kind == "prismatic":
+        return R, p + (sg * v)[:, None] * R[:, :, k]
+    i, j = (k + 1) % 3, (k + 2) % 3
+    c, s = np.cos(v)[:, None], (sg * np.sin(v))[:, None]
+    Rn = np.empty_like(R) if R.shape[0] == P else np.empty((P, 3, 3))
+    Ri, Rj = R[:, :, i], R[:, :, j]
+    Rn[:, :, i] = c * Ri + s * Rj
+    Rn[:, :, j] = c * Rj - s * Ri
+    Rn[:, :, k] = R[:, :, k]
+    return Rn, p
+
+
 def chain_S_Jq(chain, P: int):
     """``S`` (P, 6, 6) and ``J_q`` (P, 6, m) of one chain, world frame, about its end point."""
-    # prefix frames; consecutive constant factors are merged
-    frames = []             # (element, T after it)
-    T = np.broadcast_to(np.eye(4), (P, 4, 4))
+    # prefix frames (R, p); consecutive constant factors are merged
+    frames = []             # (element, R, p after it)
+    R = None                # identity until the first factor
+    p = None
     pending = None
+
+    def flush(R, p, T):
+        Rt, pt = np.ascontiguousarray(T[..., :3, :3]), np.ascontiguousarray(T[..., :3, 3])
+        if R is None:
+            return np.broadcast_to(Rt, (P, 3, 3)).copy(), np.broadcast_to(pt, (P, 3)).copy()
+        return R @ Rt, p + (R @ pt[..., None])[..., 0]
+
     for e in chain.elements:
         if isinstance(e, Fixed) and e.T.ndim == 2:
             pending = e.T if pending is None else pending @ e.T
             continue
         if pending is not None:
-            T = T @ pending
+            R, p = flush(R, p, pending)
             pending = None
         if isinstance(e, Fixed):
-            T = T @ e.T
+            R, p = flush(R, p, e.T)
         elif isinstance(e, Joint):
-            T = T @ e.transform()
+            if R is None:
+                R, p = np.broadcast_to(np.eye(3), (P, 3, 3)).copy(), np.zeros((P, 3))
+            R, p = _apply(R, p, e, P)
             if e.role != "locked":
-                frames.append((e, T))
+                frames.append((e, R, p))
         else:
-            frames.append((e, T))
+            if R is None:
+                R, p = np.broadcast_to(np.eye(3), (P, 3, 3)).copy(), np.zeros((P, 3))
+            frames.append((e, R, p))
     if pending is not None:
-        T = T @ pending
-    p_end = T[:, :3, 3]
+        R, p = flush(R, p, pending)
+    if R is None:
+        R, p = np.broadcast_to(np.eye(3), (P, 3, 3)).copy(), np.zeros((P, 3))
+    p_end = np.broadcast_to(p, (P, 3))
     S = np.zeros((P, 6, 6))
     cols = []
-    for e, F in frames:
-        R, p = F[:, :3, :3], F[:, :3, 3]
+    for e, R, p in frames:
+        R = np.broadcast_to(R, (P, 3, 3))
+        p = np.broadcast_to(p, (P, 3))
         if isinstance(e, Joint):
             a = R @ e.axis                                    # (P, 3)
             if e.kind == "revolute":
