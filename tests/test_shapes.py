@@ -128,10 +128,10 @@ CASES = {
         ({"eye_bore": 30.0}, "link.eye_bore"),
     ]),
     "delta_arm": (_example("delta_arm"), v_arm, 10.0, [
-        ({"hub_bore": 60.0}, "link.hub_bore"),
-        ({"end_bore": 36.0}, "link.end_bore"),
-        ({"bar_height": 36.0}, "link.bar_height"),
-        ({"bar_width": 50.0}, "link.bar_width"),
+        ({"hub_bore": 50.0}, "link.hub_bore"),
+        ({"end_bore": 26.0}, "link.end_bore"),
+        ({"bar_height": 26.0}, "link.bar_height"),
+        ({"bar_width": 40.0}, "link.bar_width"),
     ]),
     "orthoglide_foot": (_example("orthoglide_foot"), v_foot, 8.0, [
         ({"holes": 6}, "link.holes"),

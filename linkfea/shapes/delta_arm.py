@@ -16,11 +16,11 @@ Clamp: the hub bore (the arm keyed on a rigid shaft).  Reference: the end
 tube's bore.  Block: a pin filling that bore (``BlockOptions.thickness`` is
 not used).
 
-Plausible dimensions (an aluminium arm of a mid-size Clavel-type Delta, the
-default machine of :mod:`linkfea.assemble.manipulators.delta`: arm 350 mm,
-forearm 800 mm, parallelogram width 100 mm): ``length = 350``, ``bar_width =
-16``, ``bar_height = 30``, hub Ø60 x 40 with a Ø20 bore, end tube Ø36 x 120
-(the forearm pair 100 mm apart plus their bearings) with a Ø14 bore.
+Plausible dimensions (an aluminium arm of a small Clavel-type Delta, arm
+250 mm, forearm 500 mm, forearm pair 100 mm apart — the default study
+``pipelines/orthoglide.toml`` sets its Delta to these lengths): ``length =
+250``, ``bar_width = 12``, ``bar_height = 20``, hub Ø50 x 30 with a Ø16 bore,
+end tube Ø26 x 120 (the forearm pair plus their bearings) with a Ø10 bore.
 
 Volume: closed form of :mod:`linkfea.shapes._eyebar` (hub and end tube are
 its two "eyes").
@@ -33,8 +33,8 @@ from ._eyebar import Eye, bore_selector, build_eyebar, check_eyes, pin, volume
 
 NAME = "delta_arm"
 #: The plausible dimensions of the docstring (mm), as parameters.
-EXAMPLE = {"length": 350.0, "bar_width": 16.0, "bar_height": 30.0, "hub_diameter": 60.0,
-           "hub_bore": 20.0, "hub_length": 40.0, "end_diameter": 36.0, "end_bore": 14.0,
+EXAMPLE = {"length": 250.0, "bar_width": 12.0, "bar_height": 20.0, "hub_diameter": 50.0,
+           "hub_bore": 16.0, "hub_length": 30.0, "end_diameter": 26.0, "end_bore": 10.0,
            "end_length": 120.0}
 PARAMETERS = {
     "length": Param("motor axis to the far joint centre along x, mm"),

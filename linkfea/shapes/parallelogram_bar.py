@@ -18,8 +18,8 @@ Plausible dimensions (the Orthoglide's aluminium parallelogram bars, after
 the prototype of Chablat & Wenger's reference [15]: leg length 310.25 mm):
 ``length = 310.25``, ``bar_width = 12``, ``bar_height = 16``, ``eye_diameter =
 28``, ``eye_bore = 12`` (a Ø12 mm pin or bearing seat), ``eye_length = 16``.
-The Delta forearm uses the same family with ``length = 800``, a 14 x 14 bar
-and Ø26/Ø10 x 16 eyes (``geometry/delta_forearm.toml``).
+The Delta forearm uses the same family with ``length = 500``, a 10 x 10 bar
+and Ø20/Ø8 x 12 eyes (``geometry/delta_forearm.toml``).
 
 Volume: closed form of :mod:`linkfea.shapes._eyebar`.
 """
