@@ -20,6 +20,7 @@ Tolerances and why:
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -148,22 +149,74 @@ def test_block_tends_to_rigid():
     assert all(a > b for a, b in zip(errs, errs[1:]))
 
 
+def structured_bar(L, b, h, n, order=2):
+    """A structured mesh of [-L, 0] × [-b/2, b/2] × [-h/2, h/2]: n = (nx, ny, nz) bricks, each split
+    into 6 Kuhn tetrahedra (conforming), P2 nodes on a grid of half spacing, in gmsh's tet10 order.
+
+    Built without gmsh so that a refinement ladder is exactly self-similar (h halves cleanly), which
+    unstructured meshes are not: their errors jump with the number of layers through the section.
+    """
+    from linkfea.mesh import TET10_EDGES, LinkMesh
+
+    nx, ny, nz = n
+    N = (2 * nx + 1, 2 * ny + 1, 2 * nz + 1)
+    grid = np.stack(np.meshgrid(*[np.arange(k) for k in N], indexing="ij"), -1).reshape(-1, 3)
+    nodes = grid / (np.array(N) - 1) * [L, b, h] + [-L, -b / 2, -h / 2]
+    corner = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1).reshape(-1, 3) * 2
+    tets = []
+    for perm in itertools.permutations(range(3)):
+        path = [np.zeros(3, int)]
+        for ax in perm:
+            path.append(path[-1] + 2 * np.eye(3, dtype=int)[ax])
+        v = np.stack([corner + p for p in path], 1)
+        tets.append(np.concatenate([v, np.stack([(v[:, a] + v[:, c]) // 2 for a, c in TET10_EDGES], 1)], 1))
+    g = np.concatenate(tets)
+    el = (g[..., 0] * N[1] + g[..., 1]) * N[2] + g[..., 2]
+    edge = {frozenset(e): 4 + k for k, e in enumerate(TET10_EDGES)}
+    on_ref = np.isclose(nodes[el[:, :4], 0], 0.0)
+    faces = []
+    for a, c, d in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
+        cols = [a, c, d, edge[frozenset((a, c))], edge[frozenset((c, d))], edge[frozenset((d, a))]]
+        faces.append(el[on_ref[:, [a, c, d]].all(1)][:, cols])
+    faces = np.concatenate(faces)
+    if order == 1:
+        el, faces = el[:, :4], faces[:, :3]
+    used = np.unique(el)
+    ren = np.full(len(nodes), -1)
+    ren[used] = np.arange(len(used))
+    nodes = nodes[used]
+    x = nodes[:, 0]
+    return LinkMesh(nodes, ren[el], np.zeros(len(el), np.int8), np.flatnonzero(np.isclose(x, -L)),
+                    np.flatnonzero(np.isclose(x, 0.0)), ren[faces], order, {"size": L / nx})
+
+
+def _rate(order, ks=(1, 2, 3, 4, 5)):
+    """Observed rate of the torsion compliance (``distributing``) on self-similar refinements."""
+    tors = []
+    for k in ks:
+        mesh = structured_bar(100.0, 20.0, 10.0, (10 * k, 2 * k, k), order)
+        cases = solve_unit_loads(mesh, E, NU, SolveOptions(reference="distributing"))
+        tors.append(compliance_from_cases(mesh, cases).matrix[3, 3])
+    hs = 10.0 / np.array(ks)
+    assert np.all(np.diff(tors) > 0)  # monotone: a conforming displacement model is too stiff
+    return np.polyfit(np.log(hs[:-1]), np.log(np.abs(np.diff(tors))), 1)[0]
+
+
 @pytest.mark.slow
 def test_p2_convergence_rate():
-    """Observed rate of the slowest term (torsion, ``distributing``) under refinement.
+    """Observed convergence rate of the slowest term (torsion) under refinement, P2 vs P1.
 
-    Successive differences ``|C(h_i) − C(h_{i+1})|`` on a ladder of constant ratio behave like
-    ``h^p``; ``np.polyfit`` of their logs gives p.  P2 on this problem converges as ~h³
-    (the clamp's corner singularities keep it below the smooth-case h⁴); P1 would give ~h².
-    Accept 2.3 < p < 4.5 (unstructured meshes add noise to each difference).
+    ``|C(h_k) − C(h_{k+1})|`` on a self-similar ladder (h = 10/k mm, k = 1…5, 100×20×10 bar)
+    behaves like ``h^p``; ``np.polyfit`` of the logs gives p.  Measured: P2 3.15 (local rates
+    2.8 → 3.6), P1 1.1 (shear-locking, pre-asymptotic).  Asymptotically the clamp-edge stress
+    singularity bounds every energy rate, so the bands are for this range of h: P2 in 2.5–4.5,
+    P1 below 2.  (Bending and axial terms, measured 2.25 and 2.0 for P2, converge from a smaller
+    error: already 0.1 % at k = 3.)
     """
-    p = {"length": 100.0, "width": 20.0, "height": 10.0}
-    hs = 6.0 / 1.3 ** np.arange(5)
-    tors = [_compliance(BOX, p, h, "distributing")[0].matrix[3, 3] for h in hs]
-    d = np.abs(np.diff(tors))
-    rate = np.polyfit(np.log(hs[:-1]), np.log(d), 1)[0]
-    assert 2.3 < rate < 4.5, (rate, tors)
-    assert np.all(np.diff(tors) > 0)  # monotone: a conforming discretisation is too stiff
+    p2 = _rate(2)
+    assert 2.5 < p2 < 4.5, p2
+    p1 = _rate(1)
+    assert p1 < 2.0, p1
 
 
 @pytest.mark.parametrize("reference", ["rigid", "block", "distributing"])
