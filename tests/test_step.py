@@ -367,3 +367,19 @@ def test_placed_selector_matches_the_placed_points(table):
     inside = sel.contains(pts)
     assert 0 < inside.sum() < len(pts)
     np.testing.assert_array_equal(placed.contains((pts - O_CAD) @ R_CAD), inside)
+
+
+def test_step_in_metres_is_read_in_millimetres(tmp_path):
+    # The same bar written in metres (0.3 x 0.02 x 0.01 m, the file's unit relabelled as METRE) is
+    # imported in mm: the part's volume is the 300 x 20 x 10 mm bar's.
+    path = tmp_path / "bar_m.step"
+    write_step(path, lambda occ: occ.addBox(-L / 1000, -B / 2000, -H / 2000, L / 1000, B / 1000, H / 1000))
+    text = path.read_text()
+    assert "SI_UNIT(.MILLI.,.METRE.)" in text
+    path.write_text(text.replace("SI_UNIT(.MILLI.,.METRE.)", "SI_UNIT($,.METRE.)"))
+    fam = family("step")
+    p = check_params(fam, _raw(str(path)))
+    with gmsh_session():
+        sb = fam.build(p)
+    assert sb.volume == pytest.approx(L * B * H, rel=1e-9)
+    assert sb.length == pytest.approx(L, rel=1e-9)
