@@ -67,6 +67,8 @@ PARAMETERS = {
     "file_sha256": Param("SHA-256 of the file (filled in when the file is read)", default="", kind="str"),
 }
 _PLACEMENT_KEYS = ("origin", "x_axis", "y_axis")
+#: Selector kinds by class name, for messages.
+_KIND = {"Plane": "plane", "Box": "box", "Cylinder": "cylinder", "AnyOf": "union (any)"}
 
 
 def sha256(path: str) -> str:
@@ -212,7 +214,7 @@ def _block(gmsh, sel, faces: list[int], vols: list[int], block: BlockOptions, pa
         out = tuple(t for t, _ in made)
         probes = [p for _, p in made]
     else:
-        raise GeometryError(f"{path}: link.reference: a {type(sel).__name__.lower()} selector cannot "
+        raise GeometryError(f"{path}: link.reference: a {_KIND.get(type(sel).__name__, '')} selector cannot "
                             "carry the block reference body; use a plane or cylinder selector, or "
                             'set [reference] model = "rigid" (or "distributing")')
     # The block must touch the part, not overlap it (a half bore, a face with material beyond it):
