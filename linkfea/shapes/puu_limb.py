@@ -7,11 +7,12 @@ bars with doubled cross-section area".  This family is the
 ``area_factor`` (default 2) **along the joint axis y**: the bar width and the
 eye length are multiplied by ``area_factor``, the bar height (in the plane of
 the parallelogram) and the eye diameters are kept.  So the limb is the two
-bars of the parallelogram put side by side: area, ``Iz`` (bending about z) and
-the axial stiffness double exactly, ``Iy`` grows by ``area_factor³`` (the
-section is wider along y) — the paper does not say which way the area was
-doubled; this choice keeps the limb's in-plane bending (about y, in the plane
-x-z of the parallelogram) per unit width the same as one bar's.
+bars of the parallelogram put side by side: the area, the axial stiffness and
+``Iy = ∫ z² dA`` (bending about y, in the plane x-z of the parallelogram)
+double exactly — each bar bending about its own axis, as in the
+parallelogram — while ``Iz = ∫ y² dA`` (bending about z, out of that plane)
+grows by ``area_factor³`` because the section is wider along y.  The paper does
+not say which way the area was doubled; this is the choice documented here.
 
 Parameters are those of ``parallelogram_bar`` (the single bar's dimensions)
 plus ``area_factor``.  Link frame, clamp (near bore), reference (far bore),
