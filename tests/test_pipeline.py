@@ -278,3 +278,17 @@ def test_quick_rerun_served_from_cache(quick, tmp_path):
         assert per["fea"].provenance["cached"] is True, ln
         # the same compliance as the first run (cache round trip in full float precision)
         assert np.array_equal(per["fea"].compliance, quick.result.links[ln]["fea"].compliance)
+
+
+def test_quick_study_is_the_default_study_coarsened():
+    # the quick study tested above must be the bundled default study except for the documented
+    # coarse settings (name/title, FEA element size, workspace map resolution)
+    d = pipeline.load_study(ROOT / "pipelines/orthoglide.toml").raw
+    q = pipeline.load_study(ROOT / "pipelines/quick.toml").raw
+    for sec in ("links", "manipulators", "postures", "reference", "outputs"):
+        assert q[sec] == d[sec], sec
+    assert q["study"]["notes"] == d["study"]["notes"]
+    assert {k: v for k, v in q["fea"].items() if k != "size"} == {k: v for k, v in d["fea"].items() if k != "size"}
+    for kind in ("diagonal", "slice"):
+        assert {k: v for k, v in q["workspace"][kind].items() if k != "points"} == \
+            {k: v for k, v in d["workspace"][kind].items() if k != "points"}

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from linkfea import pipeline
-from linkfea.compare import compare_link, principal_compliances
+from linkfea.compare import principal_compliances
 from linkfea.report import build_document, html, jsonout, markdown, plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

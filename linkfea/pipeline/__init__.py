@@ -1,0 +1,208 @@
+"""The study pipeline behind ``linkfea run``: links → link models → manipulators → reports.
+
+A study file (``pipelines/*.toml``, schema below)
+names links, the link models to build for each, manipulators, postures, workspace maps,
+the reference table and the outputs.  :func:`run` chains the stages:
+
+1. :func:`load_study` — parse and validate the file; every mistake (unknown link, link
+   model, manipulator type or posture, bad number) is ONE :class:`~linkfea.errors.InputError`
+   line naming the file, the field, the value and the valid choices;
+2. :func:`resolve_links` — every link with every requested model as a 6×6 compliance in
+   its link frame: ``fea`` by :func:`linkfea.characterise.characterise` (cached),
+   ``beam`` / ``beam_euler`` / ``multibeam`` by :mod:`linkfea.models`, ``explicit`` from
+   the file;
+3. :func:`compare_links` — each model against ``fea`` (:mod:`linkfea.compare`);
+4. :func:`assemble_study` — the manipulators with each link model at each posture and
+   over the workspace maps (:mod:`linkfea.assemble.manipulators`, :mod:`linkfea.assemble.workspace`);
+5. :func:`write_outputs` — ``report.html``, ``report.md``, ``results.json``, PNG plots
+   and ``provenance.json``, built in a temporary folder next to the output folder and
+   moved into place only when complete (nothing half-written).
+
+Modules: :mod:`.studyfile` (parsing, validation), :mod:`.links` (link stage),
+:mod:`.machines` (assembly stage), :mod:`.results` (frozen results); this module chains
+them and writes the outputs.
+
+Study file
+----------
+::
+
+    [study]       name (letters, digits, ``_.-``), title, notes (string or list: assumptions
+                  printed in the report)
+    [fea]         study-wide FEA overrides: size (mm), order (1|2), reference
+                  ("block"|"rigid"|"distributing"), stiffness_ratio, max_dofs, force
+    [links.NAME]  geometry = "path.toml" (then models ⊂ fea, beam, beam_euler, multibeam;
+                  default fea, beam, multibeam; multibeam_segments = 4), or
+                  compliance = 6×6 / stiffness = 6×6 (model "explicit")
+    [manipulators.NAME]  type ("puu"|"orthoglide"|"delta"), foot, leg (link names),
+                  actuator_stiffness, parallelogram ("numeric"|"analytic"),
+                  link_models (optional subset), postures (optional subset of [postures]),
+                  [manipulators.NAME.geometry] overrides
+    [postures]    NAME = [x, y, z] (mm, world frame)
+    [workspace]   diagonal = {start, stop, points}; slice = {axis, value, range, points}
+    [reference]   table = "path.toml" (the paper's Table I)
+    [outputs]     plots = true|false
+
+Relative paths are resolved against the study file's folder, then the repository root.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..paths import repo_root
+from .links import Progress, _tick, compare_links, resolve_links
+from .machines import assemble_study, build_machine, reference_rows, rotational_ratios, workspace_maps
+from .results import LinkModelResult, PostureResult, RatioRow, StudyResult, WorkspaceMap
+from .studyfile import (DEFAULT_GEOMETRY_MODELS, DEFAULT_PIPELINE, DEFAULT_SEGMENTS, LINK_MODELS,
+                        PARALLELOGRAM_MODELS, LinkEntry, ManipulatorEntry, Study, load_study, manipulator_types)
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "DEFAULT_GEOMETRY_MODELS", "DEFAULT_PIPELINE", "DEFAULT_SEGMENTS", "LINK_MODELS", "PARALLELOGRAM_MODELS",
+    "LinkEntry", "LinkModelResult", "ManipulatorEntry", "PostureResult", "Progress", "RatioRow", "RunOutput",
+    "Study", "StudyResult", "WorkspaceMap", "assemble_study", "build_machine", "compare_links",
+    "default_out_dir", "load_study", "manipulator_types", "reference_rows", "resolve_links",
+    "rotational_ratios", "run", "workspace_maps", "write_outputs",
+]
+
+
+def _versions() -> dict[str, str | None]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for d in ("linkfea", "numpy", "scipy", "gmsh", "scikit-fem", "sectionproperties", "trimesh", "matplotlib",
+              "pypardiso"):
+        try:
+            out[d] = version(d)
+        except PackageNotFoundError:
+            out[d] = None
+    return out
+
+
+def write_outputs(result: StudyResult, out_dir: str | os.PathLike) -> list[Path]:
+    """Write the reports into ``out_dir`` atomically.
+
+    Everything is written into a fresh temporary folder next to ``out_dir`` and only then
+    moved into place (an existing ``out_dir`` is replaced); on any error the temporary folder is
+    removed and ``out_dir`` is left as it was.
+
+    Returns the paths of the files written (inside ``out_dir``).
+    """
+    import json
+
+    from .. import report
+    from ..report import html, jsonout, markdown, plots
+
+    out = Path(out_dir).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    old = None
+    try:
+        figs = plots.draw_all(result, tmp) if result.study.plots else []
+        blocks = report.build_document(result, figs)
+        markdown.write(blocks, tmp / "report.md")
+        html.write(blocks, tmp, tmp / "report.html")
+        jsonout.write(result, tmp / "results.json")
+        (tmp / "provenance.json").write_text(json.dumps(jsonout.plain(dict(result.provenance)), indent=1,
+                                                        allow_nan=False) + "\n", encoding="utf-8")
+        shutil.copy2(result.study.source, tmp / "study.toml")
+        if out.exists():
+            old = out.parent / f".{out.name}.old-{os.getpid()}-{time.time_ns()}"
+            os.replace(out, old)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and not out.exists():
+            os.replace(old, out)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return sorted(out.iterdir())
+
+
+@dataclass(frozen=True, eq=False)
+class RunOutput:
+    """What :func:`run` returns: the study result, the output folder and its files."""
+
+    result: StudyResult
+    out_dir: Path
+    files: tuple[Path, ...]
+
+
+def default_out_dir(study: Study) -> Path:
+    """``out/<study name>`` under the current folder."""
+    return Path("out") / study.name
+
+
+def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None = None, *,
+        progress: Progress | None = None, fea_overrides: Mapping[str, Any] | None = None,
+        cache=None) -> RunOutput:
+    """Run a study end to end and write its reports.
+
+    Parameters
+    ----------
+    path
+        The study file; ``None``: the bundled ``pipelines/orthoglide.toml``.
+    out_dir
+        Output folder; ``None``: ``out/<study name>``.
+    progress
+        ``progress(stage, fraction)`` (the CLI shows it with rich).
+    fea_overrides
+        FEA settings overriding the study's ``[fea]`` (``size``, ``order``, ``reference``,
+        ``stiffness_ratio``, ``max_dofs``, ``force``).
+    cache
+        The compliance cache for :func:`linkfea.characterise.characterise`.
+
+    Raises
+    ------
+    InputError, KinematicsError, GeometryError, SolverError
+        Nothing is written then.
+    """
+    import platform
+    from datetime import datetime, timezone
+
+    t0 = time.perf_counter()
+    timings = {}
+    path = Path(path) if path is not None else repo_root() / DEFAULT_PIPELINE
+    study = load_study(path)
+    timings["load"] = time.perf_counter() - t0
+    t = time.perf_counter()
+    links = resolve_links(study, fea_overrides=fea_overrides, cache=cache, progress=progress)
+    timings["links"] = time.perf_counter() - t
+    t = time.perf_counter()
+    comparisons = compare_links(links)
+    timings["compare"] = time.perf_counter() - t
+    t = time.perf_counter()
+    assembly, workspace = assemble_study(study, links, progress=progress)
+    timings["assemble"] = time.perf_counter() - t
+    import hashlib
+
+    prov = {
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "host": platform.node(),
+        "python": platform.python_version(),
+        "study_file": str(study.source.resolve()),
+        "study_sha256": hashlib.sha256(study.source.read_bytes()).hexdigest(),
+        "fea_overrides": {k: v for k, v in (fea_overrides or {}).items() if v is not None},
+        "versions": _versions(),
+        "cache_keys": {ln: per["fea"].provenance.get("cache_key") for ln, per in links.items() if "fea" in per},
+        "mesh": {ln: dict(per["fea"].provenance.get("mesh", {})) for ln, per in links.items() if "fea" in per},
+    }
+    result = StudyResult(study, links, comparisons, assembly, workspace, reference_rows(study, assembly),
+                         rotational_ratios(study, assembly), prov)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(study)
+    t = time.perf_counter()
+    _tick(progress, "reports", None)
+    timings["total_before_reports"] = time.perf_counter() - t0
+    prov["timings"] = timings
+    files = write_outputs(result, out)
+    logger.info("study %s written to %s in %.1f s", study.name, out, time.perf_counter() - t0)
+    return RunOutput(result, out.resolve(), tuple(files))

@@ -1,0 +1,180 @@
+"""Link stage of a study: every link with every requested model as a 6×6 compliance, and the
+comparison of each model with FEA."""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .results import LinkModelResult
+from .studyfile import LinkEntry, Study
+
+logger = logging.getLogger(__name__)
+
+
+#: ``progress(stage, fraction)``: a stage name and the fraction done in [0, 1] (or ``None``).
+Progress = Callable[[str, "float | None"], None]
+
+
+def _tick(progress, stage, fraction=None):
+    if progress is not None:
+        progress(stage, fraction)
+
+
+def _link_spec(entry: LinkEntry):
+    from ..spec import load_link
+
+    return load_link(entry.geometry)
+
+
+def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModelResult:
+    from ..characterise import characterise
+
+    opts = {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
+    t0 = time.perf_counter()
+    sub = None if progress is None else (lambda stage, frac: progress(f"fea {entry.name}: {stage}", frac))
+    res = characterise(entry.geometry, cache=cache, progress=sub, **opts)
+    prov = {
+        "source": str(entry.geometry),
+        "cache_key": res.key,
+        "cached": bool(res.cached),
+        "mesh": dict(res.mesh),
+        "quality": dict(res.quality),
+        "timings": dict(res.timings),
+        "settings": {"size": res.spec.mesh.size, "order": res.spec.mesh.order,
+                     "reference": res.spec.reference.model},
+        "seconds": time.perf_counter() - t0,
+    }
+    return LinkModelResult(entry.name, "fea", np.asarray(res.compliance, float), MappingProxyType(prov))
+
+
+#: Version of the cached beam-model payloads (bump when the beam models change meaning).
+BEAM_CACHE_SCHEMA = 1
+#: Libraries whose versions key the cached beam models.
+BEAM_KEY_LIBRARIES = ("linkfea", "sectionproperties", "trimesh", "shapely", "gmsh", "numpy", "scipy")
+
+
+def _beam_store(cache):
+    """The store of beam-model results: ``<cache root>/models`` (not listed by ``linkfea cache list``)."""
+    if cache is False:
+        return None
+    from ..cache import Cache, default_cache
+
+    if isinstance(cache, Cache):
+        root = cache.root
+    elif cache is None:
+        root = default_cache().root
+    else:
+        root = Path(cache)
+    return Cache(root / "models", bundled=())
+
+
+def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from ..cache import key_of
+
+    vers = {}
+    for d in BEAM_KEY_LIBRARIES:
+        try:
+            vers[d] = version(d)
+        except PackageNotFoundError:
+            vers[d] = None
+    c = spec.canonical()
+    return key_of({"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
+                   "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
+                   "versions": vers})
+
+
+def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
+    from ..shapes import family
+
+    spec = _link_spec(entry)
+    t0 = time.perf_counter()
+    E, nu = spec.material.E, spec.material.nu
+    if model == "multibeam":
+        settings = {"segments": entry.multibeam_segments, "theory": "timoshenko"}
+    else:
+        settings = {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
+    store = _beam_store(cache)
+    key = _beam_key(spec, model, settings)
+    payload = store.get(key) if store is not None else None
+    cached = payload is not None
+    if payload is None:
+        from .. import models
+
+        fam = family(spec.family)
+        if model == "multibeam":
+            bm = models.multibeam(fam, dict(spec.params), E, nu, n=entry.multibeam_segments, theory="timoshenko")
+        else:
+            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
+        payload = {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
+                   "spec": spec.to_dict(), "model": model, "settings": settings}
+        if store is not None:
+            from ..errors import CacheError
+
+            try:
+                store.put(key, payload)
+            except CacheError as exc:  # pragma: no cover - disk trouble: compute next time
+                logger.warning("beam model not cached: %s", exc)
+    prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
+            "nu": nu, "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
+    return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))
+
+
+def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = None, cache=None,
+                  progress: Progress | None = None) -> dict[str, dict[str, LinkModelResult]]:
+    """Every link of the study with every requested model, as a 6×6 compliance.
+
+    Parameters
+    ----------
+    study
+        From :func:`load_study`.
+    fea_overrides
+        Settings overriding the study's ``[fea]`` table (e.g. from the command line).
+    cache
+        Passed to :func:`linkfea.characterise.characterise` (``None``: the default cache).
+    progress
+        ``progress(stage, fraction)``.
+
+    Returns
+    -------
+    dict
+        ``links[link][model]`` -> :class:`LinkModelResult`.
+    """
+    fea = dict(study.fea)
+    fea.update({k: v for k, v in (fea_overrides or {}).items() if v is not None})
+    jobs = [(e, m) for e in study.links.values() for m in e.models]
+    out: dict[str, dict[str, LinkModelResult]] = {}
+    for i, (e, m) in enumerate(jobs):
+        _tick(progress, f"link {e.name}: {m}", i / max(len(jobs), 1))
+        if m == "explicit":
+            r = LinkModelResult(e.name, m, e.explicit, MappingProxyType({"source": str(study.source)}))
+        elif m == "fea":
+            r = _fea(e, fea, cache, progress)
+        else:
+            r = _beam(e, m, cache)
+        logger.info("link %s, model %s: C resolved (%.2f s)", e.name, m, r.provenance.get("seconds", 0.0))
+        out.setdefault(e.name, {})[m] = r
+    _tick(progress, "links", 1.0)
+    return out
+
+
+def compare_links(links: Mapping[str, Mapping[str, LinkModelResult]]) -> dict[str, dict[str, Any]]:
+    """Each non-FEA model of each link against its FEA compliance (links without ``fea`` are skipped)."""
+    from ..compare import compare_link
+
+    out: dict[str, dict[str, Any]] = {}
+    for ln, per in links.items():
+        if "fea" not in per:
+            continue
+        for m, r in per.items():
+            if m in ("fea", "explicit"):
+                continue
+            out.setdefault(ln, {})[m] = compare_link(r.compliance, per["fea"].compliance, link=ln, model_name=m)
+    return out

@@ -1,0 +1,154 @@
+"""Assembly stage of a study: the manipulators with each link model at the named postures and over
+the workspace maps, the paper's Table I rows and the PUU/PRPaR rotational ratios."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Mapping
+
+import numpy as np
+
+from .links import Progress, _tick
+from .results import LinkModelResult, PostureResult, RatioRow, WorkspaceMap
+from .studyfile import ManipulatorEntry, Study
+
+logger = logging.getLogger(__name__)
+
+
+def build_machine(study: Study, entry: ManipulatorEntry, links: Mapping[str, Mapping[str, LinkModelResult]],
+                  link_model: str):
+    """The manipulator object of ``entry`` with the link compliances of ``link_model``.
+
+    A link with the single model ``explicit`` supplies it whatever ``link_model`` is.
+    Built by :func:`linkfea.assemble.manipulators.build` (which validates the geometry keys).
+    """
+    from ..assemble.manipulators import build
+
+    comp = {}
+    for role, ln in entry.links.items():
+        per = links[ln]
+        comp[role] = (per[link_model] if link_model in per else per["explicit"]).compliance
+    t = entry.table
+    return build(entry.type, foot_compliance=comp["foot"], leg_compliance=comp["leg"],
+                 actuator_stiffness=t.get("actuator_stiffness"), parallelogram=t.get("parallelogram"),
+                 geometry=t.get("geometry"), source=str(study.source), field=f"manipulators.{entry.name}")
+
+
+def _ascending(a: np.ndarray) -> np.ndarray:
+    return np.sort(np.asarray(a, float), axis=-1)
+
+
+def _convert_map(wm) -> WorkspaceMap:
+    """A :class:`linkfea.assemble.workspace.WorkspaceMap` as this module's flat :class:`WorkspaceMap`."""
+    shape = wm.reachable.shape
+    P = np.asarray(wm.points, float).reshape(-1, 3)
+    tr = _ascending(wm.translational.reshape(-1, 3))
+    rot = _ascending(wm.rotational.reshape(-1, 3))
+    ok = np.asarray(wm.reachable).reshape(-1)
+    if wm.kind == "diagonal":
+        return WorkspaceMap("diagonal", P, tr, rot, ok, coordinate=np.asarray(wm.coordinates[0], float))
+    axis = next(a for a in "xyz" if a not in wm.axes)
+    iu, iv = ("xyz".index(a) for a in wm.axes)
+    value = float(P[0, "xyz".index(axis)])
+    return WorkspaceMap("slice", P, tr, rot, ok, u=P[:, iu], v=P[:, iv], axis=axis, value=value,
+                        shape=tuple(shape))
+
+
+def workspace_maps(machine, ws: Mapping[str, Any]) -> dict[str, WorkspaceMap]:
+    """The study's workspace maps of one machine (batched; points outside the workspace are NaN)."""
+    import warnings
+
+    from ..assemble.workspace import diagonal_map, slice_map
+    from ..errors import SingularityWarning
+
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SingularityWarning)  # a map may graze singular postures
+        if "diagonal" in ws:
+            d = ws["diagonal"]
+            out["diagonal"] = _convert_map(diagonal_map(machine, d["start"], d["stop"], d["points"]))
+        if "slice" in ws:
+            d = ws["slice"]
+            out["slice"] = _convert_map(slice_map(machine, d["axis"], d["value"], d["range"], d["points"]))
+    return out
+
+
+def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResult]], *,
+                   progress: Progress | None = None):
+    """Every manipulator with each of its link models at its postures and over the workspace.
+
+    Returns
+    -------
+    assembly : dict
+        ``assembly[manipulator][link_model][posture]`` -> :class:`PostureResult`.
+    workspace : dict
+        ``workspace[manipulator][link_model][kind]`` -> :class:`WorkspaceMap`.
+
+    Raises
+    ------
+    KinematicsError
+        A named posture is outside a manipulator's workspace (the study file, the manipulator,
+        the posture and the chain are named).
+    """
+    from ..assemble.workspace import evaluate
+    from ..compare import principal_compliances
+    from ..errors import KinematicsError
+
+    assembly: dict = {}
+    workspace: dict = {}
+    jobs = [(e, lm) for e in study.manipulators.values() for lm in e.link_models]
+    for i, (e, lm) in enumerate(jobs):
+        _tick(progress, f"assemble {e.name} with {lm} links", i / max(len(jobs), 1))
+        machine = build_machine(study, e, links, lm)
+        pts = np.array([study.postures[p] for p in e.postures])
+        try:
+            res = evaluate(machine, pts)
+        except KinematicsError as exc:
+            raise KinematicsError(f"{study.source}: manipulators.{e.name} (postures {', '.join(e.postures)}): "
+                                  f"{exc}") from None
+        ms = res.stiffness
+        per = {}
+        for j, pn in enumerate(e.postures):
+            C = np.asarray(ms.C[j], float)
+            per[pn] = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, principal_compliances(C),
+                                    int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]))
+        assembly.setdefault(e.name, {})[lm] = per
+        workspace.setdefault(e.name, {})[lm] = workspace_maps(machine, study.workspace)
+    _tick(progress, "assemble", 1.0)
+    return assembly, workspace
+
+
+def reference_rows(study: Study, assembly) -> tuple:
+    """Rows of the paper's table (largest principal compliances) for every matching manipulator."""
+    from ..compare import against_reference
+
+    if study.reference is None:
+        return ()
+    rows = []
+    for mn, per in assembly.items():
+        mtype = study.manipulators[mn].type
+        for lm, per_p in per.items():
+            for pn, pr in per_p.items():
+                rows += against_reference(mn, mtype, lm, pn, pr.C, study.reference)
+    return tuple(rows)
+
+
+def rotational_ratios(study: Study, assembly) -> tuple:
+    """PUU / PRPaR ratios of the largest principal rotational compliance, per link model and posture."""
+    puus = [m for m, e in study.manipulators.items() if e.type == "puu" and m in assembly]
+    prs = [m for m, e in study.manipulators.items() if e.type == "orthoglide" and m in assembly]
+    vals = (study.reference or {}).get("values", {})
+    rows = []
+    for a in puus:
+        for b in prs:
+            for lm in assembly[a]:
+                if lm not in assembly[b]:
+                    continue
+                for pn in assembly[a][lm]:
+                    if pn not in assembly[b][lm]:
+                        continue
+                    r = assembly[a][lm][pn].principal.rotational[-1] / assembly[b][lm][pn].principal.rotational[-1]
+                    pa, pb = vals.get("puu", {}).get(pn), vals.get("orthoglide", {}).get(pn)
+                    paper = pa["rotational"] / pb["rotational"] if pa and pb else None
+                    rows.append(RatioRow(a, b, lm, pn, float(r), paper))
+    return tuple(rows)
