@@ -301,7 +301,7 @@ def available_solvers() -> list[str]:
     """Solver backends importable here, fastest first."""
     out = []
     try:
-        import pypardiso  # noqa: F401
+        _import_pypardiso()
         out.append("pardiso")
     except Exception:  # ImportError, or mkl_rt not found
         pass
@@ -314,16 +314,65 @@ def available_solvers() -> list[str]:
     return out
 
 
+_PARDISO = None
+
+
+def _pardiso_solver():
+    """A reset :class:`pypardiso.PyPardisoSolver` (SPD, hash instead of a copy of A).
+
+    One instance per process: its constructor searches the whole environment for ``mkl_rt``
+    (about 0.5 s each time).  Every factorisation ends with a full release (phase −1), after
+    which PARDISO's handle may be zeroed and reused.
+    """
+    global _PARDISO
+    pypardiso = _import_pypardiso()
+    if _PARDISO is None:
+        _PARDISO = _with_mkl_hint(lambda: pypardiso.PyPardisoSolver(mtype=2, size_limit_storage=0))
+    ps = _PARDISO
+    ps.pt[:] = 0
+    ps.iparm[:] = 0
+    ps.set_matrix_type(2)
+    ps.size_limit_storage = 0
+    ps.remove_stored_factorization()
+    return ps
+
+
+def _with_mkl_hint(make):
+    """Call ``make()`` with ``PYPARDISO_MKL_RT`` pointing at the environment's ``libmkl_rt`` when it
+    is where the ``mkl`` wheel puts it, sparing pypardiso its recursive search; env restored after."""
+    import glob
+    import os
+    import sys
+
+    if os.environ.get("PYPARDISO_MKL_RT"):
+        return make()
+    hits = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
+    if not hits:
+        return make()
+    os.environ["PYPARDISO_MKL_RT"] = hits[0]
+    try:
+        return make()
+    finally:
+        os.environ.pop("PYPARDISO_MKL_RT", None)
+
+
+def _import_pypardiso():
+    """``import pypardiso`` (which builds a solver at import time) with the ``mkl_rt`` hint."""
+    import importlib
+
+    return _with_mkl_hint(lambda: importlib.import_module("pypardiso"))
+
+
 def _factorise(U: sp.csr_matrix, solver: str):
     """Factorise the SPD matrix with upper triangle ``U``; return ``solve(B) -> X``."""
     if solver == "pardiso":
-        import pypardiso
+        pypardiso = _import_pypardiso()
 
         # mtype 2: real symmetric positive definite, upper triangle given (about 2× faster and
         # 1.8× leaner than the default unsymmetric mode, measurements.md).  size_limit_storage=0
         # keeps a hash rather than a copy of A; the solves then call phase 33 directly, so the
         # wrapper neither copies nor re-hashes the matrix.
-        ps = pypardiso.PyPardisoSolver(mtype=2, size_limit_storage=0)
+        ps = _pardiso_solver()
         A = U.astype(np.float64)
         A.sort_indices()
         err = pypardiso.pardiso_wrapper.PyPardisoError
@@ -339,7 +388,7 @@ def _factorise(U: sp.csr_matrix, solver: str):
             except err as exc:
                 raise SolverError(f"PARDISO solve failed: {exc}") from None
 
-        solve.release = ps.free_memory  # type: ignore[attr-defined]
+        solve.release = lambda: ps.free_memory(everything=True)  # type: ignore[attr-defined]
         return solve
     if solver == "cholmod":
         from sksparse.cholmod import CholmodError, cholesky
@@ -483,11 +532,13 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
 
     say("solve")
     t = time.perf_counter()
-    Xs = np.asarray(solve(rhs)).reshape(rhs.shape)
+    try:
+        Xs = np.asarray(solve(rhs)).reshape(rhs.shape)
+    finally:
+        if hasattr(solve, "release"):
+            solve.release()
     timings["solve"] = time.perf_counter() - t
     res = _residual(Kr, Xs, rhs)
-    if hasattr(solve, "release"):
-        solve.release()
     if not np.all(np.isfinite(Xs)):
         raise SolverError("the solution is not finite (singular stiffness matrix?)")
 
