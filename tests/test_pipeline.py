@@ -265,10 +265,11 @@ def test_quick_q0_translational_equal(quick):
 
 @pytest.mark.slow
 def test_quick_prpar_rotationally_stiffer(quick):
-    # several times stiffer in rotation at every posture and link model; the bundled foot's soft
-    # torsion (a thin web, common to both machines) keeps the ratio below the paper's ~10
+    # several times stiffer in rotation at every posture and link model (the paper: ~10); the foot,
+    # in series with both kinds of leg, caps the ratio, so "several" = more than 3 here
+    assert len(quick.result.ratios) == 9  # 3 link models x 3 postures
     for r in quick.result.ratios:
-        assert r.ratio > 2.0, r
+        assert r.ratio > 3.0, r
 
 
 @pytest.mark.slow
