@@ -293,3 +293,26 @@ def test_quick_study_is_the_default_study_coarsened():
     for kind in ("diagonal", "slice"):
         assert {k: v for k, v in q["workspace"][kind].items() if k != "points"} == \
             {k: v for k, v in d["workspace"][kind].items() if k != "points"}
+
+
+def test_posture_named_like_the_table_must_be_the_tables_point(tmp_path):
+    # comparing a posture called Q1 with the paper's Q1 is only meaningful at the paper's point
+    f = explicit_study(tmp_path, postures={"Q0": [0.0, 0.0, 0.0], "Q1": [-70.0, -73.65, -73.65]})
+    with pytest.raises(InputError) as ei:
+        pipeline.load_study(f)
+    msg = str(ei.value)
+    assert "postures.Q1:" in msg and "-70.0" in msg and "-73.65" in msg and "table1.toml" in msg
+
+
+def test_link_models_must_be_built_for_every_link(tmp_path):
+    f = explicit_study(tmp_path, extra=textwrap.dedent("""
+        [manipulators.third]
+        type = "puu"
+        foot = "foot"
+        leg = "limb"
+        link_models = ["fea"]
+        """))
+    with pytest.raises(InputError) as ei:
+        pipeline.load_study(f)
+    msg = str(ei.value)
+    assert "manipulators.third.link_models:" in msg and "'fea'" in msg and "explicit" in msg
