@@ -316,3 +316,14 @@ def test_link_models_must_be_built_for_every_link(tmp_path):
         pipeline.load_study(f)
     msg = str(ei.value)
     assert "manipulators.third.link_models:" in msg and "'fea'" in msg and "explicit" in msg
+
+
+@pytest.mark.parametrize("overrides, fld", [({"size": -3.0}, "fea.size"), ({"reference": "magic"}, "fea.reference"),
+                                            ({"order": 3}, "fea.order")], ids=["size", "reference", "order"])
+def test_bad_fea_override_refused_before_any_work(tmp_path, overrides, fld):
+    f = explicit_study(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(InputError) as ei:
+        pipeline.run(f, out, fea_overrides=overrides)
+    assert str(ei.value).startswith(f"command line: {fld}:")
+    assert not out.exists()

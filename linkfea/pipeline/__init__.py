@@ -60,6 +60,7 @@ from ..paths import repo_root
 from .links import Progress, _tick, compare_links, resolve_links
 from .machines import assemble_study, build_machine, reference_rows, rotational_ratios, workspace_maps
 from .results import LinkModelResult, PostureResult, RatioRow, StudyResult, WorkspaceMap
+from .studyfile import _fea_section as check_fea
 from .studyfile import (DEFAULT_GEOMETRY_MODELS, DEFAULT_PIPELINE, DEFAULT_SEGMENTS, LINK_MODELS,
                         PARALLELOGRAM_MODELS, LinkEntry, ManipulatorEntry, Study, load_study, manipulator_types)
 
@@ -173,6 +174,9 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
     timings = {}
     path = Path(path) if path is not None else repo_root() / DEFAULT_PIPELINE
     study = load_study(path)
+    if fea_overrides:  # validated before any computation, like the file's [fea]
+        fea_overrides = check_fea({"fea": {k: v for k, v in fea_overrides.items() if v is not None}},
+                                  "command line")
     timings["load"] = time.perf_counter() - t0
     t = time.perf_counter()
     links = resolve_links(study, fea_overrides=fea_overrides, cache=cache, progress=progress)
