@@ -315,6 +315,12 @@ def available_solvers() -> list[str]:
 
 
 _PARDISO = None
+#: PARDISO settings (1-based iparm): 1 = use these, 2 = METIS nested dissection, 24 = two-level
+#: parallel factorisation, 37 = −80: detect the 3×3 node blocks (variable BSR), which halves the
+#: analysis phase on elasticity matrices (3.6 → 1.5 s at 189 k DOF here).  iparm 8 stays 0: no
+#: iterative refinement, so a solve is one forward/back substitution (3× faster than the defaults)
+#: and G K⁻¹ Gᵀ stays symmetric to round-off (refinement steps made it asymmetric at ~5e-8).
+_PARDISO_IPARM = {1: 1, 2: 2, 24: 1, 37: -80}
 
 
 def _pardiso_solver():
@@ -334,6 +340,8 @@ def _pardiso_solver():
     ps.set_matrix_type(2)
     ps.size_limit_storage = 0
     ps.remove_stored_factorization()
+    for k, v in _PARDISO_IPARM.items():
+        ps.set_iparm(k, v)
     return ps
 
 
