@@ -231,6 +231,29 @@ def test_quick_outputs_exist_and_parse(quick):
         assert doc["links"][ln]["fea"]["provenance"]["cache_key"]
     html = (quick.out_dir / "report.html").read_text()
     assert html.count("data:image/png;base64,") == sum(1 for n in names if n.endswith(".png"))
+    from html.parser import HTMLParser
+
+    class Balanced(HTMLParser):  # every opened element is closed in order
+        def __init__(self):
+            super().__init__()
+            self.stack, self.bad = [], 0
+
+        def handle_starttag(self, tag, attrs):
+            if tag not in ("meta", "img", "br"):
+                self.stack.append(tag)
+
+        def handle_endtag(self, tag):
+            if self.stack and self.stack[-1] == tag:
+                self.stack.pop()
+            else:
+                self.bad += 1
+
+    p = Balanced()
+    p.feed(html)
+    assert p.stack == [] and p.bad == 0
+    prov = json.loads((quick.out_dir / "provenance.json").read_text())
+    assert set(prov["cache_keys"]) == {"foot", "parallelogram_bar", "puu_limb", "delta_arm", "delta_forearm_bar"}
+    assert all(prov["mesh"][ln]["dofs"] > 0 for ln in prov["mesh"])
 
 
 @pytest.mark.slow
