@@ -272,13 +272,18 @@ def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matr
     del p, q, swap
     key = lo * nn + hi
     del lo, hi
-    order = np.argsort(key, kind="stable")
+    order = np.argsort(key)  # deterministic for a given mesh
     ks = key[order]
     del key
-    first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-    data = np.add.reduceat(blocks.reshape(-1, 9)[order], first, axis=0).reshape(-1, 3, 3)
-    del blocks, order
-    uk = ks[first]
+    new = np.r_[True, ks[1:] != ks[:-1]]
+    inv = np.empty(len(ks), np.int64)
+    inv[order] = np.cumsum(new) - 1  # entry -> its distinct (p, q) block
+    uk = ks[new]
+    del order, ks, new
+    b9 = blocks.reshape(-1, 9)
+    data = np.stack([np.bincount(inv, weights=b9[:, c], minlength=len(uk)) for c in range(9)], 1)
+    data = data.reshape(-1, 3, 3)
+    del blocks, b9, inv
     rows, cols = uk // nn, uk % nn
     diag = rows == cols
     data[diag] = np.triu(data[diag])
