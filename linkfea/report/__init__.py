@@ -141,7 +141,37 @@ def _table1_section(result) -> list:
         out += [Heading(3, "Rotational compliance ratio 3-PUU / 3-PRPaR"),
                 Paragraph("Ratio of the largest principal rotational compliances; the paper finds about 10."),
                 Table(("machines", "link model", *ps), tuple(rrows))]
+        out += _translational_pairs(result, ps)
     return out
+
+
+def _translational_pairs(result, postures) -> list:
+    """Relative difference of the translational compliance of each 3-PUU / 3-PRPaR pair."""
+    rows = []
+    seen = set()
+    for r in result.ratios:
+        key = (r.puu, r.prpar, r.link_model)
+        if key in seen:
+            continue
+        seen.add(key)
+        a, b = result.assembly[r.puu][r.link_model], result.assembly[r.prpar][r.link_model]
+        cells = []
+        for p in postures:
+            if p in a and p in b:
+                ta, tb = a[p].principal.translational[-1], b[p].principal.translational[-1]
+                cells.append(f"{(ta - tb) / tb:+.2e}")
+            else:
+                cells.append("—")
+        rows.append((f"{r.puu} vs {r.prpar}", r.link_model, *cells))
+    if not rows:
+        return []
+    return [Heading(3, "Translational compliance 3-PUU vs 3-PRPaR"),
+            Paragraph("Relative difference (PUU − PRPaR)/PRPaR of the largest principal translational "
+                      "compliance. At Q0 every leg is parallel to its actuator and passes through the platform "
+                      "point, so a force is carried axially through one chain (actuator, foot, leg) in both "
+                      "machines; they differ only by the limb's vs the two bars' axial compliance and by the "
+                      "links' force–rotation couplings (the paper finds them equal)."),
+            Table(("machines", "link model", *postures), tuple(rows))]
 
 
 def _manipulator_section(result) -> list:
