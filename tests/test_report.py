@@ -164,6 +164,8 @@ def test_markdown_and_html_hold_the_tables(drawn):
     assert "headline accuracy" in md.lower() and "50.0 %" in md
     assert "2.78e-04" in md  # the paper's Q0 value
     assert "10.0" in md  # the rotational ratio
+    # the synthetic machines have equal translational compliance (3e-4 at Q0, 1e-3 at Q1): difference 0
+    assert "| mpuu vs mortho | fea | +0.00e+00 | +0.00e+00 |" in md
     # every markdown table row has as many cells as its header
     for table in re.findall(r"(\| .+\|\n\|(?:---\|)+\n(?:\|.*\|\n)+)", md):
         lines = table.strip().split("\n")
