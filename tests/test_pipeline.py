@@ -350,3 +350,23 @@ def test_bad_fea_override_refused_before_any_work(tmp_path, overrides, fld):
         pipeline.run(f, out, fea_overrides=overrides)
     assert str(ei.value).startswith(f"command line: {fld}:")
     assert not out.exists()
+
+
+def test_warnings_are_reported_once_and_reemitted(tmp_path, monkeypatch):
+    import warnings as _w
+
+    from linkfea.errors import FitQualityWarning
+
+    real = pipeline.compare_links
+
+    def noisy(links):
+        for _ in range(3):  # the same warning three times: reported once
+            _w.warn("compliance asymmetry 1.0e-03 exceeds 1e-06", FitQualityWarning, stacklevel=2)
+        return real(links)
+
+    monkeypatch.setattr(pipeline, "compare_links", noisy)
+    with pytest.warns(FitQualityWarning):
+        run = pipeline.run(explicit_study(tmp_path), tmp_path / "out")
+    assert run.result.provenance["warnings"] == ["FitQualityWarning: compliance asymmetry 1.0e-03 exceeds 1e-06"]
+    md = (run.out_dir / "report.md").read_text()
+    assert md.count("compliance asymmetry 1.0e-03") == 1

@@ -52,6 +52,7 @@ import os
 import shutil
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -178,15 +179,22 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         fea_overrides = check_fea({"fea": {k: v for k, v in fea_overrides.items() if v is not None}},
                                   "command line")
     timings["load"] = time.perf_counter() - t0
-    t = time.perf_counter()
-    links = resolve_links(study, fea_overrides=fea_overrides, cache=cache, progress=progress)
-    timings["links"] = time.perf_counter() - t
-    t = time.perf_counter()
-    comparisons = compare_links(links)
-    timings["compare"] = time.perf_counter() - t
-    t = time.perf_counter()
-    assembly, workspace = assemble_study(study, links, progress=progress)
-    timings["assemble"] = time.perf_counter() - t
+    with warnings.catch_warnings(record=True) as caught:  # recorded for the report, re-emitted below
+        warnings.simplefilter("always")
+        t = time.perf_counter()
+        links = resolve_links(study, fea_overrides=fea_overrides, cache=cache, progress=progress)
+        timings["links"] = time.perf_counter() - t
+        t = time.perf_counter()
+        comparisons = compare_links(links)
+        timings["compare"] = time.perf_counter() - t
+        t = time.perf_counter()
+        assembly, workspace = assemble_study(study, links, progress=progress)
+        timings["assemble"] = time.perf_counter() - t
+    seen = {}
+    for w in caught:
+        seen.setdefault(f"{w.category.__name__}: {w.message}", w)
+    for w in seen.values():
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     import hashlib
 
     prov = {
@@ -199,6 +207,7 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         "versions": _versions(),
         "cache_keys": {ln: per["fea"].provenance.get("cache_key") for ln, per in links.items() if "fea" in per},
         "mesh": {ln: dict(per["fea"].provenance.get("mesh", {})) for ln, per in links.items() if "fea" in per},
+        "warnings": list(seen),
     }
     result = StudyResult(study, links, comparisons, assembly, workspace, reference_rows(study, assembly),
                          rotational_ratios(study, assembly), prov)

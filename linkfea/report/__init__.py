@@ -209,7 +209,8 @@ def _provenance_section(result) -> list:
     tm = prov.get("timings", {})
     if tm:
         out.append(Table(("stage", "seconds"), tuple((k, f"{v:.2f}") for k, v in tm.items()), "Timings"))
-    misc = {k: v for k, v in prov.items() if k not in ("versions", "timings") and not isinstance(v, (dict, list))}
+    misc = {k: v for k, v in prov.items()
+            if k not in ("versions", "timings", "warnings") and not isinstance(v, (dict, list))}
     if misc:
         out.append(Table(("item", "value"), tuple((k, str(v)) for k, v in misc.items())))
     return out
@@ -233,5 +234,10 @@ def build_document(result, figures: Sequence = ()) -> list:
     if ws:
         doc.append(Heading(2, "Workspace"))
         doc += [Image(f.file, f.title, f.caption) for f in ws]
+    warned = result.provenance.get("warnings") or []
+    if warned:
+        doc.append(Heading(2, "Warnings"))
+        doc.append(Paragraph("Suspicious-but-usable results met while computing (each once):"))
+        doc += [Paragraph("• " + w) for w in warned]
     doc += _provenance_section(result)
     return doc
