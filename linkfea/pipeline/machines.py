@@ -74,7 +74,7 @@ def workspace_maps(machine, ws: Mapping[str, Any]) -> dict[str, WorkspaceMap]:
 
 
 def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResult]], *,
-                   progress: Progress | None = None):
+                   progress: Progress | None = None, maps: bool = True):
     """Every manipulator with each of its link models at its postures and over the workspace.
 
     Returns
@@ -82,7 +82,8 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
     assembly : dict
         ``assembly[manipulator][link_model][posture]`` -> :class:`PostureResult`.
     workspace : dict
-        ``workspace[manipulator][link_model][kind]`` -> :class:`WorkspaceMap`.
+        ``workspace[manipulator][link_model][kind]`` -> :class:`WorkspaceMap` (empty tables when
+        ``maps`` is false: postures only, e.g. for ``linkfea assemble``).
 
     Raises
     ------
@@ -113,7 +114,7 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
             per[pn] = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, principal_compliances(C),
                                     int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]))
         assembly.setdefault(e.name, {})[lm] = per
-        workspace.setdefault(e.name, {})[lm] = workspace_maps(machine, study.workspace)
+        workspace.setdefault(e.name, {})[lm] = workspace_maps(machine, study.workspace) if maps else {}
     _tick(progress, "assemble", 1.0)
     return assembly, workspace
 
