@@ -370,3 +370,21 @@ def test_warnings_are_reported_once_and_reemitted(tmp_path, monkeypatch):
     assert run.result.provenance["warnings"] == ["FitQualityWarning: compliance asymmetry 1.0e-03 exceeds 1e-06"]
     md = (run.out_dir / "report.md").read_text()
     assert md.count("compliance asymmetry 1.0e-03") == 1
+
+
+def test_assemble_without_maps_gives_the_same_postures(tmp_path):
+    st = pipeline.load_study(explicit_study(tmp_path, extra=textwrap.dedent("""
+        [workspace]
+        diagonal = { start = -50.0, stop = 50.0, points = 3 }
+        """)))
+    links = pipeline.resolve_links(st)
+    a1, w1 = pipeline.assemble_study(st, links)
+    a2, w2 = pipeline.assemble_study(st, links, maps=False)
+    assert set(w1["puu"]["explicit"]) == {"diagonal"} and w2["puu"]["explicit"] == {}
+    # the diagonal map passes through Q0 (t = 0): the same compliance as the named posture (same code path,
+    # batched differently: round-off only)
+    d = w1["puu"]["explicit"]["diagonal"]
+    assert np.allclose(d.translational[1], a1["puu"]["explicit"]["Q0"].principal.translational, rtol=1e-9)
+    for m in a1:
+        for p in a1[m]["explicit"]:
+            assert np.array_equal(a1[m]["explicit"][p].C, a2[m]["explicit"][p].C)
