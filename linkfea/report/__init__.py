@@ -88,6 +88,10 @@ def _link_section(result) -> list:
     if rows:
         out.append(Table(("link", "model", "headline accuracy", "worst principal error",
                           "worst diagonal error", "λ range"), tuple(rows), "Link models vs FEA"))
+        out.append(Paragraph("For comparison, the paper (section III.C) reports an accuracy of about 50 % for a "
+                             "single beam and 30 % for four beams on the Orthoglide foot, without defining the "
+                             "figure; λ range < 1 … > 1 means the model is stiffer in some load directions and "
+                             "softer in others."))
     for ln, per in result.links.items():
         prow = []
         from ..compare import principal_compliances
