@@ -3,7 +3,8 @@
 Prints postures per second of
 
 * ``fast``     — :func:`linkfea.assemble.workspace.evaluate_fast` (the path of the maps: closed-form
-                 kernel, chunks, up to 2 threads), with 1 and 2 threads;
+                 kernel in chunks) with ``engine="numba"`` (compiled, both cores; if numba is
+                 installed) and ``engine="numpy"`` on 1 and 2 threads;
 * ``batched``  — :func:`linkfea.assemble.workspace.evaluate` (the robust rank-aware path, all postures at
                  once, with per-chain details);
 * ``per-posture`` — :func:`linkfea.assemble.workspace.evaluate_per_posture` (one posture at a time);
@@ -25,6 +26,7 @@ import warnings
 
 import numpy as np
 
+from linkfea.assemble import _jitkernel as _jit
 from linkfea.assemble.manipulators import Delta, Orthoglide, PUU
 from linkfea.assemble.workspace import evaluate, evaluate_fast, evaluate_per_posture
 from linkfea.errors import SingularityWarning
@@ -59,7 +61,11 @@ def main(argv=None):
           f"{'post/s cpu':>11s} {'× per-posture':>14s}")
     for name, m in machines:
         pts = _grid(m, args.n)
-        evaluate_fast(m, pts[:2000])                          # warm-up
+        evaluate_fast(m, pts[:2000], engine="numpy")          # warm-up
+        engines = [("numpy", 1), ("numpy", 2)]
+        if _jit.AVAILABLE:
+            evaluate_fast(m, pts[:2000], engine="numba")      # compile or load the cached kernel
+            engines.insert(0, ("numba", None))
         rows = []
         n_pp = min(args.per_posture, len(pts))
         w, c = _time(lambda: evaluate_per_posture(m, pts[:n_pp]))
@@ -68,9 +74,10 @@ def main(argv=None):
         n_b = min(args.batched, len(pts))
         w, c = _time(lambda: evaluate(m, pts[:n_b]))
         rows.append(("batched (robust)", n_b, w, c))
-        for th in (1, 2):
-            w, c = _time(lambda: evaluate_fast(m, pts, threads=th))
-            rows.append((f"fast, {th} thread{'s' if th > 1 else ''}", len(pts), w, c))
+        for eng, th in engines:
+            w, c = _time(lambda: evaluate_fast(m, pts, threads=th, engine=eng))
+            label = "fast, numba" if eng == "numba" else f"fast, numpy, {th} thr."
+            rows.append((label, len(pts), w, c))
         for path, n, w, c in rows:
             print(f"{name:20s} {path:22s} {n:9d} {w:8.2f} {c:8.2f} {n / w:12.0f} {n / c:11.0f} "
                   f"{n / w / base:14.1f}")

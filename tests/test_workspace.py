@@ -47,7 +47,7 @@ def test_fast_path_equals_robust_path(kind, model):
     m = _machine(kind, model)
     pts = np.random.default_rng(1).uniform(-90, 90, (300, 3))
     ref = evaluate(m, pts)
-    f = evaluate_fast(m, pts, directions=True, chunk=64)
+    f = evaluate_fast(m, pts, directions=True, chunk=64, engine="numpy")
     assert not f.robust.any()
     assert _rel(f.K, ref.K) < 1e-10
     Cs = lambda C: C / _D / _D[:, None]  # noqa: E731
@@ -62,8 +62,8 @@ def test_fast_path_equals_robust_path(kind, model):
 def test_fast_path_threads_and_chunks_do_not_change_results():
     m = Orthoglide.example()
     pts = np.random.default_rng(2).uniform(-90, 90, (1000, 3))
-    a = evaluate_fast(m, pts, chunk=128, threads=2)
-    b = evaluate_fast(m, pts, chunk=1000, threads=1)
+    a = evaluate_fast(m, pts, chunk=128, threads=2, engine="numpy")
+    b = evaluate_fast(m, pts, chunk=1000, threads=1, engine="numpy")
     assert np.array_equal(a.K, b.K) or _rel(a.K, b.K) < 1e-15
 
 
@@ -155,3 +155,35 @@ def test_plot_map_draws(tmp_path):
     ax = plot_map(slice_map(m, "x", 0.0, [-50, 50], 5), which="rotational")
     ax.figure.savefig(tmp_path / "s.png")
     assert (tmp_path / "d.png").stat().st_size > 0 and (tmp_path / "s.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind, model", CASES, ids=[f"{k}-{m}" for k, m in CASES])
+def test_numba_engine_equals_robust_path(kind, model):
+    """The compiled kernel (same algorithm, Cholesky inverses, its own closed-form eigenvalues) against the
+    robust path: 1e-10 relative, as the numpy fast path.  Slow: numba compiles once (~30-60 s) unless its
+    on-disk cache is warm."""
+    pytest.importorskip("numba")
+    m = _machine(kind, model)
+    pts = np.random.default_rng(7).uniform(-90, 90, (200, 3))
+    ref = evaluate(m, pts)
+    f = evaluate_fast(m, pts, engine="numba")
+    assert not f.robust.any()
+    assert _rel(f.K, ref.K) < 1e-10
+    assert np.allclose(f.translational, ref.principal.translational, rtol=1e-10, atol=0)
+    assert np.allclose(f.rotational, ref.principal.rotational, rtol=1e-10, atol=0)
+
+
+@pytest.mark.slow
+def test_numba_engine_falls_back_at_singularity():
+    pytest.importorskip("numba")
+    m = PUU.example()
+    t = -m.leg_length / np.sqrt(6)
+    with pytest.warns(SingularityWarning):
+        f = evaluate_fast(m, [[0.0, 0, 0], [t, t, t]], engine="numba")
+    assert f.robust.tolist() == [False, True] and f.rank.tolist() == [6, 5]
+
+
+def test_engine_choice():
+    with pytest.raises(InputError, match="engine"):
+        evaluate_fast(PUU.example(), [[0.0, 0, 0]], engine="gpu")

@@ -315,16 +315,23 @@ def parallelogram_stiffness_bar(bar_compliance, length, width, q, model: str) ->
     return 2.0 * K
 
 
-def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name: str = "plg") -> tuple:
-    """Fast equivalent of :func:`linkfea.assemble.parallelogram.parallelogram_elements` (batched q)."""
+def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name: str = "plg",
+                           with_range: bool = True) -> tuple:
+    """Fast equivalent of :func:`linkfea.assemble.parallelogram.parallelogram_elements` (batched q).
+
+    ``with_range=False`` skips the range compliance (``compliance_range`` is then ``None``): the
+    compiled kernel inverts the 5×5 range block itself.
+    """
     from .chain import rotation, translation
     q = np.atleast_1d(np.asarray(q, dtype=float))
     K = parallelogram_stiffness_bar(bar_compliance, length, width, q, model)
     K = 0.5 * (K + _mT(K))
-    Kr = np.ascontiguousarray(K[:, _RANGE][:, :, _RANGE])
-    Cr5, _ = inv_spd(Kr)
-    Cr = np.zeros_like(K)
-    Cr[:, np.array(_RANGE)[:, None], np.array(_RANGE)[None, :]] = Cr5
+    Cr = None
+    if with_range:
+        Kr = np.ascontiguousarray(K[:, _RANGE][:, :, _RANGE])
+        Cr5, _ = inv_spd(Kr)
+        Cr = np.zeros_like(K)
+        Cr[:, np.array(_RANGE)[:, None], np.array(_RANGE)[None, :]] = Cr5
     null = np.zeros((q.size, 6, 1))
     null[:, 2, 0] = 1.0
     sp = TrustedSpring(stiffness=K, name=name)

@@ -195,41 +195,81 @@ class FastResults:
     rotational_directions: np.ndarray | None
 
 
-def _fast_chunk(machine, pts, cond_warn):
+#: Engines of :func:`evaluate_fast`.
+ENGINES = ("auto", "numba", "numpy")
+
+
+def _fast_chunk(machine, pts, cond_warn, engine):
     ik = machine.inverse_kinematics(pts)
+    if engine == "numba":
+        from . import _jitkernel
+        chains = machine.chains_from_ik(ik, fast="jit")
+        return _jitkernel.manipulator_KC(chains, len(pts), cond_max=cond_warn, det_min=_fk.DET_MIN)
     chains = machine.chains_from_ik(ik, fast=True)
-    return _fk.manipulator_KC(chains, len(pts), cond_max=cond_warn)
+    K, C, cond, ok = _fk.manipulator_KC(chains, len(pts), cond_max=cond_warn)
+    return K, C, cond, ok, None, None
+
+
+#: ``engine="auto"`` uses numba from this many postures on (its first call compiles for ~30-60 s,
+#: afterwards the compiled kernel is loaded from numba's on-disk cache in about a second).
+AUTO_NUMBA_MIN = 20_000
+
+
+def _engine(engine: str, P: int) -> str:
+    if engine not in ENGINES:
+        raise InputError(f"engine = {engine!r}: must be one of {list(ENGINES)}", field="engine")
+    if engine == "numpy" or (engine == "auto" and P < AUTO_NUMBA_MIN):
+        return "numpy"
+    from . import _jitkernel
+    if _jitkernel.AVAILABLE:
+        return "numba"
+    if engine == "numba":
+        raise InputError("engine = 'numba' but numba is not installed (pip install numba)", field="engine")
+    return "numpy"
 
 
 def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float = RANK_RTOL,
-                  cond_warn: float = COND_WARN, chunk: int = 4096, threads: int | None = None) -> FastResults:
+                  cond_warn: float = COND_WARN, chunk: int = 8192, threads: int | None = None,
+                  engine: str = "auto") -> FastResults:
     """K_m, C_m and principal compliances at many postures — the fast batched path for maps.
 
     Same quantities as :func:`evaluate` (equal to rounding, see ``tests/test_workspace.py``) without the
-    per-chain details: chunks of ``chunk`` postures go through the closed-form kernel of
-    :mod:`linkfea.assemble._fastkernel` (batched matmuls and closed-form small inverses instead of
-    LAPACK calls per tiny matrix), on ``threads`` threads (default 1; numpy releases the GIL, so 2
-    threads help on two idle cores but measured slower on a loaded machine, see
-    ``benchmarks/bench_workspace.py``);
-    postures where that kernel is not safely regular are re-evaluated by :func:`evaluate` (rank-aware,
-    with its warnings).  Raises :class:`~linkfea.errors.KinematicsError` for postures outside the
-    workspace (filter with ``machine.reachable`` first).
+    per-chain details.  Chunks of ``chunk`` postures go through a closed-form kernel: ``engine="numba"``
+    (:mod:`linkfea.assemble._jitkernel`, compiled, parallel over postures on all cores; chosen by
+    ``"auto"`` when numba is installed and there are at least :data:`AUTO_NUMBA_MIN` postures — its first
+    call compiles for ~30-60 s, then it is cached on disk) or ``"numpy"``
+    (:mod:`linkfea.assemble._fastkernel`: batched matmuls and closed-form small inverses instead of
+    LAPACK calls per tiny matrix, on ``threads`` threads, default 1).  Postures where the kernel is not
+    safely regular are re-evaluated by :func:`evaluate` (rank-aware, with its warnings).  Raises
+    :class:`~linkfea.errors.KinematicsError` for postures outside the workspace (filter with
+    ``machine.reachable`` first).
     """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     P = len(pts)
+    eng = _engine(engine, P)
     if threads is None:
         threads = 1
     threads = max(1, min(int(threads), os.cpu_count() or 1))
     bounds = [(a, min(a + chunk, P)) for a in range(0, P, chunk)]
-    if threads > 1 and len(bounds) > 1:
+    if eng == "numpy" and threads > 1 and len(bounds) > 1:
         with ThreadPoolExecutor(max_workers=threads) as ex:
-            parts = list(ex.map(lambda b: _fast_chunk(machine, pts[b[0]:b[1]], cond_warn), bounds))
+            parts = list(ex.map(lambda b: _fast_chunk(machine, pts[b[0]:b[1]], cond_warn, eng), bounds))
     else:
-        parts = [_fast_chunk(machine, pts[a:b], cond_warn) for a, b in bounds]
-    K = np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, 6, 6))
-    C = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 6, 6))
-    cond = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
-    ok = np.concatenate([p[3] for p in parts]) if parts else np.zeros(0, bool)
+        parts = [_fast_chunk(machine, pts[a:b], cond_warn, eng) for a, b in bounds]
+    if not parts:
+        z = np.zeros((0, 6, 6))
+        return FastResults(pts, z, z.copy(), np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, 3)),
+                           np.zeros((0, 3)), None, None)
+    K = np.concatenate([p[0] for p in parts])
+    C = np.concatenate([p[1] for p in parts])
+    cond = np.concatenate([p[2] for p in parts])
+    ok = np.concatenate([p[3] for p in parts])
+    if parts[0][4] is not None:
+        tr = np.concatenate([p[4] for p in parts])
+        ro = np.concatenate([p[5] for p in parts])
+    else:
+        tr = _fk.eigvalsh3(C[:, :3, :3])
+        ro = _fk.eigvalsh3(C[:, 3:, 3:])
     rank = np.full(P, 6)
     bad = ~ok
     if np.any(bad):
@@ -237,8 +277,7 @@ def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float
         res = evaluate(machine, pts[bad], rank_rtol=rank_rtol, cond_warn=cond_warn)
         K[bad], C[bad] = res.K, res.C
         cond[bad], rank[bad] = res.stiffness.cond, res.stiffness.rank
-    tr = _fk.eigvalsh3(C[:, :3, :3])
-    ro = _fk.eigvalsh3(C[:, 3:, 3:])
+        tr[bad], ro[bad] = res.principal.translational, res.principal.rotational
     trd = rod = None
     if directions:
         pc = principal_compliances(C)

@@ -184,12 +184,21 @@ class Delta:
     def chains(self, points) -> tuple:
         return self.chains_from_ik(self.inverse_kinematics(points))
 
-    def chains_from_ik(self, ik: InverseKinematics, *, fast: bool = False) -> tuple:
-        """Chains at the IK's postures; ``fast`` builds the parallelogram springs in closed form (maps)."""
+    def chains_from_ik(self, ik: InverseKinematics, *, fast=False) -> tuple:
+        """Chains at the IK's postures.
+
+        ``fast``: ``False`` (the VJM core's parallelogram elements), ``True``/``"numpy"`` (closed-form
+        parallelogram springs, for :mod:`linkfea.assemble._fastkernel`) or ``"jit"`` (the same without the
+        range compliance, for the compiled kernel).
+        """
         from ..chain import Chain, Fixed, Joint, Spring
         from ..parallelogram import parallelogram_elements as _plg
         from .._fastkernel import parallelogram_elements as _plg_fast
-        plg_fn = _plg_fast if fast else _plg
+        if fast == "jit":
+            def plg_fn(*a, **k):
+                return _plg_fast(*a, with_range=False, **k)
+        else:
+            plg_fn = _plg_fast if fast else _plg
         out = []
         for i, ph in enumerate(self.azimuths):
             Rz = rot3("z", ph)

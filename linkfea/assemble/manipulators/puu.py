@@ -51,7 +51,7 @@ class PUU(OrthogonalMachine):
         q = np.concatenate([ik.passive, -ik.passive[..., ::-1]], axis=-1)    # q3 = -q2, q4 = -q1
         return InverseKinematics(ik.points, ik.actuated, q, self.passive_names, ik.leg_directions)
 
-    def chains_from_ik(self, ik: InverseKinematics, *, fast: bool = False) -> tuple:
+    def chains_from_ik(self, ik: InverseKinematics, *, fast=False) -> tuple:
         from ..chain import Chain, Fixed, Joint, Spring
         out = []
         for i in range(3):
