@@ -296,8 +296,7 @@ def _mesh(gmsh, options: MeshOptions, source) -> None:
     opt.setNumber("Mesh.MeshSizeMin", 0.0)
     opt.setNumber("Mesh.MeshSizeFromCurvature", 12)  # at least 12 elements around a full circle
     opt.setNumber("Mesh.Algorithm3D", _ALGORITHMS[options.algorithm])
-    opt.setNumber("Mesh.ElementOrder", int(options.order))
-    opt.setNumber("Mesh.HighOrderOptimize", 0)
+    opt.setNumber("Mesh.ElementOrder", 1)  # mid-edge nodes are added by _second_order (faster)
     opt.setNumber("General.NumThreads", 1)  # HXT with more threads is not deterministic
     try:
         gmsh.model.mesh.generate(3)
@@ -306,56 +305,88 @@ def _mesh(gmsh, options: MeshOptions, source) -> None:
                             f"{_one_line(exc)}") from None
 
 
+def _elements(gmsh, dim: int, ents, typ: int, n: int) -> np.ndarray:
+    blocks = [np.asarray(gmsh.model.mesh.getElementsByType(typ, t)[1], dtype=np.int64).reshape(-1, n)
+              for t in ents]
+    return np.concatenate(blocks) if blocks else np.zeros((0, n), np.int64)
+
+
 def _extract(gmsh, link_vols, block_vols, clamp_s, ref_s, order):
-    mesh = gmsh.model.mesh
-    tags, coords, _ = mesh.getNodes()
+    """Arrays of the first-order gmsh mesh, made second order by :func:`_second_order` if asked."""
+    tags, coords, _ = gmsh.model.mesh.getNodes()
     tags = np.asarray(tags, dtype=np.int64)
     coords = np.asarray(coords, dtype=float).reshape(-1, 3)
-    etype = 11 if order == 2 else 4
-    ftype = 9 if order == 2 else 2
-    nper = 10 if order == 2 else 4
-
-    def elems(dim, ents, typ, n):
-        blocks = []
-        for t in ents:
-            e = mesh.getElementsByType(typ, t)[1]
-            blocks.append(np.asarray(e, dtype=np.int64).reshape(-1, n))
-        return np.concatenate(blocks) if blocks else np.zeros((0, n), np.int64)
-
-    el_link = elems(3, link_vols, etype, nper)
-    el_block = elems(3, block_vols, etype, nper)
+    el_link = _elements(gmsh, 3, link_vols, 4, 4)
+    el_block = _elements(gmsh, 3, block_vols, 4, 4)
     if len(el_link) == 0:
         raise GeometryError("gmsh produced no tetrahedra for the link")
-    faces = elems(2, ref_s, ftype, 6 if order == 2 else 3)
-    clamp_tags = np.unique(np.concatenate([np.asarray(mesh.getNodes(2, s, includeBoundary=True)[0],
-                                                      dtype=np.int64) for s in clamp_s]))
+    surfs = sorted({abs(t) for _, t in gmsh.model.getEntities(2)})
+    tri = {s: _elements(gmsh, 2, [s], 2, 3) for s in surfs}
     allel = np.concatenate([el_link, el_block])
     used = np.unique(allel)
     lookup = np.full(int(max(tags.max(), used.max())) + 1, -1, dtype=np.int64)
     lookup[tags] = np.arange(len(tags))
-    pos = lookup[used]
-    if np.any(pos < 0):
+    if np.any(lookup[used] < 0):
         raise GeometryError("gmsh returned elements referring to unknown nodes")
     renum = np.full(len(lookup), -1, dtype=np.int64)
     renum[used] = np.arange(len(used))
-    nodes = coords[pos]
+    nodes = coords[lookup[used]]
     elements = renum[allel]
+    tri = {s: renum[t] for s, t in tri.items() if len(t) and np.all(renum[t] >= 0)}
     region = np.concatenate([np.zeros(len(el_link), np.int8), np.ones(len(el_block), np.int8)])
-    ref_faces = renum[faces]
-    clamp = renum[clamp_tags]
-    clamp = np.unique(clamp[clamp >= 0])
-    ref = np.unique(ref_faces)
-    if np.any(ref < 0) or len(clamp) == 0:
-        raise GeometryError("the clamp or reference surface has no mesh nodes")
-    return nodes, elements, region, clamp, ref, ref_faces
+    clamp_tri = np.concatenate([tri[s] for s in clamp_s if s in tri] or [np.zeros((0, 3), np.int64)])
+    ref_tri = np.concatenate([tri[s] for s in ref_s if s in tri] or [np.zeros((0, 3), np.int64)])
+    if len(clamp_tri) == 0 or len(ref_tri) == 0:
+        raise GeometryError("the clamp or reference surface has no mesh triangles")
+    if order == 2:
+        nodes, elements, (clamp_tri, ref_tri) = _second_order(gmsh, nodes, elements, tri, (clamp_tri, ref_tri))
+    return nodes, elements, region, np.unique(clamp_tri), np.unique(ref_tri), ref_tri
+
+
+def _second_order(gmsh, nodes, tets, tri, faces):
+    """tet4 → tet10 (:data:`TET10_EDGES`) and tri3 → tri6 (:data:`TRI6_EDGES`) by mid-edge nodes.
+
+    A mid-edge node of a boundary triangle on a curved (non-planar) surface is moved to the
+    closest point of that surface, as gmsh's own ``setOrder(2)`` does (which is slower, ~1 s
+    per 60 k nodes).
+    """
+    nv = len(nodes)
+    a, b = np.array(TET10_EDGES).T
+    e = np.sort(np.stack([tets[:, a], tets[:, b]], -1).reshape(-1, 2), axis=1)
+    keys, inv = np.unique(e[:, 0] * nv + e[:, 1], return_inverse=True)
+    mid_ids = nv + inv.reshape(len(tets), 6)
+    ends = np.stack([keys // nv, keys % nv], 1)
+    mids = 0.5 * (nodes[ends[:, 0]] + nodes[ends[:, 1]])
+
+    def edge_ids(t):
+        ta, tb = np.array(TRI6_EDGES).T
+        ee = np.sort(np.stack([t[:, ta], t[:, tb]], -1).reshape(-1, 2), axis=1)
+        k = np.searchsorted(keys, ee[:, 0] * nv + ee[:, 1])
+        return k.reshape(len(t), 3)
+
+    for s, t in tri.items():
+        if gmsh.model.getType(2, s) == "Plane":
+            continue
+        ids = np.unique(edge_ids(t))
+        pts = np.asarray(gmsh.model.getClosestPoint(2, s, mids[ids].ravel())[0]).reshape(-1, 3)
+        mids[ids] = pts
+    out = [np.column_stack([f, nv + edge_ids(f)]) for f in faces]
+    return np.vstack([nodes, mids]), np.column_stack([tets, mid_ids]), out
 
 
 def element_volumes(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
-    """Volumes of tetrahedra (mm³): straight-sided for tet4, isoparametric (exact for P2) for tet10."""
-    from .solve import tet_gradients  # the isoparametric kernel lives with the assembly
+    """Volumes of tetrahedra (mm³): exact for straight-sided ones (vertex determinant / 6) and,
+    for curved tet10, the isoparametric volume by the degree-5 rule (exact: det J is cubic)."""
+    from .solve import affine_elements, tet_gradients  # the isoparametric kernel lives with the assembly
 
-    _, wdet = tet_gradients(nodes, elements)
-    return wdet.sum(axis=1)
+    X = np.asarray(nodes, float)
+    E = np.asarray(elements)
+    v = X[E[:, 1:4]] - X[E[:, :1]]
+    vol = np.abs(np.linalg.det(v.transpose(0, 2, 1))) / 6.0
+    curved = ~affine_elements(X, E)
+    if curved.any():
+        vol[curved] = tet_gradients(X, E[curved])[1].sum(axis=1)
+    return vol
 
 
 def to_meshio(mesh: LinkMesh, point_data: dict | None = None):
