@@ -259,15 +259,14 @@ def test_jacobians_match_finite_differences(kind):
     m = _machines()[kind]
     pm = _generic_points(np.random.default_rng(5), 4, 70.0)
     pw = pm @ m.placement[:3, :3].T + m.placement[:3, 3]
-    for k in range(len(pw)):     # one posture at a time (chain_pose with dq on batched P>1 springs: H3a)
-        for ch in m.chains(pw[k:k + 1]):
-            jac = chain_jacobian(ch)
-            for which, J in (("dtheta", jac.J_theta), ("dq", jac.J_q)):
-                fd = _fd_columns(ch, J.shape[2], which, 1e-5)
-                assert np.abs(fd - J).max() < 1e-6, (ch.name, which, np.abs(fd - J).max())
-            # the rotation-translation coupling is really exercised: translation columns of the rotational
-            # coordinates are large (moment arms of hundreds of mm)
-            assert np.abs(jac.J_theta[:, :3, -3:]).max() > 10.0
+    for ch in m.chains(pw):
+        jac = chain_jacobian(ch)
+        for which, J in (("dtheta", jac.J_theta), ("dq", jac.J_q)):
+            fd = _fd_columns(ch, J.shape[2], which, 1e-5)
+            assert np.abs(fd - J).max() < 1e-6, (ch.name, which, np.abs(fd - J).max())
+        # the rotation-translation coupling is really exercised: translation columns of the rotational
+        # coordinates are large (moment arms of hundreds of mm)
+        assert np.abs(jac.J_theta[:, :3, -3:]).max() > 10.0
 
 
 # ---------------------------------------------------------------------------------------------
