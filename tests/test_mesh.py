@@ -89,6 +89,15 @@ def test_tube_volume(params):
     assert m.stats["volume"] == pytest.approx(exact, rel=1e-3)
     assert m.has_block
     np.testing.assert_allclose(m.nodes[m.reference_nodes, 0], 0.0, atol=1e-9)
+    # mid-edge nodes of boundary edges are projected onto the cylinder, not left on the chord
+    # (a chord midpoint of a 12-per-circle edge sits at R cos(15°) ≈ 0.966 R)
+    # (checked on the 2 mm tube wall, where every node near the outer radius is a surface node)
+    if p["inner_diameter"] > 0:
+        R = p["outer_diameter"] / 2
+        r = np.hypot(m.nodes[:, 1], m.nodes[:, 2])
+        near = r > 0.95 * R
+        assert near.sum() > 100
+        np.testing.assert_allclose(r[near], R, rtol=1e-9)
 
 
 def test_block_for():
