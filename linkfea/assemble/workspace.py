@@ -6,6 +6,13 @@ array operations (no Python loop over postures).  :func:`evaluate_per_posture`
 loops over postures (one at a time through the same code) — the reference the
 benchmark compares against.
 
+:func:`evaluate_fast` is the path of the maps: K_m, C_m and principal compliances only, through a
+closed-form kernel (``engine="numba"``: compiled, :mod:`._jitkernel`; ``"numpy"``: :mod:`._fastkernel`),
+falling back to :func:`evaluate` posture by posture where the kernel is not safely regular.  Measured
+by ``benchmarks/bench_workspace.py`` on the shared 2-core machine (load average ~4, 100 k postures of
+the 200 mm cube): numba ~50 k postures per CPU-second (25-31 k/s wall; 80-90 k/s wall seen at load ~2),
+numpy ~35-42 k per CPU-second, the robust batched path ~10-20 k, the per-posture path 35-150 /s.
+
 Maps: :func:`diagonal_map` (along ``t·(1, 1, 1)``) and :func:`slice_map` (a plane
 ``axis = value``) return :class:`WorkspaceMap` arrays of principal compliances
 ready to plot (:func:`plot_map` draws a quick matplotlib figure); grid points
