@@ -168,3 +168,24 @@ def test_to_meshio_roundtrip(box_mesh, tmp_path):
     for k, (a, b) in enumerate(((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))):
         np.testing.assert_allclose(X[:, 4 + k], 0.5 * (X[:, a] + X[:, b]), atol=1e-9)
     np.testing.assert_array_equal(back.cell_data["region"][0], box_mesh.region)
+
+
+def test_gmsh_tet10_order_is_tet10_edges():
+    """gmsh's own second-order tetrahedra use the TET10_EDGES order that LinkMesh documents
+    (linkfea builds its mid-edge nodes itself, in the same order, so files from gmsh agree)."""
+    from linkfea.mesh import gmsh_session
+
+    with gmsh_session() as gmsh:
+        gmsh.model.occ.addBox(0, 0, 0, 3, 2, 1)
+        gmsh.model.occ.synchronize()
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 1.0)
+        gmsh.model.mesh.generate(3)
+        gmsh.model.mesh.setOrder(2)
+        tags, xyz, _ = gmsh.model.mesh.getNodes()
+        el = np.asarray(gmsh.model.mesh.getElementsByType(11)[1], dtype=np.int64).reshape(-1, 10)
+    pos = np.zeros((int(max(tags)) + 1, 3))
+    pos[np.asarray(tags, dtype=np.int64)] = np.asarray(xyz).reshape(-1, 3)
+    X = pos[el]
+    assert len(X) > 10
+    for k, (a, b) in enumerate(TET10_EDGES):
+        np.testing.assert_allclose(X[:, 4 + k], 0.5 * (X[:, a] + X[:, b]), atol=1e-12)
