@@ -22,9 +22,9 @@ from .errors import GeometryError, InputError
 
 logger = logging.getLogger(__name__)
 
-#: Node order of second-order tetrahedra in :attr:`LinkMesh.elements`: gmsh's and
-#: meshio's ``tetra10``: vertices 0-3, then mid-edge nodes of edges
-#: (0,1), (1,2), (0,2), (0,3), (2,3), (1,3).
+#: Node order of second-order tetrahedra in :attr:`LinkMesh.elements`: gmsh's ``tetra10``
+#: (tested): vertices 0-3, then mid-edge nodes of edges (0,1), (1,2), (0,2), (0,3), (2,3), (1,3).
+#: meshio and VTK swap the last two (:data:`GMSH_TO_VTK_TET10`).
 TET10_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3))
 #: Node order of second-order triangles in :attr:`LinkMesh.reference_faces` (gmsh ``triangle6``):
 #: vertices 0-2, then mid-edge nodes of edges (0,1), (1,2), (2,0).

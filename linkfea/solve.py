@@ -23,6 +23,21 @@ Reference models (:data:`REFERENCE_MODELS`):
 ``distributing``
     RBE3-like: ``f = Gᵀ w`` with ``G`` the L2 rigid projection of the reference face
     (:func:`linkfea.fit.surface_operator`), no added stiffness; read by the same ``G``.
+
+Accuracy (tests/test_fea_validation.py; 300×20×10 mm steel bar, P2): axial, bending and
+coupling terms are 0.995–0.998 of Timoshenko with Cowper's shear factor at every mesh size
+tried (h = 6…2 mm): the clamp stops Poisson contraction and warping at the root.  Torsion
+converges as ~h³; with ``distributing`` it tends to 0.998 of Saint-Venant (root warping
+restraint only); ``rigid`` and ``block`` also restrain the warping of the tip face, which
+makes the bar 1.4 % stiffer in torsion (a boundary condition, not an error; it does not close
+with refinement, and it vanishes for circular sections).  ``block`` differs from ``rigid`` by
+~1/stiffness_ratio (7e-6 at the default 1e4, on the same mesh).
+
+Solvers: MKL PARDISO (pypardiso; SPD mode on the upper triangle, METIS ordering on 3×3 node
+blocks) is the fast path; CHOLMOD (scikit-sparse, if importable) and SuperLU (scipy, minimum
+degree on AᵀA + A, symmetric mode; ~10–20× slower, memory-hungry beyond ~100 k DOF) are the
+fallbacks.  ``SolveOptions(solver="auto")`` takes the first available; ``LoadCases.solver``
+says which ran.
 """
 
 from __future__ import annotations
