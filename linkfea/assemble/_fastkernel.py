@@ -322,7 +322,6 @@ def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name
     ``with_range=False`` skips the range compliance (``compliance_range`` is then ``None``): the
     compiled kernel inverts the 5×5 range block itself.
     """
-    from .chain import rotation, translation
     q = np.atleast_1d(np.asarray(q, dtype=float))
     K = parallelogram_stiffness_bar(bar_compliance, length, width, q, model)
     K = 0.5 * (K + _mT(K))

@@ -15,13 +15,12 @@ from __future__ import annotations
 import numpy as np
 
 try:  # pragma: no cover - depends on the environment
-    import numba
     from numba import njit, prange
     AVAILABLE = True
 except Exception:  # noqa: BLE001
     AVAILABLE = False
 
-from .chain import Fixed, Joint, Spring
+from .chain import Fixed, Joint
 
 #: Element kinds in a packed chain.
 K_TRANSFORM, K_ACTUATED, K_PASSIVE, K_COMPLIANCE, K_SINGULAR = 0, 1, 2, 3, 4

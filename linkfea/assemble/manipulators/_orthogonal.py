@@ -33,9 +33,13 @@ beyond) is outside the workspace.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
-from ._common import fail_outside, homogeneous
+from ...errors import InputError
+from ._common import (InverseKinematics, check_compliance, check_placement, check_points, check_positive,
+                      check_rotation, check_vector, fail_outside, homogeneous)
 
 #: Chain frames: columns are the chain's local x, y, z axes in machine coordinates.
 CHAIN_FRAMES = np.array([np.eye(3)[:, [0, 1, 2]], np.eye(3)[:, [1, 2, 0]], np.eye(3)[:, [2, 0, 1]]])
@@ -108,10 +112,6 @@ def tool_transform(i: int, tool_offset) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # the machine dataclass shared by 3-PUU and Orthoglide
 # ---------------------------------------------------------------------------------------------
-from dataclasses import dataclass, field  # noqa: E402
-
-from ._common import (InverseKinematics, check_compliance, check_placement, check_points,  # noqa: E402
-                      check_positive, check_rotation, check_vector)
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,7 +174,6 @@ class OrthogonalMachine:
         if self.stroke is not None:
             lo, hi = (float(v) for v in self.stroke)
             if not lo < hi:
-                from ...errors import InputError
                 raise InputError(f"stroke = {self.stroke!r}: must be (min, max) with min < max (mm)",
                                  field=f"{k}.geometry.stroke")
             s(self, "stroke", (lo, hi))

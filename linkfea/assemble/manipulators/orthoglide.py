@@ -25,7 +25,6 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-import numpy as np
 
 from ...errors import InputError
 from ._common import InverseKinematics, check_positive, rect_bar_compliance
