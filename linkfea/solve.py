@@ -35,7 +35,7 @@ with refinement, and it vanishes for circular sections).  ``block`` differs from
 
 Solvers: MKL PARDISO (pypardiso; SPD mode on the upper triangle, METIS ordering on 3×3 node
 blocks) is the fast path; CHOLMOD (scikit-sparse, if importable) and SuperLU (scipy, minimum
-degree on AᵀA + A, symmetric mode; ~10–20× slower, memory-hungry beyond ~100 k DOF) are the
+degree on AᵀA + A, symmetric mode: 5× slower at 64 k DOF, 13× and 4.7 GiB at 181 k) are the
 fallbacks.  ``SolveOptions(solver="auto")`` takes the first available; ``LoadCases.solver``
 says which ran.
 """
