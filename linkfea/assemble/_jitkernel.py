@@ -28,52 +28,75 @@ MAX_Q = 12
 
 
 def pack_chain(chain, P: int):
-    """Plain arrays describing ``chain`` for the compiled kernel (see module docstring)."""
-    els = chain.elements
-    n = len(els)
-    kinds = np.zeros(n, np.int64)
-    t_idx = -np.ones(n, np.int64)
-    Tc = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
-    Tb = []
-    twists = np.zeros((n, 6))
-    kact = np.zeros(n)
-    m_idx = -np.ones(n, np.int64)
-    m_bat = np.zeros(n, np.bool_)
-    mats_c, mats_b = [], []
-    null_axis = -np.ones(n, np.int64)
-    for i, e in enumerate(els):
-        if isinstance(e, Fixed) or isinstance(e, Joint):
-            T = e.T if isinstance(e, Fixed) else e.transform()
-            if T.ndim == 3 and T.shape[0] > 1:
-                t_idx[i] = len(Tb)
-                Tb.append(np.ascontiguousarray(T))
+    """Plain arrays describing ``chain`` for the compiled kernel (see module docstring).
+
+    Runs of constant fixed transforms are multiplied here and merged into the next element's own
+    transform (the kernel records each element's frame after multiplying by it, as the VJM core does).
+    """
+    rows = []               # (kind, T (4,4)|(P,4,4), twist, kact, M, null_axis)
+    pending = None
+
+    def merged(T):
+        if pending is None:
+            return T
+        return pending @ T
+
+    for e in chain.elements:
+        if isinstance(e, Fixed):
+            if e.T.ndim == 2 or e.T.shape[0] == 1:
+                T = e.T.reshape(4, 4)
+                pending = T if pending is None else pending @ T
             else:
-                Tc[i] = T.reshape(4, 4)
-            if isinstance(e, Joint) and e.role != "locked":
-                kinds[i] = K_ACTUATED if e.role == "actuated" else K_PASSIVE
-                twists[i] = e.twist
-                if e.role == "actuated":
-                    kact[i] = 1.0 / e.stiffness
+                rows.append((K_TRANSFORM, merged(e.T), None, 0.0, None, -1))
+                pending = None
             continue
-        # spring
+        if isinstance(e, Joint):
+            T = merged(e.transform())
+            pending = None
+            if e.role == "locked":
+                rows.append((K_TRANSFORM, T, None, 0.0, None, -1))
+            else:
+                kind = K_ACTUATED if e.role == "actuated" else K_PASSIVE
+                rows.append((kind, T, e.twist, 1.0 / e.stiffness if e.role == "actuated" else 0.0, None, -1))
+            continue
+        T = np.eye(4) if pending is None else pending
+        pending = None
         if e.null.shape[-1] == 0:
-            kinds[i] = K_COMPLIANCE
-            M = e.compliance_range
+            rows.append((K_COMPLIANCE, T, None, 0.0, e.compliance_range, -1))
         else:
             nl = e.null.reshape(-1, 6, e.null.shape[-1])
             if e.null.shape[-1] != 1 or not np.all(np.abs(nl[:, :, 0]) == np.abs(nl[0, :, 0])) \
                     or np.count_nonzero(nl[0, :, 0]) != 1:
                 raise ValueError("compiled kernel: singular spring without a coordinate-axis null direction")
-            kinds[i] = K_SINGULAR
-            null_axis[i] = int(np.argmax(np.abs(nl[0, :, 0])))
-            M = e.stiffness
-        if M.ndim == 3 and M.shape[0] > 1:
-            m_bat[i] = True
-            m_idx[i] = len(mats_b)
-            mats_b.append(np.ascontiguousarray(M))
+            rows.append((K_SINGULAR, T, None, 0.0, e.stiffness, int(np.argmax(np.abs(nl[0, :, 0])))))
+    if pending is not None:
+        rows.append((K_TRANSFORM, pending, None, 0.0, None, -1))
+    n = len(rows)
+    kinds = np.array([r[0] for r in rows], np.int64)
+    t_idx = -np.ones(n, np.int64)
+    Tc = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    twists = np.zeros((n, 6))
+    kact = np.array([r[3] for r in rows], float)
+    m_idx = -np.ones(n, np.int64)
+    m_bat = np.zeros(n, np.bool_)
+    null_axis = np.array([r[5] for r in rows], np.int64)
+    Tb, mats_c, mats_b = [], [], []
+    for i, (kind, T, tw, _, M, _) in enumerate(rows):
+        if T.ndim == 3 and T.shape[0] > 1:
+            t_idx[i] = len(Tb)
+            Tb.append(T)
         else:
-            m_idx[i] = len(mats_c)
-            mats_c.append(M.reshape(6, 6))
+            Tc[i] = T.reshape(4, 4)
+        if tw is not None:
+            twists[i] = tw
+        if M is not None:
+            if M.ndim == 3 and M.shape[0] > 1:
+                m_bat[i] = True
+                m_idx[i] = len(mats_b)
+                mats_b.append(M)
+            else:
+                m_idx[i] = len(mats_c)
+                mats_c.append(M.reshape(6, 6))
     Tb = np.stack(Tb) if Tb else np.zeros((0, P, 4, 4))
     mats_b = np.stack(mats_b) if mats_b else np.zeros((0, P, 6, 6))
     mats_c = np.stack(mats_c) if mats_c else np.zeros((0, 6, 6))
