@@ -9,9 +9,9 @@ benchmark compares against.
 :func:`evaluate_fast` is the path of the maps: K_m, C_m and principal compliances only, through a
 closed-form kernel (``engine="numba"``: compiled, :mod:`._jitkernel`; ``"numpy"``: :mod:`._fastkernel`),
 falling back to :func:`evaluate` posture by posture where the kernel is not safely regular.  Measured
-by ``benchmarks/bench_workspace.py`` on the shared 2-core machine (load average ~4, 100 k postures of
-the 200 mm cube): numba ~50 k postures per CPU-second (25-31 k/s wall; 80-90 k/s wall seen at load ~2),
-numpy ~35-42 k per CPU-second, the robust batched path ~10-20 k, the per-posture path 35-150 /s.
+by ``benchmarks/bench_workspace.py`` on the shared 2-core machine (load average ~2-3, 100 k postures of
+the 200 mm cube, wall clock): numba 40-69 k postures/s, numpy 27-55 k/s, the robust batched path
+12-23 k/s, the per-posture path 70-200 /s; under load ~4 about half of that.
 
 Maps: :func:`diagonal_map` (along ``t·(1, 1, 1)``) and :func:`slice_map` (a plane
 ``axis = value``) return :class:`WorkspaceMap` arrays of principal compliances
