@@ -18,7 +18,7 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from .errors import GeometryError, InputError
+from .errors import GeometryError, InputError, LinkfeaError
 
 logger = logging.getLogger(__name__)
 
@@ -197,7 +197,7 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         try:
             build = family_module.build(dict(params), block=block)
             link_vols, block_vols = _fragment(gmsh, build)
-        except GeometryError:
+        except LinkfeaError:  # a family's own InputError / GeometryError passes unchanged
             raise
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not build the geometry of {source or 'the link'}: "

@@ -189,3 +189,13 @@ def test_gmsh_tet10_order_is_tet10_edges():
     assert len(X) > 10
     for k, (a, b) in enumerate(TET10_EDGES):
         np.testing.assert_allclose(X[:, 4 + k], 0.5 * (X[:, a] + X[:, b]), atol=1e-12)
+
+
+def test_family_errors_pass_through():
+    """A family's own InputError (e.g. a parameter it validates while building) is not rewrapped."""
+    def build(p, *, block=None):
+        raise InputError("bad bore", field="link.inner_diameter")
+
+    with pytest.raises(InputError) as ei:
+        generate(SimpleNamespace(NAME="fake", build=build), {}, MeshOptions(2.0))
+    assert ei.value.field == "link.inner_diameter"
