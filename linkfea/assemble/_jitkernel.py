@@ -47,30 +47,37 @@ def pack_chain(chain, P: int):
                 T = e.T.reshape(4, 4)
                 pending = T if pending is None else pending @ T
             else:
-                rows.append((K_TRANSFORM, merged(e.T), None, 0.0, None, -1))
+                rows.append((K_TRANSFORM, merged(e.T), None, 0.0, None, -1, None))
                 pending = None
             continue
         if isinstance(e, Joint):
-            T = merged(e.transform())
+            ax = _coord_axis(e.axis)
+            jinfo = None
+            if ax is not None and e.value.ndim == 1 and e.value.shape[0] > 1:
+                T = np.eye(4) if pending is None else pending      # the motion is applied in the kernel
+                jinfo = (ax[0] + (3 if e.kind == "prismatic" else 0), ax[1], e.value)
+            else:
+                T = merged(e.transform())
             pending = None
             if e.role == "locked":
-                rows.append((K_TRANSFORM, T, None, 0.0, None, -1))
+                rows.append((K_TRANSFORM, T, None, 0.0, None, -1, jinfo))
             else:
                 kind = K_ACTUATED if e.role == "actuated" else K_PASSIVE
-                rows.append((kind, T, e.twist, 1.0 / e.stiffness if e.role == "actuated" else 0.0, None, -1))
+                rows.append((kind, T, e.twist, 1.0 / e.stiffness if e.role == "actuated" else 0.0, None, -1,
+                             jinfo))
             continue
         T = np.eye(4) if pending is None else pending
         pending = None
         if e.null.shape[-1] == 0:
-            rows.append((K_COMPLIANCE, T, None, 0.0, e.compliance_range, -1))
+            rows.append((K_COMPLIANCE, T, None, 0.0, e.compliance_range, -1, None))
         else:
             nl = e.null.reshape(-1, 6, e.null.shape[-1])
             if e.null.shape[-1] != 1 or not np.all(np.abs(nl[:, :, 0]) == np.abs(nl[0, :, 0])) \
                     or np.count_nonzero(nl[0, :, 0]) != 1:
                 raise ValueError("compiled kernel: singular spring without a coordinate-axis null direction")
-            rows.append((K_SINGULAR, T, None, 0.0, e.stiffness, int(np.argmax(np.abs(nl[0, :, 0])))))
+            rows.append((K_SINGULAR, T, None, 0.0, e.stiffness, int(np.argmax(np.abs(nl[0, :, 0]))), None))
     if pending is not None:
-        rows.append((K_TRANSFORM, pending, None, 0.0, None, -1))
+        rows.append((K_TRANSFORM, pending, None, 0.0, None, -1, None))
     n = len(rows)
     kinds = np.array([r[0] for r in rows], np.int64)
     t_idx = -np.ones(n, np.int64)
@@ -80,8 +87,15 @@ def pack_chain(chain, P: int):
     m_idx = -np.ones(n, np.int64)
     m_bat = np.zeros(n, np.bool_)
     null_axis = np.array([r[5] for r in rows], np.int64)
+    jax = -np.ones(n, np.int64)
+    jsg = np.ones(n)
+    jvi = -np.ones(n, np.int64)
+    jv = []
     Tb, mats_c, mats_b = [], [], []
-    for i, (kind, T, tw, _, M, _) in enumerate(rows):
+    for i, (kind, T, tw, _, M, _, jinfo) in enumerate(rows):
+        if jinfo is not None:
+            jax[i], jsg[i], jvi[i] = jinfo[0], jinfo[1], len(jv)
+            jv.append(np.broadcast_to(jinfo[2], (P,)))
         if T.ndim == 3 and T.shape[0] > 1:
             t_idx[i] = len(Tb)
             Tb.append(T)
@@ -100,7 +114,16 @@ def pack_chain(chain, P: int):
     Tb = np.stack(Tb) if Tb else np.zeros((0, P, 4, 4))
     mats_b = np.stack(mats_b) if mats_b else np.zeros((0, P, 6, 6))
     mats_c = np.stack(mats_c) if mats_c else np.zeros((0, 6, 6))
-    return kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis
+    jv = np.stack(jv) if jv else np.zeros((0, P))
+    return kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg, jvi, jv
+
+
+def _coord_axis(axis):
+    """(k, sign) if ``axis`` is ±e_k, else None."""
+    k = int(np.argmax(np.abs(axis)))
+    if abs(abs(axis[k]) - 1.0) < 1e-15 and np.count_nonzero(axis) == 1:
+        return k, float(np.sign(axis[k]))
+    return None
 
 
 if AVAILABLE:  # pragma: no branch
@@ -147,8 +170,8 @@ if AVAILABLE:  # pragma: no branch
         return det
 
     @njit(cache=True, parallel=True, error_model="numpy")
-    def chain_kernel(kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, K_out,
-                     det_out):
+    def chain_kernel(kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg,
+                     jvi, jv, K_out, det_out):
         P = K_out.shape[0]
         n = kinds.shape[0]
         nch = min(P, 64)
@@ -177,11 +200,12 @@ if AVAILABLE:  # pragma: no branch
             wLi = np.zeros((MAX_Q, MAX_Q))
             for p in range(c * P // nch, (c + 1) * P // nch):
                 _chain_one(p, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis,
-                           K_out, det_out, T, Tn, Rs, ps, pe, S, J, A, AC, Cr, col, Ms, Mi, Si, G, GH, H, Hi,
+                           jax, jsg, jvi, jv, K_out, det_out, T, Tn, Rs, ps, pe, S, J, A, AC, Cr, col, Ms, Mi, Si, G, GH, H, Hi,
                            wd, wL, wLi)
 
     @njit(cache=True, error_model="numpy")
-    def _chain_one(p, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, K_out,
+    def _chain_one(p, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg,
+                   jvi, jv, K_out,
                    det_out, T, Tn, Rs, ps, pe, S, J, A, AC, Cr, col, Ms, Mi, Si, G, GH, H, Hi, wd, wL, wLi):
         n = kinds.shape[0]
         for i in range(4):
@@ -195,6 +219,19 @@ if AVAILABLE:  # pragma: no branch
             for i in range(4):
                 for j in range(4):
                     T[i, j] = Tn[i, j]
+            ja = jax[e]
+            if ja >= 3:                                      # prismatic along ±e_k
+                v = jsg[e] * jv[jvi[e], p]
+                for i in range(3):
+                    T[i, 3] += v * T[i, ja - 3]
+            elif ja >= 0:                                    # revolute about ±e_k: mix two columns
+                v = jv[jvi[e], p]
+                cs, sn = np.cos(v), jsg[e] * np.sin(v)
+                ci, cj = (ja + 1) % 3, (ja + 2) % 3
+                for i in range(3):
+                    a_, b_ = T[i, ci], T[i, cj]
+                    T[i, ci] = cs * a_ + sn * b_
+                    T[i, cj] = cs * b_ - sn * a_
             for i in range(3):
                 ps[e, i] = T[i, 3]
                 for j in range(3):
