@@ -22,6 +22,10 @@ except Exception:  # noqa: BLE001
 
 from .chain import Fixed, Joint
 
+#: LLVM fast-math flags: reassociation and contraction (vectorised sums, FMA) but NOT no-NaN/no-inf,
+#: so that the kernel's "not a positive pivot" tests still see NaN.
+_FM = {"reassoc", "contract", "nsz", "arcp"}
+
 #: Element kinds in a packed chain.
 K_TRANSFORM, K_ACTUATED, K_PASSIVE, K_COMPLIANCE, K_SINGULAR = 0, 1, 2, 3, 4
 MAX_Q = 12
@@ -128,7 +132,7 @@ def _coord_axis(axis):
 
 if AVAILABLE:  # pragma: no branch
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", fastmath=_FM)
     def _spd_inv(A, out, n, d, L, Li):
         """Inverse of the leading n×n block of an SPD matrix by Jacobi-scaled Cholesky.
 
@@ -169,7 +173,7 @@ if AVAILABLE:  # pragma: no branch
                 out[j, i] = out[i, j]
         return det
 
-    @njit(cache=True, parallel=True, error_model="numpy")
+    @njit(cache=True, parallel=True, error_model="numpy", fastmath=_FM)
     def chain_kernel(kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg,
                      jvi, jv, K_out, det_out):
         P = K_out.shape[0]
@@ -203,7 +207,7 @@ if AVAILABLE:  # pragma: no branch
                            jax, jsg, jvi, jv, K_out, det_out, T, Tn, Rs, ps, pe, S, J, A, AC, Cr, col, Ms, Mi, Si, G, GH, H, Hi,
                            wd, wL, wLi)
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", fastmath=_FM)
     def _chain_one(p, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg,
                    jvi, jv, K_out,
                    det_out, T, Tn, Rs, ps, pe, S, J, A, AC, Cr, col, Ms, Mi, Si, G, GH, H, Hi, wd, wL, wLi):
@@ -365,7 +369,7 @@ if AVAILABLE:  # pragma: no branch
                 K_out[p, j, i] = t
         det_out[p] = min(det_out[p], min(dS, dH))
 
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", fastmath=_FM)
     def _eig3(A, out):
         a00, a11, a22 = A[0, 0], A[1, 1], A[2, 2]
         a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
@@ -385,7 +389,7 @@ if AVAILABLE:  # pragma: no branch
         out[2] = q + 2.0 * pp * np.cos(phi + 2.0 * np.pi / 3.0)
         out[1] = 3.0 * q - out[0] - out[2]
 
-    @njit(cache=True, parallel=True, error_model="numpy")
+    @njit(cache=True, parallel=True, error_model="numpy", fastmath=_FM)
     def manipulator_kernel(K, C_out, cond_out, res_out, det_out, tr_out, rot_out):
         P = K.shape[0]
         for p in prange(P):
