@@ -187,3 +187,24 @@ def test_numba_engine_falls_back_at_singularity():
 def test_engine_choice():
     with pytest.raises(InputError, match="engine"):
         evaluate_fast(PUU.example(), [[0.0, 0, 0]], engine="gpu")
+
+
+@pytest.mark.parametrize("engine", ["numpy", pytest.param("numba", marks=pytest.mark.slow)])
+def test_fast_path_with_fea_like_coupled_bar(engine):
+    """An FEA-like bar compliance (all couplings present): the fast paths' closed-form parallelogram must
+    still equal the robust path's two-chain model (1e-10, rounding) — the closed form is exact for any
+    bar compliance, eq. 17 is not (checked in test_manipulators)."""
+    if engine == "numba":
+        pytest.importorskip("numba")
+    rng = np.random.default_rng(13)
+    bar = Orthoglide.example().leg_compliance.copy()
+    s = np.sqrt(np.diag(bar))
+    Q = rng.uniform(-0.15, 0.15, (6, 6))
+    bar = bar + (Q + Q.T) / 2 * np.outer(s, s) * (1 - np.eye(6))   # off-diagonal couplings up to 15 %
+    assert np.all(np.linalg.eigvalsh(bar / np.outer(s, s)) > 0)
+    m = Orthoglide.example(leg_compliance=bar)
+    pts = rng.uniform(-90, 90, (100, 3))
+    ref = evaluate(m, pts)
+    f = evaluate_fast(m, pts, engine=engine)
+    assert not f.robust.any()
+    assert _rel(f.K, ref.K) < 1e-10
