@@ -199,9 +199,8 @@ def test_fast_path_with_fea_like_coupled_bar(engine):
     rng = np.random.default_rng(13)
     bar = Orthoglide.example().leg_compliance.copy()
     s = np.sqrt(np.diag(bar))
-    Q = rng.uniform(-0.15, 0.15, (6, 6))
-    bar = bar + (Q + Q.T) / 2 * np.outer(s, s) * (1 - np.eye(6))   # off-diagonal couplings up to 15 %
-    assert np.all(np.linalg.eigvalsh(bar / np.outer(s, s)) > 0)
+    G = rng.normal(size=(6, 3)) * s[:, None]
+    bar = bar + 0.1 * G @ G.T                      # + a PSD term: SPD, every entry coupled
     m = Orthoglide.example(leg_compliance=bar)
     pts = rng.uniform(-90, 90, (100, 3))
     ref = evaluate(m, pts)
