@@ -50,7 +50,7 @@ def _figure(w, h):
 
 
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, format="png", dpi=DPI)
+    fig.savefig(path, format="png", dpi=DPI, bbox_inches="tight", pad_inches=0.08)  # keep axis labels whole
     return path
 
 
