@@ -7,9 +7,16 @@ Tolerances
   carry OpenCASCADE's ~1e-10 mm intersection tolerance, still < 1e-9 relative.
 - The torsion entry uses J from the warping FE: 1e-3 (see test_sections.py).
 - With analytic sections (no FE), every N reproduces eq. 13 to round-off: 1e-12.
-- The taper: the multi-beam is the midpoint rule of the Castigliano integral, so its error must
-  fall as N⁻² (observed rate from N = 4 to 8 within 2 ± 0.2; measured 1.95, and 1.84 from 2 to 4,
-  pre-asymptotic).
+- N = 1 against the single beam on the box: the two cut the same rectangle at different x, so
+  the section FE meshes differ: the torsion entry within the J noise (1e-4, test_sections.py),
+  the shear-centre couplings within 1e-6 of sqrt(C_ii C_jj) (its FE noise, ~1e-5 mm), the
+  rest from A, Iy, Iz (exact polygons): 1e-9.
+- The taper (effective sections, :mod:`linkfea.models.multibeam`): the axial, the two rotation
+  entries (and torsion) are ∫ c(x) dx, integrated by 3-point Gauss per segment, so at N = 4 they
+  are within 1e-5 of the Castigliano integral (the quadrature error of the smooth 1/A, 1/I is
+  ~1e-7; 1e-5 leaves room for the OCC cut tolerance); the deflection entries (weights s, s²
+  on a prismatic segment of mean compliance) carry an O(l²) error, so they must fall as N⁻²
+  (observed rate from N = 4 to 8 within 2 ± 0.2).
 """
 
 from __future__ import annotations
@@ -37,9 +44,15 @@ def _rel_nonzero(C, ref, *, skip=()):
 
 
 def test_n1_equals_single_beam():
-    a = single_beam("box", BOX, E, NU, theory="timoshenko")
-    b = multibeam("box", BOX, E, NU, n=1, theory="timoshenko")
-    np.testing.assert_allclose(b.matrix, a.matrix, rtol=1e-12, atol=1e-12 * np.abs(a.matrix).max())
+    a = single_beam("box", BOX, E, NU, theory="timoshenko").matrix
+    b = multibeam("box", BOX, E, NU, n=1, theory="timoshenko").matrix
+    scale = np.sqrt(np.outer(np.diag(a), np.diag(a)))
+    tol = np.where(np.abs(a) > 1e-6 * scale, 1e-9 * np.abs(a), 1e-6 * scale)
+    tol[3, 3] = 1e-4 * a[3, 3]
+    assert np.all(np.abs(b - a) <= tol), (b - a) / scale
+    # the one-cut scheme with an explicit station is the single beam itself
+    c = multibeam("box", BOX, E, NU, breaks=(-300.0, 0.0), stations=(-150.0,)).matrix
+    np.testing.assert_allclose(c, a, rtol=1e-12, atol=1e-12 * np.abs(a).max())
 
 
 @pytest.mark.parametrize("theory", ["euler", "timoshenko"])
@@ -142,19 +155,35 @@ def _taper_reference():
 def test_taper_converges_as_n_squared():
     ref = _taper_reference()
     ns = np.array([2, 4, 8])
-    entries = [(0, 0), (1, 1), (2, 2), (5, 5), (1, 5), (2, 4)]
+    entries = [(1, 1), (2, 2), (1, 5), (2, 4)]
+    exact = [(0, 0), (4, 4), (5, 5)]
     errs = []
     for n in ns:
         C = multibeam("taper", TAPER, E, NU, n=int(n), theory="euler", elements=60).matrix
         errs.append([abs(C[ij] / ref[ij] - 1) for ij in entries])
+        if n == 4:
+            assert max(abs(C[ij] / ref[ij] - 1) for ij in exact) < 1e-5
     errs = np.array(errs)
     for k, ij in enumerate(entries):
         rate = -np.polyfit(np.log(ns[1:]), np.log(errs[1:, k]), 1)[0]   # the asymptotic range 4 → 8
         assert 1.8 < rate < 2.2, (ij, errs[:, k], rate)
     assert np.all(np.diff(errs, axis=0) < 0)
-    assert errs[-1].max() < 0.01
-    # torsion: the same trend until the section FE noise (~2e-3 at 60 triangles)
+    # torsion: within the section FE noise (~2e-3 at 60 triangles)
     assert C[3, 3] == pytest.approx(ref[3, 3], rel=0.01)
+
+
+def test_one_cut_scheme_still_the_midpoint_rule():
+    # stations at the mid-lengths: the original scheme, the midpoint rule of the Castigliano
+    # integral; its error also falls as N⁻² on every entry (rate 2 ± 0.2 from N = 4 to 8).
+    ref = _taper_reference()
+    errs = []
+    for n in (4, 8):
+        b = np.linspace(-200.0, 0.0, n + 1)
+        C = multibeam("taper", TAPER, E, NU, breaks=b, stations=0.5 * (b[1:] + b[:-1]), theory="euler",
+                      elements=60).matrix
+        errs.append([abs(C[ij] / ref[ij] - 1) for ij in [(0, 0), (1, 1), (5, 5), (1, 5)]])
+    rate = np.log(np.array(errs[0]) / np.array(errs[1])) / np.log(2.0)
+    assert np.all((1.8 < rate) & (rate < 2.2)), rate
 
 
 def test_bad_settings():
@@ -219,3 +248,39 @@ def test_stepped_bar_multibeam_vs_fea():
     e_one = np.array([abs(one[ij] / fea[ij] - 1) for ij in entries])
     assert e_step.max() < 0.06, e_step
     assert e_step.max() * 5 < e_one.max(), (e_step, e_one)
+
+
+# ----------------------------------------------------------------------------- effective sections
+def _rect_section(b, h, y=0.0, z=0.0):
+    s = cf.rectangle(b, h, NU)
+    return SectionProperties(area=s.A, iy=s.Iy, iz=s.Iz, iyz=0.0, j=s.J, ky=s.ky, kz=s.kz, centroid=(y, z),
+                             shear_centre=(y, z), nu=NU, elements=0)
+
+
+def test_mean_compliance_section_is_exact_for_the_segment_rotation_and_stretch():
+    # Two halves of different sections in series (closed form: the compliances add) against one
+    # segment of their mean-compliance section: the axial, torsion and rotation entries are the
+    # segment's own integrals and must agree to round-off (1e-12); deflection entries need not.
+    from linkfea.models import mean_compliance_section
+
+    s1, s2 = _rect_section(20.0, 10.0), _rect_section(12.0, 30.0)
+    two = chain_compliance([-100.0, -50.0, 0.0], [s1, s2], E, NU, theory="timoshenko")
+    one = chain_compliance([-100.0, 0.0], [mean_compliance_section([s1, s2], [1.0, 1.0])], E, NU)
+    for ij in [(0, 0), (3, 3), (4, 4), (5, 5)]:
+        assert one[ij] == pytest.approx(two[ij], rel=1e-12)
+    assert one[0, 0] == pytest.approx(50.0 / (E * s1.area) + 50.0 / (E * s2.area), rel=1e-12)
+
+
+def test_frame_torsion_limits():
+    # Two parts at z = ±d/2 (the strips beside a hole).  Long opening: the frame term falls as
+    # ℓ⁻² (ℓ k_f / G with k_f ∝ 12 E I / ℓ³); short opening: it tends to the shear limit
+    # Σ k A (z_i − z_c)² (k_f → Σ k G A r² / ℓ).  Closed forms, so 1e-9 (and the log-slope
+    # within 1e-3 of −2 at ℓ = 1e4 d, where the shear term is 1e-8 of the bending term).
+    from linkfea.models import frame_torsion
+
+    d = 30.0
+    parts = [_rect_section(20.0, 10.0, z=s * d / 2) for s in (-1, 1)]
+    short = frame_torsion(parts, (0.0, 0.0), 1e-6, E, NU)
+    assert short == pytest.approx(sum(p.ky * p.area * (d / 2) ** 2 for p in parts), rel=1e-9)
+    a, b = (frame_torsion(parts, (0.0, 0.0), ell, E, NU) for ell in (1e4 * d, 2e4 * d))
+    assert np.log(b / a) / np.log(2.0) == pytest.approx(-2.0, abs=1e-3)

@@ -9,9 +9,9 @@ turn them into 6×6 compliances in the link frame (:mod:`linkfea.conventions`).
 from __future__ import annotations
 
 from .beam import BeamModel, beam_compliance, section_compliance, segment_compliance, single_beam
-from .multibeam import chain_compliance, multibeam
+from .multibeam import chain_compliance, frame_torsion, mean_compliance_section, multibeam
 from .sections import SectionProperties, section_properties
-from .surface import link_sections, link_surface, slice_section
+from .surface import link_features, link_sections, link_surface, slice_section
 
 __all__ = [
     "BeamModel",
@@ -19,7 +19,10 @@ __all__ = [
     "beam_compliance",
     "chain_compliance",
     "link_sections",
+    "link_features",
     "link_surface",
+    "frame_torsion",
+    "mean_compliance_section",
     "multibeam",
     "section_compliance",
     "section_properties",

@@ -4,12 +4,12 @@ Derivation
 ----------
 The link is a serial chain of N prismatic segments ``[x_{i-1}, x_i]`` with
 ``x_0 = −L`` (clamp) and ``x_N`` the tip, rigidly joined end to end; segment
-``i`` has the section cut at its station (default: its mid-length) and runs on
-that section's centroidal line.  Each segment is a 6-d.o.f. virtual spring with
-deflection ``θ_i`` (its tip twist relative to its root, about its tip point
-``p_i``) and compliance ``K_i⁻¹`` (:func:`linkfea.models.beam.segment_compliance`
-before transport).  The link's tip twist is the sum of the spring twists moved to
-the origin, ``t = Σ Ad(p_i) θ_i = J_b θ`` with ``J_b = [Ad(p_1) … Ad(p_N)]``, and a
+``i`` has its own (effective, below) section and runs on that section's
+centroidal line.  Each segment is a 6-d.o.f. virtual spring with deflection
+``θ_i`` (its tip twist relative to its root, about its tip point ``p_i``) and
+compliance ``K_i⁻¹`` (:func:`linkfea.models.beam.segment_compliance` before
+transport).  The link's tip twist is the sum of the spring twists moved to the
+origin, ``t = Σ Ad(p_i) θ_i = J_b θ`` with ``J_b = [Ad(p_1) … Ad(p_N)]``, and a
 tip wrench ``w`` loads every spring with ``Ad(p_i)ᵀ w = J_bᵀ w`` (the segments
 outboard are rigid for spring ``i``).  So ``θ = K_b⁻¹ J_bᵀ w`` with
 ``K_b = diag(K_i)`` and
@@ -17,13 +17,70 @@ outboard are rigid for spring ``i``).  So ``θ = K_b⁻¹ J_bᵀ w`` with
     C_link = J_b K_b⁻¹ J_bᵀ = Σ_i Ad(p_i) K_i⁻¹ Ad(p_i)ᵀ,
 
 the sum of the segments' compliances transported to the link frame (no passive
-joints, no inversion of a singular matrix).  For N = 1 it is the single beam; for
-a prismatic bar the segment integrals add up to the integral over the whole
-length, so every N gives eq. 13 exactly (Euler-Bernoulli and Timoshenko alike).
+joints, no inversion of a singular matrix).  For a prismatic bar the segment
+integrals add up to the integral over the whole length, so every N gives eq. 13
+exactly (Euler-Bernoulli and Timoshenko alike), and N = 1 is the single beam.
+
+Effective section of a segment (the default, ``stations=None``)
+---------------------------------------------------------------
+One cut per segment (the original scheme, still used when ``stations`` are
+given, and by :func:`linkfea.models.beam.single_beam`) makes the model hostage to
+where the cut falls: through a lightening hole or a bore it sees a section that
+exists over a few millimetres only, and it never sees an eye that the segment
+mostly consists of.  Instead each segment gets the section whose compliance per
+length is the *mean compliance per length* over the segment:
+
+* the segment is split at the link's **features** (:func:`linkfea.models.surface.
+  link_features`: the x extremes of its faces — flange/web, web/boss, eye/shank,
+  hole and bore edges), between which the section varies smoothly, and each piece
+  is cut at ``cuts`` Gauss-Legendre points (so no cut lies on a face where the
+  section jumps);
+* ``1/EA``, the bending compliance matrix ``inv(E [[Iy, −Iyz], [−Iyz, Iz]])``,
+  ``1/(k G A)`` and ``1/(G J)`` are averaged with the Gauss weights.  Why the
+  compliances and not the stiffnesses: in the statically determinate cantilever
+  the normal force, the shear forces, the bending moments and the torque at every
+  section follow from the tip wrench alone, so the complementary energy is
+  ``∫ wᵀ c(x) w dx`` — the segment's rotation, stretch, shear and twist are exactly
+  the integrals of the compliance; averaging stiffness (EI) would be exact only for
+  sections in parallel, which the slices of a beam are not.  (The deflection
+  weights ``s, s²`` make the prismatic segment of mean compliance an O(l²)
+  approximation, so the model still converges as N⁻² on a taper.)
+* centroid and shear centre: the length-weighted means of the cuts'.
+
+Openings (torsion)
+------------------
+Where a cut falls in a hole or bore across the link, the section is several
+disconnected parts, and their Saint-Venant constants add to a small fraction of
+the solid's (two strips above and below a hole: ~20 %).  That is right only for a
+long slot: over an opening of length ``ℓ`` whose parts are joined at both ends
+(by solid material or a pin), a twist ``φ`` about the section's shear centre ``c``
+also moves each part ``i`` sideways by ``φ (−(z_i − z_c), y_i − y_c)`` relative
+to the other end, which its ends resist as a fixed-guided beam of length ``ℓ``
+(frame, or Vierendeel, action; Timoshenko flexibility ``ℓ³/(12 E I) + ℓ/(k G A)``).
+So the opening's torsional stiffness is ``G ΣJ_i / ℓ + k_f`` with
+
+    k_f = Σ_i [ (z_i − z_c)² / (ℓ³/(12 E Iz_i) + ℓ/(ky_i G A_i))
+              + (y_i − y_c)² / (ℓ³/(12 E Iy_i) + ℓ/(kz_i G A_i)) ],
+
+and every cut in the opening carries ``J = ΣJ_i + ℓ k_f / G``.  ``k_f`` vanishes as
+``ℓ⁻³`` for a long slot (back to ``ΣJ_i``) and makes a short hole almost as stiff
+as the solid in torsion, as it is.  An opening is a run of consecutive feature
+pieces with disconnected cuts, followed beyond ``[−L, 0]`` over the whole solid
+(the bore of an eye); a run reaching an end of the solid (a fork) has no frame
+term.  The frame term keeps the shear flexibility also with ``theory="euler"``
+(short deep parts are shear-dominated).  The parts' bending and shear through an
+opening use the combined section (parallel-axis Iy, Iz; shear areas added).
+
+What beam theory cannot see, and the FEA does: the local flexibility where a
+section changes abruptly (the load spreading into a larger section, e.g. a web
+into its flange or boss), and the ovalisation of an eye or boss around its pin.
+On the bundled Orthoglide foot these leave the model ~25 % stiffer than the FEA
+in its stiffest load direction.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from types import ModuleType
 from typing import Any, Mapping, Sequence
@@ -32,8 +89,8 @@ import numpy as np
 
 from ..errors import InputError
 from .beam import BeamModel, _check_theory, _length, resolve_family, segment_compliance
-from .sections import section_properties
-from .surface import link_sections
+from .sections import SectionProperties, section_properties
+from .surface import link_features, link_sections
 
 logger = logging.getLogger(__name__)
 
@@ -53,7 +110,8 @@ def chain_compliance(breaks: Sequence[float], sections: Sequence, E: float, nu: 
 
 def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
               n: int = 4, breaks: Sequence[float] | None = None, stations: Sequence[float] | None = None,
-              theory: str = "timoshenko", segments: int = 128, elements: int = 300) -> BeamModel:
+              theory: str = "timoshenko", segments: int = 128, elements: int = 300,
+              cuts: int = 3, openings: bool = True) -> BeamModel:
     """The link ``fam(params)`` as a serial chain of beam segments with sections cut from its geometry.
 
     Parameters
@@ -69,18 +127,31 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     breaks
         Segment ends along x, mm, increasing from ``−L`` to ``0`` (e.g. to break at a step).
     stations
-        Where to cut each segment's section, mm; default its mid-length.  A station on a
-        face where the section changes is ambiguous: keep stations inside the segments.
+        If given, the original one-cut scheme: each segment takes the section cut at its
+        station, mm (one inside each segment).  Default ``None``: each segment takes the
+        effective section of the module docstring (mean compliance over Gauss cuts of
+        the pieces between the link's features, with the opening torsion).
     theory
         ``"timoshenko"`` or ``"euler"``.
     segments, elements
         Polygon edges per circle of the cut and section mesh size (see
         :func:`linkfea.models.surface.link_sections`, :func:`linkfea.models.sections.section_properties`).
+    cuts
+        Gauss-Legendre cuts per feature piece (effective sections only).
+    openings
+        Add the frame term to the torsion constant of cuts through openings (effective
+        sections only; ``False`` adds the parts' Saint-Venant constants alone).
+
+    Returns
+    -------
+    BeamModel
+        ``stations`` lists every cut used (all pieces, in order), ``sections`` one
+        (effective) section per segment.
 
     Raises
     ------
     InputError
-        Bad ``n``, ``breaks``, ``stations`` or ``theory``.
+        Bad ``n``, ``breaks``, ``stations``, ``cuts`` or ``theory``.
     """
     _check_theory(theory)
     fam, params = resolve_family(fam, params)
@@ -95,7 +166,12 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
                 or not np.isclose(b[-1], 0.0):
             raise InputError(f"breaks = {list(map(float, b))}: must increase from -{L:g} to 0 mm",
                              field="model.breaks")
-    st = 0.5 * (b[:-1] + b[1:]) if stations is None else np.asarray(stations, dtype=float)
+    if stations is None:
+        if isinstance(cuts, bool) or int(cuts) != cuts or cuts < 1:
+            raise InputError(f"cuts = {cuts!r}: must be a whole number >= 1", field="model.cuts")
+        return _effective(fam, params, b, E, nu, theory=theory, segments=segments, elements=elements,
+                          cuts=int(cuts), openings=openings)
+    st = np.asarray(stations, dtype=float)
     if st.shape != (len(b) - 1,) or np.any(st <= b[:-1]) or np.any(st >= b[1:]):
         raise InputError(f"stations = {list(map(float, np.atleast_1d(st)))}: need one inside each "
                          f"segment of {list(map(float, b))}", field="model.stations")
@@ -109,3 +185,139 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     logger.info("%s multi-beam, %d segment(s), %s", fam.NAME, len(secs), theory)
     return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)), stations=tuple(map(float, st)),
                      sections=secs)
+
+
+def _pieces(b: np.ndarray, features) -> tuple[list, list]:
+    """Feature pieces ``(x0, x1)`` inside the span ``[b[0], b[-1]]`` (split at the breaks too) and outside it."""
+    tol = 1e-7 * max(features.xmax - features.xmin, 1.0)
+
+    def merged(xs):
+        out = []
+        for x in sorted(xs):
+            if not out or x - out[-1] > tol:
+                out.append(float(x))
+        return out
+
+    fx = np.asarray(features.xs)
+    ins = merged(list(b) + [x for x in fx if b[0] + tol < x < b[-1] - tol
+                            and np.min(np.abs(b - x)) > tol])
+    left = merged([x for x in fx if x < b[0] - tol] + [b[0]])
+    right = merged([b[-1]] + [x for x in fx if x > b[-1] + tol])
+    pieces = lambda e: [(e[k], e[k + 1]) for k in range(len(e) - 1)]  # noqa: E731
+    return pieces(ins), pieces(left) + pieces(right)
+
+
+def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings) -> BeamModel:
+    feats = link_features(fam, params)
+    inside, outside = _pieces(b, feats)
+    g, gw = np.polynomial.legendre.leggauss(cuts)
+    xs = [0.5 * (x0 + x1) + 0.5 * (x1 - x0) * g for x0, x1 in inside]
+    ws = [0.5 * (x1 - x0) * gw for x0, x1 in inside]
+    polys = link_sections(fam, params, np.concatenate(xs + [[0.5 * (x0 + x1)] for x0, x1 in outside]),
+                          segments=segments)
+    n_in = len(inside) * cuts
+    cut_polys = [polys[k * cuts:(k + 1) * cuts] for k in range(len(inside))]
+    mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[n_in:]))
+    extra = _opening_torsion(fam.NAME, sorted(inside + outside), mid_poly, feats, E, nu, elements) \
+        if openings else {}
+    secs = []
+    for x0, x1 in zip(b[:-1], b[1:]):
+        group, weights, add = [], [], []
+        for k, (p0, p1) in enumerate(inside):
+            if x0 <= 0.5 * (p0 + p1) <= x1:
+                group += [section_properties(q, nu=nu, elements=elements) for q in cut_polys[k]]
+                weights += list(ws[k])
+                add += [extra.get((p0, p1), 0.0)] * cuts
+        secs.append(mean_compliance_section(group, weights, extra_j=add))
+    C = chain_compliance(b, secs, E, nu, theory=theory)
+    logger.info("%s multi-beam, %d segment(s) of effective sections from %d cuts, %s", fam.NAME,
+                len(secs), n_in, theory)
+    return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)),
+                     stations=tuple(float(x) for x in np.concatenate(xs)), sections=tuple(secs))
+
+
+def mean_compliance_section(sections: Sequence[SectionProperties], weights: Sequence[float], *,
+                            extra_j: Sequence[float] | None = None) -> SectionProperties:
+    """The prismatic section whose compliance per length is the weighted mean of the sections'.
+
+    ``1/A``, ``inv([[Iy, −Iyz], [−Iyz, Iz]])``, ``1/(k A)`` and ``1/J`` are averaged with
+    ``weights`` (normalised); centroid and shear centre are weighted means.  ``extra_j``
+    (mm⁴, one per section) is added to each section's ``J`` first (the opening term).
+
+    >>> s = SectionProperties(2.0, 1.0, 1.0, 0.0, 1.0, 0.8, 0.8, (0.0, 0.0), (0.0, 0.0), 0.3, 1)
+    >>> m = mean_compliance_section([s, dataclasses.replace(s, area=6.0)], [1.0, 1.0])
+    >>> m.area   # 1 / mean(1/2, 1/6)
+    3.0
+    """
+    w = np.asarray(weights, dtype=float)
+    if len(sections) == 0 or w.shape != (len(sections),) or np.any(w <= 0):
+        raise InputError(f"{len(sections)} sections need as many positive weights, got {list(w)}")
+    w = w / w.sum()
+    xj = np.zeros(len(sections)) if extra_j is None else np.asarray(extra_j, dtype=float)
+    area = 1.0 / float(sum(wi / s.area for wi, s in zip(w, sections)))
+    flex = sum(wi * np.linalg.inv(np.array([[s.iy, -s.iyz], [-s.iyz, s.iz]])) for wi, s in zip(w, sections))
+    bend = np.linalg.inv(flex)
+    kya = 1.0 / float(sum(wi / (s.ky * s.area) for wi, s in zip(w, sections)))
+    kza = 1.0 / float(sum(wi / (s.kz * s.area) for wi, s in zip(w, sections)))
+    j = 1.0 / float(sum(wi / (s.j + x) for wi, s, x in zip(w, sections, xj)))
+    c = np.sum([wi * np.asarray(s.centroid) for wi, s in zip(w, sections)], axis=0)
+    sc = np.sum([wi * np.asarray(s.shear_centre) for wi, s in zip(w, sections)], axis=0)
+    return SectionProperties(area=area, iy=float(bend[0, 0]), iz=float(bend[1, 1]), iyz=float(-bend[0, 1]),
+                             j=j, ky=kya / area, kz=kza / area, centroid=(float(c[0]), float(c[1])),
+                             shear_centre=(float(sc[0]), float(sc[1])), nu=sections[0].nu,
+                             elements=sum(s.elements for s in sections))
+
+
+def frame_torsion(parts: Sequence[SectionProperties], centre, length: float, E: float, nu: float) -> float:
+    """``ℓ k_f / G``: the torsion constant (mm⁴) that the frame action of an opening adds.
+
+    ``parts`` are the disconnected parts of a cut through the opening, ``centre`` the
+    ``(y, z)`` twist centre (the combined shear centre), ``length`` the opening's length
+    ``ℓ`` along x, mm; see the module docstring.
+
+    >>> p = SectionProperties(100.0, 1e3, 1e3, 0.0, 1.0, 1.0, 1.0, (0.0, 10.0), (0.0, 10.0), 0.0, 1)
+    >>> E = 1.0; l = 2.0   # one part 10 mm off the centre: k_f = 10² / (l³/(12 E Iz) + l/(G A))
+    >>> bool(np.isclose(frame_torsion([p], (0.0, 0.0), l, E, 0.0), l * 100 / (8 / 12e3 + 2 / 50) / 0.5))
+    True
+    """
+    G = E / (2.0 * (1.0 + nu))
+    k = 0.0
+    for s in parts:
+        dy, dz = s.centroid[0] - centre[0], s.centroid[1] - centre[1]
+        fy = length**3 / (12.0 * E * s.iz) + length / (s.ky * G * s.area)
+        fz = length**3 / (12.0 * E * s.iy) + length / (s.kz * G * s.area)
+        k += dz * dz / fy + dy * dy / fz
+    return length * k / G
+
+
+def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements) -> dict:
+    """Extra J (mm⁴) per piece lying in an opening whose parts are joined at both ends."""
+    multi = [mid_poly[pc].geom_type == "MultiPolygon" for pc in pieces]
+    out = {}
+    k = 0
+    while k < len(pieces):
+        if not multi[k]:
+            k += 1
+            continue
+        m = k
+        while m + 1 < len(pieces) and multi[m + 1]:
+            m += 1
+        run = pieces[k:m + 1]
+        x0, x1 = run[0][0], run[-1][1]
+        tol = 1e-7 * max(feats.xmax - feats.xmin, 1.0)
+        if x0 <= feats.xmin + tol or x1 >= feats.xmax - tol:
+            logger.info("%s: the opening x = %g … %g mm reaches the end of the solid: no frame term",
+                        name, x0, x1)
+        else:
+            mid = 0.5 * (x0 + x1)
+            pc = min(run, key=lambda p: abs(0.5 * (p[0] + p[1]) - mid))
+            poly = mid_poly[pc]
+            parts = [section_properties(q, nu=nu, elements=elements) for q in poly.geoms]
+            whole = section_properties(poly, nu=nu, elements=elements)
+            dj = frame_torsion(parts, whole.shear_centre, x1 - x0, E, nu)
+            logger.info("%s: opening x = %g … %g mm, %d parts: J %.4g + frame %.4g mm^4", name, x0, x1,
+                        len(parts), whole.j, dj)
+            for p in run:
+                out[p] = dj
+        k = m + 1
+    return out

@@ -18,6 +18,10 @@ isotropic, so a long curved link needs many triangles (a 300 mm Ø20 tube at
 it cuts the OpenCASCADE solid itself and meshes only the planar cut faces
 (about 0.05 s per cut).  (trimesh's own ``Path2D.polygons_full`` needs
 networkx, which linkfea does not depend on; loops are closed here with shapely.)
+
+:func:`link_features` lists where the section can change abruptly: the x extremes
+of every face of the solid (a section's topology and shape change only where a
+face begins, ends or turns tangent to the cutting plane).
 """
 
 from __future__ import annotations
@@ -246,6 +250,57 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not cut the {fam.NAME!r} link at x = {xs}: {exc}") from exc
     return out
+
+
+@dataclass(frozen=True)
+class LinkFeatures:
+    """Where a link's cross-section can change abruptly along x.
+
+    Attributes
+    ----------
+    xmin, xmax : float
+        The solid's extent along x, mm (it may reach beyond ``[-length, 0]``, e.g. an eye).
+    xs : tuple of float
+        Increasing, distinct x of the faces' extremes (includes ``xmin`` and ``xmax``), mm.
+    """
+
+    xmin: float
+    xmax: float
+    xs: tuple[float, ...]
+
+
+def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
+    """The x positions where ``fam``'s section may change abruptly (the faces' x extremes).
+
+    Between two consecutive positions every face of the solid crosses the cutting plane
+    with the same topology, so the section varies smoothly there: the beam models
+    integrate section properties piece by piece between these positions.  OpenCASCADE's
+    face bounding boxes are exact for planes and cylinders (the families' faces).
+
+    Raises
+    ------
+    GeometryError
+        If gmsh cannot build the solid.
+    """
+    from ..mesh import gmsh_session
+
+    with gmsh_session("features") as gmsh:
+        try:
+            build = fam.build(dict(params), block=None)
+            gmsh.model.occ.synchronize()
+            boxes = [gmsh.model.getBoundingBox(3, t) for t in build.link]
+            xs = [v for _, t in gmsh.model.getBoundary([(3, t) for t in build.link], combined=False,
+                                                       oriented=False)
+                  for v in gmsh.model.getBoundingBox(2, abs(t))[0::3]]
+        except Exception as exc:  # gmsh raises plain Exception
+            raise GeometryError(f"gmsh could not build the {fam.NAME!r} link: {exc}") from exc
+    xmin, xmax = min(b[0] for b in boxes), max(b[3] for b in boxes)
+    tol = 1e-9 * max(xmax - xmin, 1.0)
+    out = []
+    for x in sorted(xs + [xmin, xmax]):
+        if not out or x - out[-1] > tol:
+            out.append(float(x))
+    return LinkFeatures(float(xmin), float(xmax), tuple(out))
 
 
 def _boundary_edges(tri: np.ndarray) -> np.ndarray:
