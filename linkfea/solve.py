@@ -101,7 +101,10 @@ class LoadCases:
     timings : dict
         Seconds of ``assemble``, ``constrain``, ``factorise``, ``solve``.
     residual : float
-        Max relative residual ``‖K x − f‖/‖f‖`` of the six solves.
+        Max relative residual ``‖K x − f‖/‖f‖`` of the six solves (of the constrained system).
+        Round-off makes it ~1e-9 for ``rigid``/``distributing`` and ~1e-5 for ``block``, whose
+        stiff elements dominate ‖K‖; the compliance is still accurate to ~1e-6 there
+        (block → rigid test).
     """
 
     displacements: np.ndarray
@@ -410,9 +413,12 @@ def _factorise(U: sp.csr_matrix, solver: str):
             raise SolverError(f"PARDISO could not factorise the stiffness matrix: {exc}") from None
 
         def solve(B):
+            B = np.asfortranarray(B, dtype=np.float64)
             try:
+                if not hasattr(ps, "_call_pardiso"):  # a future pypardiso: public API only
+                    return ps.solve(A, B)
                 ps.set_phase(33)
-                return ps._call_pardiso(A, np.asfortranarray(B, dtype=np.float64))
+                return ps._call_pardiso(A, B)
             except err as exc:
                 raise SolverError(f"PARDISO solve failed: {exc}") from None
 
