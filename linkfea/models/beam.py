@@ -64,9 +64,11 @@ class BeamModel:
     breaks : tuple of float
         Segment ends along x, mm, from the clamp (``−L``) to the tip.
     stations : tuple of float
-        Where each segment's section was cut, mm.
+        Where the sections were cut, mm: one per segment for the one-cut scheme (the single
+        beam, or ``multibeam(..., stations=...)``), every Gauss cut for the effective
+        sections of :func:`linkfea.models.multibeam.multibeam`.
     sections : tuple of SectionProperties
-        One per segment.
+        One per segment (the cut, or the segment's effective section).
     """
 
     matrix: np.ndarray
@@ -153,6 +155,10 @@ def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: 
                 theory: str = "timoshenko", at: str | float = "mid", segments: int = 128,
                 elements: int = 300) -> BeamModel:
     """The link ``fam(params)`` as one beam (eq. 13) with the section cut from its own geometry.
+
+    This is the paper's single beam: ONE cut, at ``at``, over the whole length ``[−L, 0]``.
+    ``multibeam(..., n=1)`` is a different one-segment model (the mean compliance of cuts
+    over the whole length); the two agree on prismatic links only.
 
     Parameters
     ----------

@@ -20,6 +20,11 @@ the sum of the segments' compliances transported to the link frame (no passive
 joints, no inversion of a singular matrix).  For a prismatic bar the segment
 integrals add up to the integral over the whole length, so every N gives eq. 13
 exactly (Euler-Bernoulli and Timoshenko alike), and N = 1 is the single beam.
+(On a non-prismatic link N = 1 with effective sections is NOT the mid-cut single
+beam of :func:`linkfea.models.beam.single_beam`: one prismatic segment of mean
+compliance over-weights the slender tip of a tapered cantilever, whose deflection
+is dominated by the stiff root — on the bundled foot it is worse than the mid
+cut, 79 % against 59 %; use N >= 2, the default study uses 4.)
 
 Effective section of a segment (the default, ``stations=None``)
 ---------------------------------------------------------------
@@ -75,7 +80,16 @@ What beam theory cannot see, and the FEA does: the local flexibility where a
 section changes abruptly (the load spreading into a larger section, e.g. a web
 into its flange or boss), and the ovalisation of an eye or boss around its pin.
 On the bundled Orthoglide foot these leave the model ~25 % stiffer than the FEA
-in its stiffest load direction.
+for a transverse force near the root (the web/flange junction); its torsion across
+the lightening holes is ~18 % too stiff (the frame term treats the solid around a
+round hole as rigid, the stiff bound), against 56 % too soft without it.  Because
+this residual is beam theory's own, the foot's headline error does not fall
+monotonically with N (N = 2, 4, 8: 34, 23, 26 %): the discretisation error
+(soft) first cancels part of it.
+
+Cost: one section (FE warping solution) per Gauss cut; identical cuts (prismatic
+stretches) are computed once (:func:`linkfea.models.sections.section_properties`
+caches by polygon).  Measured: the foot at N = 4 in ~4 s, the eye bars in ~1 s.
 """
 
 from __future__ import annotations
