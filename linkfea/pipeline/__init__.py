@@ -1,6 +1,6 @@
 """The study pipeline behind ``linkfea run``: links → link models → manipulators → reports.
 
-A study file (``pipelines/*.toml``, schema below)
+A study file (``pipelines/*.toml``)
 names links, the link models to build for each, manipulators, postures, workspace maps,
 the reference table and the outputs.  :func:`run` chains the stages:
 
@@ -22,27 +22,7 @@ Modules: :mod:`.studyfile` (parsing, validation), :mod:`.links` (link stage),
 :mod:`.machines` (assembly stage), :mod:`.results` (frozen results); this module chains
 them and writes the outputs.
 
-Study file
-----------
-::
-
-    [study]       name (letters, digits, ``_.-``), title, notes (string or list: assumptions
-                  printed in the report)
-    [fea]         study-wide FEA overrides: size (mm), order (1|2), reference
-                  ("block"|"rigid"|"distributing"), stiffness_ratio, max_dofs, force
-    [links.NAME]  geometry = "path.toml" (then models ⊂ fea, beam, beam_euler, multibeam;
-                  default fea, beam, multibeam; multibeam_segments = 4), or
-                  compliance = 6×6 / stiffness = 6×6 (model "explicit")
-    [manipulators.NAME]  type ("puu"|"orthoglide"|"delta"), foot, leg (link names),
-                  actuator_stiffness, parallelogram ("numeric"|"analytic"),
-                  link_models (optional subset), postures (optional subset of [postures]),
-                  [manipulators.NAME.geometry] overrides
-    [postures]    NAME = [x, y, z] (mm, world frame)
-    [workspace]   diagonal = {start, stop, points}; slice = {axis, value, range, points}
-    [reference]   table = "path.toml" (the paper's Table I)
-    [outputs]     plots = true|false
-
-Relative paths are resolved against the study file's folder, then the repository root.
+The study-file schema is documented in :mod:`linkfea.pipeline.studyfile` and ``docs/study-files.md``.
 """
 
 from __future__ import annotations

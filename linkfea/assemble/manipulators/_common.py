@@ -193,3 +193,20 @@ class InverseKinematics:
     passive: np.ndarray
     passive_names: tuple
     leg_directions: np.ndarray
+
+
+def parallelogram_builder(fast=False):
+    """The function building a parallelogram leg's chain elements for a ``chains_from_ik(fast=...)`` mode.
+
+    ``False``: the VJM core's elements (:func:`linkfea.assemble.parallelogram.parallelogram_elements`);
+    ``True``/``"numpy"``: closed-form parallelogram springs for :mod:`linkfea.assemble._fastkernel`;
+    ``"jit"``: the same without the range compliance, for the compiled kernel.
+    """
+    from ..parallelogram import parallelogram_elements as core
+    from .._fastkernel import parallelogram_elements as closed_form
+
+    if fast == "jit":
+        def build(*a, **k):
+            return closed_form(*a, with_range=False, **k)
+        return build
+    return closed_form if fast else core

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...errors import InputError
-from ._common import (InverseKinematics, check_compliance, check_placement, check_points, check_positive,
+from ._common import (InverseKinematics, parallelogram_builder, check_compliance, check_placement, check_points, check_positive,
                       fail_outside, homogeneous, rect_bar_compliance, rot3)
 
 logger = logging.getLogger(__name__)
@@ -192,13 +192,7 @@ class Delta:
         range compliance, for the compiled kernel).
         """
         from ..chain import Chain, Fixed, Joint, Spring
-        from ..parallelogram import parallelogram_elements as _plg
-        from .._fastkernel import parallelogram_elements as _plg_fast
-        if fast == "jit":
-            def plg_fn(*a, **k):
-                return _plg_fast(*a, with_range=False, **k)
-        else:
-            plg_fn = _plg_fast if fast else _plg
+        plg_fn = parallelogram_builder(fast)
         out = []
         for i, ph in enumerate(self.azimuths):
             Rz = rot3("z", ph)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 
 from ...errors import InputError
-from ._common import InverseKinematics, check_positive, rect_bar_compliance
+from ._common import InverseKinematics, check_positive, parallelogram_builder, rect_bar_compliance
 from ._orthogonal import OrthogonalMachine, tool_transform
 
 logger = logging.getLogger(__name__)
@@ -66,13 +66,7 @@ class Orthoglide(OrthogonalMachine):
         range compliance, for the compiled kernel).
         """
         from ..chain import Chain, Joint
-        from ..parallelogram import parallelogram_elements as _plg
-        from .._fastkernel import parallelogram_elements as _plg_fast
-        if fast == "jit":
-            def plg_fn(*a, **k):
-                return _plg_fast(*a, with_range=False, **k)
-        else:
-            plg_fn = _plg_fast if fast else _plg
+        plg_fn = parallelogram_builder(fast)
         out = []
         for i in range(3):
             q1, q2 = ik.passive[:, i, 0], ik.passive[:, i, 1]
