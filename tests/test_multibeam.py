@@ -135,8 +135,13 @@ def test_stepped_bar_equals_series_of_cantilevers():
     # the offset axis couples axial force and bending about y: a check that the transport is in
     assert ref[0, 4] != 0 and m.matrix[0, 4] == pytest.approx(ref[0, 4], rel=1e-9)
     # breaking away from the step (equal halves) is a different, wrong model: ~10 % off here
-    off = multibeam(STEPPED, {"length": L}, E, NU, n=2, theory="euler")
+    off = multibeam(STEPPED, {"length": L}, E, NU, n=2, theory="euler", placement="uniform")
     assert abs(off.matrix[2, 2] / ref[2, 2] - 1) > 0.05
+    # ... and the default placement finds the step by itself (a feature: the faces end there;
+    # breaking there zeroes the moment errors of place_breaks), giving the same model
+    auto = multibeam(STEPPED, {"length": L}, E, NU, n=2, theory="euler")
+    assert auto.breaks == pytest.approx((-L, -L2, 0.0), abs=1e-9)
+    assert np.all(np.abs(auto.matrix - ref) <= slack)
 
 
 # ----------------------------------------------------------------------------- tapered bar

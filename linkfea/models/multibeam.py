@@ -52,6 +52,19 @@ length is the *mean compliance per length* over the segment:
   approximation, so the model still converges as N⁻² on a taper.)
 * centroid and shear centre: the length-weighted means of the cuts'.
 
+Where the segments break (``placement="features"``, the default)
+-----------------------------------------------------------------
+A prismatic segment of mean compliance is exact for the segment's own stretch,
+twist and rotation, but it misplaces compliance in the deflection integrals
+``∫ x f dx`` and ``∫ x² f dx`` (``f = 1/EI``, ``x`` from the reference point) when
+``f`` varies inside it — badly when a segment holds both an eye and a stretch of
+shank.  So the N segments break where that error is smallest: among the link's
+features and the points of a uniform grid of ``2N`` intervals, the breaks minimise
+the squared relative errors of those moments (:func:`place_breaks`; beam theory's
+own integrals, no FEA).  A stepped bar with N = 2 breaks at its step; a taper keeps
+equal segments; a prismatic stretch falls back to equal lengths.
+``placement="uniform"`` gives N equal segments.
+
 Openings (torsion)
 ------------------
 Where a cut falls in a hole or bore across the link, the section is several
@@ -83,9 +96,12 @@ On the bundled Orthoglide foot these leave the model ~25 % stiffer than the FEA
 for a transverse force near the root (the web/flange junction); its torsion across
 the lightening holes is ~18 % too stiff (the frame term treats the solid around a
 round hole as rigid, the stiff bound), against 56 % too soft without it.  Because
-this residual is beam theory's own, the foot's headline error does not fall
-monotonically with N (N = 2, 4, 8: 34, 23, 26 %): the discretisation error
-(soft) first cancels part of it.
+this residual is beam theory's own, the headline error need not fall
+monotonically with N: with equal segments the discretisation error (soft) first
+cancels part of it (foot, N = 2, 4, 8: 34, 23, 26 %; Delta arm 26, 8.8, 9.1 %);
+with the default placement the chain has converged to beam theory by N = 4 on
+the bundled links (foot 32, 24, 26 %; Delta arm 9.5, 12.8, 13.0 %, its beam-theory
+residual, ~13 % stiffer than the FEA).
 
 Cost: one section (FE warping solution) per Gauss cut; identical cuts (prismatic
 stretches) are computed once (:func:`linkfea.models.sections.section_properties`
@@ -108,6 +124,9 @@ from .surface import link_features, link_sections
 
 logger = logging.getLogger(__name__)
 
+#: Ways to place the segment breaks (see :func:`multibeam`).
+PLACEMENTS = ("features", "uniform")
+
 
 def chain_compliance(breaks: Sequence[float], sections: Sequence, E: float, nu: float, *,
                      theory: str = "timoshenko") -> np.ndarray:
@@ -125,7 +144,7 @@ def chain_compliance(breaks: Sequence[float], sections: Sequence, E: float, nu: 
 def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
               n: int = 4, breaks: Sequence[float] | None = None, stations: Sequence[float] | None = None,
               theory: str = "timoshenko", segments: int = 128, elements: int = 300,
-              cuts: int = 3, openings: bool = True) -> BeamModel:
+              cuts: int = 3, openings: bool = True, placement: str = "features") -> BeamModel:
     """The link ``fam(params)`` as a serial chain of beam segments with sections cut from its geometry.
 
     Parameters
@@ -137,7 +156,7 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     E, nu
         Young's modulus (MPa) and Poisson's ratio.
     n
-        Number of equal segments (ignored when ``breaks`` is given).
+        Number of segments (ignored when ``breaks`` is given).
     breaks
         Segment ends along x, mm, increasing from ``−L`` to ``0`` (e.g. to break at a step).
     stations
@@ -152,6 +171,11 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
         :func:`linkfea.models.surface.link_sections`, :func:`linkfea.models.sections.section_properties`).
     cuts
         Gauss-Legendre cuts per feature piece (effective sections only).
+    placement
+        Where the ``n`` segments break when ``breaks`` is not given: ``"uniform"`` (equal
+        lengths) or ``"features"`` (default, effective sections only: the breaks are chosen
+        among the link's features and the points of a uniform grid of ``2n`` intervals, see
+        the module docstring).
     openings
         Add the frame term to the torsion constant of cuts through openings (effective
         sections only; ``False`` adds the parts' Saint-Venant constants alone).
@@ -165,12 +189,21 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     Raises
     ------
     InputError
-        Bad ``n``, ``breaks``, ``stations``, ``cuts`` or ``theory``.
+        Bad ``n``, ``breaks``, ``stations``, ``cuts``, ``placement`` or ``theory``.
     """
     _check_theory(theory)
+    if placement not in PLACEMENTS:
+        raise InputError(f"placement = {placement!r}: must be one of {', '.join(PLACEMENTS)}",
+                         field="model.placement")
     fam, params = resolve_family(fam, params)
     L = _length(fam, params)
-    if breaks is None:
+    auto = None
+    if breaks is None and stations is None and placement == "features":
+        if isinstance(n, bool) or int(n) != n or n < 1:
+            raise InputError(f"n = {n!r}: must be a whole number >= 1", field="model.segments")
+        auto = int(n)
+        b = np.linspace(-L, 0.0, 2 * auto + 1)
+    elif breaks is None:
         if isinstance(n, bool) or int(n) != n or n < 1:
             raise InputError(f"n = {n!r}: must be a whole number >= 1", field="model.segments")
         b = np.linspace(-L, 0.0, int(n) + 1)
@@ -184,7 +217,7 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
         if isinstance(cuts, bool) or int(cuts) != cuts or cuts < 1:
             raise InputError(f"cuts = {cuts!r}: must be a whole number >= 1", field="model.cuts")
         return _effective(fam, params, b, E, nu, theory=theory, segments=segments, elements=elements,
-                          cuts=int(cuts), openings=openings)
+                          cuts=int(cuts), openings=openings, auto=auto)
     st = np.asarray(stations, dtype=float)
     if st.shape != (len(b) - 1,) or np.any(st <= b[:-1]) or np.any(st >= b[1:]):
         raise InputError(f"stations = {list(map(float, np.atleast_1d(st)))}: need one inside each "
@@ -221,7 +254,7 @@ def _pieces(b: np.ndarray, features) -> tuple[list, list]:
     return pieces(ins), pieces(left) + pieces(right)
 
 
-def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings) -> BeamModel:
+def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings, auto=None) -> BeamModel:
     feats = link_features(fam, params)
     inside, outside = _pieces(b, feats)
     g, gw = np.polynomial.legendre.leggauss(cuts)
@@ -234,6 +267,10 @@ def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openi
     mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[n_in:]))
     extra = _opening_torsion(fam.NAME, sorted(inside + outside), mid_poly, feats, E, nu, elements) \
         if openings else {}
+    if auto is not None:
+        props = [[section_properties(q, nu=nu, elements=elements) for q in cp] for cp in cut_polys]
+        b = place_breaks(inside, xs, ws, props, auto)
+        logger.info("%s: %d segment(s) broken at %s mm", fam.NAME, auto, ", ".join(f"{x:.4g}" for x in b))
     secs = []
     for x0, x1 in zip(b[:-1], b[1:]):
         group, weights, add = [], [], []
@@ -248,6 +285,63 @@ def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openi
                 len(secs), n_in, theory)
     return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)),
                      stations=tuple(float(x) for x in np.concatenate(xs)), sections=tuple(secs))
+
+
+def place_breaks(pieces, xs, ws, props, n: int) -> np.ndarray:
+    """The ``n + 1`` segment ends, chosen among the piece ends, that best keep the bending integrals.
+
+    A prismatic segment of mean compliance keeps ``∫ f dx`` of every compliance ``f`` of the
+    segment (``1/EI`` etc.) but not the moments ``∫ x f dx`` and ``∫ x² f dx`` with which
+    bending enters the rotation-deflection coupling and the deflection at the reference
+    point (``x`` from it).  Its error in moment ``j`` is ``e_j = ∫_seg x^j (f − f̄) dx``.  The
+    breaks minimise ``Σ_seg Σ_{f = 1/Iy, 1/Iz} Σ_{j = 1, 2} (e_j / M_j)²`` (``M_j`` the
+    whole link's moment; the deflection integrals of beam theory, not any FEA) by dynamic
+    programming over the piece ends, plus ``1e-6 Σ (l_seg / L)²`` so that equally good
+    choices (a prismatic stretch) fall back to equal lengths.
+
+    Parameters
+    ----------
+    pieces
+        ``(x0, x1)`` of the pieces in order, covering the span.
+    xs, ws
+        Per piece, the Gauss cut positions and weights, mm.
+    props
+        Per piece, the cuts' :class:`SectionProperties`.
+    n
+        Number of segments (<= the number of pieces).
+    """
+    ends = np.array([pieces[0][0]] + [p[1] for p in pieces])
+    x = [np.asarray(v, float) for v in xs]
+    w = [np.asarray(v, float) for v in ws]
+    f = [np.array([[1.0 / s.iy, 1.0 / s.iz] for s in pr]) for pr in props]   # (cuts, 2)
+    X, W, F = np.concatenate(x), np.concatenate(w), np.vstack(f)
+    M = np.array([[np.sum(W * X**j * F[:, k]) for k in range(2)] for j in (1, 2)])   # (2 moments, 2 kinds)
+    M = np.where(np.abs(M) > 0, np.abs(M), 1.0)
+    span = ends[-1] - ends[0]
+    K = len(pieces)
+    n = min(int(n), K)
+
+    def cost(i: int, j: int) -> float:   # a segment made of pieces i .. j-1
+        xx, ww, ff = np.concatenate(x[i:j]), np.concatenate(w[i:j]), np.vstack(f[i:j])
+        fbar = (ww[:, None] * ff).sum(0) / ww.sum()
+        e = np.array([[np.sum(ww * xx**m * (ff[:, k] - fbar[k])) for k in range(2)] for m in (1, 2)])
+        return float(np.sum((e / M) ** 2) + 1e-6 * ((ends[j] - ends[i]) / span) ** 2)
+
+    inf = float("inf")
+    best = np.full((n + 1, K + 1), inf)
+    arg = np.zeros((n + 1, K + 1), dtype=int)
+    best[0, 0] = 0.0
+    for m in range(1, n + 1):
+        for j in range(m, K - (n - m) + 1):
+            for i in range(m - 1, j):
+                if best[m - 1, i] < inf:
+                    c = best[m - 1, i] + cost(i, j)
+                    if c < best[m, j]:
+                        best[m, j], arg[m, j] = c, i
+    idx = [K]
+    for m in range(n, 0, -1):
+        idx.append(arg[m, idx[-1]])
+    return ends[np.array(idx[::-1])]
 
 
 def mean_compliance_section(sections: Sequence[SectionProperties], weights: Sequence[float], *,

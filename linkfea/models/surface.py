@@ -275,7 +275,8 @@ def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
     Between two consecutive positions every face of the solid crosses the cutting plane
     with the same topology, so the section varies smoothly there: the beam models
     integrate section properties piece by piece between these positions.  OpenCASCADE's
-    face bounding boxes are exact for planes and cylinders (the families' faces).
+    face bounding boxes are exact for planes and cylinders (the families' faces) up to its
+    tolerance padding, which is removed (values within 1e-6 of the link size are merged).
 
     Raises
     ------
@@ -294,13 +295,18 @@ def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
                   for v in gmsh.model.getBoundingBox(2, abs(t))[0::3]]
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not build the {fam.NAME!r} link: {exc}") from exc
-    xmin, xmax = min(b[0] for b in boxes), max(b[3] for b in boxes)
-    tol = 1e-9 * max(xmax - xmin, 1.0)
-    out = []
-    for x in sorted(xs + [xmin, xmax]):
-        if not out or x - out[-1] > tol:
-            out.append(float(x))
-    return LinkFeatures(float(xmin), float(xmax), tuple(out))
+    # OpenCASCADE pads every box by the shape tolerance (1e-7 mm here): a face ending at x
+    # gives x ± pad from its two sides, so cluster the values and take each cluster's midpoint.
+    lo, hi = min(b[0] for b in boxes), max(b[3] for b in boxes)
+    tol = 1e-6 * max(hi - lo, 1.0)
+    clusters: list[list[float]] = []
+    for x in sorted(xs + [lo, hi]):
+        if clusters and x - clusters[-1][-1] <= tol:
+            clusters[-1].append(x)
+        else:
+            clusters.append([x])
+    out = tuple(float(0.5 * (c[0] + c[-1])) for c in clusters)
+    return LinkFeatures(out[0], out[-1], out)
 
 
 def _boundary_edges(tri: np.ndarray) -> np.ndarray:
