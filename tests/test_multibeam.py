@@ -200,6 +200,10 @@ def test_bad_settings():
         multibeam("box", BOX, E, NU, breaks=(-250.0, 0.0))
     with pytest.raises(InputError, match="stations"):
         multibeam("box", BOX, E, NU, breaks=(-300.0, 0.0), stations=(-310.0,))
+    with pytest.raises(InputError, match="placement = 'even'"):
+        multibeam("box", BOX, E, NU, placement="even")
+    with pytest.raises(InputError, match="cuts = 0"):
+        multibeam("box", BOX, E, NU, cuts=0)
 
 
 @pytest.mark.slow

@@ -105,12 +105,12 @@ residual, ~13 % stiffer than the FEA).
 
 Cost: one section (FE warping solution) per Gauss cut; identical cuts (prismatic
 stretches) are computed once (:func:`linkfea.models.sections.section_properties`
-caches by polygon).  Measured: the foot at N = 4 in ~4 s, the eye bars in ~1 s.
+caches by polygon).  Measured (loaded 2-core machine): the foot at N = 4 in ~6 s (about 60 cuts), the eye
+bars in ~1 s.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from types import ModuleType
 from typing import Any, Mapping, Sequence
@@ -198,14 +198,12 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     fam, params = resolve_family(fam, params)
     L = _length(fam, params)
     auto = None
+    if breaks is None and (isinstance(n, bool) or int(n) != n or n < 1):
+        raise InputError(f"n = {n!r}: must be a whole number >= 1", field="model.segments")
     if breaks is None and stations is None and placement == "features":
-        if isinstance(n, bool) or int(n) != n or n < 1:
-            raise InputError(f"n = {n!r}: must be a whole number >= 1", field="model.segments")
         auto = int(n)
-        b = np.linspace(-L, 0.0, 2 * auto + 1)
+        b = np.linspace(-L, 0.0, 2 * auto + 1)   # candidate breaks, with the features
     elif breaks is None:
-        if isinstance(n, bool) or int(n) != n or n < 1:
-            raise InputError(f"n = {n!r}: must be a whole number >= 1", field="model.segments")
         b = np.linspace(-L, 0.0, int(n) + 1)
     else:
         b = np.asarray(breaks, dtype=float)
@@ -353,7 +351,8 @@ def mean_compliance_section(sections: Sequence[SectionProperties], weights: Sequ
     (mm⁴, one per section) is added to each section's ``J`` first (the opening term).
 
     >>> s = SectionProperties(2.0, 1.0, 1.0, 0.0, 1.0, 0.8, 0.8, (0.0, 0.0), (0.0, 0.0), 0.3, 1)
-    >>> m = mean_compliance_section([s, dataclasses.replace(s, area=6.0)], [1.0, 1.0])
+    >>> t = SectionProperties(6.0, 1.0, 1.0, 0.0, 1.0, 0.8, 0.8, (0.0, 0.0), (0.0, 0.0), 0.3, 1)
+    >>> m = mean_compliance_section([s, t], [1.0, 1.0])
     >>> m.area   # 1 / mean(1/2, 1/6)
     3.0
     """
