@@ -6,7 +6,7 @@ Commands::
                  [--reference block|rigid|distributing] [--stiffness-ratio R] [--force]
                  [--cache DIR] [--no-cache] [-v/-q]
     linkfea cache list | show KEY | verify | clear [--yes]
-    linkfea assemble PIPELINE.toml          (assembly stage only)
+    linkfea assemble PIPELINE.toml [--json FILE|-] (assembly stage only)
     linkfea run [PIPELINE.toml] [--out DIR] (the whole study)
 
 Every :class:`linkfea.errors.LinkfeaError` becomes one line ``error: <message>``
@@ -208,11 +208,11 @@ def cache_list(cache_dir: Optional[Path] = _CACHE_DIR):
     _print_columns(rows)
 
 
-def _print_columns(rows) -> None:
+def _print_columns(rows, file=None) -> None:
     """Plain text columns (no wrapping, whatever the terminal width), first row a header."""
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip(), file=file)
 
 
 @cache_app.command("show")
@@ -337,23 +337,36 @@ def _stage(module: str, name: str):
 @app.command()
 @_errors
 def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.toml)."),
+             json_out: Optional[str] = typer.Option(
+                 None, "--json", help="Write K_m, C_m, principal compliances, deflections ... as JSON to FILE "
+                                      "('-': stdout); schema in docs/results-schema.md."),
              size: Optional[float] = typer.Option(None, "--size", help="Override every link's mesh size, mm."),
              cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
     """Assemble the manipulators of a study from its (cached) link compliances; print the principal
     compliances at each posture (no report files: that is `linkfea run`)."""
-    # LEAD: wired to H6's linkfea.pipeline.load_study / resolve_links / assemble_study; adjust if they change.
     _setup_logging(verbose, quiet)
     load_study = _stage("linkfea.pipeline", "load_study")
     resolve_links = _stage("linkfea.pipeline", "resolve_links")
     assemble_study = _stage("linkfea.pipeline", "assemble_study")
     from .cache import default_cache
 
-    con = _console()
     study = load_study(pipeline)
+    _check_output(json_out if json_out != "-" else None, "--json", (".json",))
+    con = _console(stderr=json_out == "-")
     overrides = {"size": size} if size is not None else {}
     with _progress(con, enabled=quiet == 0) as progress:
         links = resolve_links(study, fea_overrides=overrides, cache=default_cache(cache_dir), progress=progress)
-        assembly, _ = assemble_study(study, links, progress=progress)
+        assembly, _ = assemble_study(study, links, progress=progress, maps=False)
+    if json_out:
+        import json
+
+        from .report.jsonout import assembly_document
+
+        text = json.dumps(assembly_document(study, assembly), indent=1, allow_nan=False) + "\n"
+        if json_out == "-":
+            sys.stdout.write(text)
+        else:
+            Path(json_out).write_text(text, encoding="utf-8")
     if quiet:
         return
     rows = [("manipulator", "links", "posture", "principal translational, mm/N",
@@ -364,7 +377,7 @@ def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.
                 p = r.principal
                 rows.append((man, model, posture, " ".join(f"{v:.3e}" for v in p.translational),
                              " ".join(f"{v:.3e}" for v in p.rotational), "singular" if r.singular else ""))
-    _print_columns(rows)
+    _print_columns(rows, file=sys.stderr if json_out == "-" else None)
 
 
 @app.command()

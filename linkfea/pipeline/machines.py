@@ -9,7 +9,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .links import Progress, _tick
-from .results import LinkModelResult, PostureResult, RatioRow, WorkspaceMap
+from .results import ChainResponse, LinkModelResult, PostureResult, RatioRow, WorkspaceMap
 from .studyfile import ManipulatorEntry, Study
 
 logger = logging.getLogger(__name__)
@@ -20,7 +20,9 @@ def build_machine(study: Study, entry: ManipulatorEntry, links: Mapping[str, Map
     """The manipulator object of ``entry`` with the link compliances of ``link_model``.
 
     A link with the single model ``explicit`` supplies it whatever ``link_model`` is.
-    Built by :func:`linkfea.assemble.manipulators.build` (which validates the geometry keys).
+    Built by :func:`linkfea.assemble.manipulators.build` (which validates the geometry keys), or for
+    ``type = "chains"`` a :class:`linkfea.pipeline.chains.DescribedMachine` of the described chains
+    with the links' compliances substituted.
     """
     from ..assemble.manipulators import build
 
@@ -28,10 +30,50 @@ def build_machine(study: Study, entry: ManipulatorEntry, links: Mapping[str, Map
     for role, ln in entry.links.items():
         per = links[ln]
         comp[role] = (per[link_model] if link_model in per else per["explicit"]).compliance
+    if entry.type == "chains":
+        from .chains import DescribedMachine, build_chains
+
+        by_link = {ln: comp[role] for role, ln in entry.links.items()}
+        chains = build_chains(entry.chains.chains, by_link, source=str(study.source),
+                              field=f"manipulators.{entry.name}")
+        return DescribedMachine(entry.name, chains, entry.chains.point)
     t = entry.table
     return build(entry.type, foot_compliance=comp["foot"], leg_compliance=comp["leg"],
                  actuator_stiffness=t.get("actuator_stiffness"), parallelogram=t.get("parallelogram"),
                  geometry=t.get("geometry"), source=str(study.source), field=f"manipulators.{entry.name}")
+
+
+def _coordinate_units(chain) -> tuple[list[str], list[str]]:
+    """Units of a chain's spring coordinates and passive coordinates, in the order of its Jacobian's labels."""
+    from ..assemble.chain import Joint, Spring
+
+    th, q = [], []
+    for e in chain.elements:
+        if isinstance(e, Joint):
+            u = "mm" if e.kind == "prismatic" else "rad"
+            if e.role == "actuated":
+                th.append(u)
+            elif e.role == "passive":
+                q.append(u)
+        elif isinstance(e, Spring):
+            th += ["mm"] * 3 + ["rad"] * 3
+            q += ["free-direction coordinate"] * int(e.null.shape[-1])
+    return th, q
+
+
+def _chain_responses(res, chains, j: int) -> tuple:
+    """Per chain at posture ``j`` of :func:`linkfea.assemble.workspace.evaluate`'s result under its wrench."""
+    out = []
+    for d, ch in zip(res.chains, chains):
+        tu, qu = _coordinate_units(ch)
+        if len(tu) != len(d.theta_labels) or len(qu) != len(d.q_labels):  # pragma: no cover - defensive
+            tu, qu = [""] * len(d.theta_labels), [""] * len(d.q_labels)
+        out.append(ChainResponse(
+            d.name, np.asarray(d.wrench[j], float),
+            {lab: (float(v), u) for lab, v, u in zip(d.theta_labels, d.dtheta[j], tu)},
+            {lab: (float(v), u) for lab, v, u in zip(d.q_labels, d.dq[j], qu)},
+            int(np.asarray(d.rank_q)[j])))
+    return tuple(out)
 
 
 def _ascending(a: np.ndarray) -> np.ndarray:
@@ -93,7 +135,7 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
     """
     from ..assemble.workspace import evaluate
     from ..compare import principal_compliances
-    from ..errors import KinematicsError
+    from ..errors import KinematicsError, SolverError
 
     assembly: dict = {}
     workspace: dict = {}
@@ -101,22 +143,33 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
     for i, (e, lm) in enumerate(jobs):
         _tick(progress, f"assemble {e.name} with {lm} links", i / max(len(jobs), 1))
         machine = build_machine(study, e, links, lm)
-        pts = np.array([study.postures[p] for p in e.postures])
+        described = e.type == "chains"
+        pts = (e.chains.point[None] if described else np.array([study.postures[p] for p in e.postures]))
         try:
-            res = evaluate(machine, pts)
-        except KinematicsError as exc:
-            raise KinematicsError(f"{study.source}: manipulators.{e.name} (postures {', '.join(e.postures)}): "
-                                  f"{exc}") from None
+            res = evaluate(machine, pts, wrench=study.wrench)
+        except (KinematicsError, SolverError) as exc:
+            raise type(exc)(f"{study.source}: manipulators.{e.name} (postures {', '.join(e.postures)}): "
+                            f"{_one_line(exc)}") from None
+        chains = machine.chains(pts) if study.wrench is not None else ()
         ms = res.stiffness
         per = {}
         for j, pn in enumerate(e.postures):
             C = np.asarray(ms.C[j], float)
+            dfl = None if res.deflection is None else np.asarray(res.deflection[j], float)
             per[pn] = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, principal_compliances(C),
-                                    int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]))
+                                    int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]),
+                                    np.asarray(ms.soft_direction[j], float), study.wrench, dfl,
+                                    _chain_responses(res, chains, j) if study.wrench is not None else ())
         assembly.setdefault(e.name, {})[lm] = per
-        workspace.setdefault(e.name, {})[lm] = workspace_maps(machine, study.workspace) if maps else {}
+        # workspace maps need inverse kinematics: a described machine has its one posture only
+        workspace.setdefault(e.name, {})[lm] = (workspace_maps(machine, study.workspace)
+                                                if maps and not described else {})
     _tick(progress, "assemble", 1.0)
     return assembly, workspace
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
 
 
 def reference_rows(study: Study, assembly) -> tuple:

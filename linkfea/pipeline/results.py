@@ -49,6 +49,14 @@ class PostureResult:
         :class:`linkfea.compare.Principal` of ``C``.
     rank, condition, singular
         Of ``K`` (as reported by the assembly).
+    soft_direction
+        (6,) unit twist of the smallest (length-scaled) eigenvalue of ``K``, or ``None``.
+    wrench
+        (6,) the study's ``[load] wrench`` (N, N·mm, world frame, about ``point``), or ``None``.
+    deflection
+        (6,) platform twist ``C · wrench`` (mm, rad), or ``None`` without a wrench.
+    chains
+        :class:`ChainResponse` per chain under ``wrench`` (empty without a wrench).
     """
 
     posture: str
@@ -59,6 +67,37 @@ class PostureResult:
     rank: int = 6
     condition: float = float("nan")
     singular: bool = False
+    soft_direction: np.ndarray | None = None
+    wrench: np.ndarray | None = None
+    deflection: np.ndarray | None = None
+    chains: tuple = ()
+
+
+@dataclass(frozen=True, eq=False)
+class ChainResponse:
+    """One chain of a manipulator under the study's wrench at one posture (the information after eq. 9).
+
+    Attributes
+    ----------
+    name
+        The chain's name (e.g. ``"puu chain x"``).
+    wrench
+        (6,) the wrench this chain carries at the platform point (world; N, N·mm).
+    spring_deflections
+        Virtual-spring deflection per label (``"act:q"``, ``"foot:dx"``, ...), in the springs' local
+        frames: ``{label: (value, unit)}``, unit ``"mm"`` or ``"rad"``.
+    passive_motions
+        Passive-joint motion per label (``"u1a:q"``; ``"...:free0"`` a free direction of a singular
+        spring, a unit-twist coordinate): ``{label: (value, unit)}``.
+    rank_q
+        Rank of the chain's J_q.
+    """
+
+    name: str
+    wrench: np.ndarray
+    spring_deflections: Mapping[str, tuple]
+    passive_motions: Mapping[str, tuple]
+    rank_q: int
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,7 +15,11 @@ Study file
                   actuator_stiffness, parallelogram ("numeric"|"analytic"),
                   link_models (optional subset), postures (optional subset of [postures]),
                   [manipulators.NAME.geometry] overrides
+                  or type = "chains": [[manipulators.NAME.chains]] tables of chain elements
+                  (linkfea.pipeline.chains), posture_name, link_models
     [postures]    NAME = [x, y, z] (mm, world frame)
+    [load]        wrench = [Fx, Fy, Fz, Mx, My, Mz] (N, N·mm, world frame, about the platform
+                  point; default none): deflections, spring deflections, passive motions
     [workspace]   diagonal = {start, stop, points}; slice = {axis, value, range, points}
     [reference]   table = "path.toml" (the paper's Table I)
     [outputs]     plots = true|false
@@ -48,7 +52,7 @@ DEFAULT_SEGMENTS = 4
 #: The default study file and output root.
 DEFAULT_PIPELINE = "pipelines/orthoglide.toml"
 
-_SECTIONS = ("study", "fea", "links", "manipulators", "postures", "workspace", "reference", "outputs")
+_SECTIONS = ("study", "fea", "links", "manipulators", "postures", "load", "workspace", "reference", "outputs")
 _FEA_KEYS = ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force")
 _LINK_KEYS = ("geometry", "models", "multibeam_segments", "compliance", "stiffness")
 _MANIP_KEYS = ("type", "foot", "leg", "actuator_stiffness", "parallelogram", "geometry", "link_models", "postures")
@@ -94,6 +98,7 @@ class ManipulatorEntry:
     link_models: tuple[str, ...]
     postures: tuple[str, ...]  # names of the postures evaluated (default: all)
     table: Mapping[str, Any]  # the raw table, for the assembly stage
+    chains: Any = None  # type "chains": its linkfea.pipeline.chains.ChainsDescription
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,6 +129,9 @@ class Study:
         The parsed file (for the assembly stage, which reads its own sections).
     notes
         ``[study] notes``: the study's assumptions, printed in the report.
+    wrench
+        ``[load] wrench``: (6,) ``[Fx, Fy, Fz, Mx, My, Mz]`` (N, N·mm) at the platform point,
+        world frame, or ``None``.
     """
 
     name: str
@@ -139,13 +147,14 @@ class Study:
     plots: bool
     raw: Mapping[str, Any]
     notes: tuple[str, ...] = ()
+    wrench: np.ndarray | None = None
 
 
 def manipulator_types() -> tuple[str, ...]:
     """Valid manipulator types (the registry :data:`linkfea.assemble.manipulators.MANIPULATORS`)."""
     from ..assemble.manipulators import MANIPULATORS
 
-    return tuple(MANIPULATORS)
+    return (*MANIPULATORS, "chains")
 
 
 def _study_section(raw, src):
@@ -229,6 +238,8 @@ def _roles(mtype: str) -> tuple[str, ...]:
 def _manip_entry(name, t, src, links: Mapping[str, LinkEntry], types, postures) -> ManipulatorEntry:
     fld = f"manipulators.{name}"
     t = _table(t, src, fld)
+    if t.get("type") == "chains":
+        return _chains_entry(name, t, src, links)
     _keys(t, _MANIP_KEYS, src, fld)
     mtype = t.get("type")
     if mtype not in types:
@@ -250,7 +261,21 @@ def _manip_entry(name, t, src, links: Mapping[str, LinkEntry], types, postures) 
                        src, f"{fld}.parallelogram")
     if "geometry" in t:
         _table(t["geometry"], src, f"{fld}.geometry")
-    # link models: those every role's link has; a single-model (explicit) link fits any model
+    common = _link_models(t, roles, links, src, fld)
+    pn = t.get("postures", list(postures))
+    if not isinstance(pn, list) or not pn:
+        raise _err(f"{pn!r}: must be a non-empty list of posture names from {_choices(postures)}", src,
+                   f"{fld}.postures")
+    for p in pn:
+        if p not in postures:
+            raise _err(f"{p!r}: unknown posture; valid postures: {_choices(postures)}", src, f"{fld}.postures")
+    return ManipulatorEntry(name, mtype, MappingProxyType(roles), tuple(common), tuple(dict.fromkeys(pn)),
+                            MappingProxyType(dict(t)))
+
+
+def _link_models(t, roles: Mapping[str, str], links: Mapping[str, LinkEntry], src, fld) -> list[str]:
+    """Link models of a manipulator: those every link of it has (a single-model explicit link fits any),
+    or the subset ``link_models`` of them; ``["explicit"]`` when it uses no study link."""
     per_role = [links[ln].models for ln in roles.values()]
     multi = [ms for ms in per_role if not (len(ms) == 1 and ms[0] == "explicit")]
     if multi:
@@ -270,20 +295,49 @@ def _manip_entry(name, t, src, links: Mapping[str, LinkEntry], types, postures) 
     if not common:
         raise _err(f"its links share no link model ({', '.join(f'{r}={ln}' for r, ln in roles.items())})",
                    src, fld)
-    pn = t.get("postures", list(postures))
-    if not isinstance(pn, list) or not pn:
-        raise _err(f"{pn!r}: must be a non-empty list of posture names from {_choices(postures)}", src,
-                   f"{fld}.postures")
-    for p in pn:
-        if p not in postures:
-            raise _err(f"{p!r}: unknown posture; valid postures: {_choices(postures)}", src, f"{fld}.postures")
-    return ManipulatorEntry(name, mtype, MappingProxyType(roles), tuple(common), tuple(dict.fromkeys(pn)),
-                            MappingProxyType(dict(t)))
+    return common
 
 
-def _postures(raw, src) -> dict[str, np.ndarray]:
+def _chains_entry(name, t, src, links: Mapping[str, LinkEntry]) -> ManipulatorEntry:
+    """A ``type = "chains"`` manipulator (:mod:`linkfea.pipeline.chains`): one posture, the described one."""
+    from .chains import CHAINS_KEYS, DEFAULT_POSTURE_NAME, check_chains
+
+    fld = f"manipulators.{name}"
+    for k in t:
+        if k not in CHAINS_KEYS:
+            hint = (" (a chains manipulator has one posture, the one described: name it with posture_name)"
+                    if k == "postures" else "")
+            raise _err(f"unknown key {k!r} for type \"chains\"; valid keys: {_choices(CHAINS_KEYS)}{hint}", src,
+                       f"{fld}.{k}")
+    if "chains" not in t:
+        raise _err(f"missing: a chains manipulator needs [[{fld}.chains]] tables", src, f"{fld}.chains")
+    desc = check_chains(name, t["chains"], src, list(links))
+    pname = t.get("posture_name", DEFAULT_POSTURE_NAME)
+    if not isinstance(pname, str) or not pname.strip():
+        raise _err(f"{pname!r}: must be a non-empty string", src, f"{fld}.posture_name")
+    common = _link_models(t, desc.roles, links, src, fld)
+    return ManipulatorEntry(name, "chains", desc.roles, tuple(common), (pname,), MappingProxyType(dict(t)), desc)
+
+
+def _load(raw, src) -> np.ndarray | None:
+    """``[load] wrench = [Fx, Fy, Fz, Mx, My, Mz]`` (N, N·mm) or ``None``."""
+    ld = _table(raw.get("load", {}), src, "load")
+    _keys(ld, ("wrench",), src, "load")
+    if "wrench" not in ld:
+        return None
+    w = ld["wrench"]
+    ok = isinstance(w, list) and len(w) == 6 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                       for v in w)
+    a = np.array(w, dtype=float) if ok else None
+    if a is None or not np.all(np.isfinite(a)):
+        raise _err(f"{w!r}: must be [Fx, Fy, Fz, Mx, My, Mz], six finite numbers (N, N*mm; world frame, "
+                   f"about the platform point)", src, "load.wrench")
+    return a
+
+
+def _postures(raw, src, required: bool = True) -> dict[str, np.ndarray]:
     p = _table(raw.get("postures", {}), src, "postures")
-    if not p:
+    if not p and required:
         raise _err("at least one posture NAME = [x, y, z] (mm) is needed", src, "postures")
     out = {}
     for k, v in p.items():
@@ -352,11 +406,14 @@ def load_study(path: str | os.PathLike) -> Study:
     if not lt:
         raise _err("at least one [links.NAME] table is needed", src, "links")
     links = {n: _link_entry(n, t, src, base) for n, t in lt.items()}
-    postures = _postures(raw, src)
     types = manipulator_types()
     mt = _table(raw.get("manipulators", {}), src, "manipulators")
+    # a study of chains manipulators only needs no [postures]: each has its described posture
+    only_chains = bool(mt) and all(isinstance(t, Mapping) and t.get("type") == "chains" for t in mt.values())
+    postures = _postures(raw, src, required=not only_chains)
     manips = {n: _manip_entry(n, t, src, links, types, postures) for n, t in mt.items()}
     workspace = _workspace(raw, src)
+    wrench = _load(raw, src)
     ref = _table(raw.get("reference", {}), src, "reference")
     _keys(ref, ("table",), src, "reference")
     ref_path = table = None
@@ -374,4 +431,5 @@ def load_study(path: str | os.PathLike) -> Study:
     if not isinstance(plots, bool):
         raise _err(f"{plots!r}: must be true or false", src, "outputs.plots")
     return Study(name, title, src, MappingProxyType(fea), MappingProxyType(links), MappingProxyType(manips),
-                 MappingProxyType(postures), MappingProxyType(workspace), table, ref_path, plots, raw, notes)
+                 MappingProxyType(postures), MappingProxyType(workspace), table, ref_path, plots, raw, notes,
+                 wrench)

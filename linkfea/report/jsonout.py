@@ -15,11 +15,16 @@ workspace).  Top-level keys::
                          generalised_eigenvalues, worst_load_scaled, worst_principal_error,
                          worst_diagonal_error, relative_error, normalised_error,
                          principal_compliance_error{translational,rotational}}}},
-    manipulators{MANIP: {type, links{foot,leg}, link_models,
+    load{wrench, frame, units} | null,
+    manipulators{MANIP: {type, links{ROLE: LINK}, link_models, [chains (type "chains")],
                          results{LINK_MODEL: {POSTURE: {point, stiffness, compliance,
                               principal_compliances{translational{values,directions},
                                                     rotational{values,directions}},
-                              rank, condition_number, singular}}}}},
+                              rank, condition_number, singular, soft_direction,
+                              [deflection, chains{CHAIN: {wrench, spring_deflections{LABEL: {value, unit}},
+                                                          passive_motions{LABEL: {value, unit}},
+                                                          rank_q}}]   (with a [load] wrench)
+                         }}}}},
     table1[{manipulator, type, link_model, posture, quantity, computed, paper, ratio}],
     rotational_ratio[{puu, prpar, link_model, posture, ratio, paper}],
     workspace{MANIP: {LINK_MODEL: {diagonal|slice: {points, translational, rotational, valid,
@@ -53,7 +58,14 @@ UNITS = {
     "translational_compliance": "mm/N",
     "rotational_compliance": "rad/(N*mm)",
     "point": "mm, world frame",
+    "stiffness": "inverse of the compliance: N/mm, N, N*mm/rad",
+    "twist": "dx, dy, dz [mm], rx, ry, rz [rad]",
+    "wrench": "Fx, Fy, Fz [N], Mx, My, Mz [N*mm], world frame, about the platform point",
 }
+
+#: Name and version of the ``linkfea assemble --json`` document (the ``manipulators`` records of
+#: ``results.json`` with the study, units, postures and load).
+ASSEMBLY_SCHEMA = "linkfea.assembly"
 
 
 def plain(x: Any) -> Any:
@@ -101,6 +113,68 @@ def _comparison(c) -> dict:
     }
 
 
+def _labelled(d) -> dict:
+    return {lab: {"value": v, "unit": u} for lab, (v, u) in d.items()}
+
+
+def posture_record(pr) -> dict:
+    """The record of one :class:`linkfea.pipeline.PostureResult` (a manipulator, link model and posture)."""
+    rec = {
+        "point": pr.point,
+        "stiffness": pr.K,
+        "compliance": pr.C,
+        "principal_compliances": _principal(pr.principal, True),
+        "rank": pr.rank,
+        "condition_number": pr.condition,
+        "singular": pr.singular,
+        "soft_direction": pr.soft_direction,
+    }
+    if pr.deflection is not None:
+        rec["deflection"] = pr.deflection
+        rec["chains"] = {
+            c.name: {"wrench": c.wrench, "spring_deflections": _labelled(c.spring_deflections),
+                     "passive_motions": _labelled(c.passive_motions), "rank_q": c.rank_q}
+            for c in pr.chains
+        }
+    return rec
+
+
+def manipulator_records(study, assembly) -> dict:
+    """``manipulators{MANIP: {type, links, link_models, [chains], results{LINK_MODEL: {POSTURE: record}}}}``."""
+    manips = {}
+    for name, entry in study.manipulators.items():
+        res = assembly.get(name, {})
+        manips[name] = {
+            "type": entry.type,
+            "links": dict(entry.links),
+            "link_models": list(entry.link_models),
+            "results": {lm: {pn: posture_record(pr) for pn, pr in per_p.items()} for lm, per_p in res.items()},
+        }
+        if entry.type == "chains":
+            manips[name]["chains"] = [c["name"] for c in entry.chains.chains]
+    return manips
+
+
+def load_record(study) -> dict | None:
+    """``load``: the study's ``[load] wrench`` or ``None``."""
+    if study.wrench is None:
+        return None
+    return {"wrench": study.wrench, "frame": "world, about the platform point", "units": UNITS["wrench"]}
+
+
+def assembly_document(study, assembly) -> dict:
+    """The ``linkfea assemble --json`` document: the assembly records of ``results.json``."""
+    return plain({
+        "schema": ASSEMBLY_SCHEMA,
+        "schema_version": SCHEMA_VERSION,
+        "study": {"name": study.name, "title": study.title, "source": str(study.source)},
+        "units": UNITS,
+        "postures": dict(study.postures),
+        "load": load_record(study),
+        "manipulators": manipulator_records(study, assembly),
+    })
+
+
 def _map(wm) -> dict:
     d = {"points": wm.points, "translational": wm.translational, "rotational": wm.rotational, "valid": wm.valid}
     if wm.kind == "diagonal":
@@ -128,29 +202,7 @@ def to_dict(result) -> dict:
         for ln, per in result.links.items()
     }
     comps = {ln: {m: _comparison(c) for m, c in per.items()} for ln, per in result.comparisons.items()}
-    manips = {}
-    for name, entry in st.manipulators.items():
-        res = result.assembly.get(name, {})
-        manips[name] = {
-            "type": entry.type,
-            "links": dict(entry.links),
-            "link_models": list(entry.link_models),
-            "results": {
-                lm: {
-                    pn: {
-                        "point": pr.point,
-                        "stiffness": pr.K,
-                        "compliance": pr.C,
-                        "principal_compliances": _principal(pr.principal, True),
-                        "rank": pr.rank,
-                        "condition_number": pr.condition,
-                        "singular": pr.singular,
-                    }
-                    for pn, pr in per_p.items()
-                }
-                for lm, per_p in res.items()
-            },
-        }
+    manips = manipulator_records(st, result.assembly)
     table1 = [
         {
             "manipulator": r.manipulator,
@@ -179,6 +231,7 @@ def to_dict(result) -> dict:
         "postures": dict(st.postures),
         "links": links,
         "link_comparisons": comps,
+        "load": load_record(st),
         "manipulators": manips,
         "table1": table1,
         "rotational_ratio": ratios,
