@@ -190,7 +190,7 @@ def _manipulator_section(result) -> list:
                              str(pr.rank), fmt(pr.condition, 2)))
         out.append(Table(("link model", "posture", "t1 mm/N", "t2", "t3", "r1 rad/(N·mm)", "r2", "r3", "rank",
                           "cond"), tuple(rows),
-                         f"{mn} ({entry.type}; foot = {entry.links['foot']}, leg = {entry.links['leg']})"))
+                         f"{mn} ({'; '.join([entry.type, *(f'{r} = {ln}' for r, ln in entry.links.items())])})"))
     return out
 
 
