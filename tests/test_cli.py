@@ -310,3 +310,138 @@ def test_assemble_and_run_report_bad_study_in_one_line(tmp_path):
         assert r.exit_code == 2, r.output
         assert r.stderr.startswith(f"error: {bad}: ") and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+# -- linkfea assemble --json ----------------------------------------------------------------------
+
+WRENCH = [10.0, -20.0, 30.0, 1000.0, -500.0, 250.0]  # N, N*mm
+
+
+@pytest.fixture(scope="module")
+def explicit_assembly(tmp_path_factory):
+    """`linkfea assemble --json` of a study with explicit links (3-PUU, 3-PRPaR, three postures, a wrench)."""
+    from test_pipeline import explicit_study
+
+    d = tmp_path_factory.mktemp("assemble")
+    study = explicit_study(d, extra=f"\n[load]\nwrench = {WRENCH}\n")
+    out = d / "assembly.json"
+    r = runner.invoke(app, ["assemble", str(study), "--json", str(out)])
+    return study, r, out
+
+
+def test_assemble_json_records(explicit_assembly):
+    import numpy as np
+
+    study, r, out = explicit_assembly
+    assert r.exit_code == 0, r.output
+    assert "puu" in r.stdout and "Q1" in r.stdout  # the summary table
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "linkfea.assembly" and doc["schema_version"] == 1
+    assert doc["load"]["wrench"] == WRENCH
+    assert set(doc["manipulators"]) == {"puu", "ortho"}
+    w = np.array(WRENCH)
+    for name, m in doc["manipulators"].items():
+        assert m["type"] in ("puu", "orthoglide") and m["links"] == {"foot": "foot", "leg": "limb" if name == "puu"
+                                                                      else "bar"}
+        assert set(m["results"]) == {"explicit"}
+        per = m["results"]["explicit"]
+        assert set(per) == {"Q0", "Q1", "Q2"}
+        for pn, rec in per.items():
+            K, C = np.array(rec["stiffness"]), np.array(rec["compliance"])
+            assert K.shape == C.shape == (6, 6)
+            assert rec["rank"] == 6 and rec["singular"] is False and rec["condition_number"] > 1
+            # regular posture: K C = I; round-off of a 6x6 inverse with scaled condition < 1e6,
+            # checked in the unit-free form D^-1 (K C - I) D with D = sqrt(diag C)
+            d = np.sqrt(np.diag(C))
+            assert np.abs((K @ C - np.eye(6)) * d[None, :] / d[:, None]).max() < 1e-8
+            assert np.abs(C - C.T).max() <= 1e-12 * np.abs(C).max()  # symmetric to round-off
+            # the deflection is C w (independent product)
+            assert np.allclose(rec["deflection"], C @ w, rtol=1e-9, atol=1e-12 * np.abs(C @ w).max())
+            for q in ("translational", "rotational"):
+                p = rec["principal_compliances"][q]
+                V = np.array(p["directions"])  # rows = unit eigenvectors of the 3x3 block
+                blk = C[:3, :3] if q == "translational" else C[3:, 3:]
+                assert np.allclose(V @ V.T, np.eye(3), atol=1e-9)
+                assert np.allclose(V @ blk @ V.T, np.diag(p["values"]), atol=1e-9 * np.abs(blk).max())
+            assert len(rec["soft_direction"]) == 6
+            # per chain: the three chains, their wrenches add up to the applied one (statics)
+            chains = rec["chains"]
+            assert len(chains) == 3
+            total = sum(np.array(c["wrench"]) for c in chains.values())
+            assert np.allclose(total, w, rtol=1e-8, atol=1e-8 * np.abs(w).max())
+            for c in chains.values():
+                sd, pm = c["spring_deflections"], c["passive_motions"]
+                assert "act:q" in sd and sd["act:q"]["unit"] == "mm"
+                assert {"foot:dx", "foot:rz"} <= set(sd) and sd["foot:rx"]["unit"] == "rad"
+                assert all(set(v) == {"value", "unit"} for v in (*sd.values(), *pm.values()))
+                assert pm and isinstance(c["rank_q"], int)
+
+
+def test_assemble_json_is_the_results_json_record(explicit_assembly, tmp_path):
+    """`linkfea run` writes the same manipulator records into results.json (one serialiser)."""
+    study, r, out = explicit_assembly
+    r2 = runner.invoke(app, ["run", str(study), "--out", str(tmp_path / "o")])
+    assert r2.exit_code == 0, r2.output
+    res = json.loads((tmp_path / "o" / "results.json").read_text())
+    doc = json.loads(out.read_text())
+    assert res["load"] == doc["load"]
+    assert res["manipulators"] == doc["manipulators"]
+
+
+def test_assemble_json_to_stdout_keeps_the_summary_off_stdout(explicit_assembly):
+    study, _, out = explicit_assembly
+    r = runner.invoke(app, ["assemble", str(study), "--json", "-"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)  # stdout is the JSON alone
+    assert doc["manipulators"] == json.loads(out.read_text())["manipulators"]
+    assert "principal translational" in r.stderr
+
+
+def test_assemble_bad_study_with_json_one_line_exit_2_nothing_written(tmp_path):
+    bad = tmp_path / "study.toml"
+    bad.write_text('[study]\nname = "b"\n[links.a]\ncompliance = 1\n')
+    out = tmp_path / "a.json"
+    r = runner.invoke(app, ["assemble", str(bad), "--json", str(out)])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {bad}: links.a.compliance: ")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("wrench, fragment", [("[1.0, 2.0]", "[1.0, 2.0]"), ('"heavy"', "'heavy'"),
+                                              ("[1, 2, 3, 4, 5, true]", "six finite numbers"),
+                                              ("[1, 2, 3, 4, 5, nan]", "six finite numbers")],
+                         ids=["five-numbers", "string", "bool", "nan"])
+def test_assemble_bad_wrench_one_line_exit_2(tmp_path, wrench, fragment):
+    from test_pipeline import explicit_study
+
+    study = explicit_study(tmp_path, extra=f"\n[load]\nwrench = {wrench}\n")
+    r = runner.invoke(app, ["assemble", str(study), "--json", str(tmp_path / "a.json")])
+    assert r.exit_code == 2, r.output
+    line = r.stderr.strip()
+    assert "\n" not in line and line.startswith(f"error: {study}: load.wrench: ") and fragment in line
+    assert not (tmp_path / "a.json").exists()
+
+
+def test_assemble_posture_outside_workspace_exit_1_one_line(tmp_path):
+    from test_pipeline import explicit_study
+
+    study = explicit_study(tmp_path, postures={"far": [0.0, 400.0, 0.0]})
+    r = runner.invoke(app, ["assemble", str(study), "--json", str(tmp_path / "a.json")])
+    assert r.exit_code == 1, r.output
+    line = r.stderr.strip()
+    assert "\n" not in line and line.startswith("error: ") and "manipulators.puu" in line and "far" in line
+
+
+def test_assemble_custom_chains_example(tmp_path):
+    """The shipped chains example through the CLI: exit 0, its one posture, the chains' records."""
+    from pathlib import Path
+
+    ex = Path(__file__).resolve().parents[1] / "pipelines" / "custom_chains.toml"
+    out = tmp_path / "c.json"
+    r = runner.invoke(app, ["assemble", str(ex), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    m = json.loads(out.read_text())["manipulators"]["planar"]
+    assert m["type"] == "chains" and m["chains"] == ["x", "y"] and m["links"] == {"x.bar": "bar", "y.bar": "bar"}
+    rec = m["results"]["beam"]["home"]
+    assert set(rec["chains"]) == {"x", "y"} and rec["chains"]["x"]["passive_motions"]["pin:q"]["unit"] == "rad"

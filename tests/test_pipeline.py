@@ -388,3 +388,39 @@ def test_assemble_without_maps_gives_the_same_postures(tmp_path):
     for m in a1:
         for p in a1[m]["explicit"]:
             assert np.array_equal(a1[m]["explicit"][p].C, a2[m]["explicit"][p].C)
+
+
+# ----------------------------------------------------------------------------- [load] wrench
+
+
+def test_load_section_unknown_key_one_line(tmp_path):
+    f = explicit_study(tmp_path, extra="\n[load]\nforce = [1.0, 0.0, 0.0]\n")
+    with pytest.raises(InputError) as ei:
+        pipeline.load_study(f)
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith(f"{f}: load.force: ") and "wrench" in msg
+
+
+def test_without_a_wrench_no_deflection_records(tmp_path):
+    from linkfea.report import jsonout
+
+    st = pipeline.load_study(explicit_study(tmp_path))
+    assert st.wrench is None
+    assembly, _ = pipeline.assemble_study(st, pipeline.resolve_links(st, cache=False), maps=False)
+    pr = assembly["puu"]["explicit"]["Q0"]
+    assert pr.deflection is None and pr.chains == ()
+    rec = jsonout.posture_record(pr)
+    assert "deflection" not in rec and "chains" not in rec
+    assert jsonout.assembly_document(st, assembly)["load"] is None
+
+
+def test_wrench_deflection_is_c_times_wrench(tmp_path):
+    w = np.array([5.0, 6.0, -7.0, 80.0, -90.0, 100.0])
+    st = pipeline.load_study(explicit_study(tmp_path, extra=f"\n[load]\nwrench = {w.tolist()}\n"))
+    assert np.array_equal(st.wrench, w)
+    assembly, _ = pipeline.assemble_study(st, pipeline.resolve_links(st, cache=False), maps=False)
+    for per in assembly.values():
+        for pr in per["explicit"].values():
+            # independent product C w; the chains' wrenches add up to w (equilibrium of the platform)
+            assert np.allclose(pr.deflection, pr.C @ w, rtol=1e-9, atol=1e-12)
+            assert np.allclose(sum(c.wrench for c in pr.chains), w, rtol=1e-8, atol=1e-8 * np.abs(w).max())
