@@ -253,7 +253,10 @@ def export_chains(chains, springs_to_links):
                     d["stiffness"] = float(e.stiffness)
                 els.append(d)
             elif isinstance(e, Spring):
-                els.append({"type": "spring", "name": e.name, "link": springs_to_links[e.name]})
+                if springs_to_links.get(e.name) is None:  # kept as given (replaced by the caller)
+                    els.append({"type": "spring", "name": e.name, "stiffness": np.asarray(e.stiffness).tolist()})
+                else:
+                    els.append({"type": "spring", "name": e.name, "link": springs_to_links[e.name]})
             else:  # pragma: no cover
                 raise TypeError(e)
         out.append({"name": ch.name, "elements": els})
@@ -309,6 +312,54 @@ def test_builtin_puu_described_as_chains_gives_the_same_stiffness(tmp_path):
     assert np.allclose(b.deflection, a.deflection, rtol=1e-8, atol=1e-12)
     assert dict(st.manipulators["described"].links) == {
         f"puu chain {c}.{s}": ln for c in "xyz" for s, ln in (("foot", "foot"), ("leg", "limb"))}
+
+
+def test_builtin_orthoglide_with_a_parallelogram_element_naming_its_bar(tmp_path):
+    """The Orthoglide's chains written out with each leg as ONE ``parallelogram`` element, ``bar = "bar"``:
+    the same K_m as the built-in machine (its numeric parallelogram model) at a generic posture."""
+    from linkfea.assemble.manipulators import build
+
+    foot = coupled(cf.cantilever_compliance(110.0, 70e3, 70e3 / 2.66, 320.0, 1e4, 1e5, 3e3), seed=11)
+    bar = steel_bar(310.25, 12.0, 16.0, E=70e3, nu=0.33)
+    point = [-20.0, 30.0, 10.0]
+    machine = build("orthoglide", foot_compliance=foot, leg_compliance=bar, actuator_stiffness=4.0e3,
+                    parallelogram="numeric")
+    ik = machine.inverse_kinematics([point])
+    chains = machine.chains_from_ik(ik)
+    described = []
+    for i, (ch, d) in enumerate(zip(chains, export_chains(chains, {"foot": "foot", "plg": None}))):
+        names = [e["name"] for e in d["elements"]]
+        a, b = names.index("r1"), names.index("r2")  # the parallelogram's elements lie between r1 and r2
+        plg = {"type": "parallelogram", "name": "plg", "bar": "bar", "length": machine.leg_length,
+               "width": machine.parallelogram_width, "q": float(ik.passive[0, i, 1]), "model": "numeric"}
+        d["elements"] = d["elements"][:a + 1] + [plg] + d["elements"][b:]
+        described.append(d)
+    text = textwrap.dedent(f"""
+        [study]
+        name = "ortho_as_chains"
+        [links.foot]
+        compliance = {mat(foot)}
+        [links.bar]
+        compliance = {mat(bar)}
+        [manipulators.ortho]
+        type = "orthoglide"
+        foot = "foot"
+        leg = "bar"
+        actuator_stiffness = 4.0e3
+        parallelogram = "numeric"
+        [manipulators.described]
+        type = "chains"
+        posture_name = "P"
+        [postures]
+        P = {point}
+        """) + chains_toml("described", described)
+    f = tmp_path / "ortho_as_chains.toml"
+    f.write_text(text)
+    st, _, assembly, _ = assemble(f)
+    a, b = assembly["ortho"]["explicit"]["P"], assembly["described"]["explicit"]["P"]
+    assert np.allclose(b.point, point, atol=1e-9)
+    assert normalised_error(b.K, a.K) < 1e-9 and normalised_error(b.C, a.C) < 1e-9
+    assert st.manipulators["described"].links["orthoglide chain y.plg"] == "bar"
 
 
 # ----------------------------------------------------------------------------- bad input
