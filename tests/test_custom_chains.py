@@ -426,3 +426,16 @@ def test_good_chains_load(tmp_path):
     e = st.manipulators["m"]
     assert e.type == "chains" and e.postures == ("as described",) and e.link_models == ("explicit",)
     assert dict(e.links) == {"a.spring1": "bar"}
+
+
+def test_a_chain_without_springs_is_one_error_naming_the_manipulator(tmp_path):
+    from linkfea.errors import SolverError
+
+    f = tmp_path / "rigid.toml"
+    f.write_text(GOOD_HEAD + '[manipulators.m]\ntype = "chains"\n' + GOOD_CHAIN
+                 + chain_b(PRISM, 'type = "revolute"\naxis = "z"'))  # chain b: no 6-dof spring
+    st = pipeline.load_study(f)  # valid as a description ...
+    with pytest.raises(SolverError) as ei:  # ... but its stiffness is infinite in 5 directions
+        pipeline.assemble_study(st, pipeline.resolve_links(st, cache=False), maps=False)
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith(f"{f}: manipulators.m ") and "'b'" in msg, msg

@@ -18,9 +18,11 @@ the reference table and the outputs.  :func:`run` chains the stages:
    and ``provenance.json``, built in a temporary folder next to the output folder and
    moved into place only when complete (nothing half-written).
 
-Modules: :mod:`.studyfile` (parsing, validation), :mod:`.links` (link stage),
-:mod:`.machines` (assembly stage), :mod:`.results` (frozen results); this module chains
-them and writes the outputs.
+Modules: :mod:`.studyfile` (parsing, validation), :mod:`.chains` (manipulators described as
+chains, ``type = "chains"``), :mod:`.links` (link stage), :mod:`.machines` (assembly stage),
+:mod:`.results` (frozen results); this module chains them and writes the outputs.  With a
+``[load] wrench`` the assembly also gives the deflection and, per chain, the spring deflections
+and passive-joint motions.
 
 The study-file schema is documented in :mod:`linkfea.pipeline.studyfile` and ``docs/study-files.md``.
 """
@@ -40,7 +42,7 @@ from typing import Any, Mapping
 from ..paths import repo_root
 from .links import Progress, _tick, compare_links, resolve_links
 from .machines import assemble_study, build_machine, reference_rows, rotational_ratios, workspace_maps
-from .results import LinkModelResult, PostureResult, RatioRow, StudyResult, WorkspaceMap
+from .results import ChainResponse, LinkModelResult, PostureResult, RatioRow, StudyResult, WorkspaceMap
 from .studyfile import _fea_section as check_fea
 from .studyfile import (DEFAULT_GEOMETRY_MODELS, DEFAULT_PIPELINE, DEFAULT_SEGMENTS, LINK_MODELS,
                         PARALLELOGRAM_MODELS, LinkEntry, ManipulatorEntry, Study, load_study, manipulator_types)
@@ -48,7 +50,7 @@ from .studyfile import (DEFAULT_GEOMETRY_MODELS, DEFAULT_PIPELINE, DEFAULT_SEGME
 logger = logging.getLogger(__name__)
 
 __all__ = [
-    "DEFAULT_GEOMETRY_MODELS", "DEFAULT_PIPELINE", "DEFAULT_SEGMENTS", "LINK_MODELS", "PARALLELOGRAM_MODELS",
+    "ChainResponse", "DEFAULT_GEOMETRY_MODELS", "DEFAULT_PIPELINE", "DEFAULT_SEGMENTS", "LINK_MODELS", "PARALLELOGRAM_MODELS",
     "LinkEntry", "LinkModelResult", "ManipulatorEntry", "PostureResult", "Progress", "RatioRow", "RunOutput",
     "Study", "StudyResult", "WorkspaceMap", "assemble_study", "build_machine", "compare_links",
     "default_out_dir", "load_study", "manipulator_types", "reference_rows", "resolve_links",

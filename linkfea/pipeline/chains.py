@@ -32,6 +32,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..assemble.chain import ELEMENT_TYPES
 from ..errors import InputError, KinematicsError
 from ._checks import _choices, _err
 
@@ -121,6 +122,8 @@ def _check_elements(els, src, fld, links) -> dict[str, str]:
         if not isinstance(e, Mapping):
             raise _err(f"{e!r}: must be a table", src, efld)
         typ = e.get("type")
+        if typ not in ELEMENT_TYPES:
+            continue  # chain_from_dict names the bad type and the valid ones
         for t, (ref, matrix) in _LINK_KEYS.items():
             if ref in e and typ != t:
                 raise _err(f"{ref!r} names a link only in a {t} element, not in a {typ!r} element", src,
