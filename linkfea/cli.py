@@ -369,14 +369,16 @@ def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.
             Path(json_out).write_text(text, encoding="utf-8")
     if quiet:
         return
+    loaded = study.wrench is not None
     rows = [("manipulator", "links", "posture", "principal translational, mm/N",
-             "principal rotational, rad/(N·mm)", "")]
+             "principal rotational, rad/(N·mm)", *(("deflection dx dy dz, mm",) if loaded else ()), "")]
     for man, by_model in assembly.items():
         for model, by_posture in by_model.items():
             for posture, r in by_posture.items():
                 p = r.principal
+                dfl = (" ".join(f"{v:+.3e}" for v in r.deflection[:3]),) if loaded else ()
                 rows.append((man, model, posture, " ".join(f"{v:.3e}" for v in p.translational),
-                             " ".join(f"{v:.3e}" for v in p.rotational), "singular" if r.singular else ""))
+                             " ".join(f"{v:.3e}" for v in p.rotational), *dfl, "singular" if r.singular else ""))
     _print_columns(rows, file=sys.stderr if json_out == "-" else None)
 
 

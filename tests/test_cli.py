@@ -334,7 +334,7 @@ def test_assemble_json_records(explicit_assembly):
 
     study, r, out = explicit_assembly
     assert r.exit_code == 0, r.output
-    assert "puu" in r.stdout and "Q1" in r.stdout  # the summary table
+    assert "puu" in r.stdout and "Q1" in r.stdout and "deflection" in r.stdout  # the summary table
     doc = json.loads(out.read_text())
     assert doc["schema"] == "linkfea.assembly" and doc["schema_version"] == 1
     assert doc["load"]["wrench"] == WRENCH
