@@ -90,10 +90,12 @@ def solver_backend(requested: str = "auto") -> str:
 
 #: linkfea's own modules whose code determines a computed compliance (relative to the package).
 RESULT_SOURCES = ("mesh.py", "solve.py", "fit.py", "shapes/*.py")
+#: linkfea's own modules whose code determines a beam or multi-beam model.
+MODEL_SOURCES = ("models/*.py", "shapes/*.py")
 
 
-def source_fingerprint(root: str | os.PathLike | None = None) -> str:
-    """sha256 over linkfea's result-determining source files (:data:`RESULT_SOURCES`).
+def source_fingerprint(root: str | os.PathLike | None = None, patterns: tuple[str, ...] = RESULT_SOURCES) -> str:
+    """sha256 over linkfea's result-determining source files (``patterns``, default :data:`RESULT_SOURCES`).
 
     An editable install keeps its version number while its code changes; this keys the
     cache on the code itself so that a changed mesher, solver, fit or family never serves
@@ -101,19 +103,19 @@ def source_fingerprint(root: str | os.PathLike | None = None) -> str:
     process, i.e. for the code this process runs.
     """
     if root is None:
-        return _package_fingerprint()
+        return _package_fingerprint(tuple(patterns))
     root = Path(root)
     h = hashlib.sha256()
-    for pattern in RESULT_SOURCES:
+    for pattern in patterns:
         for f in sorted(root.glob(pattern)):
             h.update(f.relative_to(root).as_posix().encode() + b"\0")
             h.update(f.read_bytes())
     return h.hexdigest()
 
 
-@functools.lru_cache(maxsize=1)
-def _package_fingerprint() -> str:
-    return source_fingerprint(Path(__file__).resolve().parent)
+@functools.lru_cache(maxsize=4)
+def _package_fingerprint(patterns: tuple[str, ...]) -> str:
+    return source_fingerprint(Path(__file__).resolve().parent, patterns)
 
 
 def library_versions(solver: str = "auto") -> dict[str, str | None]:

@@ -54,7 +54,7 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
 
 
 #: Version of the cached beam-model payloads (bump when the beam models change meaning).
-BEAM_CACHE_SCHEMA = 1
+BEAM_CACHE_SCHEMA = 2
 #: Libraries whose versions key the cached beam models.
 BEAM_KEY_LIBRARIES = ("linkfea", "sectionproperties", "trimesh", "shapely", "gmsh", "numpy", "scipy")
 
@@ -77,7 +77,7 @@ def _beam_store(cache):
 def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
     from importlib.metadata import PackageNotFoundError, version
 
-    from ..cache import key_of
+    from ..cache import MODEL_SOURCES, key_of, source_fingerprint
 
     vers = {}
     for d in BEAM_KEY_LIBRARIES:
@@ -85,6 +85,7 @@ def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
             vers[d] = version(d)
         except PackageNotFoundError:
             vers[d] = None
+    vers["linkfea-source"] = source_fingerprint(patterns=MODEL_SOURCES)  # an edited model never serves old numbers
     c = spec.canonical()
     return key_of({"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
                    "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
@@ -98,7 +99,8 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     t0 = time.perf_counter()
     E, nu = spec.material.E, spec.material.nu
     if model == "multibeam":
-        settings = {"segments": entry.multibeam_segments, "theory": "timoshenko"}
+        settings = {"segments": entry.multibeam_segments, "theory": "timoshenko", "placement": "features",
+                    "cuts": 3, "openings": True}
     else:
         settings = {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
     store = _beam_store(cache)
@@ -110,7 +112,9 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
 
         fam = family(spec.family)
         if model == "multibeam":
-            bm = models.multibeam(fam, dict(spec.params), E, nu, n=entry.multibeam_segments, theory="timoshenko")
+            bm = models.multibeam(fam, dict(spec.params), E, nu, n=settings["segments"], theory=settings["theory"],
+                                  placement=settings["placement"], cuts=settings["cuts"],
+                                  openings=settings["openings"])
         else:
             bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
         payload = {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
