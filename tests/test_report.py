@@ -8,6 +8,7 @@ diagonal as principal compliances; a model equal to 1.5 x FEA has a 50 % headlin
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -17,7 +18,7 @@ import pytest
 
 from linkfea import pipeline
 from linkfea.compare import principal_compliances
-from linkfea.report import build_document, html, jsonout, markdown, plots
+from linkfea.report import build_document, deflection, html, jsonout, markdown, plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -206,3 +207,147 @@ def test_write_outputs_is_atomic(study, tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         pipeline.write_outputs(res, fresh)
     assert not fresh.exists()
+
+
+# ----------------------------------------------------------------------------- deflection under the load
+#
+# A study with a [load] wrench gets the section "Deflection under the study's load". The synthetic
+# chains below are built so that their numbers are known by hand: each chain carries the whole
+# load w = [100, 0, 0, 0, 0, 0] N, its actuator (K_act = 4000 N/mm) deflects 0.01 mm
+# (work K dq² = 0.4 N·mm), its foot spring carries [100, 0, ...] N so deflects C_FOOT·f =
+# [1e-3, 0, ...] mm (work fᵀ C_FOOT f = 0.1 N·mm), its leg likewise C_LEG·f = [2e-3, 0, ...] mm
+# (0.2 N·mm). With the platform's dx = 0.007 mm the work wᵀt = 0.7 N·mm splits 4/7, 1/7, 2/7.
+# "mortho" has two identical chains, each carrying w/2 = [50, 0, ...] N, with a parallelogram spring
+# "plg" of no stiffness known to the report; dx = 0.01 mm: wᵀt = 1.0 N·mm, each chain's work is
+# 50 N x 0.01 mm = 0.5 N·mm = act 0.4 + foot 50² x 1e-5 = 0.025 + plg remainder 0.075 (7.5 %).
+
+K_ACT = 4000.0
+LOAD = [100.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+
+@pytest.fixture(scope="module")
+def loaded_study(study, tmp_path_factory):
+    text = study.source.read_text().replace('leg = "leg"\n', f'leg = "leg"\nactuator_stiffness = {K_ACT}\n')
+    text = text.replace("[postures]", f"[load]\nwrench = {LOAD}\n\n[postures]")
+    # a foot frame that is not symmetric for C_FOOT (x and y exchanged, up to sign): the spring
+    # deflections are then not in the chain's axes, which test_shares_of_real_chains_... needs
+    text = text.replace("[manipulators.mortho]", "[manipulators.mpuu.geometry]\n"
+                        "foot_frame = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\n\n[manipulators.mortho]")
+    f = tmp_path_factory.mktemp("loaded") / "loaded.toml"
+    f.write_text(text)
+    return pipeline.load_study(f)
+
+
+def _six(prefix, v):
+    return {f"{prefix}:{c}": (float(x), "mm" if c[0] == "d" else "rad")
+            for c, x in zip(("dx", "dy", "dz", "rx", "ry", "rz"), v)}
+
+
+def loaded_result(study):
+    res = synthetic_result(study)
+    f = np.array(LOAD)
+    act = {"act:q": (0.01, "mm")}
+    assembly = {}
+    for mn, dx, springs, passive, names in (
+            ("mpuu", 0.007, {**act, **_six("foot", C_FOOT @ f), **_six("leg", C_LEG @ f)},
+             {"u1a:q": (4.7e-4, "rad"), "u1b:q": (-5.6e-4, "rad")}, ("x",)),
+            ("mortho", 0.01, {**act, **_six("foot", C_FOOT @ f / 2), **_six("plg", [2.5e-3, 0, 0, 1e-4, 0, 0])},
+             {"r1:q": (4.3e-4, "rad"), "plg:free0": (-0.179, "free-direction coordinate")}, ("x", "y"))):
+        per = {}
+        for pn, rz in (("Q0", 0.0), ("Q1", 3e-5)):  # rz does no work under a pure force
+            pr = res.assembly[mn]["fea"][pn]
+            d = np.array([dx, 0, 0, 0, 0, rz])
+            chains = tuple(pipeline.ChainResponse(f"{mn} chain {c}", f / len(names), springs, passive, 4)
+                           for c in names)
+            per[pn] = dataclasses.replace(pr, wrench=f, deflection=d, chains=chains)
+        assembly[mn] = {"fea": per}
+    return dataclasses.replace(res, study=study, assembly=assembly)
+
+
+def test_spring_shares_split_the_work(loaded_study):
+    res = loaded_result(loaded_study)
+    sh = deflection.spring_shares(res, "mpuu", "fea", res.assembly["mpuu"]["fea"]["Q1"])
+    # hand-derived works (module comment), to round-off of a 6x6 solve
+    assert sh.total == pytest.approx(0.7, rel=1e-12)
+    assert sh.by_spring() == pytest.approx({"act": 0.4, "foot": 0.1, "leg": 0.2}, rel=1e-9)
+    sh = deflection.spring_shares(res, "mortho", "fea", res.assembly["mortho"]["fea"]["Q0"])
+    assert sh.chain_work == pytest.approx({"mortho chain x": 0.5, "mortho chain y": 0.5}, rel=1e-12)
+    assert sh.by_spring() == pytest.approx({"act": 0.8, "foot": 0.05, "plg": 0.15}, rel=1e-9)
+
+
+def test_report_shows_the_deflection_section(loaded_study, tmp_path):
+    res = loaded_result(loaded_study)
+    figs = plots.draw_all(dataclasses.replace(res, workspace={}, comparisons={}), tmp_path)
+    assert [f.file for f in figs] == ["mpuu_spring_shares.png", "mortho_spring_shares.png"]
+    for f in figs:
+        assert (tmp_path / f.file).read_bytes().startswith(PNG_MAGIC)
+    blocks = build_document(res, figs)
+    md = markdown.render(blocks)
+    assert "## Deflection under the study's load" in md
+    # the deflection table shows the given numbers (fmt: 3 significant digits)
+    assert "| fea | Q1 | 7.00e-03 | 0.00e+00 | 0.00e+00 | 7.00e-03 | 0.00e+00 | 0.00e+00 | 3.00e-05 |" in md
+    assert "| fea | Q0 | 1.00e-02 | 0.00e+00 | 0.00e+00 | 1.00e-02 |" in md
+    # spring cells: largest component, unit, share 4/7 = 57.1 %, 1/7 = 14.3 %, 2/7 = 28.6 %
+    assert "| Q0 | mpuu chain x | 1.00e-02 mm (57.1 %) | dx 1.00e-03 mm, rx 0.00e+00 rad (14.3 %) | " \
+           "dx 2.00e-03 mm, rx 0.00e+00 rad (28.6 %) | u1a 4.70e-04, u1b -5.60e-04 rad |" in md
+    # identical chains share a row; the parallelogram spring's remainder 7.5 %; units per entry when mixed
+    assert "| Q1 | mortho chain x, y | 1.00e-02 mm (40.0 %) | dx 5.00e-04 mm, rx 0.00e+00 rad (2.5 %) | " \
+           "dx 2.50e-03 mm, rx 1.00e-04 rad (7.5 %) | " \
+           "r1 4.30e-04 rad, plg:free0 -1.79e-01 (free-direction coordinate) |" in md
+    assert md.count("![mpuu: spring shares under the load](mpuu_spring_shares.png)") == 1
+    for table in re.findall(r"(\| .+\|\n\|(?:---\|)+\n(?:\|.*\|\n)+)", md):
+        lines = table.strip().split("\n")
+        n = lines[0].count(" | ")
+        assert all(ln.replace("\\|", "").count(" | ") == n for ln in lines[2:])
+    page = html.render(blocks, tmp_path)
+    _assert_self_contained_and_balanced(page, blocks, len(figs))
+    assert "Deflection under the study&#x27;s load" in page
+
+
+def test_no_deflection_section_without_a_wrench(study):
+    res = synthetic_result(study)
+    assert study.wrench is None
+    assert deflection.section(res) == []
+    md = markdown.render(build_document(res))
+    assert "Deflection under" not in md and "spring" not in md.lower()
+
+
+def _assert_self_contained_and_balanced(page, blocks, n_figs):
+    srcs = re.findall(r"src='([^']*)'", page)
+    assert len(srcs) == n_figs
+    for s in srcs:
+        assert s.startswith("data:image/png;base64,")
+        assert base64.b64decode(s.split(",", 1)[1]).startswith(PNG_MAGIC)
+    assert "http://" not in page and "https://" not in page
+    for tag in ("table", "tr", "figure", "p", "h2", "caption", "body", "html"):
+        assert page.count(f"<{tag}>") + page.count(f"<{tag} ") == page.count(f"</{tag}>"), tag
+    assert page.count("<table>") == sum(1 for b in blocks if type(b).__name__ == "Table")
+
+
+def test_shares_of_real_chains_sum_to_the_work(loaded_study):
+    # the built-in 3-PUU and Orthoglide with the synthetic links under the load: the report's
+    # per-spring works (Δθᵀ K Δθ from the link compliances and K_act) must add up to each chain's
+    # wᵢᵀt, by the virtual-work identity of deflection.py's docstring — this checks that the springs'
+    # local frames are the link frames. For the 3-PUU every spring's stiffness is known, so nothing
+    # is a remainder; tolerance 1e-8 relative: round-off of the 6x6 assembly and solves.
+    links = pipeline.resolve_links(loaded_study)
+    assembly, _ = pipeline.assemble_study(dataclasses.replace(loaded_study, workspace={}), links)
+    res = dataclasses.replace(synthetic_result(loaded_study), study=loaded_study, links=links, assembly=assembly,
+                              comparisons={}, workspace={},
+                              reference_rows=pipeline.reference_rows(loaded_study, assembly),
+                              ratios=pipeline.rotational_ratios(loaded_study, assembly))
+    lm = deflection.representative_model(assembly["mpuu"])
+    for pn, pr in assembly["mpuu"][lm].items():
+        sh = deflection.spring_shares(res, "mpuu", lm, pr)
+        assert sh.total == pytest.approx(float(np.asarray(LOAD) @ pr.deflection), rel=1e-12)
+        assert sum(sh.chain_work.values()) == pytest.approx(sh.total, rel=1e-8), pn
+        for ch, per in sh.work.items():
+            assert set(per) == {"act", "foot", "leg"}
+            assert sum(per.values()) == pytest.approx(sh.chain_work[ch], rel=1e-8), (pn, ch)
+            assert all(v >= 0 for v in per.values())
+    for pn, pr in assembly["mortho"][lm].items():  # plg: a remainder, never negative beyond round-off
+        sh = deflection.spring_shares(res, "mortho", lm, pr)  # (at Q0 the unloaded chains' work is 0)
+        assert all(per["plg"] >= -1e-9 * sh.total for per in sh.work.values()), pn
+        assert sum(per["plg"] for per in sh.work.values()) > 0, pn
+    md = markdown.render(build_document(res))
+    assert f"mpuu with {lm} links: spring deflections" in md

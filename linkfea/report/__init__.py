@@ -234,6 +234,9 @@ def build_document(result, figures: Sequence = ()) -> list:
     doc += [Image(f.file, f.title, f.caption) for f in figures if f.group == "links"]
     doc += _table1_section(result)
     doc += _manipulator_section(result)
+    from . import deflection
+
+    doc += deflection.section(result, figures)
     ws = [f for f in figures if f.group == "workspace"]
     if ws:
         doc.append(Heading(2, "Workspace"))

@@ -180,6 +180,33 @@ def slice_plot(manipulator: str, maps: Mapping, path: Path) -> Path:
     return _save(fig, path)
 
 
+def share_plot(manipulator: str, link_model: str, shares: Mapping, path: Path) -> Path:
+    """Stacked horizontal bars: per posture, the share of each spring (chains summed) in ``wᵀ t``.
+
+    Parameters
+    ----------
+    shares
+        ``posture -> {spring label: share}`` (fractions; they sum to 1 per posture).
+    """
+    postures = list(shares)
+    springs = list(dict.fromkeys(s for d in shares.values() for s in d))
+    fig = _figure(7.0, 0.45 * len(postures) + 1.4)
+    ax = fig.subplots()
+    left = np.zeros(len(postures))
+    y = np.arange(len(postures))
+    for s in springs:
+        v = np.array([100 * shares[p].get(s, 0.0) for p in postures])
+        ax.barh(y, v, left=left, label=s)
+        left = left + v
+    ax.set_yticks(y, postures, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("share of the load's work wᵀt, per cent", fontsize=8)
+    ax.set_xlim(0, max(100.0, float(left.max()) if left.size else 100.0))
+    ax.legend(fontsize=7, ncol=len(springs), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    ax.set_title(f"{manipulator} with {link_model} links: which spring deflects", fontsize=9, pad=18)
+    return _save(fig, path)
+
+
 def draw_all(result, out_dir: Path) -> list[Figure]:
     """Draw every plot of a study result into ``out_dir``; return the figures drawn."""
     out_dir = Path(out_dir)
@@ -208,5 +235,18 @@ def draw_all(result, out_dir: Path) -> list[Figure]:
             figs.append(Figure(f, f"{manip}: workspace slice",
                                "Largest principal translational (top) and rotational (bottom) compliance over a "
                                "plane slice, log10, per link model; blank: outside the workspace.", "workspace"))
+    if result.study.wrench is not None:
+        from .deflection import share_plot_file, share_table
+
+        for manip, per_model in result.assembly.items():
+            if not per_model:
+                continue
+            lm, shares = share_table(result, manip)
+            if shares:
+                f = share_plot_file(manip)
+                share_plot(manip, lm, shares, out_dir / f)
+                figs.append(Figure(f, f"{manip}: spring shares under the load",
+                                   f"Share of each virtual spring (summed over the chains) in the work wᵀt of the "
+                                   f"study's load, {lm} links, per posture.", "deflection"))
     logger.info("drew %d plots into %s", len(figs), out_dir)
     return figs
