@@ -351,3 +351,15 @@ def test_shares_of_real_chains_sum_to_the_work(loaded_study):
         assert sum(per["plg"] for per in sh.work.values()) > 0, pn
     md = markdown.render(build_document(res))
     assert f"mpuu with {lm} links: spring deflections" in md
+
+
+def test_bundled_studies_have_the_same_machining_load():
+    # the default study and its coarse copy (tests/test_pipeline.py) carry the same [load]: a 173 N
+    # cutting force along the workspace diagonal, no moment; |F| = 100 sqrt(3) N exactly
+    root = Path(__file__).parents[1]
+    d = pipeline.load_study(root / "pipelines/orthoglide.toml")
+    q = pipeline.load_study(root / "pipelines/quick.toml")
+    assert d.raw["load"] == q.raw["load"]
+    assert np.array_equal(d.wrench, q.wrench)
+    assert np.linalg.norm(d.wrench[:3]) == pytest.approx(100 * np.sqrt(3), rel=1e-15)
+    assert np.all(d.wrench[3:] == 0)
