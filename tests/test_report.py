@@ -285,8 +285,9 @@ def test_report_shows_the_deflection_section(loaded_study, tmp_path):
     md = markdown.render(blocks)
     assert "## Deflection under the study's load" in md
     # the deflection table shows the given numbers (fmt: 3 significant digits)
-    assert "| fea | Q1 | 7.00e-03 | 0.00e+00 | 0.00e+00 | 7.00e-03 | 0.00e+00 | 0.00e+00 | 3.00e-05 |" in md
-    assert "| fea | Q0 | 1.00e-02 | 0.00e+00 | 0.00e+00 | 1.00e-02 |" in md
+    # (|d| and the component along F = x are dx here)
+    assert "| fea | Q1 | 7.00e-03 | 0.00e+00 | 0.00e+00 | 7.00e-03 | 7.00e-03 | 0.00e+00 | 0.00e+00 | 3.00e-05 |" in md
+    assert "| fea | Q0 | 1.00e-02 | 0.00e+00 | 0.00e+00 | 1.00e-02 | 1.00e-02 |" in md
     # spring cells: largest component, unit, share 4/7 = 57.1 %, 1/7 = 14.3 %, 2/7 = 28.6 %
     assert "| Q0 | mpuu chain x | 1.00e-02 mm (57.1 %) | dx 1.00e-03 mm, rx 0.00e+00 rad (14.3 %) | " \
            "dx 2.00e-03 mm, rx 0.00e+00 rad (28.6 %) | u1a 4.70e-04, u1b -5.60e-04 rad |" in md
@@ -363,3 +364,16 @@ def test_bundled_studies_have_the_same_machining_load():
     assert np.array_equal(d.wrench, q.wrench)
     assert np.linalg.norm(d.wrench[:3]) == pytest.approx(100 * np.sqrt(3), rel=1e-15)
     assert np.all(d.wrench[3:] == 0)
+
+
+def test_deflection_table_length_and_component_along_the_force(loaded_study):
+    # t = [3, 4, 0] µm under F along x: |d| = 5 µm (3-4-5), along F = 3 µm; a posture without
+    # chain records still gets its deflection row
+    res = loaded_result(loaded_study)
+    pr = res.assembly["mpuu"]["fea"]["Q0"]
+    per = dict(res.assembly["mpuu"]["fea"], Q0=dataclasses.replace(pr, deflection=np.array([3e-3, 4e-3, 0, 0, 0, 0]),
+                                                                    chains=()))
+    res = dataclasses.replace(res, assembly={**res.assembly, "mpuu": {"fea": per}})
+    md = markdown.render(build_document(res))
+    assert "| fea | Q0 | 3.00e-03 | 4.00e-03 | 0.00e+00 | 5.00e-03 | 3.00e-03 | 0.00e+00 | 0.00e+00 | 0.00e+00 |" in md
+    assert "| Q0 | mpuu chain x |" not in md and "| Q1 | mpuu chain x |" in md

@@ -174,7 +174,9 @@ def section(result, figures=()) -> list:
     out = [H(2, "Deflection under the study's load"),
            P(f"Load w = [{', '.join(f'{v:g}' for v in w)}] (Fx, Fy, Fz in N; Mx, My, Mz in N·mm), world frame, "
              "about the platform point. Deflection t = C_m w: dx, dy, dz in mm, rx, ry, rz in rad; "
-             "|d| is the translation's length.")]
+             "|d| is the translation's length"
+             + (", 'along F' its component along the force, wᵀt/|F| for a pure force." if np.any(w[:3]) else "."))]
+    unit_f = w[:3] / np.linalg.norm(w[:3]) if np.any(w[:3]) else None
     for mn, per in result.assembly.items():
         rows = []
         for lm, per_p in per.items():
@@ -182,9 +184,12 @@ def section(result, figures=()) -> list:
                 if pr.deflection is None:
                     continue
                 d = np.asarray(pr.deflection, float)
-                rows.append((lm, pn, *[fmt(v) for v in d[:3]], fmt(np.linalg.norm(d[:3])), *[fmt(v) for v in d[3:]]))
+                along = () if unit_f is None else (fmt(d[:3] @ unit_f),)
+                rows.append((lm, pn, *[fmt(v) for v in d[:3]], fmt(np.linalg.norm(d[:3])), *along,
+                             *[fmt(v) for v in d[3:]]))
         if rows:
-            out.append(T(("link model", "posture", "dx mm", "dy mm", "dz mm", "|d| mm", "rx rad", "ry rad", "rz rad"),
+            out.append(T(("link model", "posture", "dx mm", "dy mm", "dz mm", "|d| mm",
+                          *(() if unit_f is None else ("along F mm",)), "rx rad", "ry rad", "rz rad"),
                          tuple(rows), f"{mn}: platform deflection"))
     out.append(P("Per chain, for one link model per machine (FEA links if present): the largest component "
                  "of each virtual spring's deflection, in the spring's local frame (actuator: its joint "
