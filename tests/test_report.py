@@ -377,3 +377,21 @@ def test_deflection_table_length_and_component_along_the_force(loaded_study):
     md = markdown.render(build_document(res))
     assert "| fea | Q0 | 3.00e-03 | 4.00e-03 | 0.00e+00 | 5.00e-03 | 3.00e-03 | 0.00e+00 | 0.00e+00 | 0.00e+00 |" in md
     assert "| Q0 | mpuu chain x |" not in md and "| Q1 | mpuu chain x |" in md
+
+
+def test_shares_of_a_chains_manipulator_sum_to_the_work():
+    # pipelines/custom_chains.toml: springs named per chain ("x.bar" -> link bar) and joint
+    # stiffnesses given in the file; every spring is known, so the per-spring works must add up to
+    # each chain's wᵢᵀt exactly (virtual work; 1e-8 relative: round-off of the 6x6 solves)
+    st = pipeline.load_study(Path(__file__).parents[1] / "pipelines/custom_chains.toml")
+    links = pipeline.resolve_links(st)
+    assembly, _ = pipeline.assemble_study(dataclasses.replace(st, workspace={}), links)
+    res = pipeline.StudyResult(st, links, {}, assembly, {})
+    for mn, per in assembly.items():
+        lm = deflection.representative_model(per)
+        for pn, pr in per[lm].items():
+            sh = deflection.spring_shares(res, mn, lm, pr)
+            assert sum(sh.chain_work.values()) == pytest.approx(sh.total, rel=1e-8)
+            for ch, works in sh.work.items():
+                assert not any(" + " in k for k in works), works  # no remainder
+                assert sum(works.values()) == pytest.approx(sh.chain_work[ch], rel=1e-8), (mn, pn, ch)

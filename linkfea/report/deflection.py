@@ -10,7 +10,8 @@ joints carry nothing) and ``J_θᵀ w_i = K_θ Δθ``, so ``w_iᵀ t = Σ_spring
 work splits exactly into the springs' ``Δθᵀ K Δθ`` (twice their strain energies).  For a pure
 force that is the split of the platform's deflection along the force, ``wᵀ t / |F|`` (mm).
 ``K_s`` is known to the report for the springs of a study link (its compliance in the link
-frame, which is the spring's local frame) and for an actuator (its stiffness); the remaining
+frame, which is the spring's local frame) and for a 1-dof spring (an actuator's stiffness, or a
+``type = "chains"`` joint's ``stiffness``); the remaining
 springs of a chain (a parallelogram's equivalent spring) get the remainder ``w_iᵀ t − Σ known``.
 """
 
@@ -65,6 +66,7 @@ def _groups(spring_deflections) -> dict[str, dict[str, tuple]]:
 
 
 def _actuator_stiffness(entry) -> float | None:
+    """A built-in type's actuator stiffness: the study's ``actuator_stiffness`` or the type's default."""
     k = entry.table.get("actuator_stiffness")
     if k is not None:
         return float(k)
@@ -75,6 +77,18 @@ def _actuator_stiffness(entry) -> float | None:
         return float(f.default)
     except (KeyError, TypeError, ValueError):
         return None
+
+
+def _joint_stiffness(entry, chain: str, joint: str) -> float | None:
+    """Stiffness of a 1-dof spring ``joint``: a ``type = "chains"`` element's, else the actuator's."""
+    if entry.chains is not None:
+        for ch in entry.chains.chains:
+            if ch.get("name") == chain:
+                for el in ch.get("elements", ()):
+                    if el.get("name") == joint and el.get("stiffness") is not None:
+                        return float(el["stiffness"])
+        return None
+    return _actuator_stiffness(entry) if joint == "act" else None
 
 
 def _link_compliance(result, link: str, model: str):
@@ -97,19 +111,19 @@ def spring_shares(result, manipulator: str, link_model: str, posture) -> SpringS
     """
     entry = result.study.manipulators[manipulator]
     t = np.asarray(posture.deflection, float)
-    k_act = _actuator_stiffness(entry)
     work, chain_work = {}, {}
     for ch in posture.chains:
         cw = float(np.asarray(ch.wrench, float) @ t)
         known, unknown = {}, []
         for name, comps in _groups(ch.spring_deflections).items():
-            link = entry.links.get(name)
+            link = entry.links.get(name) or entry.links.get(f"{ch.name}.{name}")  # built-in role; chains
             C = _link_compliance(result, link, link_model) if link else None
+            k = _joint_stiffness(entry, ch.name, name) if len(comps) == 1 else None
             if C is not None and set(comps) == set(_SIX):
                 d = np.array([comps[c][0] for c in _SIX])
                 known[name] = float(d @ np.linalg.solve(C, d))
-            elif name == "act" and k_act is not None and len(comps) == 1:
-                known[name] = k_act * float(next(iter(comps.values()))[0]) ** 2
+            elif k is not None:
+                known[name] = k * float(next(iter(comps.values()))[0]) ** 2
             else:
                 unknown.append(name)
         if unknown:
