@@ -3,7 +3,9 @@
 :func:`build_document` turns a :class:`linkfea.pipeline.StudyResult` (and the plots drawn
 by :mod:`linkfea.report.plots`) into a list of blocks — :class:`Heading`,
 :class:`Paragraph`, :class:`Table`, :class:`Image` — that :mod:`linkfea.report.markdown`
-and :mod:`linkfea.report.html` render; both reports therefore hold the same tables.
+and :mod:`linkfea.report.html` render; both reports therefore hold the same tables.  With a
+``[load] wrench`` the section "Deflection under the study's load" (:mod:`linkfea.report.deflection`)
+shows the platform deflections and which virtual springs take them.
 ``results.json`` (:mod:`linkfea.report.jsonout`) holds every number.
 """
 
