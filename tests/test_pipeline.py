@@ -309,7 +309,7 @@ def test_quick_study_is_the_default_study_coarsened():
     # coarse settings (name/title, FEA element size, workspace map resolution)
     d = pipeline.load_study(ROOT / "pipelines/orthoglide.toml").raw
     q = pipeline.load_study(ROOT / "pipelines/quick.toml").raw
-    for sec in ("links", "manipulators", "postures", "reference", "outputs"):
+    for sec in ("links", "manipulators", "postures", "load", "reference", "outputs"):
         assert q[sec] == d[sec], sec
     assert q["study"]["notes"] == d["study"]["notes"]
     assert {k: v for k, v in q["fea"].items() if k != "size"} == {k: v for k, v in d["fea"].items() if k != "size"}
