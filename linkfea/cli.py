@@ -162,13 +162,20 @@ def _check_output(path, option: str, suffixes: tuple[str, ...]) -> None:
 
 
 class _progress:
-    """A rich status line fed by ``progress(stage, fraction)`` callbacks (silent when not a terminal)."""
+    """A rich status line fed by ``progress(stage, fraction)`` callbacks.
+
+    On a terminal, one live status line; elsewhere (a log, CI) one plain line per new stage on
+    the console (stderr for the commands whose stdout may carry JSON), without the fractions.
+    """
 
     LABELS = {"mesh": "meshing (gmsh)", "assemble": "assembling", "constrain": "constraining",
               "factorise": "factorising", "solve": "solving six load cases", "fit": "fitting rigid motions"}
 
     def __init__(self, console, *, enabled: bool):
-        self.console, self.enabled, self.status = console, enabled and console.is_terminal, None
+        self.console, self.status, self.last = console, None, None
+        self.live = enabled and console.is_terminal
+        self.plain = enabled and not console.is_terminal
+        self.enabled = self.live
 
     def __enter__(self):
         if self.enabled:
@@ -177,9 +184,12 @@ class _progress:
         return self
 
     def __call__(self, stage: str, fraction: float | None = None) -> None:
+        label = self.LABELS.get(stage, stage)
         if self.status is not None:
-            label = self.LABELS.get(stage, stage)
             self.status.update(label if fraction is None else f"{label} {100 * fraction:.0f} %")
+        elif self.plain and label != self.last:
+            self.last = label
+            self.console.print(f"... {label}", markup=False, highlight=False, soft_wrap=True)
 
     def __exit__(self, *exc):
         if self.status is not None:

@@ -148,6 +148,15 @@ def test_link_summary_output(filled):
         assert text in out, text
 
 
+def test_progress_shown_as_plain_stage_lines_off_a_terminal(filled):
+    # CliRunner's output is not a terminal: long work still shows its stages, one line each
+    _, _, r = filled
+    out = r.output
+    for stage in ("... meshing (gmsh)", "... assembling", "... factorising", "... solving six load cases"):
+        assert stage in out, stage
+    assert out.count("... factorising") == 1  # one line per stage, not one per fraction update
+
+
 def test_json_keys_and_content(filled):
     _, data, _ = filled
     for key in ("compliance", "stiffness", "frame", "quality", "mesh", "timings", "spec", "provenance", "key"):
