@@ -377,7 +377,7 @@ def _second_order(gmsh, nodes, tets, tri, faces):
 def element_volumes(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
     """Volumes of tetrahedra (mm³): exact for straight-sided ones (vertex determinant / 6) and,
     for curved tet10, the isoparametric volume by the degree-5 rule (exact: det J is cubic)."""
-    from .solve import affine_elements, tet_gradients  # the isoparametric kernel lives with the assembly
+    from .elasticity import affine_elements, tet_gradients  # the isoparametric kernel
 
     X = np.asarray(nodes, float)
     E = np.asarray(elements)

@@ -224,7 +224,7 @@ def test_hit_path_imports_no_mesher_or_solver(bar, store):
         f"spec = spec_from_dict(json.loads({json.dumps(json.dumps(BAR))}))\n"
         f"r = linkfea.characterise(spec, cache=Cache({str(store.root)!r}, bundled=()))\n"
         "assert r.cached\n"
-        "heavy = [m for m in ('gmsh', 'skfem', 'pypardiso', 'meshio', 'linkfea.mesh', 'linkfea.solve', 'linkfea.fit')"
+        "heavy = [m for m in ('gmsh', 'skfem', 'pypardiso', 'meshio', 'linkfea.mesh', 'linkfea.solve', 'linkfea.elasticity', 'linkfea.sparse', 'linkfea.fit')"
         " if m in sys.modules]\n"
         "print(heavy)\n"
     )

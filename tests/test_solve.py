@@ -19,16 +19,9 @@ from linkfea import shapes
 from linkfea.errors import InputError
 from linkfea.fit import compliance_from_cases
 from linkfea.mesh import TET10_EDGES, MeshOptions, block_for, generate
-from linkfea.solve import (
-    REFERENCE_MODELS,
-    LoadCases,
-    SolveOptions,
-    assemble_upper,
-    available_solvers,
-    full_from_upper,
-    lame,
-    solve_unit_loads,
-)
+from linkfea.elasticity import assemble_upper, full_from_upper, lame
+from linkfea.solve import REFERENCE_MODELS, LoadCases, SolveOptions, solve_unit_loads
+from linkfea.sparse import available_solvers
 
 BOX = shapes.family("box")
 SMALL = {"length": 40.0, "width": 10.0, "height": 6.0}
@@ -206,7 +199,7 @@ def test_curved_rule_is_degree_five():
     """The 14-point rule integrates every monomial of degree ≤ 5 exactly: a!b!c!/(a+b+c+3)!."""
     from math import factorial
 
-    from linkfea.solve import _TET_Q14
+    from linkfea.elasticity import _TET_Q14
 
     pts, w = _TET_Q14
     for a in range(6):
@@ -221,7 +214,7 @@ def test_curved_path_matches_closed_form_on_nearly_straight_elements():
     """Mid-edge nodes moved by 1e-7 × h make elements 'curved' (general quadrature path); the
     matrix then differs from the straight-sided closed form (checked against scikit-fem above)
     only by O(1e-7)."""
-    from linkfea.solve import affine_elements, element_stiffness
+    from linkfea.elasticity import affine_elements, element_stiffness
 
     m = generate(BOX, SMALL, MeshOptions(4.0))
     el = m.elements[:200]
@@ -241,7 +234,7 @@ def test_patch_test_on_curved_tube_elements():
     p = shapes.check_params(shapes.family("tube"), {"length": 30.0, "outer_diameter": 20.0,
                                                     "inner_diameter": 12.0})
     m = generate(shapes.family("tube"), p, MeshOptions(3.0))
-    from linkfea.solve import affine_elements
+    from linkfea.elasticity import affine_elements
 
     assert not affine_elements(m.nodes, m.elements).all()  # some elements are curved
     X = m.nodes

@@ -1,0 +1,219 @@
+"""Elasticity kernel: the stiffness matrix of P1/P2 tetrahedra, vectorised.
+
+Batched element matrices and one COO build of the upper triangle, no Python loop over
+elements (scikit-fem's own ``asm`` is 3–4× slower at these sizes, measurements.md).
+Straight-sided elements use an exact closed form computed as one matrix product for all of
+them; curved P2 elements a 14-point rule.  Node order: :data:`linkfea.mesh.TET10_EDGES`.
+``tests/test_solve.py`` checks the matrix against scikit-fem's ``linear_elasticity`` form.
+Units: coordinates mm, E MPa; the matrix is N/mm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import SolverError
+
+# --- element kernel ---------------------------------------------------------------------------
+
+_A, _B = 0.5854101966249685, 0.1381966011250105
+#: 4-point degree-2 tetrahedron rule (exact for the P2 stiffness of straight-sided elements).
+_TET_Q4 = (np.array([[_B, _B, _B], [_A, _B, _B], [_B, _A, _B], [_B, _B, _A]]), np.full(4, 1.0 / 24.0))
+_TET_Q1 = (np.array([[0.25, 0.25, 0.25]]), np.array([1.0 / 6.0]))
+
+
+def _tet_q14():
+    """14-point degree-5 rule with positive weights (Walkington), for curved P2 elements: it
+    integrates ∫∇N dV exactly on them (integrand degree 3), so the patch test holds."""
+    pts, wts = [], []
+    for a, w in ((0.0927352503108912, 0.01224884051939366), (0.3108859192633006, 0.01878132095300264)):
+        for k in range(4):
+            bary = np.full(4, a)
+            bary[k] = 1.0 - 3.0 * a
+            pts.append(bary[1:])
+            wts.append(w)
+    b = 0.0455037041256496
+    for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
+        bary = np.full(4, 0.5 - b)
+        bary[[i, j]] = b
+        pts.append(bary[1:])
+        wts.append(0.007091003462846911)
+    return np.array(pts), np.array(wts)
+
+
+_TET_Q14 = _tet_q14()
+_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3))  # = linkfea.mesh.TET10_EDGES
+
+
+def _shape_derivatives(order: int, rule):
+    """Reference gradients (Q, n, 3) of the tet shape functions at the points of ``rule``."""
+    pts, w = rule
+    L = np.column_stack([1.0 - pts.sum(1), pts])  # (Q, 4)
+    dL = np.array([[-1.0, -1, -1], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    if order == 1:
+        return np.broadcast_to(dL, (len(w), 4, 3)).copy(), w
+    d = np.empty((len(w), 10, 3))
+    for a in range(4):
+        d[:, a] = (4.0 * L[:, a] - 1.0)[:, None] * dL[a]
+    for k, (a, b) in enumerate(_EDGES):
+        d[:, 4 + k] = 4.0 * (L[:, b][:, None] * dL[a] + L[:, a][:, None] * dL[b])
+    return d, w
+
+
+def tet_gradients(nodes, elements, *, rule=None) -> tuple[np.ndarray, np.ndarray]:
+    """Isoparametric shape-function gradients and weights at quadrature points.
+
+    ``rule`` defaults to 1 point for tet4 and the 14-point degree-5 rule for tet10 (exact
+    volumes of curved P2 elements, whose Jacobian determinant is cubic).
+
+    Returns
+    -------
+    grad : (M, Q, n, 3)
+        ∂N_a/∂x_i, 1/mm.
+    wdet : (M, Q)
+        Quadrature weight × |det J|, mm³ (their sum over Q is the element volume).
+    """
+    E = np.asarray(elements)
+    order = 2 if E.shape[1] == 10 else 1
+    dN, w = _shape_derivatives(order, rule or (_TET_Q14 if order == 2 else _TET_Q1))
+    Xt = np.asarray(nodes, float)[E].transpose(0, 2, 1)  # (M, 3, n)
+    J = np.matmul(Xt[:, None], dN[None])  # (M, Q, 3, 3), J[i, j] = ∂x_i/∂ξ_j
+    det = np.linalg.det(J)
+    if np.any(det == 0):
+        raise SolverError("degenerate tetrahedron (zero Jacobian) in the mesh")
+    grad = np.matmul(dN[None], np.linalg.inv(J))  # ∂N/∂x_i = Σ_j ∂N/∂ξ_j ∂ξ_j/∂x_i
+    return grad, np.abs(det) * w
+
+
+def affine_elements(nodes, elements, *, rtol: float = 1e-9) -> np.ndarray:
+    """(M,) bool: straight-sided elements (tet4, or tet10 with every mid-edge node at its midpoint)."""
+    E = np.asarray(elements)
+    if E.shape[1] == 4:
+        return np.ones(len(E), bool)
+    X = np.asarray(nodes, float)
+    a, b = np.array(_EDGES).T
+    mid = 0.5 * (X[E[:, a]] + X[E[:, b]])
+    dev = np.abs(X[E[:, 4:]] - mid).max(axis=(1, 2))
+    h = np.abs(X[E[:, 1:4]] - X[E[:, :1]]).max(axis=(1, 2))
+    return dev <= rtol * h
+
+
+def _reference_products(order: int, pairs) -> np.ndarray:
+    """``R[k l, p] = ∫_ref ∂_k N_a ∂_l N_b`` over the reference tet for the node pairs p = (a, b)."""
+    dN, w = _shape_derivatives(order, _TET_Q4 if order == 2 else _TET_Q1)
+    ia, ib = pairs
+    return np.einsum("q,qpk,qpl->klp", w, dN[:, ia], dN[:, ib]).reshape(9, len(ia))
+
+
+def element_blocks(nodes, elements, lam, mu, pairs) -> np.ndarray:
+    """3×3 blocks ``K[a·, b·]`` (M, P, 3, 3) of the element stiffness for node pairs ``pairs = (ia, ib)``.
+
+    ``K[ai, bj] = ∫ λ ∂_i N_a ∂_j N_b + μ (δ_ij ∇N_a·∇N_b + ∂_j N_a ∂_i N_b)`` (N/mm), ``lam``
+    and ``mu`` (MPa) scalars or (M,) arrays.  Straight-sided elements use the exact closed
+    form ``∫ ∂_i N_a ∂_j N_b = det J · Σ_kl J⁻¹_ki J⁻¹_lj R_kl[a, b]`` with constant reference
+    products ``R`` (one GEMM for all elements); curved P2 elements are integrated with the
+    14-point rule.
+    """
+    E = np.asarray(elements)
+    M, n = E.shape
+    order = 2 if n == 10 else 1
+    lam = np.broadcast_to(np.asarray(lam, float), (M,))
+    mu = np.broadcast_to(np.asarray(mu, float), (M,))
+    ia, ib = pairs
+    out = np.empty((M, len(ia), 3, 3))
+    aff = affine_elements(nodes, E)
+    X = np.asarray(nodes, float)
+    if aff.any():
+        idx = np.flatnonzero(aff) if not aff.all() else slice(None)
+        Ev = E[idx, :4]
+        J = np.stack([X[Ev[:, k]] - X[Ev[:, 0]] for k in (1, 2, 3)], axis=2)  # columns ∂x/∂ξ_k
+        det = np.linalg.det(J)
+        if np.any(det == 0):
+            raise SolverError("degenerate tetrahedron (zero Jacobian) in the mesh")
+        Ji = np.linalg.inv(J) * np.sqrt(np.abs(det))[:, None, None]
+        C = np.einsum("mki,mlj->mijkl", Ji, Ji)  # (m, i, j, k, l): |det| J⁻¹_ki J⁻¹_lj
+        tr = np.einsum("miikl->mkl", C)
+        la, m_ = lam[idx][:, None, None, None, None], mu[idx][:, None, None, None, None]
+        W = la * C + m_ * C.transpose(0, 2, 1, 3, 4)
+        W += (m_[..., 0] * tr[:, None, :, :])[:, :, None] * np.eye(3)[None, :, :, None, None]
+        R = _reference_products(order, pairs)
+        out[idx] = (W.reshape(-1, 9) @ R).reshape(-1, 3, 3, len(ia)).transpose(0, 3, 1, 2)
+    if not aff.all():
+        idx = np.flatnonzero(~aff)
+        grad, wdet = tet_gradients(X, E[idx])
+        g = grad * np.sqrt(wdet)[:, :, None, None]
+        O = np.einsum("mqpi,mqpj->mpij", g[:, :, ia], g[:, :, ib])
+        tr = np.einsum("mpii->mp", O)
+        la, m_ = lam[idx][:, None, None, None], mu[idx][:, None, None, None]
+        out[idx] = la * O + m_ * O.transpose(0, 1, 3, 2) + m_ * tr[:, :, None, None] * np.eye(3)
+    return out
+
+
+def element_stiffness(nodes, elements, lam, mu) -> np.ndarray:
+    """Full element matrices (M, 3n, 3n), DOFs interleaved (3a + i); see :func:`element_blocks`."""
+    n = np.asarray(elements).shape[1]
+    ia, ib = np.divmod(np.arange(n * n), n)
+    B = element_blocks(nodes, elements, lam, mu, (ia, ib)).reshape(-1, n, n, 3, 3)
+    return B.transpose(0, 1, 3, 2, 4).reshape(-1, 3 * n, 3 * n)
+
+
+def lame(E, nu: float):
+    """Lamé constants ``(λ, μ)`` (MPa) of Young's modulus ``E`` (MPa) and Poisson's ratio ``nu``."""
+    return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+
+
+def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matrix:
+    """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm.
+
+    ``E`` is a scalar or an (M,) array of element moduli (MPa).  DOF ``3 p + i`` is
+    component ``i`` of node ``p``.  Assembled by 3×3 node blocks: the element blocks of
+    the node pairs ``p <= q`` are summed by one sort of their keys and converted to CSR.
+    """
+    el = np.asarray(elements, dtype=np.int64)
+    M, n = el.shape
+    nn = len(nodes)
+    Ee = np.broadcast_to(np.asarray(E, float), (M,))
+    ia, ib = np.triu_indices(n)
+    npair = len(ia)
+    blocks = np.empty((M, npair, 3, 3))
+    for s in range(0, M, chunk):
+        e = slice(s, s + chunk)
+        lam, mu = lame(Ee[e], nu)
+        blocks[e] = element_blocks(nodes, el[e], lam, mu, (ia, ib))
+    p, q = el[:, ia], el[:, ib]
+    swap = p > q
+    blocks[swap] = blocks[swap].transpose(0, 2, 1)  # block (q, p) = block (p, q)ᵀ
+    lo = np.where(swap, q, p).ravel()
+    hi = np.where(swap, p, q).ravel()
+    del p, q, swap
+    key = lo * nn + hi
+    del lo, hi
+    order = np.argsort(key)  # deterministic for a given mesh
+    ks = key[order]
+    del key
+    new = np.r_[True, ks[1:] != ks[:-1]]
+    inv = np.empty(len(ks), np.int64)
+    inv[order] = np.cumsum(new) - 1  # entry -> its distinct (p, q) block
+    uk = ks[new]
+    del order, ks, new
+    b9 = blocks.reshape(-1, 9)
+    data = np.stack([np.bincount(inv, weights=b9[:, c], minlength=len(uk)) for c in range(9)], 1)
+    data = data.reshape(-1, 3, 3)
+    del blocks, b9, inv
+    rows, cols = uk // nn, uk % nn
+    diag = rows == cols
+    data[diag] = np.triu(data[diag])
+    indptr = np.zeros(nn + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=nn), out=indptr[1:])
+    idx = np.int32 if 3 * nn < 2**31 - 1 else np.int64
+    K = sp.bsr_matrix((data, cols.astype(idx), indptr.astype(idx)), shape=(3 * nn, 3 * nn)).tocsr()
+    K.eliminate_zeros()
+    return K
+
+
+def full_from_upper(U: sp.csr_matrix) -> sp.csr_matrix:
+    """The symmetric matrix whose upper triangle is ``U``."""
+    return (U + sp.triu(U, 1, format="csr").T).tocsr()
+
+
