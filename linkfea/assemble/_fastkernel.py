@@ -293,44 +293,78 @@ class TrustedSpring(Spring):
         pass
 
 
-def parallelogram_stiffness_bar(bar_compliance, length, width, q, model: str) -> np.ndarray:
-    """K_Plg (P, 6, 6) in the bar frame: the exact closed form (``"numeric"``, ``"closed-form"``; it equals
-    the two-chain model of eqs. 15–16 for any bar compliance) or eq. 17 literally (``"analytic"``)."""
-    C = 0.5 * (np.asarray(bar_compliance, dtype=float) + np.asarray(bar_compliance, dtype=float).T)
-    q = np.atleast_1d(np.asarray(q, dtype=float))
+def _plg_terms(bar_compliance, width):
+    """Constant parts of the closed form: ``K(q) = K0 + sin²q·Kss + sin q cos q·Ksc + cos²q·Kcc``.
+
+    With ``r = d/2 (-sin q, 0, cos q)`` the skew matrix ``X = skew(r) = sin q Xs + cos q Xc`` is linear
+    in ``(sin q, cos q)``, so ``Xᵀ K_b X`` (the bars' translational stiffness seen at the rotation)
+    is a quadratic form in them with constant symmetric 3×3 coefficients (computed once per call).
+    """
+    C = np.asarray(bar_compliance, dtype=float)
+    C = 0.5 * (C + C.T)
     d = float(width)
-    P = q.size
-    s, c = np.sin(q), np.cos(q)
-    if model == "analytic":
-        from .parallelogram import analytic_stiffness
-        return analytic_stiffness(C, length, width, q)
     Kb = np.zeros((6, 6))
     Kb[np.ix_(_KEPT, _KEPT)] = np.linalg.inv(C[np.ix_(_KEPT, _KEPT)])
-    r = 0.5 * d * np.stack([-s, np.zeros_like(s), c], -1)             # (P, 3)
-    X = np.zeros((P, 3, 3))
-    X[:, 0, 1], X[:, 0, 2], X[:, 1, 0] = -r[:, 2], r[:, 1], r[:, 2]
-    X[:, 1, 2], X[:, 2, 0], X[:, 2, 1] = -r[:, 0], -r[:, 1], r[:, 0]
-    K = np.broadcast_to(Kb, (P, 6, 6)).copy()
-    K[:, 3:, 3:] += _mT(X) @ Kb[:3, :3] @ X
-    return 2.0 * K
+    Kb = 0.5 * (Kb + Kb.T)
+    M = Kb[:3, :3]
+    Xs = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.5 * d], [0.0, -0.5 * d, 0.0]])     # skew(d/2 (-1, 0, 0))
+    Xc = np.array([[0.0, -0.5 * d, 0.0], [0.5 * d, 0.0, 0.0], [0.0, 0.0, 0.0]])     # skew(d/2 (0, 0, 1))
+    Kss = Xs.T @ M @ Xs
+    Kcc = Xc.T @ M @ Xc
+    Ksc = Xs.T @ M @ Xc
+    Ksc = Ksc + Ksc.T
+    sym = [0.5 * (A + A.T) for A in (Kss, Ksc, Kcc)]
+    return Kb, sym
+
+
+def parallelogram_stiffness_bar(bar_compliance, length, width, q, model: str) -> np.ndarray:
+    """K_Plg (P, 6, 6) in the bar frame: the exact closed form (``"numeric"``, ``"closed-form"``; it equals
+    the two-chain model of eqs. 15–16 for any bar compliance) or eq. 17 literally (``"analytic"``).
+
+    Symmetric by construction (every term is a symmetric constant times a scalar of q)."""
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    P = q.size
+    if model == "analytic":
+        from .parallelogram import analytic_stiffness
+        C = np.asarray(bar_compliance, dtype=float)
+        return analytic_stiffness(0.5 * (C + C.T), length, width, q)
+    Kb, (Kss, Ksc, Kcc) = _plg_terms(bar_compliance, width)
+    s, c = np.sin(q), np.cos(q)
+    rot = (np.multiply.outer(s * s, Kss) + np.multiply.outer(s * c, Ksc)) + np.multiply.outer(c * c, Kcc)
+    K = np.empty((P, 6, 6))
+    K[:] = Kb
+    K[:, 3:, 3:] += rot
+    K *= 2.0
+    return K
 
 
 def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name: str = "plg",
                            with_range: bool = True) -> tuple:
     """Fast equivalent of :func:`linkfea.assemble.parallelogram.parallelogram_elements` (batched q).
 
-    ``with_range=False`` skips the range compliance (``compliance_range`` is then ``None``): the
-    compiled kernel inverts the 5×5 range block itself.
+    ``with_range=False`` (for the compiled kernel) skips the range compliance (``compliance_range`` is
+    then ``None``: the kernel inverts the 5×5 range block itself), gives the null direction once
+    (``(6, 1)``) and expresses the two rotations ``R_y(±q)`` as locked revolute joints about y (the
+    kernel applies them by mixing two columns; no batched 4×4 transforms are built):
+    ``R_y(q) · Tx(L) · spring · R_y(-q)``, the same frames as ``[R_y(q) Tx(L)] · spring · [R_y(-q)]``.
     """
     q = np.atleast_1d(np.asarray(q, dtype=float))
     K = parallelogram_stiffness_bar(bar_compliance, length, width, q, model)
-    K = 0.5 * (K + _mT(K))
-    Cr = None
-    if with_range:
-        Kr = np.ascontiguousarray(K[:, _RANGE][:, :, _RANGE])
-        Cr5, _ = inv_spd(Kr)
-        Cr = np.zeros_like(K)
-        Cr[:, np.array(_RANGE)[:, None], np.array(_RANGE)[None, :]] = Cr5
+    if not with_range:
+        null = np.zeros((6, 1))
+        null[2, 0] = 1.0
+        sp = TrustedSpring(stiffness=K, name=name)
+        object.__setattr__(sp, "compliance_range", None)
+        object.__setattr__(sp, "null", null)
+        Tx = np.eye(4)
+        Tx[0, 3] = float(length)
+        return (Joint("revolute", "y", q, role="locked", name=f"{name}_bar"),
+                _trusted_fixed(Tx, f"{name}_length"), sp,
+                Joint("revolute", "y", -q, role="locked", name=f"{name}_back"))
+    Kr = np.ascontiguousarray(K[:, _RANGE][:, :, _RANGE])
+    Cr5, _ = inv_spd(Kr)
+    Cr = np.zeros_like(K)
+    Cr[:, np.array(_RANGE)[:, None], np.array(_RANGE)[None, :]] = Cr5
     null = np.zeros((q.size, 6, 1))
     null[:, 2, 0] = 1.0
     sp = TrustedSpring(stiffness=K, name=name)

@@ -115,11 +115,20 @@ def pack_chain(chain, P: int):
             else:
                 m_idx[i] = len(mats_c)
                 mats_c.append(M.reshape(6, 6))
-    Tb = np.stack(Tb) if Tb else np.zeros((0, P, 4, 4))
-    mats_b = np.stack(mats_b) if mats_b else np.zeros((0, P, 6, 6))
-    mats_c = np.stack(mats_c) if mats_c else np.zeros((0, 6, 6))
+    Tb = _stack(Tb, (0, P, 4, 4))
+    mats_b = _stack(mats_b, (0, P, 6, 6))
+    mats_c = _stack(mats_c, (0, 6, 6))
     jv = np.stack(jv) if jv else np.zeros((0, P))
     return kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg, jvi, jv
+
+
+def _stack(arrs, empty_shape):
+    """``np.stack(arrs)`` as a C-contiguous float array; a single array becomes a view (no copy)."""
+    if not arrs:
+        return np.zeros(empty_shape)
+    if len(arrs) == 1 and arrs[0].flags.writeable:     # (read-only views would compile a new signature)
+        return np.ascontiguousarray(arrs[0], dtype=float)[None]
+    return np.stack(arrs)
 
 
 def _coord_axis(axis):
@@ -202,172 +211,172 @@ if AVAILABLE:  # pragma: no branch
             wd = np.empty(MAX_Q)
             wL = np.zeros((MAX_Q, MAX_Q))
             wLi = np.zeros((MAX_Q, MAX_Q))
-            for p in range(c * P // nch, (c + 1) * P // nch):
-                _chain_one(p, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis,
+            _chain_block(c * P // nch, (c + 1) * P // nch, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis,
                            jax, jsg, jvi, jv, K_out, det_out, T, Tn, Rs, ps, pe, S, J, A, AC, Cr, col, Ms, Mi, Si, G, GH, H, Hi,
                            wd, wL, wLi)
 
     @njit(cache=True, error_model="numpy", fastmath=_FM)
-    def _chain_one(p, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg,
+    def _chain_block(p0, p1, kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg,
                    jvi, jv, K_out,
                    det_out, T, Tn, Rs, ps, pe, S, J, A, AC, Cr, col, Ms, Mi, Si, G, GH, H, Hi, wd, wL, wLi):
-        n = kinds.shape[0]
-        for i in range(4):
-            for j in range(4):
-                T[i, j] = 1.0 if i == j else 0.0
-        for e in range(n):
-            E = Tc[e] if t_idx[e] < 0 else Tb[t_idx[e], p]
+        for p in range(p0, p1):
+            n = kinds.shape[0]
             for i in range(4):
                 for j in range(4):
-                    Tn[i, j] = T[i, 0] * E[0, j] + T[i, 1] * E[1, j] + T[i, 2] * E[2, j] + T[i, 3] * E[3, j]
-            for i in range(4):
-                for j in range(4):
-                    T[i, j] = Tn[i, j]
-            ja = jax[e]
-            if ja >= 3:                                      # prismatic along ±e_k
-                v = jsg[e] * jv[jvi[e], p]
+                    T[i, j] = 1.0 if i == j else 0.0
+            for e in range(n):
+                E = Tc[e] if t_idx[e] < 0 else Tb[t_idx[e], p]
+                for i in range(4):
+                    for j in range(4):
+                        Tn[i, j] = T[i, 0] * E[0, j] + T[i, 1] * E[1, j] + T[i, 2] * E[2, j] + T[i, 3] * E[3, j]
+                for i in range(4):
+                    for j in range(4):
+                        T[i, j] = Tn[i, j]
+                ja = jax[e]
+                if ja >= 3:                                      # prismatic along ±e_k
+                    v = jsg[e] * jv[jvi[e], p]
+                    for i in range(3):
+                        T[i, 3] += v * T[i, ja - 3]
+                elif ja >= 0:                                    # revolute about ±e_k: mix two columns
+                    v = jv[jvi[e], p]
+                    cs, sn = np.cos(v), jsg[e] * np.sin(v)
+                    ci, cj = (ja + 1) % 3, (ja + 2) % 3
+                    for i in range(3):
+                        a_, b_ = T[i, ci], T[i, cj]
+                        T[i, ci] = cs * a_ + sn * b_
+                        T[i, cj] = cs * b_ - sn * a_
                 for i in range(3):
-                    T[i, 3] += v * T[i, ja - 3]
-            elif ja >= 0:                                    # revolute about ±e_k: mix two columns
-                v = jv[jvi[e], p]
-                cs, sn = np.cos(v), jsg[e] * np.sin(v)
-                ci, cj = (ja + 1) % 3, (ja + 2) % 3
-                for i in range(3):
-                    a_, b_ = T[i, ci], T[i, cj]
-                    T[i, ci] = cs * a_ + sn * b_
-                    T[i, cj] = cs * b_ - sn * a_
+                    ps[e, i] = T[i, 3]
+                    for j in range(3):
+                        Rs[e, i, j] = T[i, j]
             for i in range(3):
-                ps[e, i] = T[i, 3]
-                for j in range(3):
-                    Rs[e, i, j] = T[i, j]
-        for i in range(3):
-            pe[i] = T[i, 3]
-        for i in range(6):
-            for j in range(6):
-                S[i, j] = 0.0
-        m = 0
-        for e in range(n):
-            k = kinds[e]
-            if k == K_TRANSFORM:
-                continue
-            R = Rs[e]
-            r0 = ps[e, 0] - pe[0]
-            r1 = ps[e, 1] - pe[1]
-            r2 = ps[e, 2] - pe[2]
-            if k == K_ACTUATED or k == K_PASSIVE:
+                pe[i] = T[i, 3]
+            for i in range(6):
+                for j in range(6):
+                    S[i, j] = 0.0
+            m = 0
+            for e in range(n):
+                k = kinds[e]
+                if k == K_TRANSFORM:
+                    continue
+                R = Rs[e]
+                r0 = ps[e, 0] - pe[0]
+                r1 = ps[e, 1] - pe[1]
+                r2 = ps[e, 2] - pe[2]
+                if k == K_ACTUATED or k == K_PASSIVE:
+                    for i in range(3):
+                        col[i] = R[i, 0] * twists[e, 0] + R[i, 1] * twists[e, 1] + R[i, 2] * twists[e, 2]
+                        col[3 + i] = R[i, 0] * twists[e, 3] + R[i, 1] * twists[e, 4] + R[i, 2] * twists[e, 5]
+                    w0, w1, w2 = col[3], col[4], col[5]          # v + w × (p_end − p) = v − w × r
+                    col[0] -= w1 * r2 - w2 * r1
+                    col[1] -= w2 * r0 - w0 * r2
+                    col[2] -= w0 * r1 - w1 * r0
+                    if k == K_ACTUATED:
+                        cc = kact[e]
+                        for i in range(6):
+                            for j in range(6):
+                                S[i, j] += cc * col[i] * col[j]
+                    else:
+                        for i in range(6):
+                            J[i, m] = col[i]
+                        m += 1
+                    continue
+                for i in range(6):                                # A = [[R, skew(r) R], [0, R]]
+                    for j in range(6):
+                        A[i, j] = 0.0
                 for i in range(3):
-                    col[i] = R[i, 0] * twists[e, 0] + R[i, 1] * twists[e, 1] + R[i, 2] * twists[e, 2]
-                    col[3 + i] = R[i, 0] * twists[e, 3] + R[i, 1] * twists[e, 4] + R[i, 2] * twists[e, 5]
-                w0, w1, w2 = col[3], col[4], col[5]          # v + w × (p_end − p) = v − w × r
-                col[0] -= w1 * r2 - w2 * r1
-                col[1] -= w2 * r0 - w0 * r2
-                col[2] -= w0 * r1 - w1 * r0
-                if k == K_ACTUATED:
-                    cc = kact[e]
+                    for j in range(3):
+                        A[i, j] = R[i, j]
+                        A[3 + i, 3 + j] = R[i, j]
+                for j in range(3):
+                    A[0, 3 + j] = r1 * R[2, j] - r2 * R[1, j]
+                    A[1, 3 + j] = r2 * R[0, j] - r0 * R[2, j]
+                    A[2, 3 + j] = r0 * R[1, j] - r1 * R[0, j]
+                M = mats_b[m_idx[e], p] if m_bat[e] else mats_c[m_idx[e]]
+                if k == K_COMPLIANCE:
                     for i in range(6):
                         for j in range(6):
-                            S[i, j] += cc * col[i] * col[j]
+                            Cr[i, j] = M[i, j]
                 else:
+                    a = null_axis[e]
+                    ii = 0
                     for i in range(6):
-                        J[i, m] = col[i]
+                        if i == a:
+                            continue
+                        jj = 0
+                        for j in range(6):
+                            if j == a:
+                                continue
+                            Ms[ii, jj] = M[i, j]
+                            jj += 1
+                        ii += 1
+                    if _spd_inv(Ms, Mi, 5, wd, wL, wLi) <= 0.0:
+                        det_out[p] = 0.0
+                    for i in range(6):
+                        for j in range(6):
+                            Cr[i, j] = 0.0
+                    ii = 0
+                    for i in range(6):
+                        if i == a:
+                            continue
+                        jj = 0
+                        for j in range(6):
+                            if j == a:
+                                continue
+                            Cr[i, j] = Mi[ii, jj]
+                            jj += 1
+                        ii += 1
+                    for i in range(6):
+                        J[i, m] = A[i, a]
                     m += 1
+                for i in range(6):
+                    for j in range(6):
+                        t = 0.0
+                        for l in range(6):
+                            t += A[i, l] * Cr[l, j]
+                        AC[i, j] = t
+                for i in range(6):
+                    for j in range(i, 6):
+                        t = 0.0
+                        for l in range(6):
+                            t += AC[i, l] * A[j, l]
+                        S[i, j] += t
+                        if j != i:
+                            S[j, i] += t
+            dS = _spd_inv(S, Si, 6, wd, wL, wLi)
+            if m == 0:
+                for i in range(6):
+                    for j in range(6):
+                        K_out[p, i, j] = Si[i, j]
+                det_out[p] = min(det_out[p], dS)
                 continue
-            for i in range(6):                                # A = [[R, skew(r) R], [0, R]]
-                for j in range(6):
-                    A[i, j] = 0.0
-            for i in range(3):
-                for j in range(3):
-                    A[i, j] = R[i, j]
-                    A[3 + i, 3 + j] = R[i, j]
-            for j in range(3):
-                A[0, 3 + j] = r1 * R[2, j] - r2 * R[1, j]
-                A[1, 3 + j] = r2 * R[0, j] - r0 * R[2, j]
-                A[2, 3 + j] = r0 * R[1, j] - r1 * R[0, j]
-            M = mats_b[m_idx[e], p] if m_bat[e] else mats_c[m_idx[e]]
-            if k == K_COMPLIANCE:
-                for i in range(6):
-                    for j in range(6):
-                        Cr[i, j] = M[i, j]
-            else:
-                a = null_axis[e]
-                ii = 0
-                for i in range(6):
-                    if i == a:
-                        continue
-                    jj = 0
-                    for j in range(6):
-                        if j == a:
-                            continue
-                        Ms[ii, jj] = M[i, j]
-                        jj += 1
-                    ii += 1
-                if _spd_inv(Ms, Mi, 5, wd, wL, wLi) <= 0.0:
-                    det_out[p] = 0.0
-                for i in range(6):
-                    for j in range(6):
-                        Cr[i, j] = 0.0
-                ii = 0
-                for i in range(6):
-                    if i == a:
-                        continue
-                    jj = 0
-                    for j in range(6):
-                        if j == a:
-                            continue
-                        Cr[i, j] = Mi[ii, jj]
-                        jj += 1
-                    ii += 1
-                for i in range(6):
-                    J[i, m] = A[i, a]
-                m += 1
             for i in range(6):
-                for j in range(6):
+                for j in range(m):
                     t = 0.0
                     for l in range(6):
-                        t += A[i, l] * Cr[l, j]
-                    AC[i, j] = t
+                        t += Si[i, l] * J[l, j]
+                    G[i, j] = t
+            for i in range(m):
+                for j in range(m):
+                    t = 0.0
+                    for l in range(6):
+                        t += J[l, i] * G[l, j]
+                    H[i, j] = t
+            dH = _spd_inv(H, Hi, m, wd, wL, wLi)
+            for i in range(6):
+                for j in range(m):
+                    t = 0.0
+                    for l in range(m):
+                        t += G[i, l] * Hi[l, j]
+                    GH[i, j] = t
             for i in range(6):
                 for j in range(i, 6):
-                    t = 0.0
-                    for l in range(6):
-                        t += AC[i, l] * A[j, l]
-                    S[i, j] += t
-                    if j != i:
-                        S[j, i] += t
-        dS = _spd_inv(S, Si, 6, wd, wL, wLi)
-        if m == 0:
-            for i in range(6):
-                for j in range(6):
-                    K_out[p, i, j] = Si[i, j]
-            det_out[p] = min(det_out[p], dS)
-            return
-        for i in range(6):
-            for j in range(m):
-                t = 0.0
-                for l in range(6):
-                    t += Si[i, l] * J[l, j]
-                G[i, j] = t
-        for i in range(m):
-            for j in range(m):
-                t = 0.0
-                for l in range(6):
-                    t += J[l, i] * G[l, j]
-                H[i, j] = t
-        dH = _spd_inv(H, Hi, m, wd, wL, wLi)
-        for i in range(6):
-            for j in range(m):
-                t = 0.0
-                for l in range(m):
-                    t += G[i, l] * Hi[l, j]
-                GH[i, j] = t
-        for i in range(6):
-            for j in range(i, 6):
-                t = Si[i, j]
-                for l in range(m):
-                    t -= GH[i, l] * G[j, l]
-                K_out[p, i, j] = t
-                K_out[p, j, i] = t
-        det_out[p] = min(det_out[p], min(dS, dH))
+                    t = Si[i, j]
+                    for l in range(m):
+                        t -= GH[i, l] * G[j, l]
+                    K_out[p, i, j] = t
+                    K_out[p, j, i] = t
+            det_out[p] = min(det_out[p], min(dS, dH))
 
     @njit(cache=True, error_model="numpy", fastmath=_FM)
     def _eig3(A, out):
@@ -392,45 +401,50 @@ if AVAILABLE:  # pragma: no branch
     @njit(cache=True, parallel=True, error_model="numpy", fastmath=_FM)
     def manipulator_kernel(K, C_out, cond_out, res_out, det_out, tr_out, rot_out):
         P = K.shape[0]
-        for p in prange(P):
-            Kp = K[p]
-            for i in range(6):
-                for j in range(i + 1, 6):
-                    s = 0.5 * (Kp[i, j] + Kp[j, i])
-                    Kp[i, j] = s
-                    Kp[j, i] = s
+        nch = min(P, 64)
+        for c in prange(nch):                 # blocks of postures: work buffers once per block
             Cp = np.empty((6, 6))
-            det_out[p] = _spd_inv(Kp, Cp, 6, np.empty(6), np.zeros((6, 6)), np.zeros((6, 6)))
-            C_out[p] = Cp
-            trt = Kp[0, 0] + Kp[1, 1] + Kp[2, 2]
-            trr = Kp[3, 3] + Kp[4, 4] + Kp[5, 5]
-            ell = np.sqrt(abs(trr / trt)) if trt != 0.0 else 1.0
-            if not ell > 0.0:
-                ell = 1.0
+            wd = np.empty(6)
+            wL = np.zeros((6, 6))
+            wLi = np.zeros((6, 6))
             D = np.ones(6)
-            for i in range(3, 6):
-                D[i] = 1.0 / ell
-            fk = 0.0
-            fc = 0.0
             Ks = np.empty((6, 6))
             Cs = np.empty((6, 6))
-            for i in range(6):
-                for j in range(6):
-                    Ks[i, j] = Kp[i, j] * D[i] * D[j]
-                    Cs[i, j] = Cp[i, j] / (D[i] * D[j])
-                    fk += Ks[i, j] * Ks[i, j]
-                    fc += Cs[i, j] * Cs[i, j]
-            cond_out[p] = np.sqrt(fk * fc)
-            res = 0.0
-            for i in range(6):
-                for j in range(6):
-                    t = -1.0 if i == j else 0.0
-                    for l in range(6):
-                        t += Cs[i, l] * Ks[l, j]
-                    res = max(res, abs(t))
-            res_out[p] = res
-            _eig3(Cp[:3, :3], tr_out[p])
-            _eig3(Cp[3:, 3:], rot_out[p])
+            for p in range(c * P // nch, (c + 1) * P // nch):
+                Kp = K[p]
+                for i in range(6):
+                    for j in range(i + 1, 6):
+                        s = 0.5 * (Kp[i, j] + Kp[j, i])
+                        Kp[i, j] = s
+                        Kp[j, i] = s
+                det_out[p] = _spd_inv(Kp, Cp, 6, wd, wL, wLi)
+                C_out[p] = Cp
+                trt = Kp[0, 0] + Kp[1, 1] + Kp[2, 2]
+                trr = Kp[3, 3] + Kp[4, 4] + Kp[5, 5]
+                ell = np.sqrt(abs(trr / trt)) if trt != 0.0 else 1.0
+                if not ell > 0.0:
+                    ell = 1.0
+                for i in range(3, 6):
+                    D[i] = 1.0 / ell
+                fk = 0.0
+                fc = 0.0
+                for i in range(6):
+                    for j in range(6):
+                        Ks[i, j] = Kp[i, j] * D[i] * D[j]
+                        Cs[i, j] = Cp[i, j] / (D[i] * D[j])
+                        fk += Ks[i, j] * Ks[i, j]
+                        fc += Cs[i, j] * Cs[i, j]
+                cond_out[p] = np.sqrt(fk * fc)
+                res = 0.0
+                for i in range(6):
+                    for j in range(6):
+                        t = -1.0 if i == j else 0.0
+                        for l in range(6):
+                            t += Cs[i, l] * Ks[l, j]
+                        res = max(res, abs(t))
+                res_out[p] = res
+                _eig3(Cp[:3, :3], tr_out[p])
+                _eig3(Cp[3:, 3:], rot_out[p])
 
 
 def manipulator_KC(chains, P: int, *, cond_max: float, det_min: float):
