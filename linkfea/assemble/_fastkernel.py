@@ -328,14 +328,18 @@ def parallelogram_stiffness_bar(bar_compliance, length, width, q, model: str) ->
         from .parallelogram import analytic_stiffness
         C = np.asarray(bar_compliance, dtype=float)
         return analytic_stiffness(0.5 * (C + C.T), length, width, q)
-    Kb, (Kss, Ksc, Kcc) = _plg_terms(bar_compliance, width)
+    Kb, terms = _plg_terms(bar_compliance, width)
+    M = np.zeros((4, 6, 6))                     # K = 2 [1, s², sc, c²] · [Kb, Kss, Ksc, Kcc] (one small gemm)
+    M[0] = 2.0 * Kb
+    for i, T in enumerate(terms):
+        M[1 + i, 3:, 3:] = 2.0 * T
     s, c = np.sin(q), np.cos(q)
-    rot = (np.multiply.outer(s * s, Kss) + np.multiply.outer(s * c, Ksc)) + np.multiply.outer(c * c, Kcc)
-    K = np.empty((P, 6, 6))
-    K[:] = Kb
-    K[:, 3:, 3:] += rot
-    K *= 2.0
-    return K
+    W = np.empty((P, 4))
+    W[:, 0] = 1.0
+    W[:, 1] = s * s
+    W[:, 2] = s * c
+    W[:, 3] = c * c
+    return (W @ M.reshape(4, 36)).reshape(P, 6, 6)
 
 
 def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name: str = "plg",

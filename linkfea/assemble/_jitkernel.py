@@ -105,6 +105,8 @@ def pack_chain(chain, P: int):
             Tb.append(T)
         else:
             Tc[i] = T.reshape(4, 4)
+            if np.array_equal(Tc[i], np.eye(4)):
+                t_idx[i] = -2                                   # identity: the kernel skips the product
         if tw is not None:
             twists[i] = tw
         if M is not None:
@@ -225,13 +227,15 @@ if AVAILABLE:  # pragma: no branch
                 for j in range(4):
                     T[i, j] = 1.0 if i == j else 0.0
             for e in range(n):
-                E = Tc[e] if t_idx[e] < 0 else Tb[t_idx[e], p]
-                for i in range(4):
-                    for j in range(4):
-                        Tn[i, j] = T[i, 0] * E[0, j] + T[i, 1] * E[1, j] + T[i, 2] * E[2, j] + T[i, 3] * E[3, j]
-                for i in range(4):
-                    for j in range(4):
-                        T[i, j] = Tn[i, j]
+                if t_idx[e] != -2:                               # rigid (last rows 0 0 0 1): 3×4 product
+                    E = Tc[e] if t_idx[e] < 0 else Tb[t_idx[e], p]
+                    for i in range(3):
+                        for j in range(4):
+                            Tn[i, j] = T[i, 0] * E[0, j] + T[i, 1] * E[1, j] + T[i, 2] * E[2, j]
+                        Tn[i, 3] += T[i, 3]
+                    for i in range(3):
+                        for j in range(4):
+                            T[i, j] = Tn[i, j]
                 ja = jax[e]
                 if ja >= 3:                                      # prismatic along ±e_k
                     v = jsg[e] * jv[jvi[e], p]
@@ -329,16 +333,18 @@ if AVAILABLE:  # pragma: no branch
                     for i in range(6):
                         J[i, m] = A[i, a]
                     m += 1
-                for i in range(6):
+                for i in range(6):                               # A C Aᵀ; A[3:, :3] = 0 is skipped
+                    l0 = 0 if i < 3 else 3
                     for j in range(6):
                         t = 0.0
-                        for l in range(6):
+                        for l in range(l0, 6):
                             t += A[i, l] * Cr[l, j]
                         AC[i, j] = t
                 for i in range(6):
                     for j in range(i, 6):
+                        l0 = 0 if j < 3 else 3
                         t = 0.0
-                        for l in range(6):
+                        for l in range(l0, 6):
                             t += AC[i, l] * A[j, l]
                         S[i, j] += t
                         if j != i:

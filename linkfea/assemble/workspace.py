@@ -219,6 +219,10 @@ def _fast_chunk(machine, pts, cond_warn, engine):
     return K, C, cond, ok, None, None
 
 
+#: Default postures per kernel call of :func:`evaluate_fast`, per engine (measured by
+#: ``benchmarks/bench_workspace.py``: numba 8192 -> 32768 gains ~30 % on the Delta and the Orthoglide).
+CHUNK = {"numba": 32768, "numpy": 8192}
+
 #: ``engine="auto"`` uses numba from this many postures on (its first call compiles for ~30-60 s,
 #: afterwards the compiled kernel is loaded from numba's on-disk cache in about a second).
 AUTO_NUMBA_MIN = 20_000
@@ -238,7 +242,7 @@ def _engine(engine: str, P: int) -> str:
 
 
 def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float = RANK_RTOL,
-                  cond_warn: float = COND_WARN, chunk: int = 8192, threads: int | None = None,
+                  cond_warn: float = COND_WARN, chunk: int | None = None, threads: int | None = None,
                   engine: str = "auto") -> FastResults:
     """K_m, C_m and principal compliances at many postures — the fast batched path for maps.
 
@@ -249,13 +253,16 @@ def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float
     call compiles for ~30-60 s, then it is cached on disk) or ``"numpy"``
     (:mod:`linkfea.assemble._fastkernel`: batched matmuls and closed-form small inverses instead of
     LAPACK calls per tiny matrix, on ``threads`` threads, default 1).  Postures where the kernel is not
-    safely regular are re-evaluated by :func:`evaluate` (rank-aware, with its warnings).  Raises
+    safely regular are re-evaluated by :func:`evaluate` (rank-aware, with its warnings).  ``chunk``: postures
+    per kernel call, default :data:`CHUNK` of the engine (larger chunks amortise the compiled kernel's
+    thread start-up; the numpy engine's temporaries stay in cache with smaller ones).  Raises
     :class:`~linkfea.errors.KinematicsError` for postures outside the workspace (filter with
     ``machine.reachable`` first).
     """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     P = len(pts)
     eng = _engine(engine, P)
+    chunk = CHUNK[eng] if chunk is None else max(1, int(chunk))
     if threads is None:
         threads = 1
     threads = max(1, min(int(threads), os.cpu_count() or 1))
