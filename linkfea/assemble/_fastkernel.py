@@ -329,7 +329,7 @@ def parallelogram_stiffness_bar(bar_compliance, length, width, q, model: str) ->
         C = np.asarray(bar_compliance, dtype=float)
         return analytic_stiffness(0.5 * (C + C.T), length, width, q)
     Kb, terms = _plg_terms(bar_compliance, width)
-    M = np.zeros((4, 6, 6))                     # K = 2 [1, s², sc, c²] · [Kb, Kss, Ksc, Kcc] (one small gemm)
+    M = np.zeros((4, 6, 6))                     # K = 2 [1, s², sc, c²] · [Kb, Kss, Ksc, Kcc]
     M[0] = 2.0 * Kb
     for i, T in enumerate(terms):
         M[1 + i, 3:, 3:] = 2.0 * T
@@ -339,7 +339,8 @@ def parallelogram_stiffness_bar(bar_compliance, length, width, q, model: str) ->
     W[:, 1] = s * s
     W[:, 2] = s * c
     W[:, 3] = c * c
-    return (W @ M.reshape(4, 36)).reshape(P, 6, 6)
+    # c_einsum, not matmul: a BLAS gemm would wake BLAS threads that spin against the kernel's own
+    return np.einsum("pk,kj->pj", W, M.reshape(4, 36)).reshape(P, 6, 6)
 
 
 def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name: str = "plg",
