@@ -10,10 +10,10 @@ benchmark compares against.
 closed-form kernel (``engine="numba"``: compiled, :mod:`._jitkernel`; ``"numpy"``: :mod:`._fastkernel`),
 falling back to :func:`evaluate` posture by posture where the kernel is not safely regular.  Measured
 by ``benchmarks/bench_workspace.py`` on the shared 2-core machine (100 k postures of the 200 mm cube,
-wall clock, load average ~2.4 from other jobs): numba 91-121 k postures/s (3-PUU 121 k, Orthoglide
-92 k numeric / 120 k eq. 17, Delta 91 k), numpy 36-43 k/s on 1 thread and 63-76 k/s on 2, the
-robust batched path 10-20 k/s, the per-posture path 63-141 /s; with a load of 3-4 the numba figure
-drops to 40-70 k/s (one core left).
+wall clock, load average ~1 from other jobs): numba 131-236 k postures/s (3-PUU 180-236 k, Orthoglide
+138-151 k numeric / 146-195 k eq. 17, Delta 131-142 k; 78-128 k per CPU second), numpy 30-57 k/s on
+1 thread and 44-97 k/s on 2, the robust batched path 8-27 k/s, the per-posture path 51-166 /s; with a
+load of 3-4 the numba figure drops to about half (one core left).
 
 Maps: :func:`diagonal_map` (along ``t·(1, 1, 1)``) and :func:`slice_map` (a plane
 ``axis = value``) return :class:`WorkspaceMap` arrays of principal compliances
