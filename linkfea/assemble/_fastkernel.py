@@ -106,22 +106,10 @@ def _inv_rec(A):
 
 
 def eigvalsh3(A):
-    """Eigenvalues of symmetric 3×3 matrices (P, 3, 3), largest first (closed form, trigonometric)."""
-    a00, a11, a22 = A[:, 0, 0], A[:, 1, 1], A[:, 2, 2]
-    a01, a02, a12 = A[:, 0, 1], A[:, 0, 2], A[:, 1, 2]
-    q = (a00 + a11 + a22) / 3.0
-    p1 = a01 * a01 + a02 * a02 + a12 * a12
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
-    p = np.sqrt(p2 / 6.0)
-    ps = np.where(p > 0, p, 1.0)
-    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
-    r = np.clip(det / (2.0 * ps**3), -1.0, 1.0)
-    phi = np.arccos(r) / 3.0
-    l1 = q + 2.0 * p * np.cos(phi)
-    l3 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    l2 = 3.0 * q - l1 - l3
-    return np.stack([l1, l2, l3], -1)
+    """Eigenvalues of symmetric 3×3 matrices (P, 3, 3), largest first (:func:`.smalllinalg.sym3_eigvals`)."""
+    from .smalllinalg import sym3_eigvals
+
+    return sym3_eigvals(A)[:, ::-1]
 
 
 # ---------------------------------------------------------------------------------------------
