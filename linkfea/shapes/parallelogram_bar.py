@@ -59,11 +59,16 @@ def default_block_thickness(p: dict) -> float:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
+    return build_bar(p["length"], p["bar_width"], p["bar_height"], eye(p), block=block)
+
+
+def build_bar(L: float, b: float, h: float, e: Eye, *, block: BlockOptions | None = None) -> ShapeBuild:
+    """A bar ``b`` (y) × ``h`` (z) with equal eyes ``e`` at ``x = -L`` (clamped bore) and ``x = 0``
+    (reference bore, pin block), mm; shared with :mod:`.puu_limb`."""
     import gmsh
 
     occ = gmsh.model.occ
-    L, e = p["length"], eye(p)
-    link = build_eyebar(occ, L, p["bar_width"], p["bar_height"], e, e)
+    link = build_eyebar(occ, L, b, h, e, e)
     blocks = (pin(occ, 0.0, e),) if block is not None else ()
     return ShapeBuild(
         link=(link,),
@@ -71,6 +76,6 @@ def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
         reference=bore_selector(0.0, e),
         length=L,
         block=blocks,
-        volume=volume(L, p["bar_width"], p["bar_height"], e, e),
+        volume=volume(L, b, h, e, e),
         extra={"volume_source": "analytic", "reference_point": (0.0, 0.0, 0.0)},
     )

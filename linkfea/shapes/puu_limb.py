@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from . import BlockOptions, Param, ShapeBuild
 from . import parallelogram_bar as _bar
-from ._eyebar import Eye, bore_selector, build_eyebar, pin, volume
+from ._eyebar import Eye
 
 NAME = "puu_limb"
 #: The plausible dimensions of the docstring (mm), as parameters.
@@ -57,19 +57,5 @@ def default_block_thickness(p: dict) -> float:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
-    import gmsh
-
-    occ = gmsh.model.occ
-    L = p["length"]
     b, h, e = scaled(p)
-    link = build_eyebar(occ, L, b, h, e, e)
-    blocks = (pin(occ, 0.0, e),) if block is not None else ()
-    return ShapeBuild(
-        link=(link,),
-        clamp=bore_selector(-L, e),
-        reference=bore_selector(0.0, e),
-        length=L,
-        block=blocks,
-        volume=volume(L, b, h, e, e),
-        extra={"volume_source": "analytic", "reference_point": (0.0, 0.0, 0.0)},
-    )
+    return _bar.build_bar(p["length"], b, h, e, block=block)
