@@ -169,8 +169,12 @@ def test_error_caches_nothing(tmp_path, monkeypatch):
     assert st.list() == [] and (not st.root.exists() or list(st.root.iterdir()) == [])
 
 
-def test_json_and_vtu(bar, tmp_path):
+def test_json_and_vtu(store, tmp_path):
     import meshio
+
+    # keep_fields computes afresh: the module's ``bar`` may have been served from ``store`` when
+    # another test on this worker computed the same spec first.
+    bar = characterise(_spec(BAR), cache=store, keep_fields=True)
 
     d = json.loads(bar.to_json())  # allow_nan=False inside: strict JSON
     for k in ("compliance", "stiffness", "frame", "quality", "mesh", "timings", "spec"):
