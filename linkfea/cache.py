@@ -53,7 +53,7 @@ SCHEMA_VERSION = 1
 #: Distributions whose versions enter the key (they change computed numbers).
 KEY_LIBRARIES = ("linkfea", "gmsh", "scikit-fem", "numpy", "scipy")
 #: Optional solver distributions recorded (and keyed) when they are the backend.
-SOLVER_LIBRARIES = {"pardiso": "pypardiso", "cholmod": "scikit-sparse", "scipy": "scipy"}
+SOLVER_LIBRARIES = {"pardiso": "pypardiso", "cholmod": "scikit-sparse", "scipy": "scipy", "pmg": "numba"}
 
 _PAYLOAD = "payload.json"
 _DIGEST = "payload.sha256"
@@ -77,7 +77,9 @@ def solver_backend(requested: str = "auto") -> str:
     """The sparse solver :func:`linkfea.solve.solve_unit_loads` will use, without importing it.
 
     ``"auto"`` picks PARDISO (pypardiso) when installed, else CHOLMOD
-    (scikit-sparse), else scipy.
+    (scikit-sparse), else scipy.  (From :data:`linkfea.solve.PMG_AUTO_DOFS` free DOFs on, ``"auto"``
+    runs ``"pmg"`` with this backend on its coarse level: a function of the spec, so the key
+    stays that of the backend.)
     """
     if requested != "auto":
         return requested

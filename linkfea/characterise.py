@@ -187,8 +187,10 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
         spec = load_link(spec)
     spec = with_overrides(spec, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio,
                           block_thickness=block_thickness, max_dofs=max_dofs)
-    if solver not in ("auto", "pardiso", "cholmod", "scipy"):
-        raise InputError(f"{solver!r}: must be one of auto, pardiso, cholmod, scipy", field="solver")
+    from .spec import SOLVERS
+
+    if solver not in SOLVERS:
+        raise InputError(f"{solver!r}: must be one of {', '.join(SOLVERS)}", field="solver")
     store = _resolve_cache(cache)
     material = key_material(spec, solver=solver)
     key = key_of(material)
@@ -260,7 +262,7 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     note("fit", 1.0)
 
     predicted = solver_backend(solver)
-    if getattr(cases, "solver", predicted) != predicted:
+    if getattr(cases, "solver", predicted) not in (predicted, "pmg"):
         logger.warning("solver %s ran, the cache key assumed %s", cases.solver, predicted)
     timings = {"mesh": float(mesh.stats.get("seconds", t_mesh))}
     timings.update({k: float(v) for k, v in dict(cases.timings).items()})
@@ -271,6 +273,10 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     stats.setdefault("dofs", mesh.dofs)
     stats["free_dofs"] = int(cases.dofs)
     prov = _provenance(solver, getattr(cases, "solver", predicted), timings)
+    prov["iterations"] = int(getattr(cases, "iterations", 0))
+    residual = float(getattr(cases, "residual", float("nan")))
+    if np.isfinite(residual):
+        prov["solve_residual"] = residual
     C = np.asarray(comp.matrix, dtype=float)
     return LinkResult(spec=spec, compliance=C, stiffness=np.asarray(comp.stiffness, dtype=float),
                       raw=np.asarray(comp.raw, dtype=float), quality=_jsonable(dict(comp.quality)),

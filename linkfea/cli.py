@@ -118,7 +118,7 @@ def link(
     stiffness_ratio: Optional[float] = typer.Option(None, "--stiffness-ratio",
                                                     help="Block modulus / link modulus (block model)."),
     force: bool = typer.Option(False, "--force", help="Mesh even above the DOF limit."),
-    solver: str = typer.Option("auto", "--solver", help="Sparse solver: auto, pardiso, cholmod or scipy."),
+    solver: str = typer.Option("auto", "--solver", help="Sparse solver: auto, pardiso, cholmod, scipy or pmg (multigrid CG, P2 block/distributing)."),
     cache_dir: Optional[Path] = _CACHE_DIR,
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     verbose: int = _VERBOSE,

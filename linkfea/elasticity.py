@@ -163,13 +163,9 @@ def lame(E, nu: float):
     return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
 
 
-def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matrix:
-    """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm.
-
-    ``E`` is a scalar or an (M,) array of element moduli (MPa).  DOF ``3 p + i`` is
-    component ``i`` of node ``p``.  Assembled by 3×3 node blocks: the element blocks of
-    the node pairs ``p <= q`` are summed by one sort of their keys and converted to CSR.
-    """
+def _pair_blocks(nodes, elements, E, nu, chunk: int):
+    """Summed 3×3 blocks of the distinct node pairs ``p <= q`` (rows, cols, blocks (B, 3, 3)),
+    ordered by ``(p, q)``; diagonal blocks are full (symmetric)."""
     el = np.asarray(elements, dtype=np.int64)
     M, n = el.shape
     nn = len(nodes)
@@ -199,16 +195,63 @@ def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matr
     del order, ks, new
     b9 = blocks.reshape(-1, 9)
     data = np.stack([np.bincount(inv, weights=b9[:, c], minlength=len(uk)) for c in range(9)], 1)
-    data = data.reshape(-1, 3, 3)
-    del blocks, b9, inv
-    rows, cols = uk // nn, uk % nn
+    return uk // nn, uk % nn, data.reshape(-1, 3, 3)
+
+
+def _index_dtype(n: int):
+    return np.int32 if n < 2**31 - 1 else np.int64
+
+
+def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matrix:
+    """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm.
+
+    ``E`` is a scalar or an (M,) array of element moduli (MPa).  DOF ``3 p + i`` is
+    component ``i`` of node ``p``.  Assembled by 3×3 node blocks: the element blocks of
+    the node pairs ``p <= q`` are summed by one sort of their keys and converted to CSR.
+    """
+    nn = len(nodes)
+    rows, cols, data = _pair_blocks(nodes, elements, E, nu, chunk)
     diag = rows == cols
     data[diag] = np.triu(data[diag])
     indptr = np.zeros(nn + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=nn), out=indptr[1:])
-    idx = np.int32 if 3 * nn < 2**31 - 1 else np.int64
+    idx = _index_dtype(3 * nn)
     K = sp.bsr_matrix((data, cols.astype(idx), indptr.astype(idx)), shape=(3 * nn, 3 * nn)).tocsr()
     K.eliminate_zeros()
+    return K
+
+
+def assemble_blocks(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.bsr_matrix:
+    """The full symmetric stiffness matrix as 3×3 node blocks (BSR, sorted indices), N/mm.
+
+    Parameters
+    ----------
+    nodes, elements, E, nu
+        As :func:`assemble_upper`.
+    numbering : (N,) int, optional
+        New index of each node, or −1 to drop the node (e.g. a clamped one, whose three DOFs
+        are all fixed); the matrix then has ``3 × (numbering.max() + 1)`` rows in that order.
+    """
+    nn = len(nodes)
+    rows, cols, data = _pair_blocks(nodes, elements, E, nu, chunk)
+    if numbering is not None:
+        numbering = np.asarray(numbering, np.int64)
+        rows, cols = numbering[rows], numbering[cols]
+        keep = (rows >= 0) & (cols >= 0)
+        rows, cols, data = rows[keep], cols[keep], data[keep]
+        nn = int(numbering.max()) + 1
+    off = rows != cols
+    R = np.concatenate([rows, cols[off]])
+    Cc = np.concatenate([cols, rows[off]])
+    data = np.concatenate([data, data[off].transpose(0, 2, 1)])
+    del off, rows, cols
+    order = np.argsort(R * nn + Cc)
+    R, Cc, data = R[order], Cc[order], data[order]
+    indptr = np.zeros(nn + 1, dtype=np.int64)
+    np.cumsum(np.bincount(R, minlength=nn), out=indptr[1:])
+    idx = _index_dtype(max(3 * nn, len(Cc)))
+    K = sp.bsr_matrix((data, Cc.astype(idx), indptr.astype(idx)), shape=(3 * nn, 3 * nn))
+    K.has_sorted_indices = True
     return K
 
 

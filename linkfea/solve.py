@@ -36,8 +36,11 @@ with refinement, and it vanishes for circular sections).  ``block`` differs from
 Solvers: MKL PARDISO (pypardiso; SPD mode on the upper triangle, METIS ordering on 3×3 node
 blocks) is the fast path; CHOLMOD (scikit-sparse, if importable) and SuperLU (scipy, minimum
 degree on AᵀA + A, symmetric mode: 5× slower at 64 k DOF, 13× and 4.7 GiB at 181 k) are the
-fallbacks.  ``SolveOptions(solver="auto")`` takes the first available; ``LoadCases.solver``
-says which ran.
+fallbacks.  For large P2 meshes of ``block`` and ``distributing`` links, ``"pmg"`` (:mod:`linkfea.multigrid`:
+conjugate gradients preconditioned by a P1 coarse level and Chebyshev smoothing) needs no fine
+factorisation: 1 M DOF in a fraction of PARDISO's time and memory.  ``SolveOptions(solver="auto")``
+takes ``"pmg"`` from :data:`PMG_AUTO_DOFS` free DOFs on (when numba imports), else the first
+available direct backend; ``LoadCases.solver`` says which ran.
 """
 
 from __future__ import annotations
@@ -53,7 +56,13 @@ import scipy.sparse as sp
 
 from .elasticity import assemble_upper, full_from_upper
 from .errors import InputError, SolverError
-from .sparse import SOLVERS, factorise, pick_solver  # noqa: F401  (SOLVERS: re-exported)
+from .sparse import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
+
+#: Solver choices: ``"auto"``, the direct backends of :mod:`linkfea.sparse`, and ``"pmg"``.
+SOLVERS = DIRECT_SOLVERS + ("pmg",)
+#: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2):
+#: below it a direct factorisation is as fast (benchmarks/bench_link.py prints both).
+PMG_AUTO_DOFS = 400_000
 
 logger = logging.getLogger(__name__)
 
@@ -98,14 +107,17 @@ class LoadCases:
     dofs : int
         Free unknowns solved.
     solver : str
-        Backend that ran: ``"pardiso"``, ``"cholmod"`` or ``"scipy"``.
+        Backend that ran: ``"pardiso"``, ``"cholmod"``, ``"scipy"`` or ``"pmg"``.
     timings : dict
         Seconds of ``assemble``, ``constrain``, ``factorise``, ``solve``.
     residual : float
         Max relative residual ``‖K x − f‖/‖f‖`` of the six solves (of the constrained system).
         Round-off makes it ~1e-9 for ``rigid``/``distributing`` and ~1e-5 for ``block``, whose
         stiff elements dominate ‖K‖; the compliance is still accurate to ~1e-6 there
-        (block → rigid test).
+        (block → rigid test).  ``pmg`` stops on the CG recurrence residual
+        (:data:`linkfea.multigrid.DEFAULT_RTOL`); this recomputed one has the same round-off floor.
+    iterations : int
+        CG iterations of ``pmg``; 0 for a direct solve.
     """
 
     displacements: np.ndarray
@@ -115,6 +127,7 @@ class LoadCases:
     solver: str
     timings: dict = field(default_factory=dict)
     residual: float = float("nan")
+    iterations: int = 0
 
 
 # --- the stage -------------------------------------------------------------------------------
@@ -167,12 +180,15 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     from .fit import reference_operator, rigid_basis
 
     _check(mesh, E, nu, options)
-    solver = pick_solver(options.solver)
+    solver = _choose_solver(mesh, options)
     say = progress or (lambda stage: None)
     timings: dict[str, float] = {}
     X = np.asarray(mesh.nodes, float)
     nn = len(X)
     ref = options.reference
+
+    if solver == "pmg":
+        return _solve_pmg(mesh, E, nu, options, say)
 
     say("assemble")
     t = time.perf_counter()
@@ -250,6 +266,51 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     logger.info("solved %d DOFs with %s (%s)", len(rhs), solver,
                 ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
     return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res)
+
+
+def _choose_solver(mesh, options: SolveOptions) -> str:
+    """The backend that runs: ``options.solver``, with ``"auto"`` resolved (module docstring)."""
+    from . import multigrid
+
+    if options.solver not in SOLVERS:
+        raise InputError(f"{options.solver!r}: must be one of {', '.join(SOLVERS)}", field="solve.solver")
+    if options.solver != "pmg":
+        solver = pick_solver(options.solver)
+        if options.solver != "auto" or not multigrid.AVAILABLE or options.reference == "rigid":
+            return solver
+        if mesh.order == 2 and 3 * (len(mesh.nodes) - len(mesh.clamp_nodes)) >= PMG_AUTO_DOFS:
+            return "pmg"
+        return solver
+    if options.reference == "rigid":
+        raise InputError("'pmg' solves 'block' and 'distributing' links; use a direct solver "
+                         f"({', '.join(DIRECT_SOLVERS[1:])}) with 'rigid'", field="solve.solver")
+    if mesh.order != 2:
+        raise InputError("'pmg' needs second-order elements (mesh.order = 2); use a direct solver "
+                         f"({', '.join(DIRECT_SOLVERS[1:])}) with order 1", field="solve.solver")
+    if not multigrid.AVAILABLE:
+        raise InputError("'pmg' needs numba, which does not import here (pip install numba)",
+                         field="solve.solver")
+    return "pmg"
+
+
+def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
+    """:func:`solve_unit_loads` by :mod:`linkfea.multigrid` (``block`` or ``distributing``)."""
+    from . import multigrid
+    from .fit import reference_operator
+
+    X = np.asarray(mesh.nodes, float)
+    nn = len(X)
+    region = np.asarray(mesh.region)
+    Ee = np.where(region == 1, E * options.stiffness_ratio, E) if options.reference == "block" else E
+    ids, G = reference_operator(mesh, options.reference)
+    F = np.zeros((3 * nn, 6))
+    F[(3 * ids[:, None] + np.arange(3)).ravel()] = G.T  # f = Gᵀ w for w = e_k
+    u, info = multigrid.solve(X, mesh.elements, Ee, nu, mesh.clamp_nodes, F,
+                              coarse_solver=pick_solver("auto"), progress=say)
+    logger.info("solved with pmg in %d iterations (%s)", info.iterations, ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
+    free = 3 * (nn - len(np.unique(mesh.clamp_nodes)))
+    return LoadCases(u.T.reshape(6, nn, 3), None, options, free, "pmg",
+                     dict(info.timings), info.residual, info.iterations)
 
 
 def _residual(U, X, B) -> float:

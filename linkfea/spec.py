@@ -52,6 +52,9 @@ REFERENCE_MODELS = ("block", "rigid", "distributing")
 DEFAULT_STIFFNESS_RATIO = 1.0e4
 #: Block thickness when the family gives no ``default_block_thickness(params)``, mm.
 FALLBACK_BLOCK_THICKNESS = 10.0
+#: Solver choices (the same names as :data:`linkfea.solve.SOLVERS`, repeated so that reading a
+#: spec does not import the solver; tests/test_spec.py checks they agree).
+SOLVERS = ("auto", "pardiso", "cholmod", "scipy", "pmg")
 #: Default DOF limit of a mesh (refused above unless forced).
 DEFAULT_MAX_DOFS = 1_500_000
 #: Default 3-D mesh algorithm (gmsh's HXT), and the allowed ones (as :class:`linkfea.mesh.MeshOptions`).

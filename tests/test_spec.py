@@ -193,6 +193,9 @@ def test_choices_match_the_solver_and_mesher():
 
     assert tuple(REFERENCE_MODELS) == tuple(solve.REFERENCE_MODELS)
     assert DEFAULT_STIFFNESS_RATIO == solve.DEFAULT_STIFFNESS_RATIO == solve.SolveOptions().stiffness_ratio
+    from linkfea import spec as spec_module
+
+    assert spec_module.SOLVERS == solve.SOLVERS
     assert set(ALGORITHMS) == set(mesh._ALGORITHMS)
 
 

@@ -1,0 +1,422 @@
+"""p-multigrid preconditioned conjugate gradients for large P2 meshes (``solver="pmg"``).
+
+A direct factorisation of a 1 M-DOF P2 elasticity matrix needs ~10⁹ factor entries (10 GiB, ~80 s
+on two cores); this solver needs the matrix, a P1 factorisation eight times smaller and a few
+vectors.  The pieces:
+
+fine level
+    the full P2 stiffness as 3×3 node blocks (:func:`linkfea.elasticity.assemble_blocks`), clamped
+    nodes dropped, nodes renumbered for locality (reverse Cuthill–McKee of the vertex graph, each
+    mid-edge node after its first vertex) so that the block product streams through memory; the
+    six right-hand sides are multiplied together by a compiled kernel (numba, both cores).
+coarse level
+    the P1 stiffness of the same tetrahedra on their vertices, factorised once by the direct
+    backend.  On straight-sided elements P1 ⊂ P2 and the prolongation (vertex values copied,
+    mid-edge values the mean of their two vertices) makes it exactly the Galerkin product PᵀKP.
+smoother
+    Chebyshev polynomial of the Jacobi-scaled matrix, degree 2, on [0.1, 1.1]·λ_max with λ_max
+    from 10 power iterations (the defaults of PETSc's GAMG), before and after the coarse
+    correction: a symmetric V-cycle, so CG may use it.
+
+On the 300×20×10 mm bar with its 1e4-stiffer block (benchmarks/bench_link.py) the relative
+residual falls ~10× every ~1.3 iterations at every size, 185 k to 1 M DOF; the compliance
+settles long before the default tolerance (tests/test_multigrid.py).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import SolverError
+
+logger = logging.getLogger(__name__)
+
+try:  # pragma: no cover - depends on the environment
+    from numba import njit, prange
+    AVAILABLE = True
+except Exception:  # noqa: BLE001
+    AVAILABLE = False
+
+#: Default relative residual ‖K x − b‖/‖b‖ at which each column stops.  The compliance read from
+#: the solution changes by < 1e-9 (relative) below ~1e-4 already (tests/test_multigrid.py); the
+#: extra decades cost ~5 iterations and make the displacement fields as good as a direct solve's.
+DEFAULT_RTOL = 1e-6
+DEFAULT_MAXITER = 200
+#: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of λ_max.
+CHEB_DEGREE = 2
+CHEB_INTERVAL = (0.1, 1.1)
+POWER_ITERATIONS = 10
+#: Columns handled by the compiled kernel at once (the six unit loads).
+WIDTH = 6
+
+
+@dataclass(frozen=True)
+class PMGInfo:
+    """What the iterative solve did.
+
+    Attributes
+    ----------
+    iterations : int
+        CG iterations (all columns advance together).
+    residual : float
+        Largest relative residual ``‖K x − b‖/‖b‖`` of the columns, recomputed at the end.
+    coarse_dofs : int
+        Unknowns of the P1 coarse level.
+    lambda_max : float
+        Estimated largest eigenvalue of ``D⁻¹K`` (Jacobi-scaled).
+    history : tuple of float
+        Largest relative residual after each iteration (of the recurrence).
+    timings : dict
+        Seconds of ``assemble`` (fine and coarse), ``constrain`` (ordering, prolongation),
+        ``factorise`` (coarse factorisation and eigenvalue estimate), ``solve`` (CG).
+    """
+
+    iterations: int
+    residual: float
+    coarse_dofs: int
+    lambda_max: float
+    history: tuple = ()
+    timings: dict = field(default_factory=dict)
+
+
+# --- the compiled block product ----------------------------------------------------------------
+
+if AVAILABLE:
+    @njit(parallel=True, fastmath=True, cache=True)
+    def _bsr_mm6(indptr, indices, data, x, y):  # pragma: no cover - compiled
+        """``y = K x`` for BSR ``K`` (3×3 blocks) and ``x`` of shape (nodes, 3, 6)."""
+        for i in prange(len(indptr) - 1):
+            a00 = a01 = a02 = a03 = a04 = a05 = 0.0
+            a10 = a11 = a12 = a13 = a14 = a15 = 0.0
+            a20 = a21 = a22 = a23 = a24 = a25 = 0.0
+            for j in range(indptr[i], indptr[i + 1]):
+                c = indices[j]
+                for b in range(3):
+                    x0 = x[c, b, 0]
+                    x1 = x[c, b, 1]
+                    x2 = x[c, b, 2]
+                    x3 = x[c, b, 3]
+                    x4 = x[c, b, 4]
+                    x5 = x[c, b, 5]
+                    v = data[j, 0, b]
+                    a00 += v * x0; a01 += v * x1; a02 += v * x2; a03 += v * x3; a04 += v * x4; a05 += v * x5  # noqa: E702,E501
+                    v = data[j, 1, b]
+                    a10 += v * x0; a11 += v * x1; a12 += v * x2; a13 += v * x3; a14 += v * x4; a15 += v * x5  # noqa: E702,E501
+                    v = data[j, 2, b]
+                    a20 += v * x0; a21 += v * x1; a22 += v * x2; a23 += v * x3; a24 += v * x4; a25 += v * x5  # noqa: E702,E501
+            y[i, 0, 0] = a00; y[i, 0, 1] = a01; y[i, 0, 2] = a02; y[i, 0, 3] = a03; y[i, 0, 4] = a04; y[i, 0, 5] = a05  # noqa: E702,E501
+            y[i, 1, 0] = a10; y[i, 1, 1] = a11; y[i, 1, 2] = a12; y[i, 1, 3] = a13; y[i, 1, 4] = a14; y[i, 1, 5] = a15  # noqa: E702,E501
+            y[i, 2, 0] = a20; y[i, 2, 1] = a21; y[i, 2, 2] = a22; y[i, 2, 3] = a23; y[i, 2, 4] = a24; y[i, 2, 5] = a25  # noqa: E702,E501
+
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def _cheb_step(x, d, r, t, dinv, a, c):  # pragma: no cover - compiled
+        """``r −= t`` (unless ``t`` is empty), ``d = a d + c D⁻¹ r``, ``x += d``; in place."""
+        sub = t.shape[0] > 0
+        for i in prange(x.shape[0]):
+            ci = c * dinv[i]
+            for j in range(x.shape[1]):
+                if sub:
+                    r[i, j] -= t[i, j]
+                v = a * d[i, j] + ci * r[i, j]
+                d[i, j] = v
+                x[i, j] += v
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def _coldot(A, B):  # pragma: no cover - compiled
+        """Column dot products of two (n, 6) arrays."""
+        s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+        for i in prange(A.shape[0]):
+            s0 += A[i, 0] * B[i, 0]
+            s1 += A[i, 1] * B[i, 1]
+            s2 += A[i, 2] * B[i, 2]
+            s3 += A[i, 3] * B[i, 3]
+            s4 += A[i, 4] * B[i, 4]
+            s5 += A[i, 5] * B[i, 5]
+        return np.array([s0, s1, s2, s3, s4, s5])
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def _axpy(y, a, x):  # pragma: no cover - compiled
+        """``y += a x`` for (n, 6) arrays, ``a`` a scalar per column; in place."""
+        for i in prange(y.shape[0]):
+            for j in range(y.shape[1]):
+                y[i, j] += a[j] * x[i, j]
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def _xpby(x, b, y):  # pragma: no cover - compiled
+        """``y = x + b y`` for (n, 6) arrays, ``b`` a scalar per column; in place."""
+        for i in prange(y.shape[0]):
+            for j in range(y.shape[1]):
+                y[i, j] = x[i, j] + b[j] * y[i, j]
+
+
+def block_matmul(K: sp.bsr_matrix, X: np.ndarray) -> np.ndarray:
+    """``K @ X`` for a BSR matrix with 3×3 blocks and ``X`` of shape (n, WIDTH).
+
+    The compiled kernel when numba is importable, else scipy's BSR product (same numbers to
+    round-off, ~5× slower).
+    """
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    if not AVAILABLE or X.ndim != 2 or X.shape[1] != WIDTH or K.blocksize != (3, 3):
+        return K @ X
+    Y = np.empty_like(X)
+    _bsr_mm6(K.indptr, K.indices, K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
+    return Y
+
+
+# --- set-up --------------------------------------------------------------------------------------
+
+def _vertex_edges(elements):
+    """Vertex pairs of the six edges of every P2 tetrahedron, and the mid-edge node of each."""
+    from .mesh import TET10_EDGES
+
+    e = np.asarray(TET10_EDGES)
+    return elements[:, e[:, 0]].ravel(), elements[:, e[:, 1]].ravel(), elements[:, 4:].ravel()
+
+
+def node_order(elements, n_nodes: int) -> np.ndarray:
+    """A locality-preserving order of the nodes of a P2 tet mesh (permutation, new → old).
+
+    Reverse Cuthill–McKee (scipy) of the vertex graph; each mid-edge node follows the earlier
+    of its two vertices.  Nodes in no element go last.
+    """
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    a, b, mid = _vertex_edges(elements)
+    vert = np.unique(elements[:, :4])
+    vmap = np.full(n_nodes, -1, np.int64)
+    vmap[vert] = np.arange(len(vert))
+    va, vb = vmap[a], vmap[b]
+    graph = sp.csr_matrix((np.ones(2 * len(va), np.int8), (np.r_[va, vb], np.r_[vb, va])),
+                          shape=(len(vert), len(vert)))
+    rank = np.empty(len(vert))
+    rank[reverse_cuthill_mckee(graph, symmetric_mode=True)] = np.arange(len(vert))
+    key = np.full(n_nodes, np.inf)
+    key[vert] = rank
+    np.minimum.at(key, mid, np.minimum(rank[va], rank[vb]) + 0.5)
+    return np.argsort(key, kind="stable")
+
+
+def prolongation(elements, fine: np.ndarray, coarse: np.ndarray) -> sp.csr_matrix:
+    """P1 → P2 interpolation between the numbered DOFs of two levels (CSR).
+
+    ``fine[node]`` and ``coarse[node]`` are the unknown-node indices of each level (−1: not an
+    unknown, e.g. clamped).  A vertex copies its value; a mid-edge node takes the mean of its
+    edge's two vertices.
+    """
+    a, b, mid = _vertex_edges(elements)
+    mid, first = np.unique(mid, return_index=True)
+    a, b = a[first], b[first]
+    vert = np.unique(elements[:, :4])
+    r = np.concatenate([fine[vert], fine[mid], fine[mid]])
+    c = np.concatenate([coarse[vert], coarse[a], coarse[b]])
+    w = np.concatenate([np.ones(len(vert)), np.full(2 * len(mid), 0.5)])
+    keep = (r >= 0) & (c >= 0)
+    r, c, w = r[keep], c[keep], w[keep]
+    R = (3 * r[:, None] + np.arange(3)).ravel()
+    Cc = (3 * c[:, None] + np.arange(3)).ravel()
+    nf, nc = 3 * (int(fine.max()) + 1), 3 * (int(coarse.max()) + 1)
+    return sp.csr_matrix((np.repeat(w, 3), (R, Cc)), shape=(nf, nc))
+
+
+class _Preconditioner:
+    """Symmetric two-level V-cycle: Chebyshev–Jacobi, P1 coarse solve, Chebyshev–Jacobi.
+
+    ``M(r)`` returns the correction for residual ``r`` (left untouched): ``2·degree`` products
+    with K per application.
+    """
+
+    def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0):
+        self.K, self.P, self.PT, self.coarse_solve = K, P, P.T.tocsr(), coarse_solve
+        self.dinv = 1.0 / K.diagonal()
+        if not np.all(np.isfinite(self.dinv)) or np.any(self.dinv <= 0):
+            raise SolverError("the stiffness matrix has a non-positive diagonal entry")
+        v = np.random.default_rng(seed).random((K.shape[0], WIDTH))
+        lam = 0.0
+        for _ in range(POWER_ITERATIONS):
+            w = self.dinv[:, None] * block_matmul(K, v)
+            nw = np.linalg.norm(w, axis=0)
+            lam = float(np.max(nw / np.linalg.norm(v, axis=0)))
+            v = w / nw
+        self.lambda_max = lam
+        lo, hi = interval[0] * lam, interval[1] * lam
+        # Chebyshev recurrence d_0 = D⁻¹r/θ, d_i = a_i d_(i−1) + c_i D⁻¹ r_i (Saad, Alg. 12.1)
+        theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        sigma = theta / delta
+        rho = 1.0 / sigma
+        self.coef = [(0.0, 1.0 / theta)]
+        for _ in range(degree - 1):
+            rho_new = 1.0 / (2.0 * sigma - rho)
+            self.coef.append((rho_new * rho, 2.0 * rho_new / delta))
+            rho = rho_new
+        self._empty = np.empty((0, WIDTH))
+
+    def _smooth(self, x, w, *, residual: bool):
+        """Chebyshev steps on K e = w added to ``x`` (in place); ``w``, the residual, is updated in
+        place to the one after the last step if ``residual`` (one more product), else spoiled."""
+        d = np.zeros_like(x)
+        for i, (a, c) in enumerate(self.coef):
+            _cheb_step(x, d, w, self._empty if i == 0 else self.matmul(d), self.dinv, a, c)
+        if residual:
+            w -= self.matmul(d)
+        return w
+
+    def matmul(self, X):
+        Y = np.empty_like(X)
+        _bsr_mm6(self.K.indptr, self.K.indices, self.K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
+        return Y
+
+    def __call__(self, r):
+        x = np.zeros_like(r)
+        w = self._smooth(x, r.copy(), residual=True)
+        e = self.P @ np.asarray(self.coarse_solve(self.PT @ w))
+        x += e
+        w -= self.matmul(e)
+        self._smooth(x, w, residual=False)
+        return x
+
+
+def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None):
+    """Preconditioned CG on the (n, 6) columns of ``B`` together (each with its own step lengths).
+
+    Returns ``(X, iterations, history)``; raises :class:`SolverError` when a column has not
+    reached ``rtol`` after ``maxiter`` iterations.
+    """
+    B = np.ascontiguousarray(B, dtype=np.float64)
+    nb = np.sqrt(_coldot(B, B))
+    nb = np.where(nb > 0, nb, 1.0)
+    X = np.zeros_like(B)
+    R = B.copy()
+    Z = M(R)
+    Pd = Z.copy()
+    rz = _coldot(R, Z)
+    history = []
+    for it in range(1, maxiter + 1):
+        Q = block_matmul(K, Pd)
+        pq = _coldot(Pd, Q)
+        alpha = np.divide(rz, pq, out=np.zeros_like(rz), where=pq > 0)
+        _axpy(X, alpha, Pd)
+        _axpy(R, -alpha, Q)
+        res = float(np.max(np.sqrt(_coldot(R, R)) / nb))
+        history.append(res)
+        if progress is not None:
+            progress(it, res)
+        if res < rtol:
+            return X, it, history
+        if not np.isfinite(res):
+            break
+        Z = M(R)
+        rz_new = _coldot(R, Z)
+        beta = np.divide(rz_new, rz, out=np.zeros_like(rz), where=rz > 0)
+        _xpby(Z, beta, Pd)
+        rz = rz_new
+    raise SolverError(f"the multigrid CG did not converge: relative residual {history[-1]:.2e} after "
+                      f"{len(history)} iterations (tolerance {rtol:.0e}); use a direct solver "
+                      "(--solver pardiso, cholmod or scipy)")
+
+
+def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str,
+          rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None):
+    """Displacements of a P2 mesh with clamped nodes under up to six load columns.
+
+    Parameters
+    ----------
+    nodes : (N, 3) float
+        mm.
+    elements : (M, 10) int
+        P2 tetrahedra (:data:`linkfea.mesh.TET10_EDGES` order).
+    E : float or (M,) float
+        Element moduli, MPa.
+    nu : float
+    fixed_nodes : (nf,) int
+        Nodes whose three displacements are zero.
+    rhs : (3N, k) float, k ≤ 6
+        Nodal forces, N (DOF ``3 p + i``).
+    coarse_solver
+        Direct backend of the coarse level (:data:`linkfea.sparse.SOLVERS`, not ``"auto"``).
+    rtol, maxiter
+        Stopping rule of :func:`pcg`.
+    progress
+        ``progress(stage)`` as each of ``assemble``, ``constrain``, ``factorise``, ``solve`` starts.
+
+    Returns
+    -------
+    u : (3N, k) float
+        mm; zero on the fixed nodes.
+    info : PMGInfo
+    """
+    from .elasticity import assemble_blocks, assemble_upper
+    from .sparse import factorise
+
+    say = progress or (lambda stage: None)
+    el = np.asarray(elements, np.int64)
+    if el.shape[1] != 10:
+        raise SolverError("the multigrid solver needs second-order (10-node) tetrahedra")
+    X = np.asarray(nodes, float)
+    nn = len(X)
+    rhs = np.asarray(rhs, float)
+    k = rhs.shape[1]
+    if k > WIDTH:
+        raise ValueError(f"at most {WIDTH} load columns at once, got {k}")
+    timings: dict[str, float] = {}
+
+    say("assemble")
+    t = time.perf_counter()
+    free = np.ones(nn, bool)
+    free[np.asarray(fixed_nodes, np.int64)] = False
+    order = node_order(el, nn)
+    order = order[free[order]]
+    fine = np.full(nn, -1, np.int64)
+    fine[order] = np.arange(len(order))
+    timings["constrain"] = time.perf_counter() - t
+    t = time.perf_counter()
+    K = assemble_blocks(X, el, E, nu, numbering=fine)
+    vert = np.unique(el[:, :4])
+    vmap = np.full(nn, -1, np.int64)
+    vmap[vert] = np.arange(len(vert))
+    Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
+    timings["assemble"] = time.perf_counter() - t
+
+    say("constrain")
+    t = time.perf_counter()
+    vfree = vert[free[vert]]
+    coarse = np.full(nn, -1, np.int64)
+    coarse[vfree] = np.arange(len(vfree))
+    P = prolongation(el, fine, coarse)
+    cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
+    Uc = Uc[cd][:, cd].tocsr()
+    Uc.sort_indices()
+    timings["constrain"] += time.perf_counter() - t
+    if np.any(np.diff(K.indptr) == 0):
+        raise SolverError("the stiffness matrix has empty rows (nodes attached to no element)")
+
+    say("factorise")
+    t = time.perf_counter()
+    coarse_solve = factorise(Uc, coarse_solver)
+    try:
+        M = _Preconditioner(K, P, coarse_solve)
+        timings["factorise"] = time.perf_counter() - t
+
+        say("solve")
+        t = time.perf_counter()
+        fdofs = (3 * order[:, None] + np.arange(3)).ravel()
+        B = np.zeros((len(fdofs), WIDTH))
+        B[:, :k] = rhs[fdofs]
+        Xs, its, hist = pcg(K, B, M, rtol=rtol, maxiter=maxiter)
+    finally:
+        if hasattr(coarse_solve, "release"):
+            coarse_solve.release()
+    Rt = block_matmul(K, Xs) - B
+    nb = np.linalg.norm(B, axis=0)
+    res = float(np.max(np.linalg.norm(Rt, axis=0)[:k] / np.where(nb > 0, nb, 1.0)[:k]))
+    timings["solve"] = time.perf_counter() - t
+    u = np.zeros((3 * nn, k))
+    u[fdofs] = Xs[:, :k]
+    logger.info("pmg: %d fine / %d coarse DOFs, %d iterations, residual %.1e", len(fdofs),
+                Uc.shape[0], its, res)
+    return u, PMGInfo(its, res, int(Uc.shape[0]), M.lambda_max, tuple(hist), timings)

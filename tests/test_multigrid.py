@@ -1,0 +1,179 @@
+"""The p-multigrid CG solver (linkfea.multigrid) against the direct solvers and its own algebra.
+
+Independent references: scipy's sparse products (the compiled block kernel), exact interpolation
+of linear fields (the prolongation), the Galerkin identity PᵀK₂P = K₁ on straight-sided
+elements (the coarse level is the P1 stiffness), and a direct factorisation of the same system
+(the solution).  Tolerances are stated beside each check.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from linkfea import multigrid, shapes
+from linkfea.elasticity import assemble_blocks, assemble_upper, full_from_upper
+from linkfea.errors import InputError, SolverError
+from linkfea.fit import compliance_from_cases, reference_operator
+from linkfea.mesh import MeshOptions, block_for, generate
+from linkfea.solve import SolveOptions, solve_unit_loads
+
+pytestmark = pytest.mark.skipif(not multigrid.AVAILABLE, reason="numba is not importable")
+
+BOX = shapes.family("box")
+TUBE = shapes.family("tube")
+SMALL = {"length": 40.0, "width": 10.0, "height": 6.0}
+PIPE = {"length": 60.0, "outer_diameter": 12.0, "inner_diameter": 8.0}
+E, NU = 210000.0, 0.3
+
+
+@pytest.fixture(scope="module")
+def boxb():
+    return generate(BOX, SMALL, MeshOptions(3.0), block=block_for(BOX, SMALL, "block"))
+
+
+def _numbering(mesh):
+    nn = len(mesh.nodes)
+    free = np.ones(nn, bool)
+    free[mesh.clamp_nodes] = False
+    order = multigrid.node_order(mesh.elements, nn)
+    order = order[free[order]]
+    fine = np.full(nn, -1)
+    fine[order] = np.arange(len(order))
+    return free, order, fine
+
+
+def test_block_kernel_matches_scipy(boxb):
+    """The compiled BSR × (n, 6) product equals scipy's (round-off: 1e-13 of the result's scale)."""
+    K = assemble_blocks(boxb.nodes, boxb.elements, E, NU)
+    X = np.random.default_rng(0).standard_normal((K.shape[0], 6))
+    ref = K.tocsr() @ X
+    assert np.abs(multigrid.block_matmul(K, X) - ref).max() < 1e-13 * np.abs(ref).max()
+
+
+def test_full_blocks_equal_the_upper_assembly(boxb):
+    """assemble_blocks is assemble_upper's matrix, renumbered and with dropped nodes removed."""
+    free, order, fine = _numbering(boxb)
+    K = assemble_blocks(boxb.nodes, boxb.elements, E, NU, numbering=fine).tocsr()
+    d = (3 * order[:, None] + np.arange(3)).ravel()
+    ref = full_from_upper(assemble_upper(boxb.nodes, boxb.elements, E, NU))[d][:, d]
+    assert abs(K - ref).max() < 1e-12 * abs(ref).max()
+    assert abs(K - K.T).max() < 1e-12 * abs(ref).max()
+
+
+def test_prolongation_interpolates_linear_fields_and_is_galerkin(boxb):
+    """P reproduces a linear field at the mid-edge nodes exactly, and PᵀK₂P = K₁ (P1 ⊂ P2 on
+    straight edges): both exact up to round-off (1e-12 relative)."""
+    el, X = boxb.elements, boxb.nodes
+    nn = len(X)
+    free, order, fine = _numbering(boxb)
+    vert = np.unique(el[:, :4])
+    vfree = vert[free[vert]]
+    coarse = np.full(nn, -1)
+    coarse[vfree] = np.arange(len(vfree))
+    # interpolation, with every node an unknown (a clamped vertex contributes nothing otherwise)
+    every = np.arange(nn)
+    vall = np.full(nn, -1)
+    vall[vert] = np.arange(len(vert))
+    A = np.array([[1.0, 2.0, -0.5], [0.3, -1.0, 0.7], [2.0, 0.1, 0.4]])
+    u = X @ A.T + [0.2, -3.0, 1.0]
+    Pall = multigrid.prolongation(el, every, vall)
+    assert np.abs(Pall @ u[vert].ravel() - u.ravel()).max() < 1e-12 * np.abs(u).max()
+    P = multigrid.prolongation(el, fine, coarse)
+    K2 = assemble_blocks(X, el, E, NU, numbering=fine).tocsr()
+    vmap = np.full(nn, -1)
+    vmap[vert] = np.arange(len(vert))
+    K1 = full_from_upper(assemble_upper(X[vert], vmap[el[:, :4]], E, NU))
+    cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
+    K1 = K1[cd][:, cd]
+    G = (P.T @ K2 @ P).tocsr()
+    assert abs(G - K1).max() < 1e-11 * abs(K1).max()
+
+
+def test_node_order_is_a_permutation(boxb):
+    p = multigrid.node_order(boxb.elements, len(boxb.nodes))
+    assert np.array_equal(np.sort(p), np.arange(len(boxb.nodes)))
+
+
+def _C(mesh, options):
+    cases = solve_unit_loads(mesh, E, NU, options)
+    return cases, compliance_from_cases(mesh, cases).raw
+
+
+def _scaled(A, B):
+    """max |A − B| scaled by sqrt(C_ii C_jj): each term relative to its natural size."""
+    d = np.sqrt(np.abs(np.diag(B)))
+    return float(np.abs((A - B) / np.outer(d, d)).max())
+
+
+def test_pmg_equals_direct_on_the_block_model(boxb):
+    """Same compliance as the direct solver.  The bound, 1e-6 of each term's scale, is the direct
+    solve's own round-off on the 1e4-stiff block (its residual is ~1e-5), not the CG tolerance:
+    the CG answer itself settles to 1e-9 (next test)."""
+    pm, Cp = _C(boxb, SolveOptions(solver="pmg"))
+    dr, Cd = _C(boxb, SolveOptions())
+    assert pm.solver == "pmg" and 0 < pm.iterations < 40 and dr.iterations == 0
+    assert _scaled(Cp, Cd) < 1e-6
+    assert pm.dofs == dr.dofs
+
+
+def test_pmg_equals_direct_on_a_curved_tube():
+    """Curved P2 elements (mid-edge nodes on the cylinder): the P1 coarse level is then only close
+    to Galerkin, which may cost iterations but not accuracy (bound: 1e-8 of each term, the CG
+    tolerance's effect on C; no stiff block here, so the direct solve is accurate to ~1e-12)."""
+    mesh = generate(TUBE, PIPE, MeshOptions(3.0))
+    pm, Cp = _C(mesh, SolveOptions(reference="distributing", solver="pmg"))
+    _, Cd = _C(mesh, SolveOptions(reference="distributing"))
+    assert pm.iterations < 60
+    assert _scaled(Cp, Cd) < 1e-8
+
+
+def test_compliance_settles_long_before_the_default_tolerance(boxb):
+    """The default rtol is safe: C at rtol = 1e-4 already agrees with C at 1e-11 to 3e-8 of each
+    term, and at the default to 1e-10 (the compliance error is quadratic in the energy-norm error of
+    the solution); both far below the 1e-3 discretisation error of a practical mesh."""
+    nn = len(boxb.nodes)
+    Ee = np.where(boxb.region == 1, E * 1e4, E)
+    ids, G = reference_operator(boxb, "block")
+    d = (3 * ids[:, None] + np.arange(3)).ravel()
+    F = np.zeros((3 * nn, 6))
+    F[d] = G.T
+    Cs = {}
+    for rtol in (1e-4, multigrid.DEFAULT_RTOL, 1e-11):
+        u, info = multigrid.solve(boxb.nodes, boxb.elements, Ee, NU, boxb.clamp_nodes, F,
+                                  coarse_solver="scipy", rtol=rtol)
+        assert info.history[-1] < rtol and len(info.history) == info.iterations
+        Cs[rtol] = G @ u[d]
+    assert _scaled(Cs[1e-4], Cs[1e-11]) < 3e-8
+    assert _scaled(Cs[multigrid.DEFAULT_RTOL], Cs[1e-11]) < 1e-10
+    assert np.all(u[(3 * boxb.clamp_nodes[:, None] + np.arange(3)).ravel()] == 0.0)
+
+
+def test_non_convergence_is_an_error(boxb):
+    nn = len(boxb.nodes)
+    F = np.zeros((3 * nn, 6))
+    F[3 * boxb.reference_nodes + 2] = 1.0
+    with pytest.raises(SolverError, match="did not converge.*after 2 iterations"):
+        multigrid.solve(boxb.nodes, boxb.elements, E, NU, boxb.clamp_nodes, F, coarse_solver="scipy",
+                        maxiter=2)
+
+
+def test_auto_takes_pmg_above_the_threshold(boxb, monkeypatch):
+    from linkfea import solve
+
+    assert solve_unit_loads(boxb, E, NU, SolveOptions()).solver != "pmg"  # small: direct
+    monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
+    assert solve_unit_loads(boxb, E, NU, SolveOptions()).solver == "pmg"
+    assert solve_unit_loads(boxb, E, NU, SolveOptions(reference="rigid")).solver != "pmg"
+
+
+@pytest.mark.parametrize("what", ["rigid", "order1"])
+def test_pmg_refuses_what_it_cannot_solve(boxb, what):
+    if what == "rigid":
+        mesh, opts, match = boxb, SolveOptions(reference="rigid", solver="pmg"), "rigid"
+    else:
+        mesh = generate(BOX, SMALL, MeshOptions(4.0, order=1), block=block_for(BOX, SMALL, "block"))
+        opts, match = SolveOptions(solver="pmg"), "second-order"
+    with pytest.raises(InputError, match=match) as ei:
+        solve_unit_loads(mesh, E, NU, opts)
+    assert ei.value.field == "solve.solver"
