@@ -11,6 +11,11 @@ Usage::
     python benchmarks/bench_link.py                      # ladder up to 1.1 M DOF
     python benchmarks/bench_link.py --max-dofs 200000    # quick run
     python benchmarks/bench_link.py --ccx-max-dofs 0     # no CalculiX
+    python benchmarks/bench_link.py --solver pardiso     # the direct solver all the way
+
+Where ``solver="auto"`` runs the multigrid CG (``pmg``, from ``linkfea.solve.PMG_AUTO_DOFS`` free
+DOFs), the same mesh is also solved by PARDISO (up to ``--direct-max-dofs``): time and memory
+ratios, and the compliance difference.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ def size_for(dofs: int, block: bool) -> float:
     return hi
 
 
-def run_point(size: float, reference: str) -> dict:
+def run_point(size: float, reference: str, solver: str = "auto") -> dict:
     """One ladder point, in this process."""
     from linkfea import shapes
     from linkfea.fit import compliance_from_cases
@@ -61,7 +66,7 @@ def run_point(size: float, reference: str) -> dict:
     t0 = time.perf_counter()
     mesh = generate(fam, BAR, MeshOptions(size, max_dofs=10**8), block=block_for(fam, BAR, reference))
     t_mesh = time.perf_counter() - t0
-    cases = solve_unit_loads(mesh, E, NU, SolveOptions(reference=reference))
+    cases = solve_unit_loads(mesh, E, NU, SolveOptions(reference=reference, solver=solver))
     t = time.perf_counter()
     comp = compliance_from_cases(mesh, cases)
     t_fit = time.perf_counter() - t
@@ -69,7 +74,7 @@ def run_point(size: float, reference: str) -> dict:
     return {"size": size, "dofs": mesh.dofs, "free": cases.dofs, "solver": cases.solver,
             "mesh": t_mesh, **cases.timings, "fit": t_fit, "total": total,
             "rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
-            "C": comp.matrix.tolist()}
+            "iterations": cases.iterations, "C": comp.matrix.tolist()}
 
 
 # --- CalculiX ---------------------------------------------------------------------------------
@@ -147,8 +152,8 @@ def run_ccx(size: float) -> dict:
             "ccx_rss_gib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20}
 
 
-def _child(kind: str, size: float, reference: str) -> dict:
-    cmd = [sys.executable, __file__, "--one", kind, str(size), reference]
+def _child(kind: str, size: float, reference: str, solver: str = "auto") -> dict:
+    cmd = [sys.executable, __file__, "--one", kind, str(size), reference, solver]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "failed"}
@@ -160,11 +165,15 @@ def main(argv=None) -> None:
     ap.add_argument("--max-dofs", type=int, default=1_100_000, help="skip ladder points above this")
     ap.add_argument("--reference", default="block", choices=("block", "rigid", "distributing"))
     ap.add_argument("--ccx-max-dofs", type=int, default=200_000, help="run CalculiX up to this many DOFs")
-    ap.add_argument("--one", nargs=3, metavar=("KIND", "SIZE", "REF"), help=argparse.SUPPRESS)
+    ap.add_argument("--solver", default="auto", help="solver of the ladder (default auto: pmg from "
+                    "linkfea.solve.PMG_AUTO_DOFS free DOFs on, else the fastest direct backend)")
+    ap.add_argument("--direct-max-dofs", type=int, default=1_100_000,
+                    help="where the ladder ran pmg, also run PARDISO up to this many DOFs (0: never)")
+    ap.add_argument("--one", nargs=4, metavar=("KIND", "SIZE", "REF", "SOLVER"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.one:
-        kind, size, ref = a.one
-        out = run_point(float(size), ref) if kind == "point" else run_ccx(float(size))
+        kind, size, ref, solver = a.one
+        out = run_point(float(size), ref, solver) if kind == "point" else run_ccx(float(size))
         print(json.dumps(out))
         return
     targets = [t for t in TARGETS if t <= a.max_dofs]
@@ -174,19 +183,35 @@ def main(argv=None) -> None:
     rows = []
     for tgt in targets:
         s = size_for(tgt, a.reference == "block")
-        r = _child("point", s, a.reference)
+        r = _child("point", s, a.reference, a.solver)
         if "error" in r:
             print(f"{s:7.3f} failed: {r['error']}")
             continue
         rows.append(r)
         print(("{:7.3f} {:9d}" + " {:9.2f}" * 7 + " {:9.2f} {:>8}").format(
             s, r["dofs"], r["mesh"], r["assemble"], r["constrain"], r["factorise"], r["solve"], r["fit"],
-            r["total"], r["rss_gib"], r["solver"]), flush=True)
+            r["total"], r["rss_gib"], r["solver"] + (f" {r['iterations']} it" if r["iterations"] else "")),
+            flush=True)
     if len(rows) >= 3:
         d = np.log([r["dofs"] for r in rows])
         for k in ("mesh", "assemble", "factorise", "total"):
             p = np.polyfit(d, np.log([max(r[k], 1e-3) for r in rows]), 1)[0]
             print(f"scaling exponent (time ∝ DOF^p) {k}: {p:.2f}")
+    multi = [r for r in rows if r["solver"] == "pmg" and r["dofs"] <= a.direct_max_dofs]
+    if multi:
+        print("\nmultigrid CG (pmg) vs direct PARDISO on the same mesh (|dC|: max over terms of "
+              "|C_pmg - C_direct| / sqrt(C_ii C_jj))")
+        print("{:>9} {:>9} {:>9} {:>8} {:>9} {:>9} {:>10}".format(
+            "DOF", "pmg s", "direct s", "ratio", "pmg GiB", "dir GiB", "|dC|"))
+    for r in multi:
+        d = _child("point", r["size"], a.reference, "pardiso")
+        if "error" in d:
+            print(f"direct failed: {d['error']}")
+            continue
+        Cp, Cd = np.array(r["C"]), np.array(d["C"])
+        sc = np.sqrt(np.outer(np.diag(Cd), np.diag(Cd)))
+        print(f"{r['dofs']:9d} {r['total']:9.2f} {d['total']:9.2f} {d['total'] / r['total']:8.2f} "
+              f"{r['rss_gib']:9.2f} {d['rss_gib']:9.2f} {np.abs((Cp - Cd) / sc).max():10.1e}", flush=True)
     if shutil.which("ccx") is None:
         print("CalculiX not found: install it with `apt-get install calculix-ccx` to compare; skipped")
         return

@@ -188,14 +188,17 @@ def _pair_blocks(nodes, elements, E, nu, chunk: int):
     order = np.argsort(key)  # deterministic for a given mesh
     ks = key[order]
     del key
-    new = np.r_[True, ks[1:] != ks[:-1]]
-    inv = np.empty(len(ks), np.int64)
-    inv[order] = np.cumsum(new) - 1  # entry -> its distinct (p, q) block
-    uk = ks[new]
-    del order, ks, new
-    b9 = blocks.reshape(-1, 9)
-    data = np.stack([np.bincount(inv, weights=b9[:, c], minlength=len(uk)) for c in range(9)], 1)
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    uk = ks[starts]
+    del ks
+    data = np.add.reduceat(blocks.reshape(-1, 9)[order], starts, axis=0)  # sum per distinct (p, q)
     return uk // nn, uk % nn, data.reshape(-1, 3, 3)
+
+
+def _ranks(counts):
+    """0, 1, …, c−1 for each count c, concatenated."""
+    starts = np.cumsum(counts) - counts
+    return np.arange(int(counts.sum())) - np.repeat(starts, counts)
 
 
 def _index_dtype(n: int):
@@ -233,24 +236,39 @@ def assemble_blocks(nodes, elements, E, nu, *, numbering=None, chunk: int = 1638
         are all fixed); the matrix then has ``3 × (numbering.max() + 1)`` rows in that order.
     """
     nn = len(nodes)
-    rows, cols, data = _pair_blocks(nodes, elements, E, nu, chunk)
-    if numbering is not None:
+    if numbering is None:
+        rows, cols, data = _pair_blocks(nodes, elements, E, nu, chunk)
+    else:  # renumber before assembling (dropped nodes last), so that the pairs come out sorted
         numbering = np.asarray(numbering, np.int64)
-        rows, cols = numbering[rows], numbering[cols]
-        keep = (rows >= 0) & (cols >= 0)
+        drop = numbering < 0
+        new = numbering.copy()
+        n_keep = int(nn - drop.sum())
+        new[drop] = n_keep + np.arange(int(drop.sum()))
+        X = np.empty_like(np.asarray(nodes, float))
+        X[new] = nodes
+        rows, cols, data = _pair_blocks(X, new[np.asarray(elements)], E, nu, chunk)
+        keep = cols < n_keep  # rows <= cols: this drops every pair with a dropped node
         rows, cols, data = rows[keep], cols[keep], data[keep]
-        nn = int(numbering.max()) + 1
-    off = rows != cols
-    R = np.concatenate([rows, cols[off]])
-    Cc = np.concatenate([cols, rows[off]])
-    data = np.concatenate([data, data[off].transpose(0, 2, 1)])
-    del off, rows, cols
-    order = np.argsort(R * nn + Cc)
-    R, Cc, data = R[order], Cc[order], data[order]
+        nn = n_keep
+    # Row r of the full matrix: the mirrored strict-upper blocks (q, r), q < r, in increasing q
+    # (a stable sort by column keeps the row order), then row r of the upper triangle.
+    strict = np.flatnonzero(rows != cols)
+    low = strict[np.argsort(cols[strict], kind="stable")]
+    n_low = np.bincount(cols[low], minlength=nn)
+    n_up = np.bincount(rows, minlength=nn)
     indptr = np.zeros(nn + 1, dtype=np.int64)
-    np.cumsum(np.bincount(R, minlength=nn), out=indptr[1:])
-    idx = _index_dtype(max(3 * nn, len(Cc)))
-    K = sp.bsr_matrix((data, Cc.astype(idx), indptr.astype(idx)), shape=(3 * nn, 3 * nn))
+    np.cumsum(n_low + n_up, out=indptr[1:])
+    pos_low = np.repeat(indptr[:-1], n_low) + _ranks(n_low)
+    pos_up = np.repeat(indptr[:-1] + n_low, n_up) + _ranks(n_up)
+    idx = _index_dtype(max(3 * nn, int(indptr[-1])))
+    ind = np.empty(indptr[-1], idx)
+    ind[pos_low] = rows[low]
+    ind[pos_up] = cols
+    blocks = np.empty((indptr[-1], 3, 3))
+    blocks[pos_low] = data[low].transpose(0, 2, 1)
+    blocks[pos_up] = data
+    del data, low, pos_low, pos_up
+    K = sp.bsr_matrix((blocks, ind, indptr.astype(idx)), shape=(3 * nn, 3 * nn))
     K.has_sorted_indices = True
     return K
 

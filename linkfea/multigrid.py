@@ -14,13 +14,16 @@ coarse level
     backend.  On straight-sided elements P1 ⊂ P2 and the prolongation (vertex values copied,
     mid-edge values the mean of their two vertices) makes it exactly the Galerkin product PᵀKP.
 smoother
-    Chebyshev polynomial of the Jacobi-scaled matrix, degree 2, on [0.1, 1.1]·λ_max with λ_max
-    from 10 power iterations (the defaults of PETSc's GAMG), before and after the coarse
-    correction: a symmetric V-cycle, so CG may use it.
+    Chebyshev polynomial of the Jacobi-scaled matrix, degree :data:`CHEB_DEGREE`, on
+    [0.1, 1.1]·λ_max with λ_max from 10 power iterations (PETSc GAMG's interval), before and
+    after the coarse correction: a symmetric V-cycle, so CG may use it.
 
-On the 300×20×10 mm bar with its 1e4-stiffer block (benchmarks/bench_link.py) the relative
-residual falls ~10× every ~1.3 iterations at every size, 185 k to 1 M DOF; the compliance
-settles long before the default tolerance (tests/test_multigrid.py).
+Convergence depends on how well P1 on the same tetrahedra represents the part's bending: on the
+300×20×10 mm bar with its 1e4-stiffer block (benchmarks/bench_link.py) the residual reaches 1e-6 in
+12–17 iterations at every size from 30 k to 1 M DOF; thin walls or slender sections only two or
+three elements across (tubes, the Delta forearm at its default mesh) take 40–100, because P1
+locks in bending there.  The compliance settles long before the default tolerance
+(tests/test_multigrid.py).
 """
 
 from __future__ import annotations
@@ -47,8 +50,11 @@ except Exception:  # noqa: BLE001
 #: extra decades cost ~5 iterations and make the displacement fields as good as a direct solve's.
 DEFAULT_RTOL = 1e-6
 DEFAULT_MAXITER = 200
-#: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of λ_max.
-CHEB_DEGREE = 2
+#: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of λ_max.  Degree 4
+#: halves the iterations of degree 2 on thin or coarsely resolved parts (tube 300×20×16 at 0.8 M DOF:
+#: 65 → 31; Delta forearm at 37 k: 186 → 101), where the P1 coarse level is stiff in bending, and
+#: costs ~15 % on the well-resolved bar (12 iterations instead of 16 at 1 M DOF).
+CHEB_DEGREE = 4
 CHEB_INTERVAL = (0.1, 1.1)
 POWER_ITERATIONS = 10
 #: Columns handled by the compiled kernel at once (the six unit loads).

@@ -48,6 +48,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -55,18 +56,24 @@ import numpy as np
 import scipy.sparse as sp
 
 from .elasticity import assemble_upper, full_from_upper
-from .errors import InputError, SolverError
+from .errors import InputError, LinkfeaWarning, SolverError
 from .sparse import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
 
 #: Solver choices: ``"auto"``, the direct backends of :mod:`linkfea.sparse`, and ``"pmg"``.
 SOLVERS = DIRECT_SOLVERS + ("pmg",)
-#: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2):
-#: below it a direct factorisation is as fast (benchmarks/bench_link.py prints both).
-PMG_AUTO_DOFS = 400_000
+#: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2).  The
+#: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.9× faster at 187 k),
+#: ~190 k on the thin-walled tube 300×20×16 (equal at 187 k); below ~100 k a direct solve wins on
+#: every bundled link (benchmarks/bench_link.py prints both).
+PMG_AUTO_DOFS = 150_000
 
 logger = logging.getLogger(__name__)
 
 REFERENCE_MODELS = ("block", "rigid", "distributing")
+
+
+class SolverWarning(LinkfeaWarning):
+    """The solver ``"auto"`` chose could not finish; another one ran (the message says which)."""
 
 #: Default modulus ratio block/link.  tests/test_fea_validation.py shows block → rigid as the ratio
 #: grows (relative difference ~ 1/ratio down to ~1e-5) while conditioning limits it from ~1e6 on
@@ -188,7 +195,13 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     ref = options.reference
 
     if solver == "pmg":
-        return _solve_pmg(mesh, E, nu, options, say)
+        try:
+            return _solve_pmg(mesh, E, nu, options, say)
+        except SolverError as exc:
+            if options.solver == "pmg":
+                raise
+            solver = pick_solver("auto")
+            warnings.warn(f"{exc}; solving directly with {solver} instead", SolverWarning, stacklevel=2)
 
     say("assemble")
     t = time.perf_counter()
@@ -306,7 +319,8 @@ def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
     F = np.zeros((3 * nn, 6))
     F[(3 * ids[:, None] + np.arange(3)).ravel()] = G.T  # f = Gᵀ w for w = e_k
     u, info = multigrid.solve(X, mesh.elements, Ee, nu, mesh.clamp_nodes, F,
-                              coarse_solver=pick_solver("auto"), progress=say)
+                              coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
+                              progress=say)
     logger.info("solved with pmg in %d iterations (%s)", info.iterations, ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
     free = 3 * (nn - len(np.unique(mesh.clamp_nodes)))
     return LoadCases(u.T.reshape(6, nn, 3), None, options, free, "pmg",

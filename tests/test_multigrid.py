@@ -167,6 +167,21 @@ def test_auto_takes_pmg_above_the_threshold(boxb, monkeypatch):
     assert solve_unit_loads(boxb, E, NU, SolveOptions(reference="rigid")).solver != "pmg"
 
 
+def test_auto_falls_back_to_direct_when_cg_stalls(boxb, monkeypatch):
+    """A CG that does not converge under ``auto`` warns (with the figure) and solves directly;
+    asked for by name, it is an error."""
+    from linkfea import solve
+    from linkfea.solve import SolverWarning
+
+    monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
+    monkeypatch.setattr(multigrid, "DEFAULT_MAXITER", 2)
+    with pytest.warns(SolverWarning, match=r"did not converge: relative residual .* solving directly"):
+        cases = solve_unit_loads(boxb, E, NU, SolveOptions())
+    assert cases.solver != "pmg" and cases.iterations == 0
+    with pytest.raises(SolverError, match="did not converge"):
+        solve_unit_loads(boxb, E, NU, SolveOptions(solver="pmg"))
+
+
 @pytest.mark.parametrize("what", ["rigid", "order1"])
 def test_pmg_refuses_what_it_cannot_solve(boxb, what):
     if what == "rigid":
