@@ -142,8 +142,9 @@ def element_blocks(nodes, elements, lam, mu, pairs) -> np.ndarray:
     if not aff.all():
         idx = np.flatnonzero(~aff)
         grad, wdet = tet_gradients(X, E[idx])
-        g = grad * np.sqrt(wdet)[:, :, None, None]
-        O = np.einsum("mqpi,mqpj->mpij", g[:, :, ia], g[:, :, ib])
+        g = (grad * np.sqrt(wdet)[:, :, None, None]).reshape(len(idx), len(wdet[0]), 3 * n)
+        gram = np.matmul(g.transpose(0, 2, 1), g).reshape(-1, n, 3, n, 3)  # Σ_q w ∂_i N_a ∂_j N_b
+        O = gram[:, ia, :, ib, :].transpose(1, 0, 2, 3)  # (m, pairs, i, j)
         tr = np.einsum("mpii->mp", O)
         la, m_ = lam[idx][:, None, None, None], mu[idx][:, None, None, None]
         out[idx] = la * O + m_ * O.transpose(0, 1, 3, 2) + m_ * tr[:, :, None, None] * np.eye(3)
