@@ -58,6 +58,11 @@ def print_summary(console, res) -> None:
     free = m.get("free_dofs")
     console.print(f"mesh: {m.get('nodes', '?')} nodes, {m.get('elements', '?')} elements, {dofs} DOFs"
                   + (f" ({free} free)" if free is not None else ""))
+    prov = res.provenance
+    if prov.get("solver"):
+        its = prov.get("iterations")
+        console.print(f"solver: {prov['solver']}" + (f", {its} CG iterations" if its else "")
+                      + (f", residual {prov['solve_residual']:.1e}" if prov.get("solve_residual") is not None else ""))
     tim = dict(res.timings)
     shown = [f"{k} {tim[k]:.2f} s" for k in _STAGES if k in tim]
     shown += [f"{k} {v:.2f} s" for k, v in tim.items() if k not in _STAGES]

@@ -143,7 +143,7 @@ def test_link_summary_output(filled):
     _, _, r = filled
     out = r.stdout
     for text in ("compliance C", "Fx", "Mz", "dx", "rz", "mm/N", "rad/(N·mm)", "principal compliances",
-                 "quality:", "fit residual", "asymmetry", "mesh:", "nodes", "DOFs", "time:", "factorise",
+                 "quality:", "fit residual", "asymmetry", "mesh:", "nodes", "DOFs", "solver:", "time:", "factorise",
                  "(computed)"):
         assert text in out, text
 

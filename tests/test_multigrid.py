@@ -192,3 +192,21 @@ def test_pmg_refuses_what_it_cannot_solve(boxb, what):
     with pytest.raises(InputError, match=match) as ei:
         solve_unit_loads(mesh, E, NU, opts)
     assert ei.value.field == "solve.solver"
+
+
+def test_characterise_records_the_multigrid_solve(tmp_path):
+    """Through the public API: the provenance names the solver and its iterations, and the JSON
+    (strict) carries them; the cache key is that of the requested solver."""
+    import json
+
+    from linkfea.characterise import characterise
+    from linkfea.spec import spec_from_dict
+
+    spec = spec_from_dict({"link": {"family": "box", **SMALL}, "material": {"name": "steel"},
+                           "mesh": {"size": 3.0, "order": 2}, "reference": {"model": "block"}},
+                          source="small.toml")
+    res = characterise(spec, solver="pmg", cache=tmp_path)
+    assert res.provenance["solver"] == "pmg" and res.provenance["iterations"] > 0
+    assert json.loads(res.to_json())["provenance"]["iterations"] == res.provenance["iterations"]
+    again = characterise(spec, solver="pmg", cache=tmp_path)
+    assert again.cached and np.array_equal(again.compliance, res.compliance)
