@@ -24,6 +24,8 @@ Convergence depends on how well P1 on the same tetrahedra represents the part's 
 three elements across (tubes, the Delta forearm at its default mesh) take 40–100, because P1
 locks in bending there.  The compliance settles long before the default tolerance
 (tests/test_multigrid.py).
+
+The kernels compile on their first call on a machine (~5 s) and are cached on disk by numba.
 """
 
 from __future__ import annotations
