@@ -91,7 +91,7 @@ def solver_backend(requested: str = "auto") -> str:
 
 
 #: linkfea's own modules whose code determines a computed compliance (relative to the package).
-RESULT_SOURCES = ("mesh.py", "elasticity.py", "sparse.py", "solve.py", "fit.py", "shapes/*.py")
+RESULT_SOURCES = ("mesh.py", "elasticity.py", "sparse.py", "multigrid.py", "solve.py", "fit.py", "shapes/*.py")
 #: linkfea's own modules whose code determines a beam or multi-beam model.
 MODEL_SOURCES = ("models/*.py", "shapes/*.py")
 

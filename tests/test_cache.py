@@ -375,9 +375,11 @@ def test_source_fingerprint_follows_result_code(tmp_path):
             shutil.copy(f, fake / f.relative_to(pkg))
     same = cache_mod.source_fingerprint(fake)
     assert same == cache_mod.source_fingerprint(pkg)  # an identical copy: the same fingerprint
-    with open(fake / "solve.py", "a") as fh:
-        fh.write("\n# changed\n")
-    assert cache_mod.source_fingerprint(fake) != same
+    for name in ("solve.py", "multigrid.py"):  # the direct and the iterative solver's code
+        before = cache_mod.source_fingerprint(fake)
+        with open(fake / name, "a") as fh:
+            fh.write("\n# changed\n")
+        assert cache_mod.source_fingerprint(fake) not in (before, same)
     assert cache_mod.library_versions()["linkfea-source"] == cache_mod.source_fingerprint()
 
 
