@@ -1,8 +1,8 @@
 """p-multigrid preconditioned conjugate gradients for large P2 meshes (``solver="pmg"``).
 
-A direct factorisation of a 1 M-DOF P2 elasticity matrix needs ~10⁹ factor entries (10 GiB, ~80 s
-on two cores); this solver needs the matrix, a P1 factorisation eight times smaller and a few
-vectors.  The pieces:
+A direct factorisation of a 1 M-DOF P2 elasticity matrix needs ~10⁹ factor entries (10 GiB; 100–220 s
+end to end on two cores here); this solver needs the matrix, the factor of a P1 problem seven times
+smaller and a few vectors (35 s, 2.4 GiB: benchmarks/bench_link.py).  The pieces:
 
 fine level
     the full P2 stiffness as 3×3 node blocks (:func:`linkfea.elasticity.assemble_blocks`), clamped
@@ -47,9 +47,10 @@ try:  # pragma: no cover - depends on the environment
 except Exception:  # noqa: BLE001
     AVAILABLE = False
 
-#: Default relative residual ‖K x − b‖/‖b‖ at which each column stops.  The compliance read from
-#: the solution changes by < 1e-9 (relative) below ~1e-4 already (tests/test_multigrid.py); the
-#: extra decades cost ~5 iterations and make the displacement fields as good as a direct solve's.
+#: Default relative residual ‖K x − b‖/‖b‖ (of the CG recurrence) at which each column stops.  The
+#: compliance read from the solution is within 3e-8 of each term's scale of its converged value at
+#: 1e-4 already, and within 1e-10 at this default (tests/test_multigrid.py); the extra decades cost
+#: ~3 iterations and make the displacement fields (--vtu) as good as a direct solve's.
 DEFAULT_RTOL = 1e-6
 DEFAULT_MAXITER = 200
 #: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of λ_max.  Degree 4
@@ -269,22 +270,17 @@ class _Preconditioner:
         place to the one after the last step if ``residual`` (one more product), else spoiled."""
         d = np.zeros_like(x)
         for i, (a, c) in enumerate(self.coef):
-            _cheb_step(x, d, w, self._empty if i == 0 else self.matmul(d), self.dinv, a, c)
+            _cheb_step(x, d, w, self._empty if i == 0 else block_matmul(self.K, d), self.dinv, a, c)
         if residual:
-            w -= self.matmul(d)
+            w -= block_matmul(self.K, d)
         return w
-
-    def matmul(self, X):
-        Y = np.empty_like(X)
-        _bsr_mm6(self.K.indptr, self.K.indices, self.K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
-        return Y
 
     def __call__(self, r):
         x = np.zeros_like(r)
         w = self._smooth(x, r.copy(), residual=True)
         e = self.P @ np.asarray(self.coarse_solve(self.PT @ w))
         x += e
-        w -= self.matmul(e)
+        w -= block_matmul(self.K, e)
         self._smooth(x, w, residual=False)
         return x
 

@@ -62,7 +62,7 @@ from .sparse import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
 #: Solver choices: ``"auto"``, the direct backends of :mod:`linkfea.sparse`, and ``"pmg"``.
 SOLVERS = DIRECT_SOLVERS + ("pmg",)
 #: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2).  The
-#: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.9× faster at 187 k),
+#: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.5–1.9× faster at 187 k),
 #: ~190 k on the thin-walled tube 300×20×16 (equal at 187 k); below ~100 k a direct solve wins on
 #: every bundled link (benchmarks/bench_link.py prints both).
 PMG_AUTO_DOFS = 150_000
