@@ -184,7 +184,7 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     SolverError
         The factorisation failed (e.g. the matrix is not positive definite).
     """
-    from .fit import reference_operator, rigid_basis
+    from .fit import rigid_basis
 
     _check(mesh, E, nu, options)
     solver = _choose_solver(mesh, options)
@@ -205,11 +205,7 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
 
     say("assemble")
     t = time.perf_counter()
-    region = np.asarray(mesh.region)
-    if ref == "block":
-        els, Ee = mesh.elements, np.where(region == 1, E * options.stiffness_ratio, E)
-    else:  # the block, if any, is tied rigidly by 'rigid' and adds no stiffness
-        els, Ee = np.asarray(mesh.elements)[region == 0], E
+    els, Ee = _elements_and_moduli(mesh, E, options)
     U = assemble_upper(X, els, Ee, nu)
     timings["assemble"] = time.perf_counter() - t
 
@@ -239,9 +235,7 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
         rhs[-6:] = np.eye(6)
     else:
         free = np.flatnonzero(~fixed)
-        ids, G = reference_operator(mesh, ref)
-        F = np.zeros((3 * nn, 6))
-        F[(3 * ids[:, None] + np.arange(3)).ravel()] = G.T  # f = Gᵀ w for w = e_k
+        F = _unit_wrench_loads(mesh, ref)
         Kr = U[free][:, free]
         rhs = F[free]
     Kr = Kr.tocsr()
@@ -281,6 +275,31 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res)
 
 
+def _elements_and_moduli(mesh, E: float, options: SolveOptions):
+    """Elements to assemble and their moduli (MPa): ``block`` stiffens region 1 by the ratio; for the
+    other models the block, if any, is tied rigidly (``rigid``) and adds no stiffness."""
+    region = np.asarray(mesh.region)
+    if options.reference == "block":
+        return mesh.elements, np.where(region == 1, E * options.stiffness_ratio, E)
+    return np.asarray(mesh.elements)[region == 0], E
+
+
+def _unit_wrench_loads(mesh, reference: str) -> np.ndarray:
+    """(3N, 6) nodal forces ``f = Gᵀ w`` of the six unit wrenches ``w = e_k`` (``block`` and
+    ``distributing``: ``G`` from :func:`linkfea.fit.reference_operator`)."""
+    from .fit import reference_operator
+
+    ids, G = reference_operator(mesh, reference)
+    F = np.zeros((3 * len(mesh.nodes), 6))
+    F[(3 * ids[:, None] + np.arange(3)).ravel()] = G.T
+    return F
+
+
+def _free_dofs(mesh) -> int:
+    """Unknowns left once the clamped nodes' three DOFs are removed (block/distributing)."""
+    return 3 * (len(mesh.nodes) - len(np.unique(mesh.clamp_nodes)))
+
+
 def _choose_solver(mesh, options: SolveOptions) -> str:
     """The backend that runs: ``options.solver``, with ``"auto"`` resolved (module docstring)."""
     from . import multigrid
@@ -291,7 +310,7 @@ def _choose_solver(mesh, options: SolveOptions) -> str:
         solver = pick_solver(options.solver)
         if options.solver != "auto" or not multigrid.AVAILABLE or options.reference == "rigid":
             return solver
-        if mesh.order == 2 and 3 * (len(mesh.nodes) - len(mesh.clamp_nodes)) >= PMG_AUTO_DOFS:
+        if mesh.order == 2 and _free_dofs(mesh) >= PMG_AUTO_DOFS:
             return "pmg"
         return solver
     if options.reference == "rigid":
@@ -309,21 +328,16 @@ def _choose_solver(mesh, options: SolveOptions) -> str:
 def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
     """:func:`solve_unit_loads` by :mod:`linkfea.multigrid` (``block`` or ``distributing``)."""
     from . import multigrid
-    from .fit import reference_operator
 
-    X = np.asarray(mesh.nodes, float)
-    nn = len(X)
-    region = np.asarray(mesh.region)
-    Ee = np.where(region == 1, E * options.stiffness_ratio, E) if options.reference == "block" else E
-    ids, G = reference_operator(mesh, options.reference)
-    F = np.zeros((3 * nn, 6))
-    F[(3 * ids[:, None] + np.arange(3)).ravel()] = G.T  # f = Gᵀ w for w = e_k
-    u, info = multigrid.solve(X, mesh.elements, Ee, nu, mesh.clamp_nodes, F,
+    nn = len(mesh.nodes)
+    els, Ee = _elements_and_moduli(mesh, E, options)
+    u, info = multigrid.solve(np.asarray(mesh.nodes, float), els, Ee, nu, mesh.clamp_nodes,
+                              _unit_wrench_loads(mesh, options.reference),
                               coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
                               progress=say)
-    logger.info("solved with pmg in %d iterations (%s)", info.iterations, ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
-    free = 3 * (nn - len(np.unique(mesh.clamp_nodes)))
-    return LoadCases(u.T.reshape(6, nn, 3), None, options, free, "pmg",
+    logger.info("solved with pmg in %d iterations (%s)", info.iterations,
+                ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
+    return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), "pmg",
                      dict(info.timings), info.residual, info.iterations)
 
 
