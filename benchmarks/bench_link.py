@@ -59,12 +59,13 @@ def run_point(size: float, reference: str, solver: str = "auto") -> dict:
     """One ladder point, in this process."""
     from linkfea import shapes
     from linkfea.fit import compliance_from_cases
-    from linkfea.mesh import MeshOptions, block_for, generate
+    from linkfea.mesh import MeshOptions, generate
+    from linkfea.reference import block_options
     from linkfea.solve import SolveOptions, solve_unit_loads
 
     fam = shapes.family("box")
     t0 = time.perf_counter()
-    mesh = generate(fam, BAR, MeshOptions(size, max_dofs=10**8), block=block_for(fam, BAR, reference))
+    mesh = generate(fam, BAR, MeshOptions(size, max_dofs=10**8), block=block_options(fam, BAR, reference))
     t_mesh = time.perf_counter() - t0
     cases = solve_unit_loads(mesh, E, NU, SolveOptions(reference=reference, solver=solver))
     t = time.perf_counter()

@@ -15,18 +15,17 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 # The function shadows its module's name on purpose: ``linkfea.characterise(path, **overrides)``.
 # Reach the module itself with ``from linkfea.characterise import ...`` or
 # ``importlib.import_module("linkfea.characterise")``.
-from .characterise import LinkResult, characterise  # noqa: E402
+from .characterise import LinkResult, characterise, load_compliance  # noqa: E402, F401
 
 _LAZY = {
     "load_link": ("linkfea.spec", "load_link"),
     "LinkSpec": ("linkfea.spec", "LinkSpec"),
     "Cache": ("linkfea.cache", "Cache"),
-    "load_compliance": ("linkfea.cache", "load_compliance"),
 }
 
 
 def __getattr__(name):
-    """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``, ``load_compliance``)."""
+    """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``)."""
     if name in _LAZY:
         import importlib
 

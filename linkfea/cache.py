@@ -5,7 +5,7 @@ Key
     (:meth:`linkfea.spec.LinkSpec.canonical`: family, parameters, E and nu, mesh
     options, reference model and its settings), :data:`SCHEMA_VERSION`, the
     versions of the libraries that change results and a fingerprint of linkfea's
-    own mesh/solve/fit/family sources (:func:`library_versions`), and the solver
+    own source tree (:func:`source_fingerprint`, :func:`library_versions`), and the solver
     backend that will run (:func:`solver_backend`).
 Entry
     A directory ``<root>/<key>/`` with ``payload.json`` (matrices as 6×6 lists
@@ -45,6 +45,8 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .errors import CacheError, InputError, LinkfeaWarning
+from .paths import bundled_compliance_dir, cache_dir
+from .spec import canonical_json
 
 logger = logging.getLogger(__name__)
 
@@ -90,34 +92,51 @@ def solver_backend(requested: str = "auto") -> str:
     return "scipy"
 
 
-#: linkfea's own modules whose code determines a computed compliance (relative to the package).
-RESULT_SOURCES = ("mesh.py", "elasticity.py", "sparse.py", "multigrid.py", "solve.py", "fit.py", "shapes/*.py")
-#: linkfea's own modules whose code determines a beam or multi-beam model.
-MODEL_SOURCES = ("models/*.py", "shapes/*.py")
+#: Parts of the package that cannot change a cached result (a link compliance or a beam model):
+#: they only present results (``cli.py``, ``summary.py``, ``report/``) or consume link
+#: compliances downstream of the cache (``compare.py``, ``assemble/``, ``pipeline/``).  Paths
+#: relative to the package; a folder ends in ``/``.
+FINGERPRINT_EXCLUDED = ("cli.py", "summary.py", "report/", "compare.py", "assemble/", "pipeline/")
 
 
-def source_fingerprint(root: str | os.PathLike | None = None, patterns: tuple[str, ...] = RESULT_SOURCES) -> str:
-    """sha256 over linkfea's result-determining source files (``patterns``, default :data:`RESULT_SOURCES`).
+def fingerprint_sources(root: str | os.PathLike) -> list[Path]:
+    """The source files the fingerprint hashes: every ``*.py`` under the package folder ``root``
+    (recursively) except :data:`FINGERPRINT_EXCLUDED`, sorted by relative path."""
+    root = Path(root)
+    out = []
+    for f in sorted(root.rglob("*.py")):
+        rel = f.relative_to(root).as_posix()
+        if "__pycache__" in rel or any(rel == x or (x.endswith("/") and rel.startswith(x))
+                                       for x in FINGERPRINT_EXCLUDED):
+            continue
+        out.append(f)
+    return out
 
-    An editable install keeps its version number while its code changes; this keys the
-    cache on the code itself so that a changed mesher, solver, fit or family never serves
-    an old result.  For the installed package (``root=None``) it is computed once per
+
+def source_fingerprint(root: str | os.PathLike | None = None) -> str:
+    """sha256 over linkfea's own result-determining source files (:func:`fingerprint_sources`).
+
+    The rule: every module of the package can change a cached compliance or beam model (a
+    module the link stage imports today, or one a later edit makes it import) except those
+    listed in :data:`FINGERPRINT_EXCLUDED`, which only present or consume results.  An
+    editable install keeps its version number while its code changes; this keys the cache on
+    the code itself so that a changed mesher, solver, fit, family, convention or model never
+    serves an old result.  For the installed package (``root=None``) it is computed once per
     process, i.e. for the code this process runs.
     """
     if root is None:
-        return _package_fingerprint(tuple(patterns))
+        return _package_fingerprint()
     root = Path(root)
     h = hashlib.sha256()
-    for pattern in patterns:
-        for f in sorted(root.glob(pattern)):
-            h.update(f.relative_to(root).as_posix().encode() + b"\0")
-            h.update(f.read_bytes())
+    for f in fingerprint_sources(root):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0")
+        h.update(f.read_bytes())
     return h.hexdigest()
 
 
-@functools.lru_cache(maxsize=4)
-def _package_fingerprint(patterns: tuple[str, ...]) -> str:
-    return source_fingerprint(Path(__file__).resolve().parent, patterns)
+@functools.lru_cache(maxsize=1)
+def _package_fingerprint() -> str:
+    return source_fingerprint(Path(__file__).resolve().parent)
 
 
 def library_versions(solver: str = "auto") -> dict[str, str | None]:
@@ -151,8 +170,6 @@ def cache_key(spec, *, solver: str = "auto", schema: int = SCHEMA_VERSION,
 
 def key_of(material: Mapping[str, Any]) -> str:
     """The hex sha256 of the canonical JSON of a :func:`key_material` dict."""
-    from .spec import canonical_json
-
     return hashlib.sha256(canonical_json(material).encode("ascii")).hexdigest()
 
 
@@ -219,8 +236,6 @@ class Cache:
     def __init__(self, root: str | os.PathLike, *, bundled: tuple[str | os.PathLike, ...] | None = None):
         self.root = Path(root)
         if bundled is None:
-            from .paths import bundled_compliance_dir
-
             b = bundled_compliance_dir()
             bundled = (b,) if b.is_dir() else ()
         self.bundled = tuple(Path(b) for b in bundled)
@@ -329,12 +344,15 @@ class Cache:
                 shutil.rmtree(final, ignore_errors=True)
                 os.replace(tmp, final)
 
-    def get_or_compute(self, key: str, fn: Callable[[], Mapping[str, Any]]) -> tuple[dict[str, Any], bool]:
+    def get_or_compute(self, key: str, fn: Callable[[], Mapping[str, Any]], *,
+                       refresh: bool = False) -> tuple[dict[str, Any], bool]:
         """``(payload, hit)``: the stored payload, or ``fn()`` stored then returned.
 
-        If ``fn`` raises, nothing is stored.
+        ``refresh``: compute (and store) even when an entry exists.  If ``fn`` raises, nothing is
+        stored; if the store cannot be written, a :class:`CacheWarning` says so and the computed
+        payload is returned.
         """
-        got = self.get(key)
+        got = None if refresh else self.get(key)
         if got is not None:
             return got, True
         payload = dict(fn())
@@ -428,57 +446,9 @@ class Cache:
 
 def default_cache(root: str | os.PathLike | None = None) -> Cache:
     """The cache at ``root``, else ``$LINKFEA_CACHE``, else the per-user default (:mod:`linkfea.paths`)."""
-    from .paths import cache_dir
-
     return Cache(cache_dir(root))
 
 
-def load_compliance(key_or_spec, *, cache: Cache | None = None, compute: bool = True):
-    """``(C, frame, provenance)`` of a link, for the assembler.
-
-    Parameters
-    ----------
-    key_or_spec
-        A cache key (or a unique prefix of one), a :class:`linkfea.spec.LinkSpec`,
-        or the path of a link definition file.
-    cache
-        The store (default :func:`default_cache`).
-    compute
-        For a spec or a path: characterise (and cache) it when it is not stored.
-
-    Returns
-    -------
-    C : (6, 6) ndarray
-        Symmetrised compliance in the link frame (mm/N, 1/N, rad/(N·mm)).
-    frame : dict
-        ``origin``, ``axes`` and the description of the link frame.
-    provenance : dict
-        Versions, host, date, key, mesh figures and quality.
-    """
-    import numpy as np
-
-    from .spec import LinkSpec, load_link
-
-    cache = cache or default_cache()
-    if isinstance(key_or_spec, str) and _is_key_prefix(key_or_spec) and not Path(key_or_spec).exists():
-        key = cache.find(key_or_spec)
-        payload = cache.get(key)
-        if payload is None:
-            raise CacheError(f"cache entry {key[:12]} is corrupt and was removed; characterise the link again")
-    else:
-        spec = key_or_spec if isinstance(key_or_spec, LinkSpec) else load_link(key_or_spec)
-        payload = cache.get(cache_key(spec))
-        if payload is None:
-            if not compute:
-                raise CacheError(f"{spec.source or spec.family}: not in the cache {cache.root}")
-            from .characterise import characterise
-
-            res = characterise(spec, cache=cache)
-            payload = res.to_dict()
-    prov = dict(payload.get("provenance", {}))
-    prov.update(key=payload["key"], mesh=payload.get("mesh"), quality=payload.get("quality"))
-    return np.asarray(payload["compliance"], dtype=float), dict(payload["frame"]), prov
-
-
-def _is_key_prefix(s: str) -> bool:
+def is_key_prefix(s: str) -> bool:
+    """Whether ``s`` could be a key or a prefix of one (4 to 64 hex digits)."""
     return 4 <= len(s) <= 64 and all(c in "0123456789abcdef" for c in s.lower())

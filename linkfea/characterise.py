@@ -3,7 +3,9 @@
 ``characterise`` chains the stages ``spec → mesh (gmsh) → solve (six unit
 loads) → fit (rigid motion of the reference body) → cache``; every stage is a
 function of :mod:`linkfea.mesh`, :mod:`linkfea.solve` and :mod:`linkfea.fit`.
-A cache hit (same key, see :mod:`linkfea.cache`) imports none of them.
+A cache hit (same key, see :mod:`linkfea.cache`) runs none of them and imports none of the
+heavy libraries they call (gmsh, scikit-fem, the sparse solver backends, numba): those are
+imported inside the functions that need them.
 
 Compliance ``C`` is in the link frame about the reference point (see
 :mod:`linkfea.conventions`): rows twist ``[dx, dy, dz, rx, ry, rz]``, columns
@@ -25,8 +27,15 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .cache import SCHEMA_VERSION, Cache, default_cache, key_material, key_of, library_versions, solver_backend
-from .errors import InputError
+from .cache import (SCHEMA_VERSION, Cache, cache_key, default_cache, is_key_prefix, key_material, key_of,
+                    library_versions, solver_backend)
+from .conventions import TWIST, UNITS, WRENCH
+from .errors import CacheError, InputError
+from .fit import compliance_from_cases
+from .mesh import generate, to_meshio
+from .reference import block_options
+from .shapes import family
+from .solve import SOLVERS, SolveOptions, solve_unit_loads
 from .spec import LinkSpec, load_link, with_overrides
 
 logger = logging.getLogger(__name__)
@@ -96,8 +105,6 @@ class LinkResult:
     def to_dict(self) -> dict[str, Any]:
         """JSON-able result: ``compliance``, ``stiffness`` (6×6 lists), ``frame``, ``quality``, ``mesh``,
         ``timings``, ``spec``, ``provenance``, ``key``, ``cache``, ``schema``, ``units``."""
-        from .conventions import TWIST, UNITS, WRENCH
-
         return _jsonable({
             "schema": SCHEMA_VERSION,
             "key": self.key,
@@ -132,9 +139,6 @@ class LinkResult:
         if self.fields is None:
             raise InputError("no displacement fields in a cached result; characterise with keep_fields=True",
                              field="vtu")
-        from .conventions import WRENCH
-        from .mesh import to_meshio
-
         u = np.asarray(self.fields.cases.displacements)
         data = {f"u_{name}": u[i] for i, name in enumerate(WRENCH)}
         m = to_meshio(self.fields.mesh, point_data=data)
@@ -149,7 +153,7 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
                  block_thickness: float | None = None, max_dofs: int | None = None,
                  force: bool = False, solver: str = "auto", cache: Cache | str | Path | bool | None = None,
                  keep_fields: bool = False, progress: Progress | None = None) -> LinkResult:
-    """The 6×6 compliance of a link, from the cache or by FEA.
+    """The 6×6 compliance of a link, from the cache or by FEA (:meth:`Cache.get_or_compute`).
 
     Parameters
     ----------
@@ -161,7 +165,7 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
     force
         Mesh even above the DOF limit.
     solver
-        ``"auto"``, ``"pardiso"``, ``"cholmod"`` or ``"scipy"``.
+        One of :data:`linkfea.solve.SOLVERS`.
     cache
         ``None``: the default cache (``$LINKFEA_CACHE`` or the per-user folder);
         a :class:`Cache` or a folder; ``False``: neither read nor write.
@@ -187,30 +191,27 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
         spec = load_link(spec)
     spec = with_overrides(spec, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio,
                           block_thickness=block_thickness, max_dofs=max_dofs)
-    from .spec import SOLVERS
-
     if solver not in SOLVERS:
         raise InputError(f"{solver!r}: must be one of {', '.join(SOLVERS)}", field="solver")
     store = _resolve_cache(cache)
     material = key_material(spec, solver=solver)
     key = key_of(material)
+    computed: list[LinkResult] = []
 
-    if store is not None and not keep_fields:
-        payload = store.get(key)
-        if payload is not None:
+    def compute() -> dict[str, Any]:
+        res = _compute(spec, key=key, force=force, solver=solver, progress=progress)
+        computed.append(dataclasses.replace(res, provenance={**res.provenance, "key_material": material}))
+        return computed[0].to_dict()
+
+    if store is None:
+        compute()
+    else:
+        payload, hit = store.get_or_compute(key, compute, refresh=keep_fields)
+        if hit:
             logger.info("%s: served from the cache (%s)", spec.name, key[:12])
             return _from_payload(spec, payload, {"cache": time.perf_counter() - t0,
                                                  "total": time.perf_counter() - t0})
-
-    result = _compute(spec, key=key, force=force, solver=solver, progress=progress)
-    result = dataclasses.replace(result, provenance={**result.provenance, "key_material": material})
-    if store is not None:
-        from .errors import CacheError
-
-        try:
-            store.put(key, result.to_dict())
-        except CacheError as exc:
-            logger.warning("result not cached: %s", exc)
+    result = computed[0]
     timings = dict(result.timings, total=time.perf_counter() - t0)
     return dataclasses.replace(result, timings=timings)
 
@@ -232,16 +233,10 @@ def _frame(spec: LinkSpec) -> dict[str, Any]:
 
 
 def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Progress | None) -> LinkResult:
-    from .fit import compliance_from_cases
-    from .mesh import MeshOptions, generate
-    from .shapes import BlockOptions, family
-    from .solve import SolveOptions, solve_unit_loads
-
     note = progress or (lambda stage, fraction: None)
     fam = family(spec.family, source=spec.source)
-    block = BlockOptions(spec.reference.block_thickness) if spec.reference.model == "block" else None
-    opts = MeshOptions(size=spec.mesh.size, order=spec.mesh.order, max_dofs=spec.mesh.max_dofs,
-                       force=force, algorithm=spec.mesh.algorithm)
+    block = block_options(fam, spec.params, spec.reference.model, spec.reference.block_thickness)
+    opts = dataclasses.replace(spec.mesh, force=force)
     note("mesh", None)
     t = time.perf_counter()
     mesh = generate(fam, dict(spec.params), opts, block=block, source=spec.source)
@@ -302,6 +297,48 @@ def _from_payload(spec: LinkSpec, p: Mapping[str, Any], timings: Mapping[str, fl
                       raw=np.asarray(p.get("compliance_raw", p["compliance"]), dtype=float),
                       quality=p.get("quality", {}), mesh=p.get("mesh", {}), timings=dict(timings),
                       key=p["key"], cached=True, provenance=p.get("provenance", {}), frame=p.get("frame", {}))
+
+
+def load_compliance(key_or_spec, *, cache: Cache | None = None, compute: bool = True):
+    """``(C, frame, provenance)`` of a link, for the assembler.
+
+    Parameters
+    ----------
+    key_or_spec
+        A cache key (or a unique prefix of one), a :class:`linkfea.spec.LinkSpec`,
+        or the path of a link definition file.
+    cache
+        The store (default :func:`default_cache`).
+    compute
+        For a spec or a path: characterise (and cache) it when it is not stored.
+
+    Returns
+    -------
+    C : (6, 6) ndarray
+        Symmetrised compliance in the link frame (mm/N, 1/N, rad/(N·mm)).
+    frame : dict
+        ``origin``, ``axes`` and the description of the link frame.
+    provenance : dict
+        Versions, host, date, key, mesh figures and quality.
+    """
+    cache = cache or default_cache()
+    if isinstance(key_or_spec, str) and is_key_prefix(key_or_spec) and not Path(key_or_spec).exists():
+        key = cache.find(key_or_spec)
+        payload = cache.get(key)
+        if payload is None:
+            raise CacheError(f"cache entry {key[:12]} is corrupt and was removed; characterise the link again")
+    else:
+        spec = key_or_spec if isinstance(key_or_spec, LinkSpec) else load_link(key_or_spec)
+        if compute:
+            payload = characterise(spec, cache=cache).to_dict()
+        else:
+            payload = cache.get(cache_key(spec))
+            if payload is None:
+                raise CacheError(f"{spec.source or spec.family}: not in the cache {cache.root}")
+    prov = dict(payload.get("provenance", {}))
+    prov.update(key=payload["key"], mesh=payload.get("mesh"), quality=payload.get("quality"))
+    return np.asarray(payload["compliance"], dtype=float), dict(payload["frame"]), prov
+
 
 
 def principal_compliances(C) -> tuple[np.ndarray, np.ndarray]:

@@ -118,7 +118,8 @@ def link(
     stiffness_ratio: Optional[float] = typer.Option(None, "--stiffness-ratio",
                                                     help="Block modulus / link modulus (block model)."),
     force: bool = typer.Option(False, "--force", help="Mesh even above the DOF limit."),
-    solver: str = typer.Option("auto", "--solver", help="Sparse solver: auto, pardiso, cholmod, scipy or pmg (multigrid CG, P2 block/distributing)."),
+    solver: str = typer.Option("auto", "--solver", help="Sparse solver: auto, pardiso, cholmod, scipy or pmg "
+                                                      "(multigrid CG, P2 block/distributing)."),
     cache_dir: Optional[Path] = _CACHE_DIR,
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     verbose: int = _VERBOSE,
@@ -246,26 +247,11 @@ def cache_show(key: str = typer.Argument(..., help="A key or a unique prefix (>=
         sys.stdout.write(json.dumps(payload, indent=1) + "\n")
         return
     from .characterise import _from_payload
+    from .spec import LinkSpec
     from .summary import print_summary
 
-    res = _from_payload(_spec_of_payload(payload), payload, {})
+    res = _from_payload(LinkSpec.from_dict(payload["spec"]), payload, {})
     print_summary(_console(), res)
-
-
-def _spec_of_payload(payload):
-    """The stored spec as a :class:`LinkSpec`, for display only (not re-validated: its files may be elsewhere)."""
-    from .materials import Material
-    from .spec import LinkSpec, MeshSpec, ReferenceSpec
-
-    s = payload["spec"]
-    ref = s.get("reference", {})
-    return LinkSpec(
-        family=s["family"], params=s.get("params", {}),
-        material=Material(s["material"]["E"], s["material"]["nu"], s["material"].get("name")),
-        mesh=MeshSpec(**{k: v for k, v in s["mesh"].items() if k in ("size", "order", "max_dofs", "algorithm")}),
-        reference=ReferenceSpec(**{k: v for k, v in ref.items()
-                                   if k in ("model", "stiffness_ratio", "block_thickness")}),
-        source=s.get("source"))
 
 
 @cache_app.command("verify")

@@ -9,6 +9,8 @@ value and what is allowed, e.g.::
 
 from __future__ import annotations
 
+import math
+
 
 class LinkfeaError(Exception):
     """Base class of every error linkfea raises on purpose."""
@@ -66,3 +68,18 @@ class SingularityWarning(LinkfeaWarning):
 
 class ConvergenceWarning(LinkfeaWarning):
     """A mesh or model setting is too coarse for the accuracy asked for."""
+
+
+def check_number(v, *, source: str | None = None, field: str | None = None, minimum: float = 0.0,
+                 unit: str = "", integer: bool = False):
+    """``v`` as a float (``int`` if ``integer``) when it is a finite number > ``minimum``, else a
+    one-line :class:`InputError` naming the field, the value and what is allowed."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"{v!r}: must be a number > {minimum:g}{unit}", source=source, field=field)
+    if not math.isfinite(v):
+        raise InputError(f"{v!r}: must be a finite number > {minimum:g}{unit}", source=source, field=field)
+    if integer and int(v) != v:
+        raise InputError(f"{v!r}: must be a whole number", source=source, field=field)
+    if v <= minimum:
+        raise InputError(f"{v!r}: must be > {minimum:g}{unit}", source=source, field=field)
+    return int(v) if integer else float(v)

@@ -1,14 +1,10 @@
 """Fit stage: small rigid motions fitted to nodal displacements, and the 6×6 compliance.
 
-A small rigid motion about ``origin`` moves a point ``r`` by
-``u = t + ω × (r − origin) = A(r) [t; ω]`` with ``A(r) = [I, −skew(r − origin)]``.
-Its least-squares fit to the displacements of a redundant node set (section III.C
-of Pashkevich, Chablat & Wenger) is a linear operator ``G`` (6 × 3n) with
-``G A = I``: it reproduces every rigid motion exactly, and the nodal forces
-``f = Gᵀ w`` are statically equivalent to the wrench ``w`` about ``origin``
-(their virtual work in any rigid motion ``t`` is ``wᵀ t``).  Loading with
-``Gᵀ w`` and reading with ``G`` therefore gives ``C = G K⁻¹ Gᵀ``, symmetric by
-construction.  Units and frames: :mod:`linkfea.conventions`.
+Column ``k`` of the compliance is the twist of the reference body under unit load ``k``, read by
+the operator ``G`` of :func:`linkfea.reference.reference_operator` (loading with ``Gᵀ w`` and
+reading with ``G`` gives ``C = G K⁻¹ Gᵀ``, symmetric by construction).  The plain SVD fit
+:func:`fit_rigid_motion` measures how rigidly the reference nodes moved (the fit quality).
+Units and frames: :mod:`linkfea.conventions`.
 
 >>> import numpy as np
 >>> rng = np.random.default_rng(0)
@@ -29,13 +25,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .conventions import skew
-from .errors import FitQualityWarning, GeometryError
+from .errors import FitQualityWarning
+from .reference import reference_operator, rigid_design, shift
 
 logger = logging.getLogger(__name__)
 
-#: Relative singular value below which a node set cannot determine a rigid motion.
-RANK_TOL = 1e-9
 #: Asymmetry ‖C − Cᵀ‖/‖C‖ above which a warning is raised (block/distributing are symmetric
 #: by construction, so anything beyond solver round-off signals a problem).
 ASYMMETRY_WARN = 1e-6
@@ -76,59 +70,6 @@ class RigidFit:
         return float(self.singular_values[0] / self.singular_values[-1])
 
 
-def rigid_basis(points, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """``A(r)`` for each point: (n, 3, 6) with ``u = A @ [t; ω]``."""
-    d = np.asarray(points, float) - np.asarray(origin, float)
-    n = len(d)
-    A = np.zeros((n, 3, 6))
-    A[:, [0, 1, 2], [0, 1, 2]] = 1.0
-    # -skew(d) = skew(-d): rows [0, dz, -dy], [-dz, 0, dx], [dy, -dx, 0]
-    A[:, 0, 4], A[:, 0, 5] = d[:, 2], -d[:, 1]
-    A[:, 1, 3], A[:, 1, 5] = -d[:, 2], d[:, 0]
-    A[:, 2, 3], A[:, 2, 4] = d[:, 1], -d[:, 0]
-    return A
-
-
-def _shift(c, o, scale: float = 1.0) -> np.ndarray:
-    """Maps ``[t_c; ω·scale]`` about point ``c`` to ``[t_o; ω]`` about ``o``."""
-    T = np.eye(6)
-    T[:3, 3:] = skew(np.asarray(c, float) - np.asarray(o, float)) / scale
-    T[3:, 3:] /= scale
-    return T
-
-
-def _design(points, weights, origin):
-    P = np.asarray(points, dtype=float)
-    if P.ndim != 2 or P.shape[1] != 3:
-        raise ValueError(f"points must have shape (n, 3), got {P.shape}")
-    n = len(P)
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
-    if w.shape != (n,) or np.any(w < 0) or not np.any(w > 0):
-        raise ValueError(f"weights must have shape ({n},), be >= 0 and not all zero")
-    c = (w @ P) / w.sum()
-    scale = float(np.sqrt((w @ ((P - c) ** 2).sum(1)) / w.sum())) or 1.0
-    A = rigid_basis((P - c) / scale)  # unknowns [t_c; ω·scale]
-    sw = np.sqrt(w)
-    Aw = (A * sw[:, None, None]).reshape(3 * n, 6)
-    U, s, Vt = np.linalg.svd(Aw, full_matrices=False)
-    if n < 3 or s[-1] <= RANK_TOL * s[0]:
-        raise ValueError(
-            f"{n} points cannot determine a rigid motion (rank-deficient: singular values "
-            f"{s[-1]:.3g}/{s[0]:.3g}; are they collinear?)")
-    return P, w, sw, c, scale, U, s, Vt
-
-
-def fit_operator(points, *, weights=None, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """The (6, 3n) least-squares operator ``G``: ``twist = G @ u.ravel()`` for ``u`` of shape (n, 3).
-
-    ``G A = I`` (rigid motions are reproduced exactly); ``Gᵀ w`` are nodal forces
-    statically equivalent to the wrench ``w`` about ``origin``.
-    """
-    P, w, sw, c, scale, U, s, Vt = _design(points, weights, origin)
-    Gs = (Vt.T / s) @ U.T * np.repeat(sw, 3)[None, :]
-    return _shift(c, origin, scale) @ Gs
-
-
 def fit_rigid_motion(points, displacements, *, weights=None, origin=(0.0, 0.0, 0.0)) -> RigidFit:
     """SVD least-squares fit of ``u = t + ω × (r − origin)`` to nodal displacements.
 
@@ -153,7 +94,7 @@ def fit_rigid_motion(points, displacements, *, weights=None, origin=(0.0, 0.0, 0
         Bad shapes, or a node set that cannot determine a rigid motion (fewer than 3 points,
         collinear points).
     """
-    P, w, sw, c, scale, U, s, Vt = _design(points, weights, origin)
+    P, w, sw, c, scale, U, s, Vt = rigid_design(points, weights)
     u = np.asarray(displacements, dtype=float)
     single = u.ndim == 2
     if single:
@@ -167,82 +108,8 @@ def fit_rigid_motion(points, displacements, *, weights=None, origin=(0.0, 0.0, 0
     norm = np.linalg.norm(b, axis=0)
     rel = np.divide(res, norm, out=np.zeros_like(res), where=norm > 0)
     rms = res / np.sqrt(w.sum())
-    twist = _shift(c, origin, scale) @ coef
+    twist = shift(c, origin, scale) @ coef
     return RigidFit(twist, rel, rms, s, np.asarray(origin, float))
-
-
-# --- the consistent surface operator (distributing reference) --------------------------------
-
-#: Dunavant degree-4 rule on the reference triangle (6 points; weights sum to 1/2).
-_TRI_Q = np.array([
-    [0.445948490915965, 0.445948490915965, 0.111690794839005],
-    [0.445948490915965, 0.108103018168070, 0.111690794839005],
-    [0.108103018168070, 0.445948490915965, 0.111690794839005],
-    [0.091576213509771, 0.091576213509771, 0.054975871827661],
-    [0.091576213509771, 0.816847572980459, 0.054975871827661],
-    [0.816847572980459, 0.091576213509771, 0.054975871827661],
-])
-
-
-def _tri_shape(order: int):
-    xi, eta, wq = _TRI_Q[:, 0], _TRI_Q[:, 1], _TRI_Q[:, 2] / 2.0
-    L = np.stack([1 - xi - eta, xi, eta], 1)  # (Q, 3)
-    dL = np.array([[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])  # (3, 2)
-    if order == 1:
-        return L, np.broadcast_to(dL, (len(wq), 3, 2)), wq
-    N = np.empty((len(wq), 6))
-    dN = np.empty((len(wq), 6, 2))
-    for a in range(3):
-        N[:, a] = L[:, a] * (2 * L[:, a] - 1)
-        dN[:, a] = (4 * L[:, a] - 1)[:, None] * dL[a]
-    for k, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):
-        N[:, 3 + k] = 4 * L[:, a] * L[:, b]
-        dN[:, 3 + k] = 4 * (L[:, b][:, None] * dL[a] + L[:, a][:, None] * dL[b])
-    return N, dN, wq
-
-
-def surface_operator(nodes, faces, *, origin=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """L2 projection of a displacement field on a surface onto rigid motions.
-
-    ``twist = G @ u[ids].ravel()`` minimises ``∫ |u − A t|² dA`` over the triangles
-    ``faces`` (3- or 6-node, gmsh order, isoparametric).  ``Gᵀ w`` is the consistent
-    nodal load of the linear traction statically equivalent to ``w`` (an RBE3-like
-    distributing coupling that adds no stiffness).
-
-    Returns
-    -------
-    ids : (n,) int
-        Nodes of the surface.
-    G : (6, 3n)
-    """
-    X = np.asarray(nodes, float)
-    F = np.asarray(faces)
-    order = 2 if F.shape[1] == 6 else 1
-    N, dN, wq = _tri_shape(order)
-    xf = X[F]  # (nf, k, 3)
-    xq = np.einsum("qa,fai->fqi", N, xf)
-    tang = np.einsum("qad,fai->fqid", dN, xf)
-    dA = np.linalg.norm(np.cross(tang[..., 0], tang[..., 1]), axis=-1) * wq  # (nf, Q)
-    area = dA.sum()
-    c = np.einsum("fq,fqi->i", dA, xq) / area
-    d = xq - c
-    m2 = np.einsum("fq,fqi,fqj->ij", dA, d, d)
-    M = np.zeros((6, 6))
-    M[:3, :3] = area * np.eye(3)
-    M[3:, 3:] = np.trace(m2) * np.eye(3) - m2
-    ids, inv = np.unique(F, return_inverse=True)
-    inv = inv.reshape(F.shape)
-    a = np.zeros(len(ids))
-    s = np.zeros((len(ids), 3))
-    np.add.at(a, inv, np.einsum("qa,fq->fa", N, dA))
-    np.add.at(s, inv, np.einsum("qa,fq,fqi->fai", N, dA, d))
-    Bt = np.zeros((len(ids), 6, 3))  # B_iᵀ = ∫ N_i Aᵀ dA = [a_i I; skew(s_i)]
-    Bt[:, [0, 1, 2], [0, 1, 2]] = a[:, None]
-    Bt[:, 3:, :] = np.stack([np.stack([np.zeros(len(ids)), -s[:, 2], s[:, 1]], 1),
-                             np.stack([s[:, 2], np.zeros(len(ids)), -s[:, 0]], 1),
-                             np.stack([-s[:, 1], s[:, 0], np.zeros(len(ids))], 1)], 1)
-    G = np.linalg.solve(M, Bt.transpose(1, 0, 2).reshape(6, -1))
-    return ids, _shift(c, origin) @ G
 
 
 # --- compliance -------------------------------------------------------------------------------
@@ -275,27 +142,6 @@ class Compliance:
     stiffness: np.ndarray
     quality: Mapping[str, Any]
     timings: Mapping[str, float] = field(default_factory=dict)
-
-
-def reference_operator(mesh, reference: str) -> tuple[np.ndarray, np.ndarray]:
-    """Node ids and fit operator ``G`` (6 × 3n) of a reference model, about the link origin.
-
-    ``block``: uniform least squares over all block nodes; ``rigid``: uniform least squares
-    over the reference-surface nodes; ``distributing``: :func:`surface_operator` of the
-    reference faces.
-    """
-    if reference == "block":
-        ids = mesh.block_nodes
-    elif reference == "rigid":
-        ids = np.asarray(mesh.reference_nodes)
-    elif reference == "distributing":
-        return surface_operator(mesh.nodes, mesh.reference_faces)
-    else:
-        raise ValueError(f"unknown reference model {reference!r}")
-    try:
-        return ids, fit_operator(np.asarray(mesh.nodes)[ids])
-    except ValueError as exc:
-        raise GeometryError(f"the {reference} reference nodes: {exc}") from None
 
 
 def compliance_from_cases(mesh, cases) -> Compliance:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Iterator, Mapping
@@ -19,13 +18,12 @@ from typing import Any, Iterator, Mapping
 import numpy as np
 
 from .errors import GeometryError, InputError, LinkfeaError
+from .shapes.selectors import select_surfaces
+from .solve.elasticity import TET10_EDGES, affine_elements, tet_gradients  # noqa: F401  (TET10_EDGES: LinkMesh's order)
+from .spec import ALGORITHMS, MeshOptions, check_mesh_options  # noqa: F401  (MeshOptions: the mesher's input)
 
 logger = logging.getLogger(__name__)
 
-#: Node order of second-order tetrahedra in :attr:`LinkMesh.elements`: gmsh's ``tetra10``
-#: (tested): vertices 0-3, then mid-edge nodes of edges (0,1), (1,2), (0,2), (0,3), (2,3), (1,3).
-#: meshio and VTK swap the last two (:data:`GMSH_TO_VTK_TET10`).
-TET10_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3))
 #: Node order of second-order triangles in :attr:`LinkMesh.reference_faces` (gmsh ``triangle6``):
 #: vertices 0-2, then mid-edge nodes of edges (0,1), (1,2), (2,0).
 TRI6_EDGES = ((0, 1), (1, 2), (2, 0))
@@ -37,8 +35,6 @@ GMSH_TO_VTK_TET10 = (0, 1, 2, 3, 4, 5, 6, 7, 9, 8)
 _NODES_VOLUME_P2 = 4.9
 _NODES_AREA_P2 = 4.5
 _P1_FRACTION = 1.0 / 7.0
-
-_ALGORITHMS = {"hxt": 10, "delaunay": 1, "frontal": 4, "mmg3d": 7}
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,67 +95,11 @@ class LinkMesh:
                         self.reference_faces, self.order, dict(self.stats))
 
 
-@dataclass(frozen=True)
-class MeshOptions:
-    """How to mesh a link.
-
-    Parameters
-    ----------
-    size
-        Target element size, mm (gmsh ``Mesh.MeshSizeMax``), > 0.
-    order
-        Element order, 1 (tet4) or 2 (tet10, default; P1 is far too stiff for this use).
-    max_dofs
-        Refuse a mesh with more displacement DOFs than this unless ``force``.
-    force
-        Mesh even beyond ``max_dofs``.
-    algorithm
-        gmsh 3-D algorithm: ``"hxt"`` (default, fast), ``"delaunay"``, ``"frontal"``, ``"mmg3d"``.
-    """
-
-    size: float
-    order: int = 2
-    max_dofs: int = 1_500_000
-    force: bool = False
-    algorithm: str = "hxt"
-
-
-def check_options(options: MeshOptions, *, source: str | None = None) -> None:
-    """Raise :class:`InputError` for an invalid :class:`MeshOptions`."""
-    s = options.size
-    if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) or s <= 0:
-        raise InputError(f"{s!r}: must be a number > 0 (mm)", source=source, field="mesh.size")
-    if options.order not in (1, 2) or isinstance(options.order, bool):
-        raise InputError(f"{options.order!r}: must be 1 or 2", source=source, field="mesh.order")
-    if options.algorithm not in _ALGORITHMS:
-        raise InputError(f"{options.algorithm!r}: must be one of {', '.join(_ALGORITHMS)}",
-                         source=source, field="mesh.algorithm")
-
-
 def estimate_dofs(volume: float, area: float, size: float, order: int) -> int:
     """Rough number of displacement DOFs gmsh produces for a solid of ``volume`` (mm³) and
     boundary ``area`` (mm²) at element ``size`` (mm)."""
     nodes = _NODES_VOLUME_P2 * volume / size**3 + _NODES_AREA_P2 * area / size**2
     return int(3 * nodes * (1.0 if order == 2 else _P1_FRACTION))
-
-
-def block_for(family_module, params: Mapping[str, Any], reference: str):
-    """The :class:`~linkfea.shapes.BlockOptions` that reference model ``reference`` needs.
-
-    ``None`` unless ``reference == "block"``.  The thickness is the family's
-    ``default_block_thickness(params)`` if it has one, else half the smallest
-    cross-section dimension found among ``params`` (``width``, ``height``,
-    ``outer_diameter``), else 10 mm.
-    """
-    from .shapes import BlockOptions
-
-    if reference != "block":
-        return None
-    fn = getattr(family_module, "default_block_thickness", None)
-    if fn is not None:
-        return BlockOptions(thickness=float(fn(params)))
-    dims = [float(params[k]) for k in ("width", "height", "outer_diameter") if k in params]
-    return BlockOptions(thickness=0.5 * min(dims) if dims else 10.0)
 
 
 def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, block=None,
@@ -191,7 +131,7 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
     GeometryError
         gmsh failed, or the clamp or reference selector matched no surface.
     """
-    check_options(options, source=source)
+    options = check_mesh_options(options, source=source)
     t0 = time.perf_counter()
     with gmsh_session(getattr(family_module, "NAME", "link")) as gmsh:
         try:
@@ -263,7 +203,6 @@ def _fragment(gmsh, build) -> tuple[list[int], list[int]]:
 
 
 def _select(gmsh, build, link_vols, source) -> tuple[list[int], list[int]]:
-    from .shapes.selectors import select_surfaces
 
     bnd = gmsh.model.getBoundary([(3, t) for t in link_vols], combined=True, oriented=False)
     cands = sorted({abs(t) for d, t in bnd if d == 2})
@@ -295,7 +234,7 @@ def _mesh(gmsh, options: MeshOptions, source) -> None:
     opt.setNumber("Mesh.MeshSizeMax", float(options.size))
     opt.setNumber("Mesh.MeshSizeMin", 0.0)
     opt.setNumber("Mesh.MeshSizeFromCurvature", 12)  # at least 12 elements around a full circle
-    opt.setNumber("Mesh.Algorithm3D", _ALGORITHMS[options.algorithm])
+    opt.setNumber("Mesh.Algorithm3D", ALGORITHMS[options.algorithm])
     opt.setNumber("Mesh.ElementOrder", 1)  # mid-edge nodes are added by _second_order (faster)
     opt.setNumber("General.NumThreads", 1)  # HXT with more threads is not deterministic
     try:
@@ -377,7 +316,6 @@ def _second_order(gmsh, nodes, tets, tri, faces):
 def element_volumes(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
     """Volumes of tetrahedra (mm³): exact for straight-sided ones (vertex determinant / 6) and,
     for curved tet10, the isoparametric volume by the degree-5 rule (exact: det J is cubic)."""
-    from .elasticity import affine_elements, tet_gradients  # the isoparametric kernel
 
     X = np.asarray(nodes, float)
     E = np.asarray(elements)
@@ -394,7 +332,7 @@ def to_meshio(mesh: LinkMesh, point_data: dict | None = None):
 
     ``point_data`` maps names to (N,) or (N, k) arrays; ``cell_data["region"]`` is 0/1.
     """
-    import meshio
+    import meshio  # lazy: only for writing VTU files
 
     if mesh.order == 2:
         cells = [("tetra10", np.asarray(mesh.elements)[:, GMSH_TO_VTK_TET10])]
@@ -414,7 +352,7 @@ def gmsh_session(name: str = "link", *, verbosity: int = 0) -> Iterator[Any]:
     ...     len(gmsh.model.getEntities(3))
     1
     """
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); the cache hit path never meshes
 
     if gmsh.isInitialized():
         gmsh.finalize()

@@ -30,36 +30,31 @@ Command-line overrides go through :func:`with_overrides`, validated like the fil
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import logging
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from .errors import InputError
-from .materials import Material, check_material, material_by_name
+from .errors import InputError, check_number
+from .materials import Material, check_material, load_materials, material_by_name
+from .reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, FALLBACK_BLOCK_THICKNESS,
+                        check_block_thickness, check_model, check_stiffness_ratio, default_block_thickness)
+from .shapes import check_params, families, family as get_family
+from .tomlio import read_toml
 
 logger = logging.getLogger(__name__)
 
-#: Reference-body models (the same names as :data:`linkfea.solve.REFERENCE_MODELS`).
-REFERENCE_MODELS = ("block", "rigid", "distributing")
-#: Default modulus ratio of the pseudo-rigid block to the link: the value of
-#: :data:`linkfea.solve.DEFAULT_STIFFNESS_RATIO` (justified there by the block → rigid test;
-#: the safe window is 1e3–1e4, conditioning spoils 1e6 and above), repeated here so that
-#: reading a spec does not import the solver (tests/test_spec.py checks they agree).
-DEFAULT_STIFFNESS_RATIO = 1.0e4
-#: Block thickness when the family gives no ``default_block_thickness(params)``, mm.
-FALLBACK_BLOCK_THICKNESS = 10.0
-#: Solver choices (the same names as :data:`linkfea.solve.SOLVERS`, repeated so that reading a
-#: spec does not import the solver; tests/test_spec.py checks they agree).
-SOLVERS = ("auto", "pardiso", "cholmod", "scipy", "pmg")
 #: Default DOF limit of a mesh (refused above unless forced).
 DEFAULT_MAX_DOFS = 1_500_000
-#: Default 3-D mesh algorithm (gmsh's HXT), and the allowed ones (as :class:`linkfea.mesh.MeshOptions`).
+#: Element orders: 1 (tet4) or 2 (tet10, the default; P1 is far too stiff for this use).
+ORDERS = (1, 2)
+DEFAULT_ORDER = 2
+#: gmsh 3-D mesh algorithms by name (value: gmsh's ``Mesh.Algorithm3D`` number); HXT is the default.
+ALGORITHMS = {"hxt": 10, "delaunay": 1, "frontal": 4, "mmg3d": 7}
 DEFAULT_ALGORITHM = "hxt"
-ALGORITHMS = ("hxt", "delaunay", "frontal", "mmg3d")
 
 _SECTIONS = ("link", "material", "mesh", "reference")
 _MATERIAL_KEYS = ("name", "E", "nu")
@@ -68,12 +63,27 @@ _REFERENCE_KEYS = ("model", "stiffness_ratio", "block_thickness")
 
 
 @dataclass(frozen=True)
-class MeshSpec:
-    """Mesh options of a link: target size (mm), element order, DOF limit, 3-D algorithm."""
+class MeshOptions:
+    """How to mesh a link (the ``[mesh]`` section; checked by :func:`check_mesh_options`).
+
+    Parameters
+    ----------
+    size
+        Target element size, mm (gmsh ``Mesh.MeshSizeMax``), > 0.
+    order
+        Element order, one of :data:`ORDERS`.
+    max_dofs
+        Refuse a mesh with more displacement DOFs than this unless ``force``.
+    force
+        Mesh even beyond ``max_dofs`` (a run-time choice: not part of a file or the cache key).
+    algorithm
+        gmsh 3-D algorithm, a key of :data:`ALGORITHMS`.
+    """
 
     size: float
-    order: int = 2
+    order: int = DEFAULT_ORDER
     max_dofs: int = DEFAULT_MAX_DOFS
+    force: bool = False
     algorithm: str = DEFAULT_ALGORITHM
 
 
@@ -81,7 +91,7 @@ class MeshSpec:
 class ReferenceSpec:
     """The reference body: model, and for ``block`` its modulus ratio and thickness (mm)."""
 
-    model: str = "block"
+    model: str = DEFAULT_REFERENCE
     stiffness_ratio: float = DEFAULT_STIFFNESS_RATIO
     block_thickness: float = FALLBACK_BLOCK_THICKNESS
 
@@ -109,7 +119,7 @@ class LinkSpec:
     family: str
     params: Mapping[str, Any]
     material: Material
-    mesh: MeshSpec
+    mesh: MeshOptions
     reference: ReferenceSpec = ReferenceSpec()
     source: str | None = field(default=None, compare=False)
 
@@ -154,11 +164,23 @@ class LinkSpec:
         return d
 
 
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "LinkSpec":
+        """The spec recorded by :meth:`to_dict` (e.g. in a cache payload), as stored: not
+        re-validated, since its files may live elsewhere now (for display and provenance)."""
+        mesh_keys = {f.name for f in dataclasses.fields(MeshOptions)} - {"force"}
+        ref_keys = {f.name for f in dataclasses.fields(ReferenceSpec)}
+        m = d["material"]
+        return cls(family=d["family"], params=d.get("params", {}),
+                   material=Material(m["E"], m["nu"], m.get("name")),
+                   mesh=MeshOptions(**{k: v for k, v in d["mesh"].items() if k in mesh_keys}),
+                   reference=ReferenceSpec(**{k: v for k, v in d.get("reference", {}).items() if k in ref_keys}),
+                   source=d.get("source"))
+
+
 def _canonical_params(family: str, params: Mapping[str, Any]) -> dict[str, Any]:
     """Parameters as hashed: a ``"path"`` parameter by its file name and content sha256 (not its
     absolute location, so the key is the same on every machine and changes with the file)."""
-    from .shapes import family as get_family
-
     kinds = {k: getattr(p, "kind", "float") for k, p in get_family(family).PARAMETERS.items()}
     out = {}
     for k in sorted(params):
@@ -170,8 +192,6 @@ def _canonical_params(family: str, params: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _file_sha256(path: str) -> str | None:
-    import hashlib
-
     try:
         with open(path, "rb") as fh:
             return hashlib.sha256(fh.read()).hexdigest()
@@ -193,8 +213,6 @@ def load_link(path: str | Path, **overrides) -> LinkSpec:
         Missing file, malformed TOML (with line), unknown section/key/family/material,
         bad values: one line naming the file, the field, the value and what is allowed.
     """
-    from .tomlio import read_toml
-
     src = str(path)
     data = read_toml(path)
     spec = spec_from_dict(data, source=src)
@@ -203,8 +221,6 @@ def load_link(path: str | Path, **overrides) -> LinkSpec:
 
 def spec_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> LinkSpec:
     """Validate parsed TOML content (the sections of the file format) into a :class:`LinkSpec`."""
-    from .shapes import check_params, family as get_family
-
     _check_keys(data, _SECTIONS, "", source, what="section")
     for sec in ("link", "material", "mesh"):
         if sec not in data:
@@ -216,8 +232,6 @@ def spec_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Lin
     link = dict(data["link"])
     fam_name = link.pop("family", None)
     if fam_name is None:
-        from .shapes import families
-
         raise InputError(f"missing; valid families: {', '.join(sorted(families()))}",
                          source=source, field="link.family")
     if not isinstance(fam_name, str):
@@ -254,8 +268,6 @@ def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | No
     if mesh == {"size": spec.mesh.size, "order": spec.mesh.order, "max_dofs": spec.mesh.max_dofs,
                 "algorithm": spec.mesh.algorithm} and ref == dataclasses.asdict(spec.reference):
         return spec
-    from .shapes import family as get_family
-
     fam = get_family(spec.family)
     return dataclasses.replace(spec, mesh=_mesh(mesh, source), reference=_reference(ref, fam, spec.params, source))
 
@@ -270,18 +282,6 @@ def _check_keys(table: Mapping, allowed, prefix: str, source, *, what: str = "ke
                          source=source, field=where)
 
 
-def _number(v, where: str, source, *, minimum: float = 0.0, unit: str = "", integer: bool = False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(f"{v!r}: must be a number > {minimum:g}{unit}", source=source, field=where)
-    if not math.isfinite(v):
-        raise InputError(f"{v!r}: must be a finite number > {minimum:g}{unit}", source=source, field=where)
-    if integer and int(v) != v:
-        raise InputError(f"{v!r}: must be a whole number", source=source, field=where)
-    if v <= minimum:
-        raise InputError(f"{v!r}: must be > {minimum:g}{unit}", source=source, field=where)
-    return int(v) if integer else float(v)
-
-
 def _material(sec: Mapping, source) -> Material:
     _check_keys(sec, _MATERIAL_KEYS, "material", source)
     if "name" in sec:
@@ -289,52 +289,59 @@ def _material(sec: Mapping, source) -> Material:
             raise InputError("give either name or E and nu, not both", source=source, field="material")
         return material_by_name(sec["name"], source=source)
     if "E" not in sec or "nu" not in sec:
-        from .materials import load_materials
-
         missing = "E" if "E" not in sec else "nu"
         raise InputError(f"missing; give name (one of {', '.join(sorted(load_materials()))}) "
                          "or both E (MPa) and nu", source=source, field=f"material.{missing}")
     return check_material(sec["E"], sec["nu"], source=source)
 
 
-def _mesh(sec: Mapping, source) -> MeshSpec:
+def _mesh(sec: Mapping, source) -> MeshOptions:
     _check_keys(sec, _MESH_KEYS, "mesh", source)
     if "size" not in sec:
         raise InputError("missing; target element size, mm (> 0)", source=source, field="mesh.size")
-    size = _number(sec["size"], "mesh.size", source, unit=" (mm)")
-    order = sec.get("order", 2)
-    if isinstance(order, bool) or order not in (1, 2):
-        raise InputError(f"{order!r}: must be 1 or 2", source=source, field="mesh.order")
-    max_dofs = _number(sec.get("max_dofs", DEFAULT_MAX_DOFS), "mesh.max_dofs", source, integer=True)
-    algorithm = sec.get("algorithm", DEFAULT_ALGORITHM)
-    allowed = ALGORITHMS
-    if algorithm not in allowed:
-        raise InputError(f"{algorithm!r}: must be one of {', '.join(allowed)}", source=source,
-                         field="mesh.algorithm")
-    return MeshSpec(size=size, order=int(order), max_dofs=max_dofs, algorithm=algorithm)
+    return check_mesh_options(MeshOptions(size=sec["size"], order=sec.get("order", DEFAULT_ORDER),
+                                          max_dofs=sec.get("max_dofs", DEFAULT_MAX_DOFS),
+                                          algorithm=sec.get("algorithm", DEFAULT_ALGORITHM)), source=source)
+
+
+def check_size(v, *, source: str | None = None, field: str = "mesh.size") -> float:
+    """The target element size (mm) as a float > 0, else :class:`InputError`."""
+    return check_number(v, source=source, field=field, unit=" (mm)")
+
+
+def check_order(v, *, source: str | None = None, field: str = "mesh.order") -> int:
+    """The element order, one of :data:`ORDERS`, else :class:`InputError`."""
+    if isinstance(v, bool) or v not in ORDERS:
+        raise InputError(f"{v!r}: must be {' or '.join(map(str, ORDERS))}", source=source, field=field)
+    return int(v)
+
+
+def check_max_dofs(v, *, source: str | None = None, field: str = "mesh.max_dofs") -> int:
+    """The DOF limit as a whole number > 0, else :class:`InputError`."""
+    return check_number(v, source=source, field=field, integer=True)
+
+
+def check_algorithm(v, *, source: str | None = None, field: str = "mesh.algorithm") -> str:
+    """A key of :data:`ALGORITHMS`, else :class:`InputError`."""
+    if not isinstance(v, str) or v not in ALGORITHMS:
+        raise InputError(f"{v!r}: must be one of {', '.join(ALGORITHMS)}", source=source, field=field)
+    return v
+
+
+def check_mesh_options(options: MeshOptions, *, source: str | None = None) -> MeshOptions:
+    """``options`` with every field checked (and numbers normalised), else :class:`InputError`."""
+    return dataclasses.replace(options, size=check_size(options.size, source=source),
+                               order=check_order(options.order, source=source),
+                               max_dofs=check_max_dofs(options.max_dofs, source=source),
+                               algorithm=check_algorithm(options.algorithm, source=source))
 
 
 def _reference(sec: Mapping, fam, params: Mapping, source) -> ReferenceSpec:
     _check_keys(sec, _REFERENCE_KEYS, "reference", source)
-    model = sec.get("model", "block")
-    if model not in REFERENCE_MODELS:
-        raise InputError(f"{model!r}: must be one of {', '.join(REFERENCE_MODELS)}", source=source,
-                         field="reference.model")
-    ratio = _number(sec.get("stiffness_ratio", DEFAULT_STIFFNESS_RATIO), "reference.stiffness_ratio",
-                    source, unit=" (block modulus / link modulus)")
+    model = check_model(sec.get("model", DEFAULT_REFERENCE), source=source)
+    ratio = check_stiffness_ratio(sec.get("stiffness_ratio", DEFAULT_STIFFNESS_RATIO), source=source)
     if "block_thickness" in sec:
-        thick = _number(sec["block_thickness"], "reference.block_thickness", source, unit=" (mm)")
+        thick = check_block_thickness(sec["block_thickness"], source=source)
     else:
         thick = default_block_thickness(fam, params)
     return ReferenceSpec(model=model, stiffness_ratio=ratio, block_thickness=thick)
-
-
-def default_block_thickness(fam, params: Mapping) -> float:
-    """Block thickness, mm: the family's ``default_block_thickness(params)`` if it has one, else half
-    the smallest of ``width``, ``height``, ``outer_diameter`` among the parameters, else
-    :data:`FALLBACK_BLOCK_THICKNESS` (the rule of :func:`linkfea.mesh.block_for`)."""
-    fn = getattr(fam, "default_block_thickness", None)
-    if fn is not None:
-        return float(fn(params))
-    dims = [float(params[k]) for k in ("width", "height", "outer_diameter") if k in params]
-    return 0.5 * min(dims) if dims else FALLBACK_BLOCK_THICKNESS

@@ -6,6 +6,7 @@ input and must give a different key; the same inputs must give the same key.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -40,11 +41,8 @@ def test_model_source_code_keys(monkeypatch):
 def test_model_fingerprint_covers_the_models_package(tmp_path):
     pkg = Path(cache_mod.__file__).resolve().parent
     fake = tmp_path / "linkfea"
-    (fake / "models").mkdir(parents=True)
-    (fake / "shapes").mkdir()
-    for f in list((pkg / "models").glob("*.py")) + list((pkg / "shapes").glob("*.py")):
-        (fake / f.relative_to(pkg)).write_bytes(f.read_bytes())
-    same = cache_mod.source_fingerprint(fake, cache_mod.MODEL_SOURCES)
-    assert same == cache_mod.source_fingerprint(pkg, cache_mod.MODEL_SOURCES)
+    shutil.copytree(pkg, fake, ignore=shutil.ignore_patterns("__pycache__"))
+    same = cache_mod.source_fingerprint(fake)
+    assert same == cache_mod.source_fingerprint(pkg)
     (fake / "models" / "multibeam.py").write_text("# edited\n", encoding="utf-8")
-    assert cache_mod.source_fingerprint(fake, cache_mod.MODEL_SOURCES) != same
+    assert cache_mod.source_fingerprint(fake) != same

@@ -17,6 +17,7 @@ import pytest
 
 from linkfea import cache as cache_mod
 from linkfea.cache import Cache, CacheWarning, cache_key, library_versions
+from linkfea.characterise import load_compliance
 from linkfea.errors import CacheError
 from linkfea.spec import load_link, spec_from_dict, with_overrides
 
@@ -315,12 +316,12 @@ def test_load_compliance_by_key_and_spec(tmp_path):
     key = cache_key(s)
     payload = dict(_payload(), frame={"origin": [0, 0, 0]}, mesh={"nodes": 1}, quality={})
     store.put(key, payload)
-    C, frame, prov = cache_mod.load_compliance(key[:10], cache=store)
+    C, frame, prov = load_compliance(key[:10], cache=store)
     assert np.allclose(C, 0.1 * np.eye(6)) and prov["key"] == key
-    C2, _, _ = cache_mod.load_compliance(s, cache=store, compute=False)
+    C2, _, _ = load_compliance(s, cache=store, compute=False)
     assert np.array_equal(C, C2)
     with pytest.raises(CacheError):
-        cache_mod.load_compliance(_spec(mesh__size=9.0), cache=store, compute=False)
+        load_compliance(_spec(mesh__size=9.0), cache=store, compute=False)
 
 
 def test_entry_whose_key_does_not_match_its_inputs_is_corrupt(store):
@@ -360,27 +361,53 @@ def test_path_parameter_keyed_by_content_not_location(tmp_path):
     assert cache_key(load_link(tmp_path / "b" / "orthoglide_foot_step.toml")) != keys[0]
 
 
-def test_source_fingerprint_follows_result_code(tmp_path):
-    # Editing a result-determining module (here: in a copy of the package's files) changes the key.
+def _package_copy(tmp_path):
     import shutil
     from pathlib import Path
 
     import linkfea
 
-    pkg = Path(linkfea.__file__).parent
+    pkg = Path(linkfea.__file__).resolve().parent
     fake = tmp_path / "linkfea"
-    (fake / "shapes").mkdir(parents=True)
-    for pattern in cache_mod.RESULT_SOURCES:
-        for f in pkg.glob(pattern):
-            shutil.copy(f, fake / f.relative_to(pkg))
+    shutil.copytree(pkg, fake, ignore=shutil.ignore_patterns("__pycache__"))
+    return pkg, fake
+
+
+def test_source_fingerprint_follows_every_result_module(tmp_path):
+    # Editing any module that can change a result (here: in a copy of the package) changes the key;
+    # the rule is the package tree minus the listed presentation/consumer parts, not a hand list.
+    pkg, fake = _package_copy(tmp_path)
     same = cache_mod.source_fingerprint(fake)
     assert same == cache_mod.source_fingerprint(pkg)  # an identical copy: the same fingerprint
-    for name in ("solve.py", "multigrid.py"):  # the direct and the iterative solver's code
+    sources = [f.relative_to(fake).as_posix() for f in cache_mod.fingerprint_sources(fake)]
+    # the modules the link stage imports, incl. the one the old hand list missed (conventions.py)
+    for must in ("conventions.py", "reference.py", "spec.py", "mesh.py", "fit.py", "characterise.py",
+                 "solve/__init__.py", "solve/multigrid.py", "solve/direct.py", "solve/elasticity.py",
+                 "shapes/box.py", "models/multibeam.py", "materials.py"):
+        assert must in sources, must
+    for rel in sources:
         before = cache_mod.source_fingerprint(fake)
-        with open(fake / name, "a") as fh:
+        with open(fake / rel, "a") as fh:
             fh.write("\n# changed\n")
-        assert cache_mod.source_fingerprint(fake) not in (before, same)
+        after = cache_mod.source_fingerprint(fake)
+        assert after not in (before, same), rel
     assert cache_mod.library_versions()["linkfea-source"] == cache_mod.source_fingerprint()
+
+
+def test_source_fingerprint_ignores_presentation_and_consumers(tmp_path):
+    # Modules that only print or consume link compliances do not invalidate the cache.
+    pkg, fake = _package_copy(tmp_path)
+    same = cache_mod.source_fingerprint(fake)
+    excluded = ["cli.py", "summary.py", "compare.py", "report/__init__.py", "assemble/chain.py",
+                "pipeline/studyfile.py"]
+    for rel in excluded:
+        assert (fake / rel).is_file(), rel
+        with open(fake / rel, "a") as fh:
+            fh.write("\n# changed\n")
+    (fake / "report" / "new_format.py").write_text("x = 1\n")
+    assert cache_mod.source_fingerprint(fake) == same
+    (fake / "new_stage.py").write_text("x = 1\n")  # a new module elsewhere is covered at once
+    assert cache_mod.source_fingerprint(fake) != same
 
 
 def test_sigkill_during_write_leaves_no_entry(tmp_path):

@@ -31,8 +31,8 @@ import pytest
 
 import closed_form as cf
 import linkfea
-from linkfea.cache import Cache, CacheWarning, cache_key, load_compliance
-from linkfea.characterise import LinkResult, characterise, principal_compliances
+from linkfea.cache import Cache, CacheWarning, cache_key
+from linkfea.characterise import LinkResult, characterise, load_compliance, principal_compliances
 from linkfea.errors import GeometryError, InputError
 from linkfea.spec import spec_from_dict
 
@@ -218,8 +218,9 @@ def test_progress_called_with_stage_and_fraction():
 
 
 def test_hit_path_imports_no_mesher_or_solver(bar, store):
-    # The fast path of a hit is structural: neither gmsh, scikit-fem, the solver nor linkfea's
-    # mesh/solve/fit stages are imported (checked in a fresh interpreter, not by timing).
+    # The fast path of a hit is structural: neither gmsh, scikit-fem, meshio, the sparse solver
+    # backends nor numba (the multigrid kernels) are imported (checked in a fresh interpreter, not
+    # by timing).  linkfea's own stage modules import these only inside the functions that run them.
     import subprocess
     import sys
 
@@ -228,7 +229,8 @@ def test_hit_path_imports_no_mesher_or_solver(bar, store):
         f"spec = spec_from_dict(json.loads({json.dumps(json.dumps(BAR))}))\n"
         f"r = linkfea.characterise(spec, cache=Cache({str(store.root)!r}, bundled=()))\n"
         "assert r.cached\n"
-        "heavy = [m for m in ('gmsh', 'skfem', 'pypardiso', 'meshio', 'linkfea.mesh', 'linkfea.solve', 'linkfea.elasticity', 'linkfea.sparse', 'linkfea.fit')"
+        "heavy = [m for m in ('gmsh', 'skfem', 'pypardiso', 'sksparse', 'numba', 'meshio', 'trimesh',"
+        " 'sectionproperties', 'linkfea.solve.multigrid')"
         " if m in sys.modules]\n"
         "print(heavy)\n"
     )

@@ -31,8 +31,9 @@ from linkfea import shapes
 from linkfea.conventions import rotation_matrix, transform_compliance
 from linkfea.errors import FitQualityWarning
 from linkfea.fit import compliance_from_cases
-from linkfea.mesh import MeshOptions, block_for, generate
-from linkfea.solve import DEFAULT_STIFFNESS_RATIO, SolveOptions, solve_unit_loads
+from linkfea.mesh import MeshOptions, generate
+from linkfea.reference import DEFAULT_STIFFNESS_RATIO, block_options
+from linkfea.solve import SolveOptions, solve_unit_loads
 
 E, NU = 210000.0, 0.3
 G = E / (2 * (1 + NU))
@@ -58,7 +59,7 @@ def _timoshenko_tube(L, do, di):
 
 def _compliance(fam, params, size, reference, **solve):
     p = shapes.check_params(fam, params)
-    mesh = generate(fam, p, MeshOptions(size), block=block_for(fam, p, reference))
+    mesh = generate(fam, p, MeshOptions(size), block=block_options(fam, p, reference))
     cases = solve_unit_loads(mesh, E, NU, SolveOptions(reference=reference, **solve))
     return compliance_from_cases(mesh, cases), mesh
 
@@ -133,7 +134,7 @@ def test_block_tends_to_rigid():
     below the conditioning floor (~1e-5, reached near 1e5; 1e8 gives percent errors).
     """
     p = {"length": 100.0, "width": 20.0, "height": 10.0}
-    mesh = generate(BOX, p, MeshOptions(5.0), block=block_for(BOX, p, "block"))
+    mesh = generate(BOX, p, MeshOptions(5.0), block=block_options(BOX, p, "block"))
     Cr = compliance_from_cases(mesh, solve_unit_loads(mesh, E, NU, SolveOptions(reference="rigid"))).matrix
     ratios = [1e1, 1e2, 1e3, DEFAULT_STIFFNESS_RATIO]
     errs = []
@@ -227,7 +228,7 @@ def test_rotated_link_gives_adjoint_transformed_compliance(reference):
     for ``block``, whose 1e4 modulus contrast costs about four digits (its asymmetry is ~1e-7).
     """
     params = {"length": 40.0, "width": 10.0, "height": 6.0}
-    mesh = generate(BOX, params, MeshOptions(4.0), block=block_for(BOX, params, reference))
+    mesh = generate(BOX, params, MeshOptions(4.0), block=block_options(BOX, params, reference))
     C = compliance_from_cases(mesh, solve_unit_loads(mesh, E, NU, SolveOptions(reference=reference))).matrix
     R = rotation_matrix([1.0, 2.0, -0.5], 0.7)
     pos = np.array([120.0, -35.0, 60.0])

@@ -16,14 +16,8 @@ import numpy as np
 import pytest
 
 from linkfea.errors import FitQualityWarning
-from linkfea.fit import (
-    Compliance,
-    compliance_from_cases,
-    fit_operator,
-    fit_rigid_motion,
-    rigid_basis,
-    surface_operator,
-)
+from linkfea.fit import Compliance, compliance_from_cases, fit_rigid_motion
+from linkfea.reference import fit_operator, rigid_basis, surface_operator
 
 RNG = np.random.default_rng(12345)
 

@@ -16,7 +16,8 @@ import pytest
 
 from linkfea import shapes
 from linkfea.errors import GeometryError, InputError
-from linkfea.mesh import TET10_EDGES, MeshOptions, block_for, generate, to_meshio
+from linkfea.mesh import TET10_EDGES, MeshOptions, generate, to_meshio
+from linkfea.reference import block_options
 from linkfea.shapes import BlockOptions, Plane, ShapeBuild
 
 BOX = shapes.family("box")
@@ -83,7 +84,7 @@ def test_first_order_and_deterministic():
 ], ids=["tube", "rod"])
 def test_tube_volume(params):
     p = shapes.check_params(TUBE, params)
-    m = generate(TUBE, p, MeshOptions(4.0), block=block_for(TUBE, p, "block"))
+    m = generate(TUBE, p, MeshOptions(4.0), block=block_options(TUBE, p, "block"))
     exact = math.pi / 4 * (p["outer_diameter"] ** 2 - p["inner_diameter"] ** 2) * p["length"]
     # curved boundary: P2 isoparametric volume error ~ (h/R)^4 ≈ 4e-3 bound; measured ~1e-5
     assert m.stats["volume"] == pytest.approx(exact, rel=1e-3)
@@ -100,11 +101,11 @@ def test_tube_volume(params):
         np.testing.assert_allclose(r[near], R, rtol=1e-9)
 
 
-def test_block_for():
-    assert block_for(BOX, BAR, "rigid") is None
-    assert block_for(BOX, BAR, "block").thickness == pytest.approx(5.0)  # half the 10 mm height
+def test_block_options():
+    assert block_options(BOX, BAR, "rigid") is None
+    assert block_options(BOX, BAR, "block").thickness == pytest.approx(5.0)  # half the 10 mm height
     p = shapes.check_params(TUBE, {"length": 100.0, "outer_diameter": 20.0})
-    assert block_for(TUBE, p, "block").thickness == pytest.approx(TUBE.default_block_thickness(p))
+    assert block_options(TUBE, p, "block").thickness == pytest.approx(TUBE.default_block_thickness(p))
 
 
 def test_dof_limit_refused_before_meshing_and_forced(monkeypatch):

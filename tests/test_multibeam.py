@@ -215,13 +215,14 @@ def test_taper_multibeam_tends_to_fea():
     # taper's slanted faces; the shear coefficient ~1 % of the shear share); measured ≤ 1.5 %.
     # Torsion is not monotone (the FEA restrains warping at both ends): within 5 % at N = 8.
     from linkfea.fit import compliance_from_cases
-    from linkfea.mesh import MeshOptions, block_for, generate
+    from linkfea.mesh import MeshOptions, generate
+    from linkfea.reference import block_options
     from linkfea.shapes import check_params, family
     from linkfea.solve import SolveOptions, solve_unit_loads
 
     fam = family("taper")
     p = check_params(fam, TAPER)
-    mesh = generate(fam, p, MeshOptions(size=4.0, order=2), block=block_for(fam, p, "block"))
+    mesh = generate(fam, p, MeshOptions(size=4.0, order=2), block=block_options(fam, p, "block"))
     fea = compliance_from_cases(mesh, solve_unit_loads(mesh, E, NU, SolveOptions(reference="block"))).matrix
     entries = [(0, 0), (1, 1), (2, 2), (4, 4), (5, 5), (1, 5), (2, 4)]
     errs = []

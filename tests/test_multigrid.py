@@ -1,4 +1,4 @@
-"""The p-multigrid CG solver (linkfea.multigrid) against the direct solvers and its own algebra.
+"""The p-multigrid CG solver (linkfea.solve.multigrid) against the direct solvers and its own algebra.
 
 Independent references: scipy's sparse products (the compiled block kernel), exact interpolation
 of linear fields (the prolongation), the Galerkin identity PᵀK₂P = K₁ on straight-sided
@@ -11,12 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from linkfea import multigrid, shapes
-from linkfea.elasticity import assemble_blocks, assemble_upper, full_from_upper
+from linkfea import shapes
 from linkfea.errors import InputError, SolverError
-from linkfea.fit import compliance_from_cases, reference_operator
-from linkfea.mesh import MeshOptions, block_for, generate
-from linkfea.solve import SolveOptions, solve_unit_loads
+from linkfea.fit import compliance_from_cases
+from linkfea.mesh import MeshOptions, generate
+from linkfea.reference import block_options, reference_operator
+from linkfea.solve import SolveOptions, multigrid, solve_unit_loads
+from linkfea.solve.elasticity import assemble_blocks, assemble_upper, full_from_upper
 
 pytestmark = pytest.mark.skipif(not multigrid.AVAILABLE, reason="numba is not importable")
 
@@ -29,7 +30,7 @@ E, NU = 210000.0, 0.3
 
 @pytest.fixture(scope="module")
 def boxb():
-    return generate(BOX, SMALL, MeshOptions(3.0), block=block_for(BOX, SMALL, "block"))
+    return generate(BOX, SMALL, MeshOptions(3.0), block=block_options(BOX, SMALL, "block"))
 
 
 def _numbering(mesh):
@@ -187,7 +188,7 @@ def test_pmg_refuses_what_it_cannot_solve(boxb, what):
     if what == "rigid":
         mesh, opts, match = boxb, SolveOptions(reference="rigid", solver="pmg"), "rigid"
     else:
-        mesh = generate(BOX, SMALL, MeshOptions(4.0, order=1), block=block_for(BOX, SMALL, "block"))
+        mesh = generate(BOX, SMALL, MeshOptions(4.0, order=1), block=block_options(BOX, SMALL, "block"))
         opts, match = SolveOptions(solver="pmg"), "second-order"
     with pytest.raises(InputError, match=match) as ei:
         solve_unit_loads(mesh, E, NU, opts)

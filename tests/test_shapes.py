@@ -311,7 +311,7 @@ def test_foot_is_visibly_non_prismatic_for_beam_models():
     shorter than eye-to-eye).  Thresholds: foot > 25 %, bar < 15 % — far from both figures, and
     far above the coarse mesh's own error (≤ 1 %)."""
     from linkfea.fit import compliance_from_cases
-    from linkfea.models.beam import single_beam
+    from linkfea.models.multibeam import single_beam
     from linkfea.solve import SolveOptions, solve_unit_loads
 
     worst = {}

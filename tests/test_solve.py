@@ -18,10 +18,11 @@ import scipy.sparse as sp
 from linkfea import shapes
 from linkfea.errors import InputError
 from linkfea.fit import compliance_from_cases
-from linkfea.mesh import TET10_EDGES, MeshOptions, block_for, generate
-from linkfea.elasticity import assemble_upper, full_from_upper, lame
-from linkfea.solve import REFERENCE_MODELS, LoadCases, SolveOptions, solve_unit_loads
-from linkfea.sparse import available_solvers
+from linkfea.mesh import TET10_EDGES, MeshOptions, generate
+from linkfea.reference import REFERENCE_MODELS, block_options
+from linkfea.solve import LoadCases, SolveOptions, solve_unit_loads
+from linkfea.solve.direct import available_solvers
+from linkfea.solve.elasticity import assemble_upper, full_from_upper, lame
 
 BOX = shapes.family("box")
 SMALL = {"length": 40.0, "width": 10.0, "height": 6.0}
@@ -36,7 +37,7 @@ def small(request):
 
 @pytest.fixture(scope="module")
 def small_block():
-    return generate(BOX, SMALL, MeshOptions(4.0), block=block_for(BOX, SMALL, "block"))
+    return generate(BOX, SMALL, MeshOptions(4.0), block=block_options(BOX, SMALL, "block"))
 
 
 def _skfem_matrix(mesh):
@@ -199,7 +200,7 @@ def test_curved_rule_is_degree_five():
     """The 14-point rule integrates every monomial of degree ≤ 5 exactly: a!b!c!/(a+b+c+3)!."""
     from math import factorial
 
-    from linkfea.elasticity import _TET_Q14
+    from linkfea.solve.elasticity import _TET_Q14
 
     pts, w = _TET_Q14
     for a in range(6):
@@ -214,7 +215,7 @@ def test_curved_path_matches_closed_form_on_nearly_straight_elements():
     """Mid-edge nodes moved by 1e-7 × h make elements 'curved' (general quadrature path); the
     matrix then differs from the straight-sided closed form (checked against scikit-fem above)
     only by O(1e-7)."""
-    from linkfea.elasticity import affine_elements, element_stiffness
+    from linkfea.solve.elasticity import affine_elements, element_stiffness
 
     m = generate(BOX, SMALL, MeshOptions(4.0))
     el = m.elements[:200]
@@ -234,7 +235,7 @@ def test_patch_test_on_curved_tube_elements():
     p = shapes.check_params(shapes.family("tube"), {"length": 30.0, "outer_diameter": 20.0,
                                                     "inner_diameter": 12.0})
     m = generate(shapes.family("tube"), p, MeshOptions(3.0))
-    from linkfea.elasticity import affine_elements
+    from linkfea.solve.elasticity import affine_elements
 
     assert not affine_elements(m.nodes, m.elements).all()  # some elements are curved
     X = m.nodes

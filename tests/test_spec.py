@@ -13,14 +13,8 @@ import textwrap
 import pytest
 
 from linkfea.errors import InputError
-from linkfea.spec import (
-    ALGORITHMS,
-    DEFAULT_STIFFNESS_RATIO,
-    REFERENCE_MODELS,
-    LinkSpec,
-    load_link,
-    with_overrides,
-)
+from linkfea.reference import DEFAULT_STIFFNESS_RATIO
+from linkfea.spec import LinkSpec, load_link, with_overrides
 
 BOX = """\
 [link]
@@ -187,18 +181,6 @@ def test_shipped_geometry_files_load():
         assert isinstance(load_link(f), LinkSpec), f
 
 
-def test_choices_match_the_solver_and_mesher():
-    # The spec refuses what the mesh and solve stages would refuse, and accepts what they accept.
-    from linkfea import mesh, solve
-
-    assert tuple(REFERENCE_MODELS) == tuple(solve.REFERENCE_MODELS)
-    assert DEFAULT_STIFFNESS_RATIO == solve.DEFAULT_STIFFNESS_RATIO == solve.SolveOptions().stiffness_ratio
-    from linkfea import spec as spec_module
-
-    assert spec_module.SOLVERS == solve.SOLVERS
-    assert set(ALGORITHMS) == set(mesh._ALGORITHMS)
-
-
 def test_materials_table_validated(tmp_path, monkeypatch):
     (tmp_path / "materials.toml").write_text("[rubber]\nE = 5.0\nnu = 0.7\n")
     monkeypatch.setenv("LINKFEA_DATA", str(tmp_path))
@@ -235,15 +217,3 @@ def test_tube_build_volume():
     assert b.volume == pytest.approx(v, rel=1e-9)
     assert vb == pytest.approx(math.pi / 4 * (400 - 144) * 5, rel=1e-9)
     assert b.length == 100.0
-
-
-def test_block_thickness_default_same_as_mesh_stage():
-    # The spec's default block (what gets cached) is the one linkfea.mesh.block_for would build.
-    from linkfea.mesh import block_for
-    from linkfea.paths import repo_root
-    from linkfea.shapes import family
-
-    for f in sorted((repo_root() / "geometry").glob("*.toml")):
-        s = load_link(f)
-        fam = family(s.family)
-        assert s.reference.block_thickness == block_for(fam, dict(s.params), "block").thickness, f

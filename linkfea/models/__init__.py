@@ -2,14 +2,14 @@
 
 Stages: :func:`surface.link_sections` cuts the link's solid by planes ``x = const``;
 :func:`sections.section_properties` computes the constants of each cut;
-:func:`beam.beam_compliance` / :func:`beam.single_beam` and :func:`multibeam.multibeam`
+:func:`beam.beam_compliance`, :func:`multibeam.single_beam` and :func:`multibeam.multibeam`
 turn them into 6×6 compliances in the link frame (:mod:`linkfea.conventions`).
 """
 
 from __future__ import annotations
 
-from .beam import BeamModel, beam_compliance, section_compliance, segment_compliance, single_beam
-from .multibeam import chain_compliance, frame_torsion, mean_compliance_section, multibeam
+from .beam import BeamModel, beam_compliance, section_compliance, segment_compliance
+from .multibeam import chain_compliance, frame_torsion, mean_compliance_section, multibeam, single_beam
 from .sections import SectionProperties, section_properties
 from .surface import link_features, link_sections, link_surface, slice_section
 

@@ -44,6 +44,8 @@ import numpy as np
 
 from ..conventions import skew, transform_compliance
 from ..errors import InputError
+from ..mesh import gmsh_session
+from ..shapes import check_params, family
 from .sections import SectionProperties, section_properties
 
 logger = logging.getLogger(__name__)
@@ -151,49 +153,8 @@ def beam_compliance(length: float, section: SectionProperties, E: float, nu: flo
     return segment_compliance(-float(length), 0.0, section, E, nu, theory=theory)
 
 
-def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
-                theory: str = "timoshenko", at: str | float = "mid", segments: int = 128,
-                elements: int = 300) -> BeamModel:
-    """The link ``fam(params)`` as one beam (eq. 13) with the section cut from its own geometry.
-
-    This is the paper's single beam: ONE cut, at ``at``, over the whole length ``[−L, 0]``.
-    ``multibeam(..., n=1)`` is a different one-segment model (the mean compliance of cuts
-    over the whole length); the two agree on prismatic links only.
-
-    Parameters
-    ----------
-    fam
-        Family module or name (then ``params`` are validated with ``check_params``).
-    params
-        The family's parameters.
-    E, nu
-        Young's modulus (MPa) and Poisson's ratio.
-    theory
-        ``"timoshenko"`` or ``"euler"``.
-    at
-        Where to cut the section: ``"mid"`` (``x = −L/2``) or a position ``x`` in ``(−L, 0)``, mm.
-    segments, elements
-        Polygon edges per circle (:func:`linkfea.models.surface.link_sections`) and section
-        mesh size (:func:`linkfea.models.sections.section_properties`).
-    """
-    from .multibeam import multibeam
-
-    fam, params = resolve_family(fam, params)
-    L = _length(fam, params)
-    if at == "mid":
-        x = -L / 2.0
-    elif isinstance(at, (int, float)) and not isinstance(at, bool) and -L < at < 0:
-        x = float(at)
-    else:
-        raise InputError(f"at = {at!r}: must be 'mid' or a position x in (-{L:g}, 0) mm", field="model.at")
-    return multibeam(fam, params, E, nu, breaks=(-L, 0.0), stations=(x,), theory=theory,
-                     segments=segments, elements=elements)
-
-
 def resolve_family(fam, params):
     """``(module, validated params)`` from a family module or name."""
-    from ..shapes import check_params, family
-
     if isinstance(fam, str):
         fam = family(fam)
         params = check_params(fam, params)
@@ -204,8 +165,6 @@ def _length(fam: ModuleType, params: Mapping[str, Any]) -> float:
     """The family's link length, read from its parameters or, failing that, from a build."""
     if isinstance(params.get("length"), (int, float)) and not isinstance(params.get("length"), bool):
         return float(params["length"])
-    from ..mesh import gmsh_session
-
     with gmsh_session("length"):
         return float(fam.build(dict(params), block=None).length)
 

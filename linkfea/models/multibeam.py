@@ -21,7 +21,7 @@ joints, no inversion of a singular matrix).  For a prismatic bar the segment
 integrals add up to the integral over the whole length, so every N gives eq. 13
 exactly (Euler-Bernoulli and Timoshenko alike), and N = 1 is the single beam.
 (On a non-prismatic link N = 1 with effective sections is NOT the mid-cut single
-beam of :func:`linkfea.models.beam.single_beam`: one prismatic segment of mean
+beam of :func:`single_beam`: one prismatic segment of mean
 compliance over-weights the slender tip of a tapered cantilever, whose deflection
 is dominated by the stiff root — on the bundled foot it is worse than the mid
 cut, 79 % against 59 %; use N >= 2, the default study uses 4.)
@@ -29,7 +29,7 @@ cut, 79 % against 59 %; use N >= 2, the default study uses 4.)
 Effective section of a segment (the default, ``stations=None``)
 ---------------------------------------------------------------
 One cut per segment (the original scheme, still used when ``stations`` are
-given, and by :func:`linkfea.models.beam.single_beam`) makes the model hostage to
+given, and by :func:`single_beam`) makes the model hostage to
 where the cut falls: through a lightening hole or a bore it sees a section that
 exists over a few millimetres only, and it never sees an eye that the segment
 mostly consists of.  Instead each segment gets the section whose compliance per
@@ -428,3 +428,40 @@ def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements) -> dict:
                 out[p] = dj
         k = m + 1
     return out
+
+
+def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
+                theory: str = "timoshenko", at: str | float = "mid", segments: int = 128,
+                elements: int = 300) -> BeamModel:
+    """The link ``fam(params)`` as one beam (eq. 13) with the section cut from its own geometry.
+
+    This is the paper's single beam: ONE cut, at ``at``, over the whole length ``[−L, 0]``.
+    ``multibeam(..., n=1)`` is a different one-segment model (the mean compliance of cuts
+    over the whole length); the two agree on prismatic links only.
+
+    Parameters
+    ----------
+    fam
+        Family module or name (then ``params`` are validated with ``check_params``).
+    params
+        The family's parameters.
+    E, nu
+        Young's modulus (MPa) and Poisson's ratio.
+    theory
+        ``"timoshenko"`` or ``"euler"``.
+    at
+        Where to cut the section: ``"mid"`` (``x = −L/2``) or a position ``x`` in ``(−L, 0)``, mm.
+    segments, elements
+        Polygon edges per circle (:func:`linkfea.models.surface.link_sections`) and section
+        mesh size (:func:`linkfea.models.sections.section_properties`).
+    """
+    fam, params = resolve_family(fam, params)
+    L = _length(fam, params)
+    if at == "mid":
+        x = -L / 2.0
+    elif isinstance(at, (int, float)) and not isinstance(at, bool) and -L < at < 0:
+        x = float(at)
+    else:
+        raise InputError(f"at = {at!r}: must be 'mid' or a position x in (-{L:g}, 0) mm", field="model.at")
+    return multibeam(fam, params, E, nu, breaks=(-L, 0.0), stations=(x,), theory=theory,
+                     segments=segments, elements=elements)

@@ -115,7 +115,7 @@ def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> Sect
 
 @functools.lru_cache(maxsize=512)
 def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
-    from shapely import wkb as shapely_wkb
+    from shapely import wkb as shapely_wkb  # lazy: only for section analysis
 
     shape = shapely_wkb.loads(wkb)
     parts = list(getattr(shape, "geoms", [shape]))
@@ -125,9 +125,9 @@ def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
 
 
 def _single(poly, nu: float, max_area: float) -> SectionProperties:
-    from sectionproperties.analysis.section import Section
-    from sectionproperties.pre.geometry import Geometry
-    from sectionproperties.pre.pre import Material
+    from sectionproperties.analysis.section import Section  # lazy: heavy (sectionproperties)
+    from sectionproperties.pre.geometry import Geometry  # lazy: heavy (sectionproperties)
+    from sectionproperties.pre.pre import Material  # lazy: heavy (sectionproperties)
 
     mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
                    density=1.0, color="w")
@@ -165,8 +165,8 @@ def _superlu():
     (a few thousand unknowns) PARDISO's per-call set-up dominates (measured 0.23 s vs 0.09 s
     for a 60-triangle section) and its MKL threads compete with other work.
     """
-    import sectionproperties.analysis.solver as solver
-    from scipy.sparse.linalg import spsolve
+    import sectionproperties.analysis.solver as solver  # lazy: heavy (sectionproperties)
+    from scipy.sparse.linalg import spsolve  # lazy: only with the sectionproperties patch
 
     old = solver.sp_solve
     solver.sp_solve = spsolve

@@ -34,6 +34,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import GeometryError
+from ..mesh import gmsh_session
 
 logger = logging.getLogger(__name__)
 
@@ -81,9 +82,7 @@ def link_surface(fam: ModuleType, params: Mapping[str, Any], *, segments: int = 
     GeometryError
         If gmsh fails or the surface is not closed.
     """
-    import trimesh
-
-    from ..mesh import gmsh_session
+    import trimesh  # lazy: heavy, only for cutting sections
 
     with gmsh_session("surface") as gmsh:
         try:
@@ -138,9 +137,9 @@ def slice_section(surface, x: float):
     GeometryError
         If the plane misses the solid.
     """
-    import trimesh
-    from shapely import MultiLineString, MultiPolygon, Polygon
-    from shapely.ops import linemerge
+    import trimesh  # lazy: heavy, only for cutting sections
+    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
+    from shapely.ops import linemerge  # lazy: only for cutting sections
 
     mesh = getattr(surface, "mesh", surface)
     lines = trimesh.intersections.mesh_plane(mesh, plane_normal=[1.0, 0.0, 0.0], plane_origin=[x, 0.0, 0.0])
@@ -152,8 +151,8 @@ def slice_section(surface, x: float):
 
 def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
     """Closed loops of (n, 2, 2) segments in the plane → shapely (Multi)Polygon by the even-odd rule."""
-    from shapely import MultiLineString, MultiPolygon, Polygon
-    from shapely.ops import linemerge
+    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
+    from shapely.ops import linemerge  # lazy: only for cutting sections
 
     # The same edge cut from its two triangles gives end points equal up to rounding, so snap
     # them to a power-of-two quantum near 1e-12 of the link size before merging (a power of
@@ -200,8 +199,6 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
     GeometryError
         If gmsh fails or a plane misses the solid.
     """
-    from ..mesh import gmsh_session
-
     xs = [float(x) for x in np.atleast_1d(xs)]
     out = []
     with gmsh_session("sections") as gmsh:
@@ -283,8 +280,6 @@ def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
     GeometryError
         If gmsh cannot build the solid.
     """
-    from ..mesh import gmsh_session
-
     with gmsh_session("features") as gmsh:
         try:
             build = fam.build(dict(params), block=None)

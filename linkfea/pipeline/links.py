@@ -77,7 +77,7 @@ def _beam_store(cache):
 def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
     from importlib.metadata import PackageNotFoundError, version
 
-    from ..cache import MODEL_SOURCES, key_of, source_fingerprint
+    from ..cache import key_of, source_fingerprint
 
     vers = {}
     for d in BEAM_KEY_LIBRARIES:
@@ -85,7 +85,7 @@ def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
             vers[d] = version(d)
         except PackageNotFoundError:
             vers[d] = None
-    vers["linkfea-source"] = source_fingerprint(patterns=MODEL_SOURCES)  # an edited model never serves old numbers
+    vers["linkfea-source"] = source_fingerprint()  # an edited model never serves old numbers
     c = spec.canonical()
     return key_of({"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
                    "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
@@ -105,9 +105,8 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
         settings = {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
     store = _beam_store(cache)
     key = _beam_key(spec, model, settings)
-    payload = store.get(key) if store is not None else None
-    cached = payload is not None
-    if payload is None:
+
+    def compute() -> dict[str, Any]:
         from .. import models
 
         fam = family(spec.family)
@@ -117,15 +116,10 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
                                   openings=settings["openings"])
         else:
             bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
-        payload = {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
-                   "spec": spec.to_dict(), "model": model, "settings": settings}
-        if store is not None:
-            from ..errors import CacheError
+        return {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
+                "spec": spec.to_dict(), "model": model, "settings": settings}
 
-            try:
-                store.put(key, payload)
-            except CacheError as exc:  # pragma: no cover - disk trouble: compute next time
-                logger.warning("beam model not cached: %s", exc)
+    payload, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
     prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
             "nu": nu, "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
     return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))

@@ -38,6 +38,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..reference import check_model, check_stiffness_ratio
+from ..spec import check_max_dofs, check_order, check_size
 from ..tomlio import read_toml
 from ._checks import _choices, _err, _keys, _matrix6, _number, _resolve_path, _table
 
@@ -54,6 +56,8 @@ DEFAULT_PIPELINE = "pipelines/orthoglide.toml"
 
 _SECTIONS = ("study", "fea", "links", "manipulators", "postures", "load", "workspace", "reference", "outputs")
 _FEA_KEYS = ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force")
+_FEA_CHECKS = {"size": check_size, "order": check_order, "reference": check_model,
+               "stiffness_ratio": check_stiffness_ratio, "max_dofs": check_max_dofs}
 _LINK_KEYS = ("geometry", "models", "multibeam_segments", "compliance", "stiffness")
 _MANIP_KEYS = ("type", "foot", "leg", "actuator_stiffness", "parallelogram", "geometry", "link_models", "postures")
 _WORKSPACE_KEYS = ("diagonal", "slice")
@@ -174,26 +178,12 @@ def _study_section(raw, src):
 
 
 def _fea_section(raw, src) -> dict[str, Any]:
-    from ..spec import REFERENCE_MODELS
-
     fea = dict(_table(raw.get("fea", {}), src, "fea"))
     _keys(fea, _FEA_KEYS, src, "fea")
     out: dict[str, Any] = {}
-    if "size" in fea:
-        out["size"] = _number(fea["size"], src, "fea.size", minimum=0, unit="mm")
-    if "order" in fea:
-        if fea["order"] not in (1, 2) or isinstance(fea["order"], bool):
-            raise _err(f"{fea['order']!r}: must be 1 or 2", src, "fea.order")
-        out["order"] = int(fea["order"])
-    if "reference" in fea:
-        if fea["reference"] not in REFERENCE_MODELS:
-            raise _err(f"{fea['reference']!r}: unknown reference model; valid: {_choices(REFERENCE_MODELS)}",
-                       src, "fea.reference")
-        out["reference"] = fea["reference"]
-    if "stiffness_ratio" in fea:
-        out["stiffness_ratio"] = _number(fea["stiffness_ratio"], src, "fea.stiffness_ratio", minimum=0)
-    if "max_dofs" in fea:
-        out["max_dofs"] = _number(fea["max_dofs"], src, "fea.max_dofs", minimum=0, integer=True)
+    for key, check in _FEA_CHECKS.items():  # the link stage's own checks (spec, reference)
+        if key in fea:
+            out[key] = check(fea[key], source=str(src), field=f"fea.{key}")
     if "force" in fea:
         if not isinstance(fea["force"], bool):
             raise _err(f"{fea['force']!r}: must be true or false", src, "fea.force")

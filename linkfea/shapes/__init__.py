@@ -45,6 +45,7 @@ from types import ModuleType
 from typing import Any, Mapping
 
 from ..errors import InputError
+from ..reference import BlockOptions  # noqa: F401  (the families' build API; defined with the reference body)
 from .selectors import Box, Cylinder, Plane, Selector  # noqa: F401  (re-export)
 
 logger = logging.getLogger(__name__)
@@ -93,13 +94,6 @@ class Param:
     kind: str = "float"
     choices: tuple[str, ...] = ()
     optional: bool = False
-
-
-@dataclass(frozen=True)
-class BlockOptions:
-    """The auxiliary pseudo-rigid body: its thickness away from the reference surface, mm."""
-
-    thickness: float
 
 
 @dataclass(frozen=True)

@@ -7,12 +7,12 @@ tests.  The clamp DOFs are eliminated, the matrix is factorised once (MKL PARDIS
 symmetric positive definite, when :mod:`pypardiso` imports; else CHOLMOD from
 scikit-sparse; else SuperLU) and six right-hand sides are solved.
 
-Reference models (:data:`REFERENCE_MODELS`):
+Reference models (:data:`linkfea.reference.REFERENCE_MODELS`; their loads, readout and tie live there):
 
 ``block``
     the paper's pseudo-rigid body: elements of region 1 get ``stiffness_ratio * E``; the
     load is ``f = Gᵀ w`` with ``G`` the least-squares rigid-fit operator of all block
-    nodes (:func:`linkfea.fit.reference_operator`), statically equivalent to the unit
+    nodes (:func:`linkfea.reference.reference_operator`), statically equivalent to the unit
     wrench ``w`` about the reference point.  Reading with the same ``G`` gives
     ``C = G K⁻¹ Gᵀ``: symmetric by construction.
 ``rigid``
@@ -22,7 +22,7 @@ Reference models (:data:`REFERENCE_MODELS`):
     are returned as ``compliance_direct``.
 ``distributing``
     RBE3-like: ``f = Gᵀ w`` with ``G`` the L2 rigid projection of the reference face
-    (:func:`linkfea.fit.surface_operator`), no added stiffness; read by the same ``G``.
+    (:func:`linkfea.reference.surface_operator`), no added stiffness; read by the same ``G``.
 
 Accuracy (tests/test_fea_validation.py; 300×20×10 mm steel bar, P2): axial, bending and
 coupling terms are 0.995–0.998 of Timoshenko with Cowper's shear factor at every mesh size
@@ -36,7 +36,7 @@ with refinement, and it vanishes for circular sections).  ``block`` differs from
 Solvers: MKL PARDISO (pypardiso; SPD mode on the upper triangle, METIS ordering on 3×3 node
 blocks) is the fast path; CHOLMOD (scikit-sparse, if importable) and SuperLU (scipy, minimum
 degree on AᵀA + A, symmetric mode: 5× slower at 64 k DOF, 13× and 4.7 GiB at 181 k) are the
-fallbacks.  For large P2 meshes of ``block`` and ``distributing`` links, ``"pmg"`` (:mod:`linkfea.multigrid`:
+fallbacks.  For large P2 meshes of ``block`` and ``distributing`` links, ``"pmg"`` (:mod:`linkfea.solve.multigrid`:
 conjugate gradients preconditioned by a P1 coarse level and Chebyshev smoothing) needs no fine
 factorisation: 1 M DOF in a fraction of PARDISO's time and memory.  ``SolveOptions(solver="auto")``
 takes ``"pmg"`` from :data:`PMG_AUTO_DOFS` free DOFs on (when numba imports), else the first
@@ -55,11 +55,14 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import InputError, LinkfeaWarning, SolverError
+from ..materials import check_material
+from ..reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, check_mesh, check_model,
+                         check_stiffness_ratio, element_moduli, rigid_tie, unit_wrench_loads)
+from .direct import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
 from .elasticity import assemble_upper, full_from_upper
-from .errors import InputError, LinkfeaWarning, SolverError
-from .sparse import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
 
-#: Solver choices: ``"auto"``, the direct backends of :mod:`linkfea.sparse`, and ``"pmg"``.
+#: Solver choices: ``"auto"``, the direct backends of :mod:`linkfea.solve.direct`, and ``"pmg"``.
 SOLVERS = DIRECT_SOLVERS + ("pmg",)
 #: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2).  The
 #: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.5–1.9× faster at 187 k),
@@ -69,16 +72,10 @@ PMG_AUTO_DOFS = 150_000
 
 logger = logging.getLogger(__name__)
 
-REFERENCE_MODELS = ("block", "rigid", "distributing")
-
 
 class SolverWarning(LinkfeaWarning):
     """The solver ``"auto"`` chose could not finish; another one ran (the message says which)."""
 
-#: Default modulus ratio block/link.  tests/test_fea_validation.py shows block → rigid as the ratio
-#: grows (relative difference ~ 1/ratio down to ~1e-5) while conditioning limits it from ~1e6 on
-#: (measurements.md: 1e6 → 1.5e-4, 1e8 → 3.7 %); 1e4 sits in the safe window 1e3–1e4.
-DEFAULT_STIFFNESS_RATIO = 1e4
 
 
 @dataclass(frozen=True)
@@ -88,14 +85,16 @@ class SolveOptions:
     Parameters
     ----------
     reference
-        One of :data:`REFERENCE_MODELS`.
+        One of :data:`linkfea.reference.REFERENCE_MODELS`.
     stiffness_ratio
-        Block modulus / link modulus (``block`` only), > 1.
+        Block modulus / link modulus (``block`` only), > 0
+        (default :data:`linkfea.reference.DEFAULT_STIFFNESS_RATIO`).
     solver
-        ``"auto"`` (fastest available), ``"pardiso"``, ``"cholmod"`` or ``"scipy"``.
+        One of :data:`SOLVERS`: ``"auto"`` (fastest available), ``"pardiso"``, ``"cholmod"``,
+        ``"scipy"`` or ``"pmg"``.
     """
 
-    reference: str = "block"
+    reference: str = DEFAULT_REFERENCE
     stiffness_ratio: float = DEFAULT_STIFFNESS_RATIO
     solver: str = "auto"
 
@@ -122,7 +121,7 @@ class LoadCases:
         Round-off makes it ~1e-9 for ``rigid``/``distributing`` and ~1e-5 for ``block``, whose
         stiff elements dominate ‖K‖; the compliance is still accurate to ~1e-6 there
         (block → rigid test).  ``pmg`` stops on the CG recurrence residual
-        (:data:`linkfea.multigrid.DEFAULT_RTOL`); this recomputed one has the same round-off floor.
+        (:data:`linkfea.solve.multigrid.DEFAULT_RTOL`); this recomputed one has the same round-off floor.
     iterations : int
         CG iterations of ``pmg``; 0 for a direct solve.
     """
@@ -140,22 +139,10 @@ class LoadCases:
 # --- the stage -------------------------------------------------------------------------------
 
 def _check(mesh, E, nu, options: SolveOptions) -> None:
-    if options.reference not in REFERENCE_MODELS:
-        raise InputError(f"{options.reference!r}: must be one of {', '.join(REFERENCE_MODELS)}",
-                         field="reference.model")
-    if not (isinstance(E, (int, float)) and math.isfinite(E) and E > 0):
-        raise InputError(f"{E!r}: must be a number > 0 (MPa)", field="material.E")
-    if not (isinstance(nu, (int, float)) and -1.0 < nu < 0.5):
-        raise InputError(f"{nu!r}: must be in (-1, 0.5)", field="material.nu")
-    r = options.stiffness_ratio
-    if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
-        raise InputError(f"{r!r}: must be a number > 0", field="reference.stiffness_ratio")
-    if options.reference == "block" and not mesh.has_block:
-        raise InputError("'block' needs a mesh generated with a pseudo-rigid block "
-                         "(linkfea.mesh.block_for)", field="reference.model")
-    if options.reference == "distributing" and mesh.has_block:
-        raise InputError("'distributing' needs a mesh without the pseudo-rigid block",
-                         field="reference.model")
+    check_model(options.reference)
+    check_material(E, nu)
+    check_stiffness_ratio(options.stiffness_ratio)
+    check_mesh(mesh, options.reference)
 
 
 def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOptions(), *,
@@ -184,8 +171,6 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     SolverError
         The factorisation failed (e.g. the matrix is not positive definite).
     """
-    from .fit import rigid_basis
-
     _check(mesh, E, nu, options)
     solver = _choose_solver(mesh, options)
     say = progress or (lambda stage: None)
@@ -205,7 +190,7 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
 
     say("assemble")
     t = time.perf_counter()
-    els, Ee = _elements_and_moduli(mesh, E, options)
+    els, Ee = element_moduli(mesh, E, ref, options.stiffness_ratio)
     U = assemble_upper(X, els, Ee, nu)
     timings["assemble"] = time.perf_counter() - t
 
@@ -215,15 +200,10 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     fixed[(3 * np.asarray(mesh.clamp_nodes)[:, None] + np.arange(3)).ravel()] = True
     direct = None
     if ref == "rigid":
-        slave_nodes = np.union1d(mesh.reference_nodes, mesh.block_nodes)
-        if np.intersect1d(slave_nodes, mesh.clamp_nodes).size:
-            raise InputError("the reference surface touches the clamp; cannot tie it rigidly",
-                             field="reference.model")
-        sdofs = (3 * slave_nodes[:, None] + np.arange(3)).ravel()
+        sdofs, Amat = rigid_tie(mesh)  # u_s = Amat u_r
         free_mask = ~fixed
         free_mask[sdofs] = False
         free = np.flatnonzero(free_mask)
-        Amat = rigid_basis(X[slave_nodes]).reshape(-1, 6)  # u_s = Amat u_r
         Uff = U[free][:, free]
         Kfs = (U[free][:, sdofs] + U[sdofs][:, free].T).tocsr()
         Uss = U[sdofs][:, sdofs]
@@ -235,7 +215,7 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
         rhs[-6:] = np.eye(6)
     else:
         free = np.flatnonzero(~fixed)
-        F = _unit_wrench_loads(mesh, ref)
+        F = unit_wrench_loads(mesh, ref)
         Kr = U[free][:, free]
         rhs = F[free]
     Kr = Kr.tocsr()
@@ -275,26 +255,6 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res)
 
 
-def _elements_and_moduli(mesh, E: float, options: SolveOptions):
-    """Elements to assemble and their moduli (MPa): ``block`` stiffens region 1 by the ratio; for the
-    other models the block, if any, is tied rigidly (``rigid``) and adds no stiffness."""
-    region = np.asarray(mesh.region)
-    if options.reference == "block":
-        return mesh.elements, np.where(region == 1, E * options.stiffness_ratio, E)
-    return np.asarray(mesh.elements)[region == 0], E
-
-
-def _unit_wrench_loads(mesh, reference: str) -> np.ndarray:
-    """(3N, 6) nodal forces ``f = Gᵀ w`` of the six unit wrenches ``w = e_k`` (``block`` and
-    ``distributing``: ``G`` from :func:`linkfea.fit.reference_operator`)."""
-    from .fit import reference_operator
-
-    ids, G = reference_operator(mesh, reference)
-    F = np.zeros((3 * len(mesh.nodes), 6))
-    F[(3 * ids[:, None] + np.arange(3)).ravel()] = G.T
-    return F
-
-
 def _free_dofs(mesh) -> int:
     """Unknowns left once the clamped nodes' three DOFs are removed (block/distributing)."""
     return 3 * (len(mesh.nodes) - len(np.unique(mesh.clamp_nodes)))
@@ -302,7 +262,7 @@ def _free_dofs(mesh) -> int:
 
 def _choose_solver(mesh, options: SolveOptions) -> str:
     """The backend that runs: ``options.solver``, with ``"auto"`` resolved (module docstring)."""
-    from . import multigrid
+    from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
     if options.solver not in SOLVERS:
         raise InputError(f"{options.solver!r}: must be one of {', '.join(SOLVERS)}", field="solve.solver")
@@ -326,13 +286,13 @@ def _choose_solver(mesh, options: SolveOptions) -> str:
 
 
 def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
-    """:func:`solve_unit_loads` by :mod:`linkfea.multigrid` (``block`` or ``distributing``)."""
-    from . import multigrid
+    """:func:`solve_unit_loads` by :mod:`linkfea.solve.multigrid` (``block`` or ``distributing``)."""
+    from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
     nn = len(mesh.nodes)
-    els, Ee = _elements_and_moduli(mesh, E, options)
+    els, Ee = element_moduli(mesh, E, options.reference, options.stiffness_ratio)
     u, info = multigrid.solve(np.asarray(mesh.nodes, float), els, Ee, nu, mesh.clamp_nodes,
-                              _unit_wrench_loads(mesh, options.reference),
+                              unit_wrench_loads(mesh, options.reference),
                               coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
                               progress=say)
     logger.info("solved with pmg in %d iterations (%s)", info.iterations,

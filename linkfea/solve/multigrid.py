@@ -5,7 +5,7 @@ end to end on two cores here); this solver needs the matrix, the factor of a P1 
 smaller and a few vectors (35 s, 2.4 GiB: benchmarks/bench_link.py).  The pieces:
 
 fine level
-    the full P2 stiffness as 3×3 node blocks (:func:`linkfea.elasticity.assemble_blocks`), clamped
+    the full P2 stiffness as 3×3 node blocks (:func:`linkfea.solve.elasticity.assemble_blocks`), clamped
     nodes dropped, nodes renumbered for locality (reverse Cuthill–McKee of the vertex graph, each
     mid-edge node after its first vertex) so that the block product streams through memory; the
     six right-hand sides are multiplied together by a compiled kernel (numba, both cores).
@@ -36,8 +36,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from .errors import SolverError
+from ..errors import SolverError
+from .direct import factorise
+from .elasticity import TET10_EDGES, assemble_blocks, assemble_upper
 
 logger = logging.getLogger(__name__)
 
@@ -182,8 +185,6 @@ def block_matmul(K: sp.bsr_matrix, X: np.ndarray) -> np.ndarray:
 
 def _vertex_edges(elements):
     """Vertex pairs of the six edges of every P2 tetrahedron, and the mid-edge node of each."""
-    from .mesh import TET10_EDGES
-
     e = np.asarray(TET10_EDGES)
     return elements[:, e[:, 0]].ravel(), elements[:, e[:, 1]].ravel(), elements[:, 4:].ravel()
 
@@ -194,8 +195,6 @@ def node_order(elements, n_nodes: int) -> np.ndarray:
     Reverse Cuthill–McKee (scipy) of the vertex graph; each mid-edge node follows the earlier
     of its two vertices.  Nodes in no element go last.
     """
-    from scipy.sparse.csgraph import reverse_cuthill_mckee
-
     a, b, mid = _vertex_edges(elements)
     vert = np.unique(elements[:, :4])
     vmap = np.full(n_nodes, -1, np.int64)
@@ -333,7 +332,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str,
     nodes : (N, 3) float
         mm.
     elements : (M, 10) int
-        P2 tetrahedra (:data:`linkfea.mesh.TET10_EDGES` order).
+        P2 tetrahedra (:data:`linkfea.solve.elasticity.TET10_EDGES` order).
     E : float or (M,) float
         Element moduli, MPa.
     nu : float
@@ -342,7 +341,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str,
     rhs : (3N, k) float, k ≤ 6
         Nodal forces, N (DOF ``3 p + i``).
     coarse_solver
-        Direct backend of the coarse level (:data:`linkfea.sparse.SOLVERS`, not ``"auto"``).
+        Direct backend of the coarse level (:data:`linkfea.solve.direct.SOLVERS`, not ``"auto"``).
     rtol, maxiter
         Stopping rule of :func:`pcg`.
     progress
@@ -354,8 +353,6 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str,
         mm; zero on the fixed nodes.
     info : PMGInfo
     """
-    from .elasticity import assemble_blocks, assemble_upper
-    from .sparse import factorise
 
     say = progress or (lambda stage: None)
     el = np.asarray(elements, np.int64)

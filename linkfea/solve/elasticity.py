@@ -3,7 +3,7 @@
 Batched element matrices and one COO build of the upper triangle, no Python loop over
 elements (scikit-fem's own ``asm`` is 3–4× slower at these sizes, measurements.md).
 Straight-sided elements use an exact closed form computed as one matrix product for all of
-them; curved P2 elements a 14-point rule.  Node order: :data:`linkfea.mesh.TET10_EDGES`.
+them; curved P2 elements a 14-point rule.  Node order: :data:`TET10_EDGES`.
 ``tests/test_solve.py`` checks the matrix against scikit-fem's ``linear_elasticity`` form.
 Units: coordinates mm, E MPa; the matrix is N/mm.
 """
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import SolverError
+from ..errors import SolverError
 
 # --- element kernel ---------------------------------------------------------------------------
 
@@ -43,7 +43,10 @@ def _tet_q14():
 
 
 _TET_Q14 = _tet_q14()
-_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3))  # = linkfea.mesh.TET10_EDGES
+#: Node order of second-order tetrahedra (gmsh's ``tetra10``, tested): vertices 0-3, then mid-edge
+#: nodes of edges (0,1), (1,2), (0,2), (0,3), (2,3), (1,3).  meshio and VTK swap the last two
+#: (:data:`linkfea.mesh.GMSH_TO_VTK_TET10`).
+TET10_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3))
 
 
 def _shape_derivatives(order: int, rule):
@@ -56,7 +59,7 @@ def _shape_derivatives(order: int, rule):
     d = np.empty((len(w), 10, 3))
     for a in range(4):
         d[:, a] = (4.0 * L[:, a] - 1.0)[:, None] * dL[a]
-    for k, (a, b) in enumerate(_EDGES):
+    for k, (a, b) in enumerate(TET10_EDGES):
         d[:, 4 + k] = 4.0 * (L[:, b][:, None] * dL[a] + L[:, a][:, None] * dL[b])
     return d, w
 
@@ -92,7 +95,7 @@ def affine_elements(nodes, elements, *, rtol: float = 1e-9) -> np.ndarray:
     if E.shape[1] == 4:
         return np.ones(len(E), bool)
     X = np.asarray(nodes, float)
-    a, b = np.array(_EDGES).T
+    a, b = np.array(TET10_EDGES).T
     mid = 0.5 * (X[E[:, a]] + X[E[:, b]])
     dev = np.abs(X[E[:, 4:]] - mid).max(axis=(1, 2))
     h = np.abs(X[E[:, 1:4]] - X[E[:, :1]]).max(axis=(1, 2))

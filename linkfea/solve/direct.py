@@ -6,13 +6,18 @@
 
 from __future__ import annotations
 
+import glob
+import importlib
 import logging
+import os
+import sys
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as sla
 
+from ..errors import InputError, SolverError
 from .elasticity import full_from_upper
-from .errors import InputError, SolverError
 
 logger = logging.getLogger(__name__)
 
@@ -30,7 +35,7 @@ def available_solvers() -> list[str]:
     except Exception:  # ImportError, or mkl_rt not found
         pass
     try:
-        import sksparse.cholmod  # noqa: F401
+        import sksparse.cholmod  # noqa: F401  # lazy: optional backend (scikit-sparse)
         out.append("cholmod")
     except Exception:
         pass
@@ -72,10 +77,6 @@ def _pardiso_solver():
 def _with_mkl_hint(make):
     """Call ``make()`` with ``PYPARDISO_MKL_RT`` pointing at the environment's ``libmkl_rt`` when it
     is where the ``mkl`` wheel puts it, sparing pypardiso its recursive search; env restored after."""
-    import glob
-    import os
-    import sys
-
     if os.environ.get("PYPARDISO_MKL_RT"):
         return make()
     hits = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
@@ -90,8 +91,6 @@ def _with_mkl_hint(make):
 
 def _import_pypardiso():
     """``import pypardiso`` (which builds a solver at import time) with the ``mkl_rt`` hint."""
-    import importlib
-
     return _with_mkl_hint(lambda: importlib.import_module("pypardiso"))
 
 
@@ -126,14 +125,13 @@ def factorise(U: sp.csr_matrix, solver: str):
         solve.release = lambda: ps.free_memory(everything=True)  # type: ignore[attr-defined]
         return solve
     if solver == "cholmod":
-        from sksparse.cholmod import CholmodError, cholesky
+        from sksparse.cholmod import CholmodError, cholesky  # lazy: optional backend (scikit-sparse)
 
         try:
             f = cholesky(full_from_upper(U).tocsc())
         except CholmodError as exc:
             raise SolverError(f"CHOLMOD could not factorise the stiffness matrix: {exc}") from None
         return lambda B: f(B)
-    import scipy.sparse.linalg as sla
 
     try:
         lu = sla.splu(full_from_upper(U).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
