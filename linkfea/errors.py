@@ -66,10 +66,6 @@ class SingularityWarning(LinkfeaWarning):
     """A posture is singular or near-singular: the stiffness is rank-deficient or ill-conditioned."""
 
 
-class ConvergenceWarning(LinkfeaWarning):
-    """A mesh or model setting is too coarse for the accuracy asked for."""
-
-
 def check_number(v, *, source: str | None = None, field: str | None = None, minimum: float = 0.0,
                  unit: str = "", integer: bool = False):
     """``v`` as a float (``int`` if ``integer``) when it is a finite number > ``minimum``, else a

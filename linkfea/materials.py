@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InputError
+from .paths import materials_file
+from .tomlio import read_toml
 
 logger = logging.getLogger(__name__)
 
@@ -61,9 +63,6 @@ def check_material(E, nu, *, name: str | None = None, source: str | None = None,
 
 def load_materials(path: str | Path | None = None) -> dict[str, Material]:
     """All named materials of the table at ``path`` (default: :func:`linkfea.paths.materials_file`)."""
-    from .paths import materials_file
-    from .tomlio import read_toml
-
     path = Path(path) if path is not None else materials_file()
     table = read_toml(path)
     out = {}

@@ -41,11 +41,13 @@ import importlib
 import logging
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import ModuleType
 from typing import Any, Mapping
 
 from ..errors import InputError
 from ..reference import BlockOptions  # noqa: F401  (the families' build API; defined with the reference body)
+from .selector_spec import parse_selector
 from .selectors import Box, Cylinder, Plane, Selector  # noqa: F401  (re-export)
 
 logger = logging.getLogger(__name__)
@@ -212,8 +214,6 @@ def _check_value(p: Param, v: Any, where: str, source: str | None) -> Any:
             raise InputError(f"{v!r}: must be a list of three numbers; {p.doc}", source=source, field=where)
         return [_finite(x, p, where, source) for x in v]
     if p.kind == "selector":
-        from .selector_spec import parse_selector
-
         return parse_selector(v, field=where, source=source)
     if p.kind == "table":
         if not isinstance(v, Mapping):
@@ -238,8 +238,6 @@ def _finite(v: Any, p: Param, where: str, source: str | None) -> float:
 
 def _check_path(p: Param, v: Any, where: str, source: str | None) -> str:
     """A file name relative to the definition file's directory -> an existing absolute path."""
-    from pathlib import Path
-
     if not isinstance(v, str) or not v:
         raise InputError(f"{v!r}: must be a file name (string); {p.doc}", source=source, field=where)
     path = Path(v).expanduser()

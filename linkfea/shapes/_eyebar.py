@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..errors import GeometryError
 from .selectors import Cylinder
 
 #: The joint axis (eye axis) in the link frame.
@@ -86,8 +87,6 @@ def build_eyebar(occ, length: float, width: float, height: float, near: Eye, far
     out, _ = occ.cut(fused, [(3, t) for t in bores])
     vols = [t for d, t in out if d == 3]
     if len(vols) != 1:
-        from ..errors import GeometryError
-
         raise GeometryError(f"eye bar: expected one solid after the booleans, got {len(vols)}")
     return vols[0]
 

@@ -22,7 +22,7 @@ def check(p: dict) -> str | None:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     L, b, h = p["length"], p["width"], p["height"]
     occ = gmsh.model.occ

@@ -68,7 +68,7 @@ def default_block_thickness(p: dict) -> float:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     occ = gmsh.model.occ
     L = p["length"]

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 
+from ..errors import GeometryError
 from . import BlockOptions, Param, Plane, ShapeBuild
 from .selector_spec import AnyOf
 from .selectors import Cylinder
@@ -187,9 +188,7 @@ def _web(occ, p: dict) -> int:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
-    import gmsh
-
-    from ..errors import GeometryError
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     occ = gmsh.model.occ
     L, tf = p["length"], p["base_thickness"]

@@ -65,7 +65,7 @@ def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
 def build_bar(L: float, b: float, h: float, e: Eye, *, block: BlockOptions | None = None) -> ShapeBuild:
     """A bar ``b`` (y) × ``h`` (z) with equal eyes ``e`` at ``x = -L`` (clamped bore) and ``x = 0``
     (reference bore, pin block), mm; shared with :mod:`.puu_limb`."""
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     occ = gmsh.model.occ
     link = build_eyebar(occ, L, b, h, e, e)

@@ -84,7 +84,7 @@ def surface_samples(tag: int, n: int = 7) -> np.ndarray:
     surface (the same plane or cylinder); a :class:`Box` selector is tested on
     the surface's bounding box corners as well.
     """
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     lo, hi = gmsh.model.getParametrizationBounds(2, tag)
     u, v = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
@@ -95,7 +95,7 @@ def surface_samples(tag: int, n: int = 7) -> np.ndarray:
 
 def select_surfaces(selector: Selector, candidates) -> list[int]:
     """Tags of the surfaces among ``candidates`` that the selector matches."""
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     chosen = []
     for tag in candidates:

@@ -166,7 +166,7 @@ def _import(gmsh, path: str) -> list[int]:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     occ = gmsh.model.occ
     path = p["file"]

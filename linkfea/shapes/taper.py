@@ -47,7 +47,7 @@ def _rect_wire(occ, x: float, b: float, h: float) -> int:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     L = p["length"]
     occ = gmsh.model.occ

@@ -50,7 +50,7 @@ def _ring(occ, x0: float, dx: float, ro: float, ri: float) -> int:
 
 
 def build(p: dict, *, block: BlockOptions | None = None) -> ShapeBuild:
-    import gmsh
+    import gmsh  # lazy: heavy (OpenCASCADE); only while building a solid
 
     L, do, di = p["length"], p["outer_diameter"], p["inner_diameter"]
     occ = gmsh.model.occ
