@@ -348,7 +348,8 @@ class Cache:
                        refresh: bool = False) -> tuple[dict[str, Any], bool]:
         """``(payload, hit)``: the stored payload, or ``fn()`` stored then returned.
 
-        ``refresh``: compute (and store) even when an entry exists.  If ``fn`` raises, nothing is
+        ``refresh``: compute even when an entry exists (then stored like any result: :meth:`put`
+        keeps an existing valid entry).  If ``fn`` raises, nothing is
         stored; if the store cannot be written, a :class:`CacheWarning` says so and the computed
         payload is returned.
         """

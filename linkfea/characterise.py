@@ -102,6 +102,18 @@ class LinkResult:
     frame: Mapping[str, Any]
     fields: FeaFields | None = None
 
+    @classmethod
+    def from_payload(cls, p: Mapping[str, Any], *, spec: LinkSpec | None = None,
+                     timings: Mapping[str, float] | None = None) -> "LinkResult":
+        """The result stored in a cache payload (:meth:`to_dict`); ``spec`` defaults to the recorded
+        one (:meth:`linkfea.spec.LinkSpec.from_dict`)."""
+        return cls(spec=LinkSpec.from_dict(p["spec"]) if spec is None else spec,
+                   compliance=np.asarray(p["compliance"], dtype=float),
+                   stiffness=np.asarray(p["stiffness"], dtype=float),
+                   raw=np.asarray(p.get("compliance_raw", p["compliance"]), dtype=float),
+                   quality=p.get("quality", {}), mesh=p.get("mesh", {}), timings=dict(timings or {}),
+                   key=p["key"], cached=True, provenance=p.get("provenance", {}), frame=p.get("frame", {}))
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-able result: ``compliance``, ``stiffness`` (6×6 lists), ``frame``, ``quality``, ``mesh``,
         ``timings``, ``spec``, ``provenance``, ``key``, ``cache``, ``schema``, ``units``."""
@@ -209,8 +221,8 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
         payload, hit = store.get_or_compute(key, compute, refresh=keep_fields)
         if hit:
             logger.info("%s: served from the cache (%s)", spec.name, key[:12])
-            return _from_payload(spec, payload, {"cache": time.perf_counter() - t0,
-                                                 "total": time.perf_counter() - t0})
+            elapsed = time.perf_counter() - t0
+            return LinkResult.from_payload(payload, spec=spec, timings={"cache": elapsed, "total": elapsed})
     result = computed[0]
     timings = dict(result.timings, total=time.perf_counter() - t0)
     return dataclasses.replace(result, timings=timings)
@@ -289,14 +301,6 @@ def _provenance(requested: str, ran: str, timings: Mapping[str, float]) -> dict[
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "timings": dict(timings),
     }
-
-
-def _from_payload(spec: LinkSpec, p: Mapping[str, Any], timings: Mapping[str, float]) -> LinkResult:
-    return LinkResult(spec=spec, compliance=np.asarray(p["compliance"], dtype=float),
-                      stiffness=np.asarray(p["stiffness"], dtype=float),
-                      raw=np.asarray(p.get("compliance_raw", p["compliance"]), dtype=float),
-                      quality=p.get("quality", {}), mesh=p.get("mesh", {}), timings=dict(timings),
-                      key=p["key"], cached=True, provenance=p.get("provenance", {}), frame=p.get("frame", {}))
 
 
 def load_compliance(key_or_spec, *, cache: Cache | None = None, compute: bool = True):

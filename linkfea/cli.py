@@ -27,6 +27,8 @@ from typing import Any, Callable, Optional
 import typer
 
 from .errors import InputError, LinkfeaError
+from .reference import REFERENCE_MODELS
+from .solve import SOLVERS
 
 logger = logging.getLogger(__name__)
 
@@ -114,12 +116,12 @@ def link(
     size: Optional[float] = typer.Option(None, "--size", help="Override the file's mesh size, mm."),
     order: Optional[int] = typer.Option(None, "--order", help="Override the file's mesh order (1 or 2)."),
     reference: Optional[str] = typer.Option(None, "--reference",
-                                            help="Reference body: block, rigid or distributing."),
+                                            help=f"Reference body: {', '.join(REFERENCE_MODELS)}."),
     stiffness_ratio: Optional[float] = typer.Option(None, "--stiffness-ratio",
                                                     help="Block modulus / link modulus (block model)."),
     force: bool = typer.Option(False, "--force", help="Mesh even above the DOF limit."),
-    solver: str = typer.Option("auto", "--solver", help="Sparse solver: auto, pardiso, cholmod, scipy or pmg "
-                                                      "(multigrid CG, P2 block/distributing)."),
+    solver: str = typer.Option("auto", "--solver", help=f"Solver: {', '.join(SOLVERS)} "
+                                                      "(pmg: multigrid CG, P2 block/distributing)."),
     cache_dir: Optional[Path] = _CACHE_DIR,
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     verbose: int = _VERBOSE,
@@ -246,11 +248,10 @@ def cache_show(key: str = typer.Argument(..., help="A key or a unique prefix (>=
     if as_json:
         sys.stdout.write(json.dumps(payload, indent=1) + "\n")
         return
-    from .characterise import _from_payload
-    from .spec import LinkSpec
+    from .characterise import LinkResult
     from .summary import print_summary
 
-    res = _from_payload(LinkSpec.from_dict(payload["spec"]), payload, {})
+    res = LinkResult.from_payload(payload)
     print_summary(_console(), res)
 
 

@@ -438,3 +438,17 @@ def test_sigkill_during_write_leaves_no_entry(tmp_path):
     assert len(list(root.iterdir())) == 1  # only the dead writer's .tmp-* folder
     assert len(store.verify(stale_seconds=0).removed_temp) == 1
     assert list(root.iterdir()) == []
+
+
+def test_get_or_compute_refresh_recomputes_and_stores(store):
+    # refresh=True (characterise(keep_fields=True)) computes although an entry exists; the store
+    # keeps one valid entry (put never replaces a valid one), and a missing entry is written.
+    store.put(KEY, _payload(1.0))
+    calls = []
+    got, hit = store.get_or_compute(KEY, lambda: calls.append(1) or _payload(6.0), refresh=True)
+    assert not hit and calls == [1] and got["compliance"] == _payload(6.0)["compliance"]
+    assert store.get(KEY) is not None
+    other = "d" * 64
+    got, hit = store.get_or_compute(other, lambda: calls.append(2) or _payload(7.0), refresh=True)
+    assert not hit and calls == [1, 2]
+    assert store.get(other)["compliance"] == _payload(7.0)["compliance"]

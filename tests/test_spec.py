@@ -217,3 +217,18 @@ def test_tube_build_volume():
     assert b.volume == pytest.approx(v, rel=1e-9)
     assert vb == pytest.approx(math.pi / 4 * (400 - 144) * 5, rel=1e-9)
     assert b.length == 100.0
+
+
+def test_from_dict_rebuilds_the_recorded_spec():
+    # What a cache payload records (to_dict) reads back as the same spec (equal, same key), for
+    # every shipped link and with non-default mesh and reference settings.
+    from linkfea.paths import repo_root
+
+    files = sorted((repo_root() / "geometry").glob("*.toml"))
+    specs = [load_link(f) for f in files]
+    specs.append(with_overrides(specs[0], order=1, algorithm="delaunay", reference="rigid",
+                                stiffness_ratio=1e3, block_thickness=2.5, max_dofs=1000))
+    for s in specs:
+        back = LinkSpec.from_dict(json.loads(json.dumps(s.to_dict())))
+        assert back == s and back.canonical_json() == s.canonical_json(), s.source
+        assert back.source == s.source and back.material.name == s.material.name

@@ -46,7 +46,7 @@ from ..conventions import skew, transform_compliance
 from ..errors import InputError
 from ..mesh import gmsh_session
 from ..shapes import check_params, family
-from .sections import SectionProperties, section_properties
+from .sections import SectionProperties
 
 logger = logging.getLogger(__name__)
 

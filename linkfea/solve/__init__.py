@@ -46,7 +46,6 @@ available direct backend; ``LoadCases.solver`` says which ran.
 from __future__ import annotations
 
 import logging
-import math
 import time
 import warnings
 from dataclasses import dataclass, field
