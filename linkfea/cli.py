@@ -18,6 +18,7 @@ exceptions to exit codes.
 from __future__ import annotations
 
 import functools
+import json
 import logging
 import sys
 import warnings
@@ -26,9 +27,14 @@ from typing import Any, Callable, Optional
 
 import typer
 
-from .errors import InputError, LinkfeaError
+from .cache import cache_key, default_cache
+from .characterise import LinkResult, characterise
+from .errors import CacheError, InputError, LinkfeaError
+from .paths import bundled_compliance_dir
 from .reference import REFERENCE_MODELS
 from .solve import SOLVERS
+from .spec import load_link
+from .summary import print_summary
 
 logger = logging.getLogger(__name__)
 
@@ -129,10 +135,6 @@ def link(
 ):
     """Characterise one link: its 6x6 compliance by FEA (served from the cache when unchanged)."""
     _setup_logging(verbose, quiet)
-    from .cache import default_cache
-    from .characterise import characterise
-    from .spec import load_link
-
     spec = load_link(geometry, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio)
     _check_output(json_out if json_out != "-" else None, "--json", (".json",))
     _check_output(vtu, "--vtu", (".vtu", ".vtk"))
@@ -148,8 +150,6 @@ def link(
     elif json_out:
         res.write_json(json_out)
     if quiet == 0:
-        from .summary import print_summary
-
         print_summary(summary_console, res)
 
 
@@ -206,8 +206,6 @@ class _progress:
 @_errors
 def cache_list(cache_dir: Optional[Path] = _CACHE_DIR):
     """List the cached compliance entries (user cache, then bundled)."""
-    from .cache import default_cache
-
     cache = default_cache(cache_dir)
     entries = cache.list()
     if not entries:
@@ -234,34 +232,21 @@ def cache_show(key: str = typer.Argument(..., help="A key or a unique prefix (>=
                cache_dir: Optional[Path] = _CACHE_DIR,
                as_json: bool = typer.Option(False, "--json", help="Print the stored payload as JSON.")):
     """Show one cached entry: its spec, compliance and provenance."""
-    import json
-
-    from .cache import default_cache
-
     cache = default_cache(cache_dir)
     full = cache.find(key)
     payload = cache.get(full)
     if payload is None:
-        from .errors import CacheError
-
         raise CacheError(f"cache entry {full[:12]} is corrupt and was removed")
     if as_json:
         sys.stdout.write(json.dumps(payload, indent=1) + "\n")
         return
-    from .characterise import LinkResult
-    from .summary import print_summary
-
-    res = LinkResult.from_payload(payload)
-    print_summary(_console(), res)
+    print_summary(_console(), LinkResult.from_payload(payload))
 
 
 @cache_app.command("verify")
 @_errors
 def cache_verify(cache_dir: Optional[Path] = _CACHE_DIR):
     """Check every entry's checksum (user cache and bundled); remove corrupt user entries."""
-    from .cache import default_cache
-    from .errors import CacheError
-
     cache = default_cache(cache_dir)
     rep = cache.verify()
     con = _console()
@@ -282,8 +267,6 @@ def cache_verify(cache_dir: Optional[Path] = _CACHE_DIR):
 def cache_clear(cache_dir: Optional[Path] = _CACHE_DIR,
                 yes: bool = typer.Option(False, "--yes", "-y", help="Do not ask.")):
     """Remove every entry of the user cache (bundled entries are never touched)."""
-    from .cache import default_cache
-
     cache = default_cache(cache_dir)
     if not yes:
         if not sys.stdin.isatty():
@@ -300,10 +283,6 @@ def cache_export(items: list[str] = typer.Argument(..., help="Keys (or prefixes)
                  to: Optional[Path] = typer.Option(None, "--to", help="Destination store (default: data/compliance)."),
                  cache_dir: Optional[Path] = _CACHE_DIR):
     """Copy cached entries into a read-only bundled store (default data/compliance) with their keys."""
-    from .cache import cache_key, default_cache
-    from .paths import bundled_compliance_dir
-    from .spec import load_link
-
     cache = default_cache(cache_dir)
     dest = to or bundled_compliance_dir()
     con = _console()
