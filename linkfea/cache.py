@@ -40,12 +40,13 @@ import time
 import warnings
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version as _dist_version
-from importlib.util import find_spec
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .errors import CacheError, InputError, LinkfeaWarning
 from .paths import bundled_compliance_dir, cache_dir
+from .solve import SOLVER_DISTRIBUTIONS
+from .solve.direct import predicted_backend
 from .spec import canonical_json
 
 logger = logging.getLogger(__name__)
@@ -54,8 +55,6 @@ logger = logging.getLogger(__name__)
 SCHEMA_VERSION = 1
 #: Distributions whose versions enter the key (they change computed numbers).
 KEY_LIBRARIES = ("linkfea", "gmsh", "scikit-fem", "numpy", "scipy")
-#: Optional solver distributions recorded (and keyed) when they are the backend.
-SOLVER_LIBRARIES = {"pardiso": "pypardiso", "cholmod": "scikit-sparse", "scipy": "scipy", "pmg": "numba"}
 
 _PAYLOAD = "payload.json"
 _DIGEST = "payload.sha256"
@@ -76,20 +75,13 @@ def _version(dist: str) -> str | None:
 
 
 def solver_backend(requested: str = "auto") -> str:
-    """The sparse solver :func:`linkfea.solve.solve_unit_loads` will use, without importing it.
+    """The sparse solver :func:`linkfea.solve.solve_unit_loads` will use, without importing it
+    (:func:`linkfea.solve.direct.predicted_backend`).
 
-    ``"auto"`` picks PARDISO (pypardiso) when installed, else CHOLMOD
-    (scikit-sparse), else scipy.  (From :data:`linkfea.solve.PMG_AUTO_DOFS` free DOFs on, ``"auto"``
-    runs ``"pmg"`` with this backend on its coarse level: a function of the spec, so the key
-    stays that of the backend.)
+    (From :data:`linkfea.solve.PMG_AUTO_DOFS` free DOFs on, ``"auto"`` runs ``"pmg"`` with this
+    backend on its coarse level: a function of the spec, so the key stays that of the backend.)
     """
-    if requested != "auto":
-        return requested
-    if find_spec("pypardiso") is not None:
-        return "pardiso"
-    if find_spec("sksparse") is not None:
-        return "cholmod"
-    return "scipy"
+    return predicted_backend(requested)
 
 
 #: Parts of the package that cannot change a cached result (a link compliance or a beam model):
@@ -145,7 +137,7 @@ def library_versions(solver: str = "auto") -> dict[str, str | None]:
     backend = solver_backend(solver)
     out = {name: _version(name) for name in KEY_LIBRARIES}
     out["linkfea-source"] = source_fingerprint()
-    dist = SOLVER_LIBRARIES.get(backend)
+    dist = SOLVER_DISTRIBUTIONS.get(backend)
     if dist and dist not in out:
         out[dist] = _version(dist)
     out["solver"] = backend

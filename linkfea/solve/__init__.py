@@ -7,22 +7,10 @@ tests.  The clamp DOFs are eliminated, the matrix is factorised once (MKL PARDIS
 symmetric positive definite, when :mod:`pypardiso` imports; else CHOLMOD from
 scikit-sparse; else SuperLU) and six right-hand sides are solved.
 
-Reference models (:data:`linkfea.reference.REFERENCE_MODELS`; their loads, readout and tie live there):
-
-``block``
-    the paper's pseudo-rigid body: elements of region 1 get ``stiffness_ratio * E``; the
-    load is ``f = Gᵀ w`` with ``G`` the least-squares rigid-fit operator of all block
-    nodes (:func:`linkfea.reference.reference_operator`), statically equivalent to the unit
-    wrench ``w`` about the reference point.  Reading with the same ``G`` gives
-    ``C = G K⁻¹ Gᵀ``: symmetric by construction.
-``rigid``
-    exact kinematic tie ``u_i = A(x_i) u_r`` of the reference nodes (and of a block, if the
-    mesh has one, which then adds no stiffness) to a 6-dof reference point, by explicit
-    reduction ``u = P u_red``, ``Pᵀ K P``; the unit wrench acts on ``u_r`` and the tip twists
-    are returned as ``compliance_direct``.
-``distributing``
-    RBE3-like: ``f = Gᵀ w`` with ``G`` the L2 rigid projection of the reference face
-    (:func:`linkfea.reference.surface_operator`), no added stiffness; read by the same ``G``.
+The reference body (:mod:`linkfea.reference`: ``block``, ``rigid`` or ``distributing``) gives the
+element moduli, the six unit-wrench loads ``f = Gᵀ w`` and, for ``rigid``, the tie ``u_s = A u_r``,
+eliminated by explicit reduction ``Pᵀ K P`` with the unit wrench acting on ``u_r`` (its twists are
+returned as ``compliance_direct``).
 
 Accuracy (tests/test_fea_validation.py; 300×20×10 mm steel bar, P2): axial, bending and
 coupling terms are 0.995–0.998 of Timoshenko with Cowper's shear factor at every mesh size
@@ -58,11 +46,13 @@ from ..errors import InputError, LinkfeaWarning, SolverError
 from ..materials import check_material
 from ..reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, check_mesh, check_model,
                          check_stiffness_ratio, element_moduli, rigid_tie, unit_wrench_loads)
-from .direct import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
+from .direct import BACKENDS, SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
 from .elasticity import assemble_upper, full_from_upper
 
 #: Solver choices: ``"auto"``, the direct backends of :mod:`linkfea.solve.direct`, and ``"pmg"``.
 SOLVERS = DIRECT_SOLVERS + ("pmg",)
+#: The distribution behind each solver (its version enters the cache key).
+SOLVER_DISTRIBUTIONS = {name: dist for name, _, dist in BACKENDS} | {"pmg": "numba"}
 #: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2).  The
 #: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.5–1.9× faster at 187 k),
 #: ~190 k on the thin-walled tube 300×20×16 (equal at 187 k); below ~100 k a direct solve wins on
