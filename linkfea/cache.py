@@ -40,14 +40,13 @@ import time
 import warnings
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version as _dist_version
+from importlib.util import find_spec
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .errors import CacheError, InputError, LinkfeaWarning
 from .paths import bundled_compliance_dir, cache_dir
-from .solve import SOLVER_DISTRIBUTIONS
-from .solve.direct import predicted_backend
-from .spec import canonical_json
+from .spec import DIRECT_BACKENDS, SOLVER_DISTRIBUTIONS, canonical_json
 
 logger = logging.getLogger(__name__)
 
@@ -75,13 +74,16 @@ def _version(dist: str) -> str | None:
 
 
 def solver_backend(requested: str = "auto") -> str:
-    """The sparse solver :func:`linkfea.solve.solve_unit_loads` will use, without importing it
-    (:func:`linkfea.solve.direct.predicted_backend`).
+    """The sparse solver :func:`linkfea.solve.solve_unit_loads` will use, without importing it or
+    the solve stage: ``"auto"`` is the first of :data:`linkfea.spec.DIRECT_BACKENDS` whose module
+    is installed (PARDISO, else CHOLMOD, else scipy).
 
     (From :data:`linkfea.solve.PMG_AUTO_DOFS` free DOFs on, ``"auto"`` runs ``"pmg"`` with this
     backend on its coarse level: a function of the spec, so the key stays that of the backend.)
     """
-    return predicted_backend(requested)
+    if requested != "auto":
+        return requested
+    return next(name for name, module, _ in DIRECT_BACKENDS if find_spec(module) is not None)
 
 
 #: Parts of the package that cannot change a cached result (a link compliance or a beam model):

@@ -3,9 +3,8 @@
 ``characterise`` chains the stages ``spec → mesh (gmsh) → solve (six unit
 loads) → fit (rigid motion of the reference body) → cache``; every stage is a
 function of :mod:`linkfea.mesh`, :mod:`linkfea.solve` and :mod:`linkfea.fit`.
-A cache hit (same key, see :mod:`linkfea.cache`) runs none of them and imports none of the
-heavy libraries they call (gmsh, scikit-fem, the sparse solver backends, numba): those are
-imported inside the functions that need them.
+A cache hit (same key, see :mod:`linkfea.cache`) imports none of them (nor gmsh, scipy's
+sparse solvers, the solver backends or numba): :func:`_compute` imports the stages.
 
 Compliance ``C`` is in the link frame about the reference point (see
 :mod:`linkfea.conventions`): rows twist ``[dx, dy, dz, rx, ry, rz]``, columns
@@ -31,12 +30,9 @@ from .cache import (SCHEMA_VERSION, Cache, cache_key, default_cache, is_key_pref
                     library_versions, solver_backend)
 from .conventions import TWIST, UNITS, WRENCH
 from .errors import CacheError, InputError
-from .fit import compliance_from_cases
-from .mesh import generate, to_meshio
 from .reference import block_options
 from .shapes import family
-from .solve import SOLVERS, SolveOptions, solve_unit_loads
-from .spec import LinkSpec, load_link, with_overrides
+from .spec import LinkSpec, check_solver, load_link, with_overrides
 
 logger = logging.getLogger(__name__)
 
@@ -151,6 +147,8 @@ class LinkResult:
         if self.fields is None:
             raise InputError("no displacement fields in a cached result; characterise with keep_fields=True",
                              field="vtu")
+        from .mesh import to_meshio  # lazy: the mesh stage (and meshio) only for a computed result
+
         u = np.asarray(self.fields.cases.displacements)
         data = {f"u_{name}": u[i] for i, name in enumerate(WRENCH)}
         m = to_meshio(self.fields.mesh, point_data=data)
@@ -177,7 +175,7 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
     force
         Mesh even above the DOF limit.
     solver
-        One of :data:`linkfea.solve.SOLVERS`.
+        One of :data:`linkfea.spec.SOLVERS`.
     cache
         ``None``: the default cache (``$LINKFEA_CACHE`` or the per-user folder);
         a :class:`Cache` or a folder; ``False``: neither read nor write.
@@ -203,8 +201,7 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
         spec = load_link(spec)
     spec = with_overrides(spec, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio,
                           block_thickness=block_thickness, max_dofs=max_dofs)
-    if solver not in SOLVERS:
-        raise InputError(f"{solver!r}: must be one of {', '.join(SOLVERS)}", field="solver")
+    check_solver(solver)
     store = _resolve_cache(cache)
     material = key_material(spec, solver=solver)
     key = key_of(material)
@@ -245,6 +242,11 @@ def _frame(spec: LinkSpec) -> dict[str, Any]:
 
 
 def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Progress | None) -> LinkResult:
+    # lazy: the FEA stages (gmsh, scipy.sparse, the solver backends); a cache hit imports none of them
+    from .fit import compliance_from_cases
+    from .mesh import generate
+    from .solve import SolveOptions, solve_unit_loads
+
     note = progress or (lambda stage, fraction: None)
     fam = family(spec.family, source=spec.source)
     block = block_options(fam, spec.params, spec.reference.model, spec.reference.block_thickness)

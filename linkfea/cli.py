@@ -32,8 +32,7 @@ from .characterise import LinkResult, characterise
 from .errors import CacheError, InputError, LinkfeaError
 from .paths import bundled_compliance_dir
 from .reference import REFERENCE_MODELS
-from .solve import SOLVERS
-from .spec import load_link
+from .spec import SOLVERS, load_link
 from .summary import print_summary
 
 logger = logging.getLogger(__name__)

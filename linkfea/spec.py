@@ -55,6 +55,15 @@ DEFAULT_ORDER = 2
 #: gmsh 3-D mesh algorithms by name (value: gmsh's ``Mesh.Algorithm3D`` number); HXT is the default.
 ALGORITHMS = {"hxt": 10, "delaunay": 1, "frontal": 4, "mmg3d": 7}
 DEFAULT_ALGORITHM = "hxt"
+#: Direct sparse backends of the solve stage, fastest first: (name, the module it imports, the
+#: distribution whose version enters the cache key).  Defined here, with the other choices, so that
+#: the cache can check and key a solver without importing the solve stage.
+DIRECT_BACKENDS = (("pardiso", "pypardiso", "pypardiso"), ("cholmod", "sksparse", "scikit-sparse"),
+                   ("scipy", "scipy", "scipy"))
+#: Solver choices: ``"auto"``, the direct backends, and ``"pmg"`` (multigrid CG, :mod:`linkfea.solve`).
+SOLVERS = ("auto",) + tuple(name for name, _, _ in DIRECT_BACKENDS) + ("pmg",)
+#: The distribution behind each solver (its version enters the cache key).
+SOLVER_DISTRIBUTIONS = {name: dist for name, _, dist in DIRECT_BACKENDS} | {"pmg": "numba"}
 
 _SECTIONS = ("link", "material", "mesh", "reference")
 _MATERIAL_KEYS = ("name", "E", "nu")
@@ -325,6 +334,13 @@ def check_algorithm(v, *, source: str | None = None, field: str = "mesh.algorith
     """A key of :data:`ALGORITHMS`, else :class:`InputError`."""
     if not isinstance(v, str) or v not in ALGORITHMS:
         raise InputError(f"{v!r}: must be one of {', '.join(ALGORITHMS)}", source=source, field=field)
+    return v
+
+
+def check_solver(v, *, source: str | None = None, field: str = "solver") -> str:
+    """One of :data:`SOLVERS`, else :class:`InputError`."""
+    if not isinstance(v, str) or v not in SOLVERS:
+        raise InputError(f"{v!r}: must be one of {', '.join(SOLVERS)}", source=source, field=field)
     return v
 
 

@@ -218,9 +218,8 @@ def test_progress_called_with_stage_and_fraction():
 
 
 def test_hit_path_imports_no_mesher_or_solver(bar, store):
-    # The fast path of a hit is structural: neither gmsh, scikit-fem, meshio, the sparse solver
-    # backends nor numba (the multigrid kernels) are imported (checked in a fresh interpreter, not
-    # by timing).  linkfea's own stage modules import these only inside the functions that run them.
+    # The fast path of a hit is structural: neither gmsh, scikit-fem, the solver nor linkfea's
+    # mesh/solve/fit stages are imported (checked in a fresh interpreter, not by timing).
     import subprocess
     import sys
 
@@ -230,7 +229,7 @@ def test_hit_path_imports_no_mesher_or_solver(bar, store):
         f"r = linkfea.characterise(spec, cache=Cache({str(store.root)!r}, bundled=()))\n"
         "assert r.cached\n"
         "heavy = [m for m in ('gmsh', 'skfem', 'pypardiso', 'sksparse', 'numba', 'meshio', 'trimesh',"
-        " 'sectionproperties', 'linkfea.solve.multigrid')"
+        " 'sectionproperties', 'scipy.sparse', 'linkfea.mesh', 'linkfea.solve', 'linkfea.fit')"
         " if m in sys.modules]\n"
         "print(heavy)\n"
     )

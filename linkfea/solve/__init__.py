@@ -46,13 +46,11 @@ from ..errors import InputError, LinkfeaWarning, SolverError
 from ..materials import check_material
 from ..reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, check_mesh, check_model,
                          check_stiffness_ratio, element_moduli, rigid_tie, unit_wrench_loads)
-from .direct import BACKENDS, SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
+from ..spec import check_solver
+from .direct import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
 from .elasticity import assemble_upper, full_from_upper
 
-#: Solver choices: ``"auto"``, the direct backends of :mod:`linkfea.solve.direct`, and ``"pmg"``.
-SOLVERS = DIRECT_SOLVERS + ("pmg",)
-#: The distribution behind each solver (its version enters the cache key).
-SOLVER_DISTRIBUTIONS = {name: dist for name, _, dist in BACKENDS} | {"pmg": "numba"}
+
 #: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2).  The
 #: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.5–1.9× faster at 187 k),
 #: ~190 k on the thin-walled tube 300×20×16 (equal at 187 k); below ~100 k a direct solve wins on
@@ -79,7 +77,7 @@ class SolveOptions:
         Block modulus / link modulus (``block`` only), > 0
         (default :data:`linkfea.reference.DEFAULT_STIFFNESS_RATIO`).
     solver
-        One of :data:`SOLVERS`: ``"auto"`` (fastest available), ``"pardiso"``, ``"cholmod"``,
+        One of :data:`linkfea.spec.SOLVERS`: ``"auto"`` (fastest available), ``"pardiso"``, ``"cholmod"``,
         ``"scipy"`` or ``"pmg"``.
     """
 
@@ -253,8 +251,7 @@ def _choose_solver(mesh, options: SolveOptions) -> str:
     """The backend that runs: ``options.solver``, with ``"auto"`` resolved (module docstring)."""
     from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
-    if options.solver not in SOLVERS:
-        raise InputError(f"{options.solver!r}: must be one of {', '.join(SOLVERS)}", field="solve.solver")
+    check_solver(options.solver, field="solve.solver")
     if options.solver != "pmg":
         solver = pick_solver(options.solver)
         if options.solver != "auto" or not multigrid.AVAILABLE or options.reference == "rigid":

@@ -11,23 +11,20 @@ import importlib
 import logging
 import os
 import sys
-from importlib.util import find_spec
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from ..errors import InputError, SolverError
+from ..spec import DIRECT_BACKENDS
 from .elasticity import full_from_upper
 
 logger = logging.getLogger(__name__)
 
-#: Direct backends, fastest first: (name, the module it imports, the distribution whose version
-#: enters the cache key).
-BACKENDS = (("pardiso", "pypardiso", "pypardiso"), ("cholmod", "sksparse", "scikit-sparse"),
-            ("scipy", "scipy", "scipy"))
-#: Solver choices: ``"auto"`` takes the first of :func:`available_solvers`.
-SOLVERS = ("auto",) + tuple(name for name, _, _ in BACKENDS)
+#: Direct solver choices (:data:`linkfea.spec.DIRECT_BACKENDS`): ``"auto"`` takes the first of
+#: :func:`available_solvers`.
+SOLVERS = ("auto",) + tuple(name for name, _, _ in DIRECT_BACKENDS)
 
 # --- solvers ---------------------------------------------------------------------------------
 
@@ -144,14 +141,6 @@ def factorise(U: sp.csr_matrix, solver: str):
     except RuntimeError as exc:
         raise SolverError(f"SuperLU could not factorise the stiffness matrix: {exc}") from None
     return lu.solve
-
-
-def predicted_backend(requested: str = "auto") -> str:
-    """The backend ``"auto"`` (or ``requested``) stands for, found without importing any of them:
-    the first of :data:`BACKENDS` whose module is installed (``importlib.util.find_spec``)."""
-    if requested != "auto":
-        return requested
-    return next(name for name, module, _ in BACKENDS if find_spec(module) is not None)
 
 
 def pick_solver(name: str) -> str:
