@@ -236,7 +236,8 @@ def _toml_value(v) -> str:
 def export_chains(chains, springs_to_links):
     """Chain tables (chain_from_dict format) of built chains at ONE posture; springs named in
     ``springs_to_links`` become ``link = ...`` references."""
-    from linkfea.assemble.chain import Fixed, Joint, Spring, axis_vector
+    from linkfea.assemble.chain import Fixed, Joint, Spring
+    from linkfea.conventions import axis_vector
 
     out = []
     for ch in chains:

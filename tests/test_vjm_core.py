@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from linkfea.assemble.chain import (Chain, Fixed, Joint, Spring, chain_from_dict, rotation,
-                                    translation, universal)
+from linkfea.assemble.chain import Chain, Fixed, Joint, Spring, rotation, translation, universal
+from linkfea.assemble.describe import chain_from_dict
 from linkfea.assemble.jacobian import chain_jacobian, chain_pose
 from linkfea.conventions import adjoint, skew, transform_compliance
 from linkfea.errors import InputError
@@ -238,7 +238,8 @@ def test_singular_stiffness_spring_null_direction():
 # --------------------------------------------------------------------------------------------
 from linkfea.assemble.stiffness import (chain_response, chain_stiffness, deflection,  # noqa: E402
                                         manipulator_stiffness, manipulator_stiffness_eq12,
-                                        principal_compliances, spring_compliance_at_end)
+                                        spring_compliance_at_end)
+from linkfea.conventions import principal_compliances  # noqa: E402
 from linkfea.conventions import transform_stiffness  # noqa: E402
 from linkfea.errors import SingularityWarning  # noqa: E402
 
@@ -432,8 +433,9 @@ def test_principal_compliances_rotation_invariant():
     R = rotation([0.2, 1, -0.4], 1.3)[:3, :3]
     Rb = np.kron(np.eye(2), R)
     pr = principal_compliances(Rb @ m.C[0] @ Rb.T)
-    np.testing.assert_allclose(pr.translational, pc.translational, rtol=1e-10)
-    np.testing.assert_allclose(pr.rotational, pc.rotational, rtol=1e-10)
+    assert pc.translational.shape == (1, 3) and pr.translational.shape == (3,)   # batched over leading axes
+    np.testing.assert_allclose(pr.translational, pc.translational[0], rtol=1e-10)
+    np.testing.assert_allclose(pr.rotational, pc.rotational[0], rtol=1e-10)
     v = pc.translational_directions[0][:, 0]
     np.testing.assert_allclose(m.C[0, :3, :3] @ v, pc.translational[0, 0] * v, rtol=1e-9, atol=1e-18)
 

@@ -103,8 +103,8 @@ def test_diagonal_map_symmetry(kind):
     principal compliances are equal (1e-9 relative: rounding).  The map's points are t(1,1,1)."""
     m = MANIPULATORS[kind].example()
     wm = diagonal_map(m, -73.65, 126.35, 9)
-    assert np.allclose(wm.points, wm.coordinates[0][:, None] * np.ones(3))
-    assert wm.reachable.all() and np.all(wm.rank == 6)
+    assert np.allclose(wm.points, wm.coordinate[:, None] * np.ones(3))
+    assert wm.valid.all() and np.all(wm.rank == 6)
     n = np.ones(3) / np.sqrt(3)
     for k in range(9):
         lam, V = wm.translational[k], wm.translational_directions[k]
@@ -113,7 +113,9 @@ def test_diagonal_map_symmetry(kind):
         others = np.delete(lam, j)
         assert abs(others[0] - others[1]) < 1e-9 * lam.max()
     # the platform gets softer towards Q2 (legs tilting away from their actuators): Table I's trend
-    assert wm.translational[-1, 0] > wm.translational[4, 0]
+    # (principal compliances ascending: the largest is the last)
+    assert np.all(np.diff(wm.translational, axis=1) >= 0)
+    assert wm.translational[-1, -1] > wm.translational[4, -1]
 
 
 def test_slice_map_reachability_and_values():
@@ -121,19 +123,20 @@ def test_slice_map_reachability_and_values():
     values, reachable ones equal to a direct evaluation."""
     m = Orthoglide.example()
     wm = slice_map(m, "z", 20.0, [-400.0, 400.0], 9)
-    assert wm.points.shape == (9, 9, 3) and np.all(wm.points[..., 2] == 20.0)
-    assert np.array_equal(wm.reachable, m.reachable(wm.points.reshape(-1, 3)).reshape(9, 9))
-    assert (~wm.reachable).any() and wm.reachable.any()
-    assert np.all(np.isnan(wm.translational[~wm.reachable]))
-    assert np.all(wm.rank[~wm.reachable] == -1)
-    ok = wm.reachable
+    assert wm.points.shape == (81, 3) and wm.shape == (9, 9) and np.all(wm.points[..., 2] == 20.0)
+    assert np.allclose(wm.u.reshape(wm.shape)[:, 0], np.linspace(-400, 400, 9)) and wm.axes == ("x", "y")
+    assert np.array_equal(wm.valid, m.reachable(wm.points))
+    assert (~wm.valid).any() and wm.valid.any()
+    assert np.all(np.isnan(wm.translational[~wm.valid]))
+    assert np.all(wm.rank[~wm.valid] == -1)
+    ok = wm.valid
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SingularityWarning)
         ref = evaluate(m, wm.points[ok])
     assert np.allclose(wm.translational[ok], ref.principal.translational, rtol=1e-9, atol=0)
     d = wm.as_dict()
     s = json.dumps(d, allow_nan=False)          # NaN -> null: strict JSON
-    assert '"reachable"' in s and d["translational"][0][0][0] is None
+    assert '"valid"' in s and d["translational"][0][0] is None
 
 
 def test_map_input_errors():

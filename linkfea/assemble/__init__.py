@@ -2,7 +2,10 @@
 
 Pipeline: chains as data (:mod:`.chain`) → Jacobians J_θ, J_q (:mod:`.jacobian`) →
 chain stiffness from the bordered system (11) and aggregation K_m = Σ K_i
-(:mod:`.stiffness`); the parallelogram leg (eqs. 14–17) in :mod:`.parallelogram`.
+(:mod:`.stiffness`); the parallelogram leg (eqs. 14–17) in :mod:`.parallelogram`; chains described
+as data in :mod:`.describe`; many postures and workspace maps in :mod:`.workspace` (its fast engines in
+:mod:`._engines`); the bundled machines in :mod:`.manipulators`.  Principal compliances, rotations
+and adjoints come from :mod:`linkfea.conventions`.
 Everything is batched over postures (leading axis P).
 
 Errata of the paper found and resolved here (details in the module docstrings):
@@ -20,18 +23,19 @@ Errata of the paper found and resolved here (details in the module docstrings):
   (:mod:`.parallelogram`).
 """
 
-from .chain import Chain, Fixed, Joint, Spring, chain_from_dict, rotation, translation, universal
+from .chain import Chain, Fixed, Joint, Spring, rotation, translation, universal
+from .describe import chain_from_dict
 from .jacobian import ChainJacobian, chain_jacobian, chain_pose
-from .parallelogram import parallelogram_chains, parallelogram_elements, parallelogram_stiffness
-from .stiffness import (ChainResponse, ChainStiffness, ManipulatorStiffness, PrincipalCompliances,
-                        chain_response, chain_stiffness, deflection, manipulator_response, manipulator_stiffness,
-                        manipulator_stiffness_eq12, principal_compliances, stiffness_report)
+from .parallelogram import Parallelogram, parallelogram_chains, parallelogram_elements, parallelogram_stiffness, realise
+from .stiffness import (ChainResponse, ChainStiffness, ManipulatorStiffness, chain_response, chain_stiffness,
+                        deflection, manipulator_response, manipulator_stiffness, manipulator_stiffness_eq12,
+                        stiffness_report)
 
 __all__ = [
     "Chain", "Fixed", "Joint", "Spring", "chain_from_dict", "rotation", "translation", "universal",
     "ChainJacobian", "chain_jacobian", "chain_pose",
-    "parallelogram_chains", "parallelogram_elements", "parallelogram_stiffness",
-    "ChainResponse", "ChainStiffness", "ManipulatorStiffness", "PrincipalCompliances",
+    "Parallelogram", "parallelogram_chains", "parallelogram_elements", "parallelogram_stiffness", "realise",
+    "ChainResponse", "ChainStiffness", "ManipulatorStiffness",
     "chain_response", "chain_stiffness", "deflection", "manipulator_response", "manipulator_stiffness",
-    "manipulator_stiffness_eq12", "principal_compliances", "stiffness_report",
+    "manipulator_stiffness_eq12", "stiffness_report",
 ]

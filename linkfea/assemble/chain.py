@@ -51,6 +51,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..conventions import axis_vector, rotation_matrix
 from ..errors import FitQualityWarning, InputError
 
 logger = logging.getLogger(__name__)
@@ -59,13 +60,8 @@ logger = logging.getLogger(__name__)
 JOINT_KINDS = ("revolute", "prismatic")
 #: Joint roles.
 JOINT_ROLES = ("passive", "actuated", "locked")
-#: Element types understood by :func:`chain_from_dict`.
-ELEMENT_TYPES = ("fixed", "revolute", "prismatic", "universal", "spring", "parallelogram")
 #: Names of the six coordinates of a 6-dof spring.
 SPRING_COORDS = ("dx", "dy", "dz", "rx", "ry", "rz")
-
-_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
-         "-x": (-1.0, 0.0, 0.0), "-y": (0.0, -1.0, 0.0), "-z": (0.0, 0.0, -1.0)}
 
 #: Normalised asymmetry ``|A_ij - A_ji| / sqrt(A_ii A_jj)`` of a spring matrix above which a
 #: FitQualityWarning is issued (the matrix is then symmetrised) ...
@@ -79,41 +75,18 @@ NULL_RTOL = 1e-9
 # ---------------------------------------------------------------------------------------------
 # elementary transforms (batched)
 # ---------------------------------------------------------------------------------------------
-def _skew_batch(a: np.ndarray) -> np.ndarray:
-    """``(..., 3) -> (..., 3, 3)`` cross-product matrices."""
-    a = np.asarray(a, dtype=float)
-    z = np.zeros(a.shape[:-1])
-    x, y, w = a[..., 0], a[..., 1], a[..., 2]
-    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1),
-                     np.stack([-y, x, z], -1)], -2)
-
-
 def rotation(axis, angle) -> np.ndarray:
     """Homogeneous active rotation by ``angle`` (rad, scalar or (P,)) about the unit ``axis``.
 
-    Returns (4, 4) for a scalar angle, (P, 4, 4) otherwise.
+    Returns (4, 4) for a scalar angle, (P, 4, 4) otherwise (:func:`linkfea.conventions.rotation_matrix`).
 
     >>> bool(np.allclose(rotation("z", np.pi / 2)[:3, :3] @ [1, 0, 0], [0, 1, 0]))
     True
     """
-    a = axis_vector(axis)
-    ang = np.asarray(angle, dtype=float)
-    s, c = np.sin(ang), np.cos(ang)
-    T = np.zeros(ang.shape + (4, 4))
+    R = rotation_matrix(axis, angle)
+    T = np.zeros(R.shape[:-2] + (4, 4))
+    T[..., :3, :3] = R
     T[..., 3, 3] = 1.0
-    k = np.flatnonzero(np.abs(a) == 1.0)
-    if k.size == 1:                                   # ±x, ±y, ±z: fill the plane rotation
-        i = int(k[0])
-        j, l = (i + 1) % 3, (i + 2) % 3
-        sg = a[i]
-        T[..., i, i] = 1.0
-        T[..., j, j] = T[..., l, l] = c
-        T[..., j, l] = -sg * s
-        T[..., l, j] = sg * s
-        return T
-    K = _skew_batch(a)
-    T[..., :3, :3] = (c[..., None, None] * np.eye(3) + s[..., None, None] * K
-                      + (1.0 - c)[..., None, None] * np.outer(a, a))
     return T
 
 
@@ -124,18 +97,6 @@ def translation(x, y, z) -> np.ndarray:
     T[..., 0, 0] = T[..., 1, 1] = T[..., 2, 2] = T[..., 3, 3] = 1.0
     T[..., 0, 3], T[..., 1, 3], T[..., 2, 3] = x, y, z
     return T
-
-
-def axis_vector(axis) -> np.ndarray:
-    """A joint axis as a unit 3-vector: ``"x"``, ``"-y"``, … or any non-zero 3-vector."""
-    if isinstance(axis, str):
-        if axis not in _AXES:
-            raise InputError(f"axis = {axis!r}: must be one of {sorted(_AXES)} or a 3-vector")
-        return np.array(_AXES[axis])
-    a = np.asarray(axis, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) == 0.0:
-        raise InputError(f"axis = {axis!r}: must be a non-zero finite 3-vector or one of {sorted(_AXES)}")
-    return a / np.linalg.norm(a)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -332,6 +293,15 @@ class Spring:
         return T
 
 
+class Composite:
+    """Base of the elements that stand for a sequence of :class:`Fixed`, :class:`Joint` and
+    :class:`Spring` and are realised by the engine that evaluates the chain (e.g.
+    :class:`linkfea.assemble.parallelogram.Parallelogram`, realised by
+    :func:`linkfea.assemble.parallelogram.realise`).  Subclasses give ``batch`` (int)."""
+
+    batch = 1
+
+
 @dataclass(frozen=True, eq=False)
 class Chain:
     """A serial chain: ``elements`` multiplied from the base (world) to the end point."""
@@ -342,10 +312,15 @@ class Chain:
     def __post_init__(self):
         els = tuple(self.elements)
         for i, e in enumerate(els):
-            if not isinstance(e, (Fixed, Joint, Spring)):
+            if not isinstance(e, (Fixed, Joint, Spring, Composite)):
                 raise InputError(f"chain {self.name!r}: element {i} is a {type(e).__name__}: "
-                                 f"must be Fixed, Joint or Spring")
+                                 f"must be Fixed, Joint, Spring or a Composite (e.g. Parallelogram)")
         object.__setattr__(self, "elements", els)
+
+    @property
+    def realised(self) -> bool:
+        """True when every element is a Fixed, Joint or Spring (no :class:`Composite` left)."""
+        return not any(isinstance(e, Composite) for e in self.elements)
 
     @property
     def batch(self) -> int:
@@ -358,129 +333,9 @@ class Chain:
                 sizes.add(e.value.shape[0])
             elif isinstance(e, Spring) and e.compliance_range.ndim == 3:
                 sizes.add(e.compliance_range.shape[0])
+            elif isinstance(e, Composite):
+                sizes.add(e.batch)
         sizes.discard(1)
         if len(sizes) > 1:
             raise InputError(f"chain {self.name!r}: inconsistent batch sizes {sorted(sizes)}")
         return sizes.pop() if sizes else 1
-
-
-# ---------------------------------------------------------------------------------------------
-# description as data
-# ---------------------------------------------------------------------------------------------
-def _fixed_from_dict(d: Mapping, source, fld) -> np.ndarray:
-    if "matrix" in d:
-        return np.asarray(d["matrix"], dtype=float)
-    T = translation(*_vec3(d.get("translation", (0, 0, 0)), source, f"{fld}.translation"))
-    rots = d.get("rotation", [])
-    if isinstance(rots, Mapping):
-        rots = [rots]
-    for j, r in enumerate(rots):
-        if not isinstance(r, Mapping) or set(r) - {"axis", "angle"} or "axis" not in r:
-            raise InputError(f"must be {{axis = ..., angle = <rad>}}, got {r!r}", source=source,
-                             field=f"{fld}.rotation[{j}]")
-        T = T @ rotation(r["axis"], float(r.get("angle", 0.0)))
-    return T
-
-
-def _vec3(v, source, fld):
-    a = np.asarray(v, dtype=float)
-    if a.shape != (3,):
-        raise InputError(f"{v!r}: must be a list of 3 numbers (mm)", source=source, field=fld)
-    return a
-
-
-_KEYS = {
-    "fixed": {"type", "name", "matrix", "translation", "rotation"},
-    "revolute": {"type", "name", "axis", "value", "role", "stiffness"},
-    "prismatic": {"type", "name", "axis", "value", "role", "stiffness"},
-    "universal": {"type", "name", "axes", "values"},
-    "spring": {"type", "name", "compliance", "stiffness"},
-    "parallelogram": {"type", "name", "bar_compliance", "length", "width", "q", "model"},
-}
-
-
-def chain_from_dict(d: Mapping, source: str | None = None) -> Chain:
-    """Build a :class:`Chain` from a plain dict (e.g. a TOML table), with validation.
-
-    Format::
-
-        name = "leg1"
-        [[elements]]
-        type = "fixed"            # matrix = 4x4 list, or translation = [x, y, z] (mm) and
-        translation = [0, 0, 100] #   rotation = {axis = "z", angle = 0.3} (rad) or a list of them
-        [[elements]]
-        type = "prismatic"        # or "revolute"
-        axis = "x"                # "x" | "y" | "z" | "-x" ... | [ax, ay, az]
-        value = 12.0              # mm or rad
-        role = "actuated"         # "passive" (default) | "actuated" | "locked"
-        stiffness = 2.0e4         # K_act, only for role = "actuated"
-        [[elements]]
-        type = "universal"
-        axes = ["x", "y"]
-        values = [0.1, -0.2]
-        [[elements]]
-        type = "spring"
-        compliance = [[...6 rows of 6...]]   # or stiffness = ...
-        [[elements]]
-        type = "parallelogram"    # eq. 14 done right, see linkfea.assemble.parallelogram
-        bar_compliance = [[...]]  # ONE bar, its link frame
-        length = 310.0            # mm
-        width = 80.0              # mm, distance between the bars
-        q = 0.2                   # rad
-        model = "analytic"        # "numeric" | "analytic" (eq. 17) | "closed-form"
-
-    Errors are :class:`~linkfea.errors.InputError` naming ``source`` and the field
-    (``elements[3].type``) and listing the valid choices.
-
-    >>> ch = chain_from_dict({"name": "c", "elements": [{"type": "revolute", "axis": "z"}]})
-    >>> ch.elements[0].kind
-    'revolute'
-    """
-    if not isinstance(d, Mapping):
-        raise InputError(f"a chain must be a table, got {type(d).__name__}", source=source)
-    name = str(d.get("name", ""))
-    els = d.get("elements")
-    if not isinstance(els, Sequence) or isinstance(els, (str, bytes)) or not els:
-        raise InputError("must be a non-empty list of element tables", source=source, field="elements")
-    out: list = []
-    for i, e in enumerate(els):
-        fld = f"elements[{i}]"
-        if not isinstance(e, Mapping):
-            raise InputError(f"must be a table, got {e!r}", source=source, field=fld)
-        typ = e.get("type")
-        if typ not in ELEMENT_TYPES:
-            raise InputError(f"type = {typ!r}: must be one of {list(ELEMENT_TYPES)}", source=source,
-                             field=f"{fld}.type")
-        extra = set(e) - _KEYS[typ]
-        if extra:
-            raise InputError(f"unknown key(s) {sorted(extra)} for a {typ}: allowed {sorted(_KEYS[typ])}",
-                             source=source, field=fld)
-        ename = str(e.get("name", f"{typ}{i}"))
-        try:
-            if typ == "fixed":
-                out.append(Fixed(_fixed_from_dict(e, source, fld), name=ename))
-            elif typ in JOINT_KINDS:
-                out.append(Joint(typ, e.get("axis", "z"), e.get("value", 0.0), role=e.get("role", "passive"),
-                                 stiffness=e.get("stiffness"), name=ename))
-            elif typ == "universal":
-                axes, vals = e.get("axes"), e.get("values", (0.0, 0.0))
-                if not isinstance(axes, Sequence) or len(axes) != 2 or len(vals) != 2:
-                    raise InputError("a universal joint needs axes = [a1, a2] and values = [q1, q2]")
-                out.extend(universal(axes[0], axes[1], vals[0], vals[1], name=ename))
-            elif typ == "spring":
-                out.append(Spring(compliance=e.get("compliance"), stiffness=e.get("stiffness"), name=ename))
-            else:
-                from .parallelogram import parallelogram_elements   # (imports this module)
-                missing = [k for k in ("bar_compliance", "length", "width") if k not in e]
-                if missing:
-                    raise InputError(f"a parallelogram needs {missing}")
-                out.extend(parallelogram_elements(e["bar_compliance"], float(e["length"]), float(e["width"]),
-                                                  float(e.get("q", 0.0)), model=e.get("model", "analytic"),
-                                                  name=ename))
-        except InputError as err:
-            if err.source is None and err.field is None:
-                raise InputError(err.detail, source=source, field=fld) from None
-            raise
-        except (TypeError, ValueError) as err:
-            raise InputError(f"invalid {typ}: {err}", source=source, field=fld) from None
-    return Chain(tuple(out), name=name)

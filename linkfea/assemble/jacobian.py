@@ -44,12 +44,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from .chain import SPRING_COORDS, Chain, Fixed, Joint, Spring, rotation, translation
 
 logger = logging.getLogger(__name__)
 
 #: Postures per block in the batched kernels (cache-sized; a speed setting only).
 CHUNK = 2048
+#: Unit of a joint coordinate, by joint kind.
+_JOINT_UNIT = {"prismatic": "mm", "revolute": "rad"}
+#: Unit of the coordinate along a singular spring's free direction (a unit twist).
+FREE_UNIT = "free-direction coordinate"
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +75,10 @@ class ChainJacobian:
         ``C_theta`` assembles the full (P, n_theta, n_theta) block-diagonal matrix.
     theta_labels, q_labels : tuple of str
         ``"<element name>:<coordinate>"`` per column.
+    theta_units, q_units : tuple of str
+        Unit of each coordinate: ``"mm"`` or ``"rad"`` (a prismatic or revolute joint, a spring's
+        translations or rotations), ``"free-direction coordinate"`` for the free direction of a
+        singular spring (a unit-twist coordinate).
     theta_blocks : tuple of (element index, slice)
         Which columns of ``J_theta`` belong to which element (same order as ``C_blocks``).
     name : str
@@ -84,6 +93,8 @@ class ChainJacobian:
     q_labels: tuple
     theta_blocks: tuple
     name: str = ""
+    theta_units: tuple = ()
+    q_units: tuple = ()
 
     @property
     def point(self) -> np.ndarray:
@@ -102,6 +113,12 @@ class ChainJacobian:
         for (_, sl), c in zip(self.theta_blocks, self.C_blocks):
             C[:, sl, sl] = c
         return C
+
+
+def _check_realised(chain: Chain) -> None:
+    if not chain.realised:
+        raise InputError(f"chain {chain.name!r} holds composite elements (a Parallelogram): realise it first "
+                         f"(linkfea.assemble.parallelogram.realise)")
 
 
 def _label(e, i: int) -> str:
@@ -164,6 +181,7 @@ def chain_pose(chain: Chain, *, dtheta=None, dq=None) -> np.ndarray:
 
     Used for finite-difference checks of the Jacobians.
     """
+    _check_realised(chain)
     P = chain.batch
     dtheta = None if dtheta is None else np.atleast_2d(np.asarray(dtheta, dtype=float))
     dq = None if dq is None else np.atleast_2d(np.asarray(dq, dtype=float))
@@ -209,27 +227,32 @@ def chain_jacobian(chain: Chain, *, chunk: int = CHUNK) -> ChainJacobian:
     >>> jac.J_theta[0, :, 0].tolist(), jac.J_q[0, :, 0].tolist()
     ([1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     """
+    _check_realised(chain)
     P = chain.batch
     n_th = n_q = 0
-    th_labels, q_labels, blocks, comps = [], [], [], []
+    th_labels, q_labels, blocks, comps, th_units, q_units = [], [], [], [], [], []
     for i, e in enumerate(chain.elements):
         lab = _label(e, i)
         if isinstance(e, Joint) and e.role == "actuated":
             th_labels.append(f"{lab}:q")
+            th_units.append(_JOINT_UNIT[e.kind])
             comps.append(np.full((1, 1, 1), 1.0 / e.stiffness))
             blocks.append((i, slice(n_th, n_th + 1)))
             n_th += 1
         elif isinstance(e, Joint) and e.role == "passive":
             q_labels.append(f"{lab}:q")
+            q_units.append(_JOINT_UNIT[e.kind])
             n_q += 1
         elif isinstance(e, Spring):
             th_labels.extend(f"{lab}:{c}" for c in SPRING_COORDS)
+            th_units.extend(("mm",) * 3 + ("rad",) * 3)
             Cr = e.compliance_range
             comps.append(Cr if Cr.ndim == 3 else Cr[None])
             blocks.append((i, slice(n_th, n_th + 6)))
             n_th += 6
             m = e.null.shape[-1]
             q_labels.extend(f"{lab}:free{j}" for j in range(m))
+            q_units.extend((FREE_UNIT,) * m)
             n_q += m
     pose = np.empty((P, 4, 4))
     J_theta, J_q = np.empty((P, 6, n_th)), np.empty((P, 6, n_q))
@@ -238,7 +261,8 @@ def chain_jacobian(chain: Chain, *, chunk: int = CHUNK) -> ChainJacobian:
         _fill(chain, sl, pose[sl], J_theta[sl], J_q[sl])
     return ChainJacobian(pose=pose, J_theta=J_theta, J_q=J_q, C_blocks=tuple(comps),
                          theta_labels=tuple(th_labels), q_labels=tuple(q_labels),
-                         theta_blocks=tuple(blocks), name=chain.name)
+                         theta_blocks=tuple(blocks), name=chain.name, theta_units=tuple(th_units),
+                         q_units=tuple(q_units))
 
 
 def _fill(chain: Chain, sl: slice, pose, J_theta, J_q) -> None:

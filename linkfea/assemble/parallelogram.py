@@ -42,19 +42,35 @@ Findings (checked in tests/test_parallelogram.py)
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ..conventions import adjoint, rotation_matrix, skew
 from ..errors import InputError
-from .chain import Chain, Fixed, Joint, Spring, rotation, translation
+from .chain import Chain, Composite, Fixed, Joint, Spring, rotation, translation
 from .jacobian import chain_jacobian
 from .stiffness import chain_stiffness
 
 logger = logging.getLogger(__name__)
 
+#: Parallelogram models: the two-chain model of eqs. 15–16, eq. 17 literally, the exact closed form.
 MODELS = ("numeric", "analytic", "closed-form")
+#: Default model of the manipulators (:mod:`.manipulators`) and of :func:`parallelogram_stiffness`.
+DEFAULT_MODEL = "numeric"
+#: Default model of a ``type = "parallelogram"`` element described as data (:mod:`.describe`).
+DEFAULT_ELEMENT_MODEL = "analytic"
+#: Frames of a parallelogram stiffness.
 FRAMES = ("bar", "base")
 _KEPT = [0, 1, 3, 5]   # ux, uy, rx, rz: what the two revolutes about y leave to the bar
+
+
+def check_model(model, *, field: str | None = None) -> str:
+    """``model`` if it is one of :data:`MODELS`, else :class:`InputError` naming the choices."""
+    if model not in MODELS:
+        raise InputError(f"parallelogram = {model!r}: must be one of {list(MODELS)}", field=field)
+    return model
 
 
 def _check(bar_compliance, length, width, q):
@@ -72,11 +88,8 @@ def _check(bar_compliance, length, width, q):
 
 
 def _rot_blocks(q: np.ndarray) -> np.ndarray:
-    """(P, 6, 6) blkdiag(R_y(q), R_y(q))."""
-    R = rotation("y", q)[:, :3, :3]
-    B = np.zeros((q.size, 6, 6))
-    B[:, :3, :3] = B[:, 3:, 3:] = R
-    return B
+    """(P, 6, 6) blkdiag(R_y(q), R_y(q)): the adjoint of a pure rotation."""
+    return adjoint(rotation_matrix("y", q), np.zeros(3))
 
 
 def to_frame(K_bar: np.ndarray, q, frame: str) -> np.ndarray:
@@ -125,21 +138,55 @@ def analytic_stiffness(bar_compliance, length, width, q) -> np.ndarray:
     return 2.0 * out
 
 
-def closed_form_stiffness(bar_compliance, length, width, q) -> np.ndarray:
-    """Exact closed form for any bar compliance (see module docstring); BAR frame, (P, 6, 6)."""
-    C, L, d, q = _check(bar_compliance, length, width, q)
+def _closed_form_terms(bar_compliance, width):
+    """Constant parts of the closed form: ``K(q) = 2 [K_b + sin²q·Kss + sin q cos q·Ksc + cos²q·Kcc]``.
+
+    ``K_b`` is the bar stiffness with uz, ry released (``inv(C[kept, kept])`` on the kept
+    components).  With ``r = d/2 (-sin q, 0, cos q)``, ``X = skew(r) = sin q Xs + cos q Xc`` is linear
+    in ``(sin q, cos q)``, so ``Xᵀ K_vv X`` is a quadratic form in them with constant symmetric 3×3
+    coefficients (computed once per call; no per-posture work but one small product).
+    Returns ``M`` (4, 6, 6) with ``K(q) = Σ_k w_k(q) M_k``, ``w = [1, s², sc, c²]``.
+    """
+    C = np.asarray(bar_compliance, dtype=float)
+    C = 0.5 * (C + C.T)
+    half = 0.5 * float(width)
     Kb = np.zeros((6, 6))
     Kb[np.ix_(_KEPT, _KEPT)] = np.linalg.inv(C[np.ix_(_KEPT, _KEPT)])
-    out = np.zeros((q.size, 6, 6))
-    for p, qq in enumerate(q):
-        r = 0.5 * d * np.array([-np.sin(qq), 0.0, np.cos(qq)])
-        X = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
-        out[p] = Kb
-        out[p, 3:, 3:] += X.T @ Kb[:3, :3] @ X
-    return 2.0 * out
+    Kb = 0.5 * (Kb + Kb.T)
+    Kvv = Kb[:3, :3]
+    Xs, Xc = skew([-half, 0.0, 0.0]), skew([0.0, 0.0, half])
+    Ksc = Xs.T @ Kvv @ Xc
+    M = np.zeros((4, 6, 6))
+    M[0] = 2.0 * Kb
+    for i, T in enumerate((Xs.T @ Kvv @ Xs, Ksc + Ksc.T, Xc.T @ Kvv @ Xc)):
+        M[1 + i, 3:, 3:] = (T + T.T)                   # 2 · sym(T)
+    return M
 
 
-def parallelogram_stiffness(bar_compliance, length, width, q, *, model: str = "numeric",
+def closed_form_stiffness(bar_compliance, length, width, q) -> np.ndarray:
+    """Exact closed form for any bar compliance (see module docstring); BAR frame, (P, 6, 6).
+
+    ``K = 2 [[Kvv, Kvω], [Kωv, Kωω + skew(r)ᵀ Kvv skew(r)]]``, symmetric by construction (every term
+    is a symmetric constant times a scalar of q)."""
+    C, L, d, q = _check(bar_compliance, length, width, q)
+    return closed_form(C, d, q)
+
+
+def closed_form(C, width, q) -> np.ndarray:
+    """:func:`closed_form_stiffness` without the input checks (for the fast engines), (P, 6, 6)."""
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    M = _closed_form_terms(C, width)
+    s, c = np.sin(q), np.cos(q)
+    W = np.empty((q.size, 4))
+    W[:, 0] = 1.0
+    W[:, 1] = s * s
+    W[:, 2] = s * c
+    W[:, 3] = c * c
+    # c_einsum, not matmul: a BLAS gemm would wake BLAS threads that spin against the kernel's own
+    return np.einsum("pk,kj->pj", W, M.reshape(4, 36)).reshape(q.size, 6, 6)
+
+
+def parallelogram_stiffness(bar_compliance, length, width, q, *, model: str = DEFAULT_MODEL,
                             frame: str = "bar") -> np.ndarray:
     """6×6 stiffness of a parallelogram at its far-end centre (rank 5), (P, 6, 6).
 
@@ -180,7 +227,7 @@ def parallelogram_stiffness(bar_compliance, length, width, q, *, model: str = "n
     return to_frame(fn(bar_compliance, length, width, qa), qa, frame)
 
 
-def parallelogram_elements(bar_compliance, length, width, q, *, model: str = "analytic",
+def parallelogram_elements(bar_compliance, length, width, q, *, model: str = DEFAULT_ELEMENT_MODEL,
                            name: str = "plg") -> tuple:
     """Chain elements of a parallelogram leg: eq. 14 with the spring in the frame where eq. 17 holds.
 
@@ -196,3 +243,49 @@ def parallelogram_elements(bar_compliance, length, width, q, *, model: str = "an
     return (Fixed(rotation("y", sq) @ translation(float(length), 0, 0), name=f"{name}_bar"),
             Spring(stiffness=K if qa.size > 1 else K[0], name=name),
             Fixed(rotation("y", -sq), name=f"{name}_back"))
+
+
+@dataclass(frozen=True, eq=False)
+class Parallelogram(Composite):
+    """A parallelogram leg as ONE chain element, described by its data (eq. 14).
+
+    The engine that evaluates the chain realises it (:func:`realise`): the robust VJM core with
+    :func:`parallelogram_elements` (the default), the fast engines of the workspace maps with their
+    closed-form springs.  Parameters as :func:`parallelogram_stiffness`; ``model`` one of :data:`MODELS`.
+    """
+
+    bar_compliance: Any
+    length: float
+    width: float
+    q: Any
+    model: str = DEFAULT_MODEL
+    name: str = "plg"
+
+    def __post_init__(self):
+        check_model(self.model, field="parallelogram")
+        object.__setattr__(self, "q", np.asarray(self.q, dtype=float))
+
+    @property
+    def batch(self) -> int:
+        return int(self.q.shape[0]) if self.q.ndim == 1 else 1
+
+    def elements(self, build=parallelogram_elements) -> tuple:
+        """The chain elements standing for this parallelogram, by ``build`` (an engine's realisation)."""
+        return build(self.bar_compliance, self.length, self.width, self.q, model=self.model, name=self.name)
+
+
+def realise(chain: Chain, build=parallelogram_elements) -> Chain:
+    """``chain`` with every :class:`Parallelogram` replaced by ``build``'s elements (default: the VJM core's).
+
+    >>> from linkfea.assemble.chain import Joint
+    >>> C = np.diag([1e-4, 2e-3, 3e-3, 1e-6, 2e-7, 3e-7])
+    >>> ch = realise(Chain((Joint("revolute", "z", 0.1), Parallelogram(C, 300.0, 80.0, 0.2))))
+    >>> [type(e).__name__ for e in ch.elements], ch.realised
+    (['Joint', 'Fixed', 'Spring', 'Fixed'], True)
+    """
+    if chain.realised:
+        return chain
+    els: list = []
+    for e in chain.elements:
+        els.extend(e.elements(build) if isinstance(e, Parallelogram) else (e,))
+    return Chain(tuple(els), name=chain.name)

@@ -6,18 +6,19 @@ whole batches with elementwise numpy operations instead (the Python loop is over
 n² entries, not over the postures), which is several times faster for P ≳ 1000.
 
 :func:`spd_inverse`
-    Cholesky factorisation and inverse of symmetric positive definite matrices, with the
-    pivots returned so that the caller can tell a (numerically) singular matrix.
+    THE inverse of symmetric positive definite matrices of the VJM code (the robust chain
+    stiffness and the numpy engine): Cholesky factorisation, with two regularity measures
+    returned so that the caller can tell a (numerically) singular matrix.  The compiled engine
+    has the same algorithm hand-written for numba (tested equal to this one).
 :func:`sym3_eigvals`
-    Closed-form (trigonometric) eigenvalues of symmetric 3×3 matrices.
-:func:`power_extremes`
-    Largest eigenvalue and its eigenvector of SPD matrices by power iteration.
+    Closed-form (trigonometric) eigenvalues of symmetric 3×3 matrices (the numpy engine's
+    principal compliances; tested equal to :func:`linkfea.conventions.principal_compliances`).
 
 (A vectorised cyclic Jacobi eigen-solver was tried and was slower than LAPACK's eigh.)
 
 >>> import numpy as np
 >>> A = np.array([[[4.0, 1, 0], [1, 3, 0], [0, 0, 1]]])
->>> inv, ratio = spd_inverse(A)
+>>> inv, ratio, det = spd_inverse(A)
 >>> bool(np.allclose(inv[0] @ A[0], np.eye(3)))
 True
 >>> bool(np.allclose(sym3_eigvals(A), np.linalg.eigvalsh(A)))
@@ -35,9 +36,13 @@ def spd_inverse(M: np.ndarray):
     Returns
     -------
     inv : (P, n, n)
-        ``M⁻¹`` (garbage where ``ok`` is False).
+        ``M⁻¹`` (garbage where a measure is 0).
     pivot_ratio : (P,)
         ``(min_i L_ii / max_i L_ii)²`` — ~ 1/cond; 0 where the factorisation broke down.
+    scaled_det : (P,)
+        ``det(D M D)`` with ``D = diag(M)^(-1/2)`` (Jacobi scaling: units drop out), in (0, 1] for SPD
+        input, small when ill-conditioned; 0 where the factorisation broke down.  Cholesky needs no
+        equilibration (van der Sluis), so this is ``Π L_ii² / Π M_ii`` of the unscaled factor.
     """
     M = np.asarray(M, dtype=float)
     P, n, _ = M.shape
@@ -78,7 +83,10 @@ def spd_inverse(M: np.ndarray):
             out[j, k] = s
             out[k, j] = s
     ratio = np.where(bad, 0.0, (d.min(axis=0) / np.where(bad, 1.0, d.max(axis=0))) ** 2)
-    return np.moveaxis(out, -1, 0), ratio
+    dg = np.stack([A[j, j] for j in range(n)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        det = np.where(bad, 0.0, np.prod(d * d / np.where(dg > 0, dg, np.inf), axis=0))
+    return np.moveaxis(out, -1, 0), ratio, np.where(np.isfinite(det), det, 0.0)
 
 
 def sym3_eigvals(A: np.ndarray) -> np.ndarray:
@@ -102,21 +110,3 @@ def sym3_eigvals(A: np.ndarray) -> np.ndarray:
     e1 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
     e2 = 3.0 * q - e1 - e3
     return np.sort(np.stack([e1, e2, e3], axis=1), axis=1)
-
-
-def power_extremes(M: np.ndarray, *, iterations: int = 40):
-    """Largest eigenvalue (Rayleigh quotient) and unit eigenvector of SPD matrices (P, n, n).
-
-    The eigenvalue estimate converges as ``(λ2/λ1)^(2k)``; when λ1 ≈ λ2 the vector is any
-    vector of that near-degenerate pair (the estimate of λ1 is still accurate).
-    """
-    M = np.asarray(M, dtype=float)
-    P, n, _ = M.shape
-    v = np.ones((P, n, 1)) / np.sqrt(n) + 1e-3 * np.arange(1, n + 1)[None, :, None]
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    for _ in range(iterations):
-        v = M @ v
-        nv = np.linalg.norm(v, axis=1, keepdims=True)
-        v /= np.where(nv > 0, nv, 1.0)
-    lam = (np.swapaxes(v, 1, 2) @ M @ v)[:, 0, 0]
-    return lam, v[:, :, 0]

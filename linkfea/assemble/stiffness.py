@@ -226,7 +226,7 @@ def _chain_stiffness_block(jac: ChainJacobian, sl: slice, rtol: float, method: s
         Pi = np.eye(6) - QQ
         alpha = np.trace(Ss, axis1=1, axis2=2) / 6.0
         M = Pi @ Ss @ Pi + alpha[:, None, None] * QQ
-        Minv, piv = spd_inverse(M)
+        Minv, piv, _ = spd_inverse(M)
         if np.all(piv > 1e-14):
             # M⁻¹ = U (UᵀS_sU)⁻¹ Uᵀ + QQᵀ/α (block-diagonal in the basis [U, Q])
             Ks = Minv - QQ / alpha[:, None, None]
@@ -251,24 +251,64 @@ def _chain_stiffness_block(jac: ChainJacobian, sl: slice, rtol: float, method: s
 
 @dataclass(frozen=True, eq=False)
 class ChainResponse:
-    """The designer's information after eq. 9, per chain.
+    """One chain under a platform twist: the designer's information after eq. 9.
+
+    Batched over P postures (leading axis), or one posture (:meth:`at`, no leading axis).
 
     Attributes
     ----------
+    name : str
+        The chain's name.
     wrench : (P, 6)
-        Wrench the chain carries at the end point, ``f_i = K_i δt`` (N, N·mm).
+        Wrench the chain carries at the end point, ``f_i = K_i δt`` (world; N, N·mm).
     dtheta : (P, n_theta)
-        Virtual-spring deflections ``K_θ⁻¹ J_θᵀ f`` (local frames; mm, rad).
+        Virtual-spring deflections ``K_θ⁻¹ J_θᵀ f`` (local frames; mm, rad), labelled ``theta_labels``.
     dq : (P, n_q)
-        Passive-joint motions solving ``J_q δq = δt − J_θ δθ`` (minimum norm if not unique).
-    residual : (P,)
+        Passive-joint motions solving ``J_q δq = δt − J_θ δθ`` (minimum norm if not unique), labelled
+        ``q_labels``.
+    theta_labels, q_labels, theta_units, q_units : tuple of str
+        As :class:`~.jacobian.ChainJacobian`.
+    rank_q : (P,) int
+        Rank of the chain's J_q.
+    residual : (P,) or None
         ``|J_θ δθ + J_q δq − δt|`` (mm-scaled): ~0 when ``δt`` is compatible with the chain.
     """
 
+    name: str
     wrench: np.ndarray
     dtheta: np.ndarray
     dq: np.ndarray
-    residual: np.ndarray
+    theta_labels: tuple
+    q_labels: tuple
+    theta_units: tuple
+    q_units: tuple
+    rank_q: np.ndarray
+    residual: np.ndarray | None = None
+
+    def at(self, p: int) -> "ChainResponse":
+        """The response at posture ``p`` (arrays without the leading axis)."""
+        return ChainResponse(self.name, np.asarray(self.wrench[p], float), np.asarray(self.dtheta[p], float),
+                             np.asarray(self.dq[p], float), self.theta_labels, self.q_labels, self.theta_units,
+                             self.q_units, int(np.asarray(self.rank_q)[p]),
+                             None if self.residual is None else float(self.residual[p]))
+
+    @property
+    def spring_deflections(self) -> dict[str, tuple]:
+        """``{label: (value, unit)}`` of the virtual springs (one posture: see :meth:`at`)."""
+        return {lab: (float(v), u) for lab, v, u in zip(self.theta_labels, self.dtheta, self.theta_units)}
+
+    @property
+    def passive_motions(self) -> dict[str, tuple]:
+        """``{label: (value, unit)}`` of the passive coordinates (one posture: see :meth:`at`)."""
+        return {lab: (float(v), u) for lab, v, u in zip(self.q_labels, self.dq, self.q_units)}
+
+    @classmethod
+    def from_labelled(cls, name: str, wrench, spring_deflections, passive_motions, rank_q: int) -> "ChainResponse":
+        """One posture's response from ``{label: (value, unit)}`` tables (the inverse of the two properties)."""
+        sd, pm = dict(spring_deflections), dict(passive_motions)
+        return cls(name, np.asarray(wrench, float), np.array([v for v, _ in sd.values()], float),
+                   np.array([v for v, _ in pm.values()], float), tuple(sd), tuple(pm),
+                   tuple(u for _, u in sd.values()), tuple(u for _, u in pm.values()), int(rank_q))
 
 
 def chain_response(jac: ChainJacobian, cs: ChainStiffness, twist) -> ChainResponse:
@@ -285,7 +325,9 @@ def chain_response(jac: ChainJacobian, cs: ChainStiffness, twist) -> ChainRespon
         rest = rest - np.einsum("pij,pj->pi", jac.J_q, dq)
     else:
         dq = np.zeros((jac.batch, 0))
-    return ChainResponse(wrench=f, dtheta=dth, dq=dq, residual=np.linalg.norm(rest, axis=1))
+    return ChainResponse(name=jac.name, wrench=f, dtheta=dth, dq=dq, theta_labels=jac.theta_labels,
+                         q_labels=jac.q_labels, theta_units=jac.theta_units, q_units=jac.q_units,
+                         rank_q=cs.rank_q, residual=np.linalg.norm(rest, axis=1))
 
 
 def manipulator_response(jacobians: Sequence[ChainJacobian], chains: Sequence[ChainStiffness],
@@ -429,38 +471,6 @@ def manipulator_stiffness(chains: Sequence[ChainStiffness], *, rank_rtol: float 
 # ---------------------------------------------------------------------------------------------
 # outputs
 # ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class PrincipalCompliances:
-    """Eigen-decomposition of the 3×3 blocks of C_m, largest first.
-
-    Attributes
-    ----------
-    translational : (P, 3)  mm/N
-    translational_directions : (P, 3, 3)  unit vectors as columns
-    rotational : (P, 3)  rad/(N·mm)
-    rotational_directions : (P, 3, 3)
-    """
-
-    translational: np.ndarray
-    translational_directions: np.ndarray
-    rotational: np.ndarray
-    rotational_directions: np.ndarray
-
-
-def principal_compliances(C) -> PrincipalCompliances:
-    """Principal translational and rotational compliances of C (P, 6, 6) or (6, 6).
-
-    >>> pc = principal_compliances(np.diag([1.0, 3, 2, 4, 6, 5]))
-    >>> pc.translational.tolist(), pc.rotational.tolist()
-    ([[3.0, 2.0, 1.0]], [[6.0, 5.0, 4.0]])
-    """
-    C = np.asarray(C, dtype=float)
-    C = C[None] if C.ndim == 2 else C
-    lt, vt = np.linalg.eigh(_sym(C[:, :3, :3]))
-    lr, vr = np.linalg.eigh(_sym(C[:, 3:, 3:]))
-    return PrincipalCompliances(lt[:, ::-1], vt[:, :, ::-1], lr[:, ::-1], vr[:, :, ::-1])
-
-
 def deflection(C, wrench) -> np.ndarray:
     """Platform twist ``C w`` (P, 6) for a wrench (6,) or (P, 6) (N, N·mm) -> (mm, rad)."""
     C = np.asarray(C, dtype=float)

@@ -7,8 +7,8 @@ loops over postures (one at a time through the same code) — the reference the
 benchmark compares against.
 
 :func:`evaluate_fast` is the path of the maps: K_m, C_m and principal compliances only, through a
-closed-form kernel (``engine="numba"``: compiled, :mod:`._jitkernel`; ``"numpy"``: :mod:`._fastkernel`),
-falling back to :func:`evaluate` posture by posture where the kernel is not safely regular.  Measured
+closed-form engine (:mod:`._engines`: ``"numba"`` compiled, ``"numpy"`` batched numpy; one record, chosen
+by :func:`._engines.select`), falling back to :func:`evaluate` posture by posture where the kernel is not safely regular.  Measured
 by ``benchmarks/bench_workspace.py`` on the shared 2-core machine (100 k postures of the 200 mm cube,
 wall clock, load average ~1 from other jobs): numba 131-236 k postures/s (3-PUU 180-236 k, Orthoglide
 138-151 k numeric / 146-195 k eq. 17, Delta 131-142 k; 78-128 k per CPU second), numpy 30-57 k/s on
@@ -18,7 +18,8 @@ load of 3-4 the numba figure drops to about half (one core left).
 Maps: :func:`diagonal_map` (along ``t·(1, 1, 1)``) and :func:`slice_map` (a plane
 ``axis = value``) return :class:`WorkspaceMap` arrays of principal compliances
 ready to plot (:func:`plot_map` draws a quick matplotlib figure); grid points
-outside the workspace are reported in ``reachable`` and hold NaN in the maps.
+outside the workspace are flagged in ``valid`` and hold NaN in the maps.  The study
+results (:mod:`linkfea.pipeline`) hold the same record.
 
 >>> from linkfea.assemble.manipulators import Orthoglide
 >>> res = evaluate(Orthoglide.example(), [[0.0, 0.0, 0.0]])
@@ -36,39 +37,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..conventions import PrincipalCompliances, principal_compliances
 from ..errors import InputError
-from . import _fastkernel as _fk
+from . import _engines
 from .jacobian import chain_jacobian
-from .stiffness import (COND_WARN, RANK_RTOL, ManipulatorStiffness, PrincipalCompliances, chain_response,
-                        chain_stiffness, deflection, manipulator_stiffness, principal_compliances)
+from .parallelogram import realise
+from .stiffness import (COND_WARN, RANK_RTOL, ManipulatorStiffness, chain_response, chain_stiffness, deflection,
+                        manipulator_stiffness)
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True, eq=False)
-class ChainDetails:
-    """The designer's information of one chain under the applied wrench (after eq. 9).
-
-    Attributes
-    ----------
-    name : str
-    wrench : (P, 6)
-        Wrench the chain carries at the platform point (world; N, N·mm).
-    dtheta : (P, n_theta)
-        Virtual-spring deflections, in the springs' local frames (mm, rad), labelled ``theta_labels``.
-    dq : (P, n_q)
-        Passive-joint motions (rad, or mm along a free parallelogram direction), labelled ``q_labels``.
-    rank_q : (P,)
-        Rank of the chain's J_q.
-    """
-
-    name: str
-    wrench: np.ndarray
-    dtheta: np.ndarray
-    dq: np.ndarray
-    theta_labels: tuple
-    q_labels: tuple
-    rank_q: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,14 +60,15 @@ class PostureResults:
         ``K``, ``C`` (P, 6, 6), rank, condition number, soft direction, ... (see
         :class:`linkfea.assemble.stiffness.ManipulatorStiffness`).
     principal : PrincipalCompliances
-        Principal translational (mm/N) and rotational (rad/(N·mm)) compliances, largest first,
-        with their directions.
+        Principal translational (mm/N) and rotational (rad/(N·mm)) compliances, ascending, with their
+        directions (:func:`linkfea.conventions.principal_compliances`).
     wrench : (6,) or None
         The applied wrench (N, N·mm).
     deflection : (P, 6) or None
         Platform twist under ``wrench`` (mm, rad).
-    chains : tuple of ChainDetails
-        Per chain under ``wrench`` (empty when no wrench is given).
+    chains : tuple of ChainResponse
+        Per chain under ``wrench`` (:class:`linkfea.assemble.stiffness.ChainResponse`; empty when no
+        wrench is given).
     actuated, passive : (P, 3), (P, 3, k)
         Rigid inverse kinematics.
     """
@@ -152,7 +130,7 @@ def evaluate(machine, points, *, wrench=None, rank_rtol: float = RANK_RTOL,
     """
     w = _check_wrench(wrench)
     ik = machine.inverse_kinematics(points)
-    chains = machine.chains_from_ik(ik)
+    chains = [realise(c) for c in machine.chains_from_ik(ik)]
     jacs = [chain_jacobian(c) for c in chains]
     css = [chain_stiffness(j, rtol=rank_rtol) for j in jacs]
     ms = manipulator_stiffness(css, rank_rtol=rank_rtol, cond_warn=cond_warn)
@@ -160,12 +138,7 @@ def evaluate(machine, points, *, wrench=None, rank_rtol: float = RANK_RTOL,
     details, dfl = (), None
     if w is not None:
         dfl = deflection(ms.C, w)
-        out = []
-        for j, cs in zip(jacs, css):
-            r = chain_response(j, cs, dfl)
-            out.append(ChainDetails(name=j.name, wrench=r.wrench, dtheta=r.dtheta, dq=r.dq,
-                                    theta_labels=j.theta_labels, q_labels=j.q_labels, rank_q=cs.rank_q))
-        details = tuple(out)
+        details = tuple(chain_response(j, cs, dfl) for j, cs in zip(jacs, css))
     return PostureResults(points=ik.points, stiffness=ms, principal=pc, wrench=w, deflection=dfl,
                           chains=details, actuated=ik.actuated, passive=ik.passive)
 
@@ -187,7 +160,7 @@ class FastResults:
     robust : (P,) bool
         Postures re-evaluated on the rank-aware path (singular, near-singular or not safely regular).
     translational, rotational : (P, 3)
-        Principal compliances, largest first (mm/N, rad/(N·mm)).
+        Principal compliances, ascending (mm/N, rad/(N·mm)).
     translational_directions, rotational_directions : (P, 3, 3) or None
         Unit eigenvectors as columns (only with ``directions=True``).
     """
@@ -204,41 +177,8 @@ class FastResults:
     rotational_directions: np.ndarray | None
 
 
-#: Engines of :func:`evaluate_fast`.
-ENGINES = ("auto", "numba", "numpy")
-
-
-def _fast_chunk(machine, pts, cond_warn, engine):
-    ik = machine.inverse_kinematics(pts)
-    if engine == "numba":
-        from . import _jitkernel
-        chains = machine.chains_from_ik(ik, fast="jit")
-        return _jitkernel.manipulator_KC(chains, len(pts), cond_max=cond_warn, det_min=_fk.DET_MIN)
-    chains = machine.chains_from_ik(ik, fast=True)
-    K, C, cond, ok = _fk.manipulator_KC(chains, len(pts), cond_max=cond_warn)
-    return K, C, cond, ok, None, None
-
-
-#: Default postures per kernel call of :func:`evaluate_fast`, per engine (measured by
-#: ``benchmarks/bench_workspace.py``: numba 8192 -> 32768 gains ~30 % on the Delta and the Orthoglide).
-CHUNK = {"numba": 32768, "numpy": 8192}
-
-#: ``engine="auto"`` uses numba from this many postures on (its first call compiles for ~30-60 s,
-#: afterwards the compiled kernel is loaded from numba's on-disk cache in about a second).
-AUTO_NUMBA_MIN = 20_000
-
-
-def _engine(engine: str, P: int) -> str:
-    if engine not in ENGINES:
-        raise InputError(f"engine = {engine!r}: must be one of {list(ENGINES)}", field="engine")
-    if engine == "numpy" or (engine == "auto" and P < AUTO_NUMBA_MIN):
-        return "numpy"
-    from . import _jitkernel
-    if _jitkernel.AVAILABLE:
-        return "numba"
-    if engine == "numba":
-        raise InputError("engine = 'numba' but numba is not installed (pip install numba)", field="engine")
-    return "numpy"
+#: Engines of :func:`evaluate_fast` (:mod:`._engines`).
+ENGINES = _engines.ENGINES
 
 
 def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float = RANK_RTOL,
@@ -248,58 +188,43 @@ def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float
 
     Same quantities as :func:`evaluate` (equal to rounding, see ``tests/test_workspace.py``) without the
     per-chain details.  Chunks of ``chunk`` postures go through a closed-form kernel: ``engine="numba"``
-    (:mod:`linkfea.assemble._jitkernel`, compiled, parallel over postures on all cores; chosen by
-    ``"auto"`` when numba is installed and there are at least :data:`AUTO_NUMBA_MIN` postures — its first
+    (:mod:`linkfea.assemble._engines.numba_kernel`, compiled, parallel over postures on all cores; chosen by
+    ``"auto"`` when numba is installed and there are at least ``AUTO_NUMBA_MIN`` postures — its first
     call compiles for ~30-60 s, then it is cached on disk) or ``"numpy"``
-    (:mod:`linkfea.assemble._fastkernel`: batched matmuls and closed-form small inverses instead of
+    (:mod:`linkfea.assemble._engines.numpy_kernel`: batched matmuls and closed-form small inverses instead of
     LAPACK calls per tiny matrix, on ``threads`` threads, default 1).  Postures where the kernel is not
     safely regular are re-evaluated by :func:`evaluate` (rank-aware, with its warnings).  ``chunk``: postures
-    per kernel call, default :data:`CHUNK` of the engine (larger chunks amortise the compiled kernel's
+    per kernel call, default ``CHUNK`` of the engine (:mod:`._engines`) (larger chunks amortise the compiled kernel's
     thread start-up; the numpy engine's temporaries stay in cache with smaller ones).  Raises
     :class:`~linkfea.errors.KinematicsError` for postures outside the workspace (filter with
     ``machine.reachable`` first).
     """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     P = len(pts)
-    eng = _engine(engine, P)
-    chunk = CHUNK[eng] if chunk is None else max(1, int(chunk))
-    if threads is None:
-        threads = 1
-    threads = max(1, min(int(threads), os.cpu_count() or 1))
+    eng = _engines.select(engine, P)
+    chunk = _engines.CHUNK[eng.NAME] if chunk is None else max(1, int(chunk))
+    threads = max(1, min(int(threads or 1), os.cpu_count() or 1))
     bounds = [(a, min(a + chunk, P)) for a in range(0, P, chunk)]
-    if eng == "numpy" and threads > 1 and len(bounds) > 1:
+
+    def run(b):
+        return _engines.evaluate_chunk(eng, machine, pts[b[0]:b[1]], cond_max=cond_warn)
+
+    if eng.NAME == "numpy" and threads > 1 and len(bounds) > 1:
         with ThreadPoolExecutor(max_workers=threads) as ex:
-            parts = list(ex.map(lambda b: _fast_chunk(machine, pts[b[0]:b[1]], cond_warn, eng), bounds))
+            res = _engines.concatenate(list(ex.map(run, bounds)))
     else:
-        parts = [_fast_chunk(machine, pts[a:b], cond_warn, eng) for a, b in bounds]
-    if not parts:
-        z = np.zeros((0, 6, 6))
-        return FastResults(pts, z, z.copy(), np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, 3)),
-                           np.zeros((0, 3)), None, None)
-    K = np.concatenate([p[0] for p in parts])
-    C = np.concatenate([p[1] for p in parts])
-    cond = np.concatenate([p[2] for p in parts])
-    ok = np.concatenate([p[3] for p in parts])
-    if parts[0][4] is not None:
-        tr = np.concatenate([p[4] for p in parts])
-        ro = np.concatenate([p[5] for p in parts])
-    else:
-        tr = _fk.eigvalsh3(C[:, :3, :3])
-        ro = _fk.eigvalsh3(C[:, 3:, 3:])
-    rank = np.full(P, 6)
-    bad = ~ok
+        res = _engines.concatenate([run(b) for b in bounds])
+    bad = ~res.ok
     if np.any(bad):
         logger.info("fast path: %d of %d postures re-evaluated on the rank-aware path", int(bad.sum()), P)
-        res = evaluate(machine, pts[bad], rank_rtol=rank_rtol, cond_warn=cond_warn)
-        K[bad], C[bad] = res.K, res.C
-        cond[bad], rank[bad] = res.stiffness.cond, res.stiffness.rank
-        tr[bad], ro[bad] = res.principal.translational, res.principal.rotational
-    trd = rod = None
+        rob = evaluate(machine, pts[bad], rank_rtol=rank_rtol, cond_warn=cond_warn)
+        res = res.patched(bad, _engines.from_robust(rob.stiffness, rob.principal))
+    tr, ro, trd, rod = res.translational, res.rotational, None, None
     if directions:
-        pc = principal_compliances(C)
+        pc = principal_compliances(res.C)
         tr, ro, trd, rod = pc.translational, pc.rotational, pc.translational_directions, pc.rotational_directions
-    return FastResults(points=pts, K=K, C=C, condition=cond, rank=rank, robust=bad, translational=tr,
-                       rotational=ro, translational_directions=trd, rotational_directions=rod)
+    return FastResults(points=pts, K=res.K, C=res.C, condition=res.condition, rank=res.rank, robust=bad,
+                       translational=tr, rotational=ro, translational_directions=trd, rotational_directions=rod)
 
 
 def evaluate_per_posture(machine, points, **kw) -> list[PostureResults]:
@@ -313,65 +238,80 @@ def evaluate_per_posture(machine, points, **kw) -> list[PostureResults]:
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class WorkspaceMap:
-    """Principal compliances over a set of postures arranged as a line or a grid.
+    """Principal compliances over a set of postures arranged as a line or a grid (flat arrays over n points).
 
     Attributes
     ----------
     kind : str
         ``"diagonal"`` or ``"slice"``.
-    coordinates : tuple of arrays
-        ``(t,)`` for the diagonal (points ``t·(1,1,1)`` about ``origin``), ``(u, v)`` for a slice
-        (the two in-plane coordinates, mm), with ``axes`` naming them.
-    axes : tuple of str
-    points : shape + (3,)
+    points : (n, 3)
         World points, mm.
-    reachable : shape bool
-        False where the inverse kinematics has no solution (maps hold NaN there).
-    translational, rotational : shape + (3,)
-        Principal compliances, largest first (mm/N, rad/(N·mm)).
-    translational_directions, rotational_directions : shape + (3, 3)
-    condition : shape
+    translational, rotational : (n, 3)
+        Principal compliances, ascending (mm/N, rad/(N·mm)); NaN where the posture is outside the workspace.
+    valid : (n,) bool
+        False where the inverse kinematics has no solution.
+    coordinate : (n,) or None
+        Diagonal: ``t`` of each point ``origin + t·(1, 1, 1)``, mm.
+    u, v : (n,) or None
+        Slice: the two in-plane coordinates of each point (mm), ``axes`` naming them.
+    axis, value : str, float or None
+        Slice: the plane ``axis = value``.
+    shape : tuple or None
+        Slice: the grid's shape (``u.reshape(shape)``).
+    translational_directions, rotational_directions : (n, 3, 3) or None
+        Unit eigenvectors as columns (NaN outside the workspace).
+    condition : (n,) or None
         Scaled condition number of K_m (see :class:`FastResults`).
-    rank : shape
-        Rank of K_m (-1 where unreachable).
-    compliance : shape + (6, 6)
+    rank : (n,) or None
+        Rank of K_m (-1 outside the workspace).
+    compliance : (n, 6, 6) or None
         C_m.
     """
 
     kind: str
-    coordinates: tuple
-    axes: tuple
     points: np.ndarray
-    reachable: np.ndarray
     translational: np.ndarray
     rotational: np.ndarray
-    translational_directions: np.ndarray
-    rotational_directions: np.ndarray
-    condition: np.ndarray
-    rank: np.ndarray
-    compliance: np.ndarray
+    valid: np.ndarray
+    coordinate: np.ndarray | None = None
+    u: np.ndarray | None = None
+    v: np.ndarray | None = None
+    axis: str | None = None
+    value: float | None = None
+    shape: tuple | None = None
+    translational_directions: np.ndarray | None = None
+    rotational_directions: np.ndarray | None = None
+    condition: np.ndarray | None = None
+    rank: np.ndarray | None = None
+    compliance: np.ndarray | None = None
+
+    @property
+    def axes(self) -> tuple:
+        """Names of the map's coordinates: ``("t",)`` or the slice's two in-plane axes."""
+        return ("t",) if self.kind == "diagonal" else _IN_PLANE[self.axis]
 
     def as_dict(self) -> dict:
         """JSON-ready (lists; NaN for unreachable points become ``None``)."""
         def clean(a):
+            if a is None:
+                return None
             a = np.asarray(a, dtype=float)
-            return np.where(np.isfinite(a), a, np.nan).tolist()
+            return [None if not np.isfinite(x) else x for x in a.ravel().tolist()] if a.ndim == 1 else \
+                [clean(r) for r in a]
 
-        def nn(x):
-            if isinstance(x, list):
-                return [nn(v) for v in x]
-            return None if (isinstance(x, float) and not np.isfinite(x)) else x
+        d = {"kind": self.kind, "axes": list(self.axes), "points": clean(self.points),
+             "valid": np.asarray(self.valid, bool).tolist(), "translational": clean(self.translational),
+             "rotational": clean(self.rotational), "condition": clean(self.condition),
+             "rank": None if self.rank is None else np.asarray(self.rank).tolist()}
+        if self.kind == "diagonal":
+            d["coordinate"] = clean(self.coordinate)
+        else:
+            d.update(axis=self.axis, value=self.value, u=clean(self.u), v=clean(self.v), shape=list(self.shape))
+        return d
 
-        return {"kind": self.kind, "axes": list(self.axes),
-                "coordinates": [np.asarray(c).tolist() for c in self.coordinates],
-                "points": nn(clean(self.points)), "reachable": self.reachable.tolist(),
-                "translational": nn(clean(self.translational)), "rotational": nn(clean(self.rotational)),
-                "condition": nn(clean(self.condition)), "rank": self.rank.tolist()}
 
-
-def _map(machine, kind, coords, axes, points, **kw) -> WorkspaceMap:
-    shape = points.shape[:-1]
-    flat = points.reshape(-1, 3)
+def _map(machine, flat, **kw) -> dict:
+    """The map's value arrays over the points ``flat`` (n, 3) (NaN / -1 outside the workspace)."""
     ok = machine.reachable(flat)
     n = flat.shape[0]
     tr = np.full((n, 3), np.nan)
@@ -387,12 +327,9 @@ def _map(machine, kind, coords, axes, points, **kw) -> WorkspaceMap:
         trd[ok], rod[ok] = res.translational_directions, res.rotational_directions
         cond[ok], rank[ok], C[ok] = res.condition, res.rank, res.C
     if not np.all(ok):
-        logger.info("%s map: %d of %d points outside the workspace", kind, int((~ok).sum()), n)
-    return WorkspaceMap(kind=kind, coordinates=coords, axes=axes, points=points, reachable=ok.reshape(shape),
-                        translational=tr.reshape(shape + (3,)), rotational=rot.reshape(shape + (3,)),
-                        translational_directions=trd.reshape(shape + (3, 3)),
-                        rotational_directions=rod.reshape(shape + (3, 3)), condition=cond.reshape(shape),
-                        rank=rank.reshape(shape), compliance=C.reshape(shape + (6, 6)))
+        logger.info("map: %d of %d points outside the workspace", int((~ok).sum()), n)
+    return dict(points=flat, translational=tr, rotational=rot, valid=ok, translational_directions=trd,
+                rotational_directions=rod, condition=cond, rank=rank, compliance=C)
 
 
 def _count(points, field) -> int:
@@ -411,7 +348,7 @@ def diagonal_map(machine, start: float, stop: float, points: int, *, origin=(0.0
     n = _count(points, "workspace.diagonal.points")
     t = np.linspace(float(start), float(stop), n)
     pts = np.asarray(origin, dtype=float) + t[:, None] * np.ones(3)
-    return _map(machine, "diagonal", (t,), ("t",), pts, **kw)
+    return WorkspaceMap("diagonal", coordinate=t, **_map(machine, pts, **kw))
 
 
 _IN_PLANE = {"x": ("y", "z"), "y": ("z", "x"), "z": ("x", "y")}
@@ -439,30 +376,31 @@ def slice_map(machine, axis: str, value: float, range_, points: int, **kw) -> Wo
     pts = np.zeros(U.shape + (3,))
     pts[..., "xyz".index(axis)] = float(value)
     pts[..., iu], pts[..., iv] = U, V
-    return _map(machine, "slice", (g, g), _IN_PLANE[axis], pts, **kw)
+    return WorkspaceMap("slice", u=U.ravel(), v=V.ravel(), axis=axis, value=float(value), shape=U.shape,
+                        **_map(machine, pts.reshape(-1, 3), **kw))
 
 
 def plot_map(wmap: WorkspaceMap, *, which: str = "translational", ax=None):
     """A quick matplotlib view of a map (largest principal compliance for a slice; all three along a
     diagonal).  Returns the matplotlib axes."""
-    import matplotlib
+    import matplotlib  # lazy: optional and heavy, only for plotting
     if ax is None:
         matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # lazy: as above
         _, ax = plt.subplots()
     vals = getattr(wmap, which)
     unit = "mm/N" if which == "translational" else "rad/(N·mm)"
     if wmap.kind == "diagonal":
         for k in range(3):
-            ax.plot(wmap.coordinates[0], vals[:, k], label=f"{which} {k + 1}")
+            ax.plot(wmap.coordinate, vals[:, k], label=f"{which} {k + 1}")
         ax.set_xlabel("t (mm), point t·(1,1,1)")
         ax.set_ylabel(f"compliance ({unit})")
         ax.legend()
     else:
-        u, v = wmap.coordinates
+        u, v = wmap.u.reshape(wmap.shape), wmap.v.reshape(wmap.shape)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            im = ax.pcolormesh(u, v, vals[..., 0].T, shading="auto")
+            im = ax.pcolormesh(u, v, vals[:, -1].reshape(wmap.shape), shading="auto")
         ax.figure.colorbar(im, ax=ax, label=f"largest {which} compliance ({unit})")
         ax.set_xlabel(f"{wmap.axes[0]} (mm)")
         ax.set_ylabel(f"{wmap.axes[1]} (mm)")

@@ -1,8 +1,8 @@
-"""Shared helpers of the manipulator modules: batched homogeneous transforms and input checks.
+"""Shared helpers of the manipulator modules: homogeneous matrices and input checks.
 
 All transforms are 4×4 homogeneous matrices; the batched ones have shape ``(P, 4, 4)``
-for ``P`` postures.  Rotations are active and right-handed:
-``rot("y", a) @ [1, 0, 0, 1] == [cos a, 0, -sin a, 1]``.
+for ``P`` postures.  Rotations come from :func:`linkfea.conventions.rotation_matrix`
+(active, right-handed).
 """
 
 from __future__ import annotations
@@ -12,24 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import InputError, KinematicsError
-
-_AXES = {"x": 0, "y": 1, "z": 2}
-
-
-def rot3(axis: str, angle) -> np.ndarray:
-    """Rotation matrices about a coordinate axis, shape ``angle.shape + (3, 3)``."""
-    a = np.asarray(angle, dtype=float)
-    c, s = np.cos(a), np.sin(a)
-    R = np.zeros(a.shape + (3, 3))
-    i = _AXES[axis]
-    j, k = (i + 1) % 3, (i + 2) % 3
-    R[..., i, i] = 1.0
-    R[..., j, j] = c
-    R[..., k, k] = c
-    R[..., j, k] = -s
-    R[..., k, j] = s
-    return R
-
 
 def homogeneous(R=None, p=None, *, batch: tuple = ()) -> np.ndarray:
     """Homogeneous matrix from a rotation ``R`` (``(..., 3, 3)``) and a translation ``p`` (``(..., 3)``), mm."""
@@ -47,24 +29,6 @@ def homogeneous(R=None, p=None, *, batch: tuple = ()) -> np.ndarray:
         T[..., :3, 3] = p
     T[..., 3, 3] = 1.0
     return T
-
-
-def rot(axis: str, angle) -> np.ndarray:
-    """Homogeneous rotation about a coordinate axis, batched over ``angle``."""
-    return homogeneous(rot3(axis, angle))
-
-
-def trans(p) -> np.ndarray:
-    """Homogeneous translation by ``p`` (``(..., 3)``, mm)."""
-    return homogeneous(None, p)
-
-
-def compose(*Ts) -> np.ndarray:
-    """Product ``T1 @ T2 @ ...`` with broadcasting over a leading posture axis."""
-    out = Ts[0]
-    for T in Ts[1:]:
-        out = np.matmul(out, T)
-    return out
 
 
 def check_points(points, name: str) -> np.ndarray:
@@ -193,20 +157,3 @@ class InverseKinematics:
     passive: np.ndarray
     passive_names: tuple
     leg_directions: np.ndarray
-
-
-def parallelogram_builder(fast=False):
-    """The function building a parallelogram leg's chain elements for a ``chains_from_ik(fast=...)`` mode.
-
-    ``False``: the VJM core's elements (:func:`linkfea.assemble.parallelogram.parallelogram_elements`);
-    ``True``/``"numpy"``: closed-form parallelogram springs for :mod:`linkfea.assemble._fastkernel`;
-    ``"jit"``: the same without the range compliance, for the compiled kernel.
-    """
-    from ..parallelogram import parallelogram_elements as core
-    from .._fastkernel import parallelogram_elements as closed_form
-
-    if fast == "jit":
-        def build(*a, **k):
-            return closed_form(*a, with_range=False, **k)
-        return build
-    return closed_form if fast else core

@@ -38,6 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...errors import InputError
+from ..chain import Fixed, Joint, Spring
+from ..parallelogram import realise
 from ._common import (InverseKinematics, check_compliance, check_placement, check_points, check_positive,
                       check_rotation, check_vector, fail_outside, homogeneous)
 
@@ -210,7 +212,6 @@ class OrthogonalMachine:
 
     def _head(self, i: int, rho: np.ndarray) -> tuple:
         """Base, actuator, foot and foot spring of chain ``i`` (shared by both machines)."""
-        from ..chain import Fixed, Joint, Spring
         return (
             Fixed(base_transform(i, self.placement, self.leg_length, self.foot_offset, self.tool_offset),
                   name="base"),
@@ -221,9 +222,10 @@ class OrthogonalMachine:
         )
 
     def chains(self, points) -> tuple:
-        """The three VJM chains (batched over the postures), ending at the platform point."""
-        ik = self.inverse_kinematics(points)
-        return self.chains_from_ik(ik)
+        """The three VJM chains (batched over the postures), ending at the platform point, realised for
+        the VJM core (:func:`linkfea.assemble.parallelogram.realise`)."""
+        return tuple(realise(c) for c in self.chains_from_ik(self.inverse_kinematics(points)))
 
-    def chains_from_ik(self, ik: InverseKinematics, *, fast: bool = False) -> tuple:  # pragma: no cover
+    def chains_from_ik(self, ik: InverseKinematics) -> tuple:  # pragma: no cover
+        """The chains at the IK's postures as described (a parallelogram as one element)."""
         raise NotImplementedError

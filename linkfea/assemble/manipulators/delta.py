@@ -37,14 +37,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...conventions import rotation_matrix
 from ...errors import InputError
-from ._common import (InverseKinematics, parallelogram_builder, check_compliance, check_placement, check_points, check_positive,
-                      fail_outside, homogeneous, rect_bar_compliance, rot3)
+from ..chain import Chain, Fixed, Joint, Spring
+from ..parallelogram import DEFAULT_MODEL, Parallelogram, check_model, realise
+from ._common import (InverseKinematics, check_compliance, check_placement, check_points, check_positive,
+                      fail_outside, homogeneous, rect_bar_compliance)
 
 logger = logging.getLogger(__name__)
 
-_RX_M90 = rot3("x", -np.pi / 2)
-_RX_P90 = rot3("x", np.pi / 2)
+_RX_M90 = rotation_matrix("x", -np.pi / 2)
+_RX_P90 = rotation_matrix("x", np.pi / 2)
 
 
 def reference_height(base_radius, arm_length, forearm_length, platform_radius, arm_angle) -> float:
@@ -94,7 +97,7 @@ class Delta:
     reference_arm_angle: float = np.pi / 6
     phi0: float = 0.0
     placement: np.ndarray = field(default_factory=lambda: np.eye(4))
-    parallelogram: str = "numeric"
+    parallelogram: str = DEFAULT_MODEL
 
     kind = "delta"
     n_chains = 3
@@ -108,10 +111,7 @@ class Delta:
         for name in ("base_radius", "arm_length", "forearm_length", "parallelogram_width", "platform_radius"):
             s(self, name, check_positive(getattr(self, name), f"{k}.geometry.{name}", "mm"))
         s(self, "placement", check_placement(self.placement, f"{k}.geometry.placement"))
-        from .orthoglide import PARALLELOGRAM_MODELS
-        if self.parallelogram not in PARALLELOGRAM_MODELS:
-            raise InputError(f"parallelogram = {self.parallelogram!r}: must be one of {list(PARALLELOGRAM_MODELS)}",
-                             field=f"{k}.parallelogram")
+        check_model(self.parallelogram, field=f"{k}.parallelogram")
         if self.base_height is None:
             bx = self.base_radius + self.arm_length * np.cos(self.reference_arm_angle) - self.platform_radius
             if abs(bx) >= self.forearm_length:
@@ -131,7 +131,7 @@ class Delta:
         return np.array([self.base_radius * np.cos(ph), self.base_radius * np.sin(ph), self.base_height])
 
     def _closure(self, pm, i):
-        Rz = rot3("z", self.azimuths[i])
+        Rz = rotation_matrix("z", self.azimuths[i])
         c = (pm - self._actuator_point(i)) @ Rz
         c[:, 0] += self.platform_radius
         E, F = c[:, 0], -c[:, 2]
@@ -182,20 +182,15 @@ class Delta:
                                  leg_directions=u)
 
     def chains(self, points) -> tuple:
-        return self.chains_from_ik(self.inverse_kinematics(points))
+        """The three VJM chains, realised for the VJM core (:func:`linkfea.assemble.parallelogram.realise`)."""
+        return tuple(realise(c) for c in self.chains_from_ik(self.inverse_kinematics(points)))
 
-    def chains_from_ik(self, ik: InverseKinematics, *, fast=False) -> tuple:
-        """Chains at the IK's postures.
-
-        ``fast``: ``False`` (the VJM core's parallelogram elements), ``True``/``"numpy"`` (closed-form
-        parallelogram springs, for :mod:`linkfea.assemble._fastkernel`) or ``"jit"`` (the same without the
-        range compliance, for the compiled kernel).
-        """
-        from ..chain import Chain, Fixed, Joint, Spring
-        plg_fn = parallelogram_builder(fast)
+    def chains_from_ik(self, ik: InverseKinematics) -> tuple:
+        """Chains at the IK's postures; the parallelogram is one :class:`~linkfea.assemble.parallelogram.Parallelogram`
+        element, realised by the engine that evaluates the chains."""
         out = []
         for i, ph in enumerate(self.azimuths):
-            Rz = rot3("z", ph)
+            Rz = rotation_matrix("z", ph)
             q = ik.passive[:, i]
             els = (
                 Fixed(self.placement @ homogeneous(Rz, self._actuator_point(i)), name="base"),
@@ -205,8 +200,8 @@ class Delta:
                 Spring(compliance=self.foot_compliance, name="foot"),
                 Joint("revolute", "y", q[:, 0], name="r1"),
                 Fixed(homogeneous(_RX_M90), name="plg_frame"),
-                *plg_fn(self.leg_compliance, self.forearm_length, self.parallelogram_width,
-                                        q[:, 1], model=self.parallelogram),
+                Parallelogram(self.leg_compliance, self.forearm_length, self.parallelogram_width, q[:, 1],
+                              model=self.parallelogram),
                 Joint("revolute", "z", q[:, 2], name="r2"),
                 Fixed(homogeneous(_RX_P90 @ Rz.T, [-self.platform_radius, 0.0, 0.0]), name="tool"),
             )

@@ -26,14 +26,12 @@ import logging
 from dataclasses import dataclass
 
 
-from ...errors import InputError
-from ._common import InverseKinematics, check_positive, parallelogram_builder, rect_bar_compliance
+from ..chain import Chain, Fixed, Joint
+from ..parallelogram import DEFAULT_MODEL, Parallelogram, check_model
+from ._common import InverseKinematics, check_positive, rect_bar_compliance
 from ._orthogonal import OrthogonalMachine, tool_transform
 
 logger = logging.getLogger(__name__)
-
-#: Parallelogram models (of :mod:`linkfea.assemble.parallelogram`).
-PARALLELOGRAM_MODELS = ("numeric", "analytic", "closed-form")
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,7 +43,7 @@ class Orthoglide(OrthogonalMachine):
     """
 
     parallelogram_width: float = 80.0
-    parallelogram: str = "numeric"
+    parallelogram: str = DEFAULT_MODEL
 
     kind = "orthoglide"
     passive_names = ("q1", "q2")
@@ -54,27 +52,18 @@ class Orthoglide(OrthogonalMachine):
         super().__post_init__()
         object.__setattr__(self, "parallelogram_width",
                            check_positive(self.parallelogram_width, "orthoglide.geometry.parallelogram_width", "mm"))
-        if self.parallelogram not in PARALLELOGRAM_MODELS:
-            raise InputError(f"parallelogram = {self.parallelogram!r}: must be one of {list(PARALLELOGRAM_MODELS)}",
-                             field="orthoglide.parallelogram")
+        check_model(self.parallelogram, field="orthoglide.parallelogram")
 
-    def chains_from_ik(self, ik: InverseKinematics, *, fast=False) -> tuple:
-        """Chains at the IK's postures.
-
-        ``fast``: ``False`` (the VJM core's parallelogram elements), ``True``/``"numpy"`` (closed-form
-        parallelogram springs, for :mod:`linkfea.assemble._fastkernel`) or ``"jit"`` (the same without the
-        range compliance, for the compiled kernel).
-        """
-        from ..chain import Chain, Joint
-        plg_fn = parallelogram_builder(fast)
+    def chains_from_ik(self, ik: InverseKinematics) -> tuple:
+        """Chains at the IK's postures; the parallelogram is one :class:`~linkfea.assemble.parallelogram.Parallelogram`
+        element, realised by the engine that evaluates the chains."""
         out = []
         for i in range(3):
             q1, q2 = ik.passive[:, i, 0], ik.passive[:, i, 1]
-            plg = plg_fn(self.leg_compliance, self.leg_length, self.parallelogram_width, q2,
-                                         model=self.parallelogram)
             els = self._head(i, ik.actuated[:, i]) + (
                 Joint("revolute", "z", q1, name="r1"),
-                *plg,
+                Parallelogram(self.leg_compliance, self.leg_length, self.parallelogram_width, q2,
+                              model=self.parallelogram),
                 Joint("revolute", "z", -q1, name="r2"),
                 _tool(i, self.tool_offset),
             )
@@ -90,5 +79,4 @@ class Orthoglide(OrthogonalMachine):
 
 
 def _tool(i: int, tool_offset):
-    from ..chain import Fixed
     return Fixed(tool_transform(i, tool_offset), name="tool")

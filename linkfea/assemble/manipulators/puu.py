@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..chain import Chain, Fixed, Joint, Spring
 from ._common import InverseKinematics, rect_bar_compliance
 from ._orthogonal import OrthogonalMachine, tool_transform
 
@@ -51,8 +52,8 @@ class PUU(OrthogonalMachine):
         q = np.concatenate([ik.passive, -ik.passive[..., ::-1]], axis=-1)    # q3 = -q2, q4 = -q1
         return InverseKinematics(ik.points, ik.actuated, q, self.passive_names, ik.leg_directions)
 
-    def chains_from_ik(self, ik: InverseKinematics, *, fast=False) -> tuple:
-        from ..chain import Chain, Fixed, Joint, Spring
+    def chains_from_ik(self, ik: InverseKinematics) -> tuple:
+        """Chains at the IK's postures."""
         out = []
         for i in range(3):
             q = ik.passive[:, i, :]

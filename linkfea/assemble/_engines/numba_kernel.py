@@ -1,4 +1,4 @@
-"""Optional compiled (numba) version of :mod:`._fastkernel` for workspace maps.
+"""The compiled (numba) engine of the workspace maps: :mod:`.numpy_kernel`'s algorithm in one loop.
 
 Same algorithm, one compiled loop over postures (``prange``, both cores) instead of numpy calls
 on tiny matrices: per posture and chain the prefix frames, ``S = Σ A C Aᵀ``, the ``J_q`` columns,
@@ -20,7 +20,13 @@ try:  # pragma: no cover - depends on the environment
 except Exception:  # noqa: BLE001
     AVAILABLE = False
 
-from .chain import Fixed, Joint
+from ..chain import Fixed, Joint
+from .elements import closed_form_parallelogram, coordinate_axis
+from .numpy_kernel import DET_MIN
+from .result import EngineResult
+
+#: Engine name.
+NAME = "numba"
 
 #: LLVM fast-math flags: reassociation and contraction (vectorised sums, FMA) but NOT no-NaN/no-inf,
 #: so that the kernel's "not a positive pivot" tests still see NaN.
@@ -55,7 +61,7 @@ def pack_chain(chain, P: int):
                 pending = None
             continue
         if isinstance(e, Joint):
-            ax = _coord_axis(e.axis)
+            ax = coordinate_axis(e.axis)
             jinfo = None
             if ax is not None and e.value.ndim == 1 and e.value.shape[0] > 1:
                 T = np.eye(4) if pending is None else pending      # the motion is applied in the kernel
@@ -131,14 +137,6 @@ def _stack(arrs, empty_shape):
     if len(arrs) == 1 and arrs[0].flags.writeable:     # (read-only views would compile a new signature)
         return np.ascontiguousarray(arrs[0], dtype=float)[None]
     return np.stack(arrs)
-
-
-def _coord_axis(axis):
-    """(k, sign) if ``axis`` is ±e_k, else None."""
-    k = int(np.argmax(np.abs(axis)))
-    if abs(abs(axis[k]) - 1.0) < 1e-15 and np.count_nonzero(axis) == 1:
-        return k, float(np.sign(axis[k]))
-    return None
 
 
 if AVAILABLE:  # pragma: no branch
@@ -400,8 +398,8 @@ if AVAILABLE:  # pragma: no branch
         r = det / (2.0 * pp ** 3)
         r = min(1.0, max(-1.0, r))
         phi = np.arccos(r) / 3.0
-        out[0] = q + 2.0 * pp * np.cos(phi)
-        out[2] = q + 2.0 * pp * np.cos(phi + 2.0 * np.pi / 3.0)
+        out[2] = q + 2.0 * pp * np.cos(phi)                     # ascending, as sym3_eigvals
+        out[0] = q + 2.0 * pp * np.cos(phi + 2.0 * np.pi / 3.0)
         out[1] = 3.0 * q - out[0] - out[2]
 
     @njit(cache=True, parallel=True, error_model="numpy", fastmath=_FM)
@@ -453,8 +451,8 @@ if AVAILABLE:  # pragma: no branch
                 _eig3(Cp[3:, 3:], rot_out[p])
 
 
-def manipulator_KC(chains, P: int, *, cond_max: float, det_min: float):
-    """Compiled equivalent of :func:`._fastkernel.manipulator_KC`, plus the principal values."""
+def manipulator_kc(chains, P: int, *, cond_max: float, det_min: float = DET_MIN) -> EngineResult:
+    """Compiled equivalent of :func:`.numpy_kernel.manipulator_kc` (the same record)."""
     K = np.zeros((P, 6, 6))
     ok = np.ones(P, bool)
     for ch in chains:
@@ -468,4 +466,10 @@ def manipulator_KC(chains, P: int, *, cond_max: float, det_min: float):
     tr, rot = np.empty((P, 3)), np.empty((P, 3))
     manipulator_kernel(K, C, cond, res, det, tr, rot)
     ok &= np.isfinite(det) & (det > det_min) & np.isfinite(cond) & (cond < cond_max) & (res < 1e-6)
-    return K, C, cond, ok, tr, rot
+    return EngineResult(K=K, C=C, condition=cond, rank=np.full(P, 6), ok=ok, translational=tr, rotational=rot)
+
+
+def parallelogram_elements(bar_compliance, length, width, q, *, model: str, name: str = "plg") -> tuple:
+    """This engine's realisation of a parallelogram: closed-form springs without the range compliance,
+    the two rotations as locked joints (see :func:`.elements.closed_form_parallelogram`)."""
+    return closed_form_parallelogram(bar_compliance, length, width, q, model=model, name=name, with_range=False)
