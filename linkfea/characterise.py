@@ -304,18 +304,6 @@ def _from_payload(spec: LinkSpec, p: Mapping[str, Any], timings: Mapping[str, fl
                       key=p["key"], cached=True, provenance=p.get("provenance", {}), frame=p.get("frame", {}))
 
 
-def principal_compliances(C) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (ascending) of the translational and rotational 3×3 diagonal blocks of ``C``.
-
-    >>> t, r = principal_compliances(np.diag([1.0, 2, 3, 4, 5, 6]))
-    >>> t.tolist(), r.tolist()
-    ([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
-    """
-    C = np.asarray(C, dtype=float)
-    sym = lambda A: 0.5 * (A + A.T)  # noqa: E731
-    return np.linalg.eigvalsh(sym(C[:3, :3])), np.linalg.eigvalsh(sym(C[3:, 3:]))
-
-
 def _jsonable(obj: Any) -> Any:
     """Plain Python types for json: numpy scalars/arrays converted, non-finite floats to ``None``."""
     if isinstance(obj, Mapping):

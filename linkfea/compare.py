@@ -37,8 +37,9 @@ multi-beam) gives ``C_m``, both 6×6 in the link frame (:mod:`linkfea.convention
 
 Manipulator level
 -----------------
-:func:`principal_compliances` of a manipulator compliance ``C_m`` (eigenvalues and
-directions of its 3×3 blocks), :func:`rotational_ratio` and :func:`against_reference`
+Principal compliances (:func:`linkfea.conventions.principal_compliances`: eigenvalues, ascending, and
+directions of the 3×3 blocks) of a manipulator compliance ``C_m``, :func:`rotational_ratio` and
+:func:`against_reference`
 (the paper's Table I, which lists COMPLIANCES despite its stiffness label: the largest
 principal compliance is compared, see ``data/reference/table1.toml``).
 
@@ -58,6 +59,7 @@ from typing import Mapping
 import numpy as np
 import scipy.linalg
 
+from .conventions import principal_compliances
 from .errors import InputError
 
 logger = logging.getLogger(__name__)
@@ -76,45 +78,6 @@ def _as_compliance(C, name: str) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class Principal:
-    """Principal compliances of the two 3×3 diagonal blocks of a compliance matrix.
-
-    Attributes
-    ----------
-    translational, rotational : (3,) float
-        Eigenvalues in ascending order, mm/N and rad/(N·mm).
-    translational_directions, rotational_directions : (3, 3) float
-        Unit eigenvectors as columns, in the matrix's frame.
-    """
-
-    translational: np.ndarray
-    rotational: np.ndarray
-    translational_directions: np.ndarray
-    rotational_directions: np.ndarray
-
-    def as_dict(self) -> dict[str, np.ndarray]:
-        return {"translational": self.translational, "rotational": self.rotational}
-
-
-def principal_compliances(C) -> Principal:
-    """Eigen-decomposition of the translational and rotational 3×3 blocks of ``C``.
-
-    Parameters
-    ----------
-    C : (6, 6) array_like
-        Compliance, mm/N, 1/N, rad/(N·mm).
-
-    >>> p = principal_compliances(np.diag([3.0, 1, 2, 6, 5, 4]))
-    >>> p.translational.tolist(), p.rotational.tolist()
-    ([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
-    """
-    C = _as_compliance(C, "compliance")
-    vt, Vt = np.linalg.eigh(C[:3, :3])
-    vr, Vr = np.linalg.eigh(C[3:, 3:])
-    return Principal(vt, vr, Vt, Vr)
-
-
-@dataclass(frozen=True, eq=False)
 class LinkComparison:
     """A link model compared with the reference (FEA) compliance; see the module docstring.
 
@@ -126,7 +89,7 @@ class LinkComparison:
         ``(C_m − C_f)/C_f``, NaN where ``C_f`` is structurally zero.
     normalised : (6, 6) float
         ``(C_m − C_f)_ij / sqrt(C_f,ii C_f,jj)``.
-    principal_model, principal_reference : Principal
+    principal_model, principal_reference : linkfea.conventions.PrincipalCompliances
     principal_error : dict
         ``"translational"``/``"rotational"`` -> (3,) relative errors of the sorted eigenvalues.
     generalised : (6,) float
@@ -235,7 +198,7 @@ def compare_link(
 
 def rotational_ratio(C_a, C_b) -> float:
     """Ratio of the largest principal rotational compliances of two manipulators, a / b."""
-    return float(principal_compliances(C_a).rotational[-1] / principal_compliances(C_b).rotational[-1])
+    return float(principal_compliances(C_a).largest_rotational / principal_compliances(C_b).largest_rotational)
 
 
 @dataclass(frozen=True)
@@ -275,6 +238,6 @@ def against_reference(
     for q in ("translational", "rotational"):
         if q in vals:
             rows.append(
-                ReferenceRow(manipulator, link_model, posture, q, float(getattr(p, q)[-1]), float(vals[q]))
+                ReferenceRow(manipulator, link_model, posture, q, float(getattr(p, f"largest_{q}")), float(vals[q]))
             )
     return rows

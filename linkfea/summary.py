@@ -4,8 +4,11 @@ compliances, quality figures, mesh size and time per stage."""
 from __future__ import annotations
 
 import numpy as np
+from rich import box
+from rich.table import Table
+from rich.text import Text
 
-from .conventions import TWIST, WRENCH
+from .conventions import TWIST, WRENCH, principal_compliances
 
 _BLOCK_UNITS = ("units: [d, F] mm/N    [d, M] 1/N    [r, F] 1/N    [r, M] rad/(N·mm)")
 _STAGES = ("mesh", "assemble", "constrain", "factorise", "solve", "fit", "cache", "total")
@@ -13,8 +16,6 @@ _STAGES = ("mesh", "assemble", "constrain", "factorise", "solve", "fit", "cache"
 
 def print_summary(console, res) -> None:
     """Print ``res`` (a :class:`linkfea.characterise.LinkResult`) on a rich ``console``."""
-    from rich.table import Table
-    from rich.text import Text
 
     spec = res.spec
     params = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in spec.params.items())
@@ -28,8 +29,6 @@ def print_summary(console, res) -> None:
     state = "served from the cache" if res.cached else "computed"
     console.print(f"cache key {res.key[:12]} ({state})")
 
-    from rich import box
-
     t = Table(title="compliance C (link frame, about the reference point)", caption=Text(_BLOCK_UNITS),
               box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, padding=(0, 1))
     t.add_column("")
@@ -40,9 +39,8 @@ def print_summary(console, res) -> None:
         t.add_row(name, *(f"{C[i, j]: .3e}" for j in range(6)))
     console.print(t)
 
-    from .characterise import principal_compliances
-
-    tr, rot = principal_compliances(C)
+    pc = principal_compliances(C)
+    tr, rot = pc.translational, pc.rotational
     console.print("principal compliances: translation " + ", ".join(f"{v:.4e}" for v in tr) + " mm/N")
     console.print("                       rotation    " + ", ".join(f"{v:.4e}" for v in rot) + " rad/(N·mm)")
 

@@ -32,7 +32,8 @@ import pytest
 import closed_form as cf
 import linkfea
 from linkfea.cache import Cache, CacheWarning, cache_key, load_compliance
-from linkfea.characterise import LinkResult, characterise, principal_compliances
+from linkfea.characterise import LinkResult, characterise
+from linkfea.conventions import principal_compliances
 from linkfea.errors import GeometryError, InputError
 from linkfea.spec import spec_from_dict
 
@@ -202,8 +203,8 @@ def test_load_compliance_for_assembler(bar, store):
 
 def test_package_level_api():
     assert linkfea.characterise is characterise
-    t, r = principal_compliances(np.diag([3.0, 1, 2, 6, 5, 4]))
-    assert t.tolist() == [1.0, 2.0, 3.0] and r.tolist() == [4.0, 5.0, 6.0]
+    p = principal_compliances(np.diag([3.0, 1, 2, 6, 5, 4]))
+    assert p.translational.tolist() == [1.0, 2.0, 3.0] and p.rotational.tolist() == [4.0, 5.0, 6.0]
 
 
 def test_bad_solver_name():

@@ -15,10 +15,9 @@ import pytest
 from linkfea.compare import (
     against_reference,
     compare_link,
-    principal_compliances,
     rotational_ratio,
 )
-from linkfea.conventions import rotation_matrix, transform_compliance
+from linkfea.conventions import principal_compliances, rotation_matrix, transform_compliance
 from linkfea.errors import InputError
 
 # Round-off tolerance: the matrices have entries spanning ~1e-8..1e-2 but compare_link

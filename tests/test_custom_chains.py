@@ -325,7 +325,7 @@ def test_builtin_orthoglide_with_a_parallelogram_element_naming_its_bar(tmp_path
     machine = build("orthoglide", foot_compliance=foot, leg_compliance=bar, actuator_stiffness=4.0e3,
                     parallelogram="numeric")
     ik = machine.inverse_kinematics([point])
-    chains = machine.chains_from_ik(ik)
+    chains = machine.chains([point])        # realised: the parallelogram as the VJM core's three elements
     described = []
     for i, (ch, d) in enumerate(zip(chains, export_chains(chains, {"foot": "foot", "plg": None}))):
         names = [e["name"] for e in d["elements"]]

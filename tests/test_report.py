@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from linkfea import pipeline
-from linkfea.compare import principal_compliances
+from linkfea.conventions import principal_compliances
 from linkfea.report import build_document, deflection, html, jsonout, markdown, plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -257,20 +257,22 @@ def loaded_result(study):
         for pn, rz in (("Q0", 0.0), ("Q1", 3e-5)):  # rz does no work under a pure force
             pr = res.assembly[mn]["fea"][pn]
             d = np.array([dx, 0, 0, 0, 0, rz])
-            chains = tuple(pipeline.ChainResponse(f"{mn} chain {c}", f / len(names), springs, passive, 4)
+            chains = tuple(pipeline.ChainResponse.from_labelled(f"{mn} chain {c}", f / len(names), springs, passive, 4)
                            for c in names)
-            per[pn] = dataclasses.replace(pr, wrench=f, deflection=d, chains=chains)
+            loaded = dataclasses.replace(pr, wrench=f, deflection=d, chains=chains)
+            # the pipeline's stage computes the shares; the report only formats them
+            per[pn] = dataclasses.replace(loaded, shares=pipeline.spring_shares(study, res.links, mn, "fea", loaded))
         assembly[mn] = {"fea": per}
     return dataclasses.replace(res, study=study, assembly=assembly)
 
 
 def test_spring_shares_split_the_work(loaded_study):
     res = loaded_result(loaded_study)
-    sh = deflection.spring_shares(res, "mpuu", "fea", res.assembly["mpuu"]["fea"]["Q1"])
+    sh = pipeline.spring_shares(res.study, res.links, "mpuu", "fea", res.assembly["mpuu"]["fea"]["Q1"])
     # hand-derived works (module comment), to round-off of a 6x6 solve
     assert sh.total == pytest.approx(0.7, rel=1e-12)
     assert sh.by_spring() == pytest.approx({"act": 0.4, "foot": 0.1, "leg": 0.2}, rel=1e-9)
-    sh = deflection.spring_shares(res, "mortho", "fea", res.assembly["mortho"]["fea"]["Q0"])
+    sh = pipeline.spring_shares(res.study, res.links, "mortho", "fea", res.assembly["mortho"]["fea"]["Q0"])
     assert sh.chain_work == pytest.approx({"mortho chain x": 0.5, "mortho chain y": 0.5}, rel=1e-12)
     assert sh.by_spring() == pytest.approx({"act": 0.8, "foot": 0.05, "plg": 0.15}, rel=1e-9)
 
@@ -328,7 +330,7 @@ def _assert_self_contained_and_balanced(page, blocks, n_figs):
 def test_shares_of_real_chains_sum_to_the_work(loaded_study):
     # the built-in 3-PUU and Orthoglide with the synthetic links under the load: the report's
     # per-spring works (Δθᵀ K Δθ from the link compliances and K_act) must add up to each chain's
-    # wᵢᵀt, by the virtual-work identity of deflection.py's docstring — this checks that the springs'
+    # wᵢᵀt, by the virtual-work identity of linkfea/pipeline/shares.py's docstring — this checks that the springs'
     # local frames are the link frames. For the 3-PUU every spring's stiffness is known, so nothing
     # is a remainder; tolerance 1e-8 relative: round-off of the 6x6 assembly and solves.
     links = pipeline.resolve_links(loaded_study)
@@ -339,7 +341,7 @@ def test_shares_of_real_chains_sum_to_the_work(loaded_study):
                               ratios=pipeline.rotational_ratios(loaded_study, assembly))
     lm = deflection.representative_model(assembly["mpuu"])
     for pn, pr in assembly["mpuu"][lm].items():
-        sh = deflection.spring_shares(res, "mpuu", lm, pr)
+        sh = pr.shares                      # computed by the assembly stage (linkfea.pipeline.shares)
         assert sh.total == pytest.approx(float(np.asarray(LOAD) @ pr.deflection), rel=1e-12)
         assert sum(sh.chain_work.values()) == pytest.approx(sh.total, rel=1e-8), pn
         for ch, per in sh.work.items():
@@ -347,7 +349,7 @@ def test_shares_of_real_chains_sum_to_the_work(loaded_study):
             assert sum(per.values()) == pytest.approx(sh.chain_work[ch], rel=1e-8), (pn, ch)
             assert all(v >= 0 for v in per.values())
     for pn, pr in assembly["mortho"][lm].items():  # plg: a remainder, never negative beyond round-off
-        sh = deflection.spring_shares(res, "mortho", lm, pr)  # (at Q0 the unloaded chains' work is 0)
+        sh = pr.shares  # (at Q0 the unloaded chains' work is 0)
         assert all(per["plg"] >= -1e-9 * sh.total for per in sh.work.values()), pn
         assert sum(per["plg"] for per in sh.work.values()) > 0, pn
     md = markdown.render(build_document(res))
@@ -390,7 +392,7 @@ def test_shares_of_a_chains_manipulator_sum_to_the_work():
     for mn, per in assembly.items():
         lm = deflection.representative_model(per)
         for pn, pr in per[lm].items():
-            sh = deflection.spring_shares(res, mn, lm, pr)
+            sh = pr.shares
             assert sum(sh.chain_work.values()) == pytest.approx(sh.total, rel=1e-8)
             for ch, works in sh.work.items():
                 assert not any(" + " in k for k in works), works  # no remainder

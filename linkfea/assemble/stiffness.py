@@ -302,6 +302,14 @@ class ChainResponse:
         """``{label: (value, unit)}`` of the passive coordinates (one posture: see :meth:`at`)."""
         return {lab: (float(v), u) for lab, v, u in zip(self.q_labels, self.dq, self.q_units)}
 
+    def spring_groups(self) -> dict[str, dict[str, tuple]]:
+        """``{"foot": {"dx": (value, unit), ...}, "act": {"q": ...}}``: :attr:`spring_deflections` by spring."""
+        out: dict[str, dict[str, tuple]] = {}
+        for lab, vu in self.spring_deflections.items():
+            pre, _, comp = lab.rpartition(":")
+            out.setdefault(pre or lab, {})[comp] = vu
+        return out
+
     @classmethod
     def from_labelled(cls, name: str, wrench, spring_deflections, passive_motions, rank_q: int) -> "ChainResponse":
         """One posture's response from ``{label: (value, unit)}`` tables (the inverse of the two properties)."""

@@ -20,7 +20,8 @@ the reference table and the outputs.  :func:`run` chains the stages:
 
 Modules: :mod:`.studyfile` (parsing, validation), :mod:`.chains` (manipulators described as
 chains, ``type = "chains"``), :mod:`.links` (link stage), :mod:`.machines` (assembly stage),
-:mod:`.results` (frozen results); this module chains them and writes the outputs.  With a
+:mod:`.shares` (the spring shares of the load's work), :mod:`.results` (frozen results); this module
+chains them and writes the outputs.  With a
 ``[load] wrench`` the assembly also gives the deflection and, per chain, the spring deflections
 and passive-joint motions.
 
@@ -29,20 +30,28 @@ The study-file schema is documented in :mod:`linkfea.pipeline.studyfile` and ``d
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import os
+import platform
 import shutil
 import tempfile
 import time
 import warnings
 from dataclasses import dataclass
+from datetime import datetime, timezone
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Mapping
 
 from ..paths import repo_root
+from ..report import build_document, html, jsonout, markdown, plots
 from .links import Progress, _tick, compare_links, resolve_links
 from .machines import assemble_study, build_machine, reference_rows, rotational_ratios, workspace_maps
-from .results import ChainResponse, LinkModelResult, PostureResult, RatioRow, StudyResult, WorkspaceMap
+from .results import (ChainResponse, LinkModelResult, PostureResult, RatioRow, SpringShares, StudyResult,
+                      WorkspaceMap)
+from .shares import spring_shares
 from .studyfile import _fea_section as check_fea
 from .studyfile import (DEFAULT_GEOMETRY_MODELS, DEFAULT_PIPELINE, DEFAULT_SEGMENTS, LINK_MODELS,
                         PARALLELOGRAM_MODELS, LinkEntry, ManipulatorEntry, Study, load_study, manipulator_types)
@@ -50,7 +59,7 @@ from .studyfile import (DEFAULT_GEOMETRY_MODELS, DEFAULT_PIPELINE, DEFAULT_SEGME
 logger = logging.getLogger(__name__)
 
 __all__ = [
-    "ChainResponse", "DEFAULT_GEOMETRY_MODELS", "DEFAULT_PIPELINE", "DEFAULT_SEGMENTS", "LINK_MODELS", "PARALLELOGRAM_MODELS",
+    "ChainResponse", "SpringShares", "spring_shares", "DEFAULT_GEOMETRY_MODELS", "DEFAULT_PIPELINE", "DEFAULT_SEGMENTS", "LINK_MODELS", "PARALLELOGRAM_MODELS",
     "LinkEntry", "LinkModelResult", "ManipulatorEntry", "PostureResult", "Progress", "RatioRow", "RunOutput",
     "Study", "StudyResult", "WorkspaceMap", "assemble_study", "build_machine", "compare_links",
     "default_out_dir", "load_study", "manipulator_types", "reference_rows", "resolve_links",
@@ -59,8 +68,6 @@ __all__ = [
 
 
 def _versions() -> dict[str, str | None]:
-    from importlib.metadata import PackageNotFoundError, version
-
     out = {}
     for d in ("linkfea", "numpy", "scipy", "gmsh", "scikit-fem", "sectionproperties", "trimesh", "matplotlib",
               "pypardiso"):
@@ -80,18 +87,13 @@ def write_outputs(result: StudyResult, out_dir: str | os.PathLike) -> list[Path]
 
     Returns the paths of the files written (inside ``out_dir``).
     """
-    import json
-
-    from .. import report
-    from ..report import html, jsonout, markdown, plots
-
     out = Path(out_dir).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     old = None
     try:
         figs = plots.draw_all(result, tmp) if result.study.plots else []
-        blocks = report.build_document(result, figs)
+        blocks = build_document(result, figs)
         markdown.write(blocks, tmp / "report.md")
         html.write(blocks, tmp, tmp / "report.html")
         jsonout.write(result, tmp / "results.json")
@@ -150,9 +152,6 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
     InputError, KinematicsError, GeometryError, SolverError
         Nothing is written then.
     """
-    import platform
-    from datetime import datetime, timezone
-
     t0 = time.perf_counter()
     timings = {}
     path = Path(path) if path is not None else repo_root() / DEFAULT_PIPELINE
@@ -177,8 +176,6 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         seen.setdefault(f"{w.category.__name__}: {w.message}", w)
     for w in seen.values():
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    import hashlib
-
     prov = {
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "host": platform.node(),

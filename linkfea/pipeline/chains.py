@@ -2,7 +2,7 @@
 
 A ``[manipulators.NAME]`` table with ``type = "chains"`` lists its serial chains as
 ``[[manipulators.NAME.chains]]`` tables in the format of
-:func:`linkfea.assemble.chain.chain_from_dict` (fixed / prismatic / revolute / universal /
+:func:`linkfea.assemble.describe.chain_from_dict` (fixed / prismatic / revolute / universal /
 spring / parallelogram elements, joint values at the described posture), with two additions:
 
 * a ``spring`` element may say ``link = "<link name>"`` instead of ``compliance`` /
@@ -32,7 +32,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..assemble.chain import ELEMENT_TYPES
+from ..assemble.describe import ELEMENT_TYPES, chain_from_dict
+from ..assemble.jacobian import chain_pose
 from ..errors import InputError, KinematicsError
 from ._checks import _choices, _err
 
@@ -102,8 +103,6 @@ def substitute(chains: Sequence[Mapping], compliances: Mapping[str, Any]) -> lis
 def build_chains(chains: Sequence[Mapping], compliances: Mapping[str, Any], *, source=None,
                  field: str = "manipulators") -> tuple:
     """:class:`linkfea.assemble.chain.Chain` objects of the tables with the link matrices substituted."""
-    from ..assemble.chain import chain_from_dict
-
     out = []
     for i, ch in enumerate(substitute(chains, compliances)):
         try:
@@ -146,8 +145,6 @@ def check_chains(name: str, chains: Any, src, links: Sequence[str]) -> ChainsDes
     Every element is checked by building the chain with a placeholder matrix for each link
     reference; the chains' end points must coincide (within :data:`POINT_ATOL` mm).
     """
-    from ..assemble.jacobian import chain_pose
-
     fld = f"manipulators.{name}.chains"
     if not isinstance(chains, list) or not chains:
         raise _err(f"{chains!r}: must be a non-empty list of chain tables ([[{fld}]])", src, fld)
@@ -210,7 +207,7 @@ class DescribedMachine:
         P = len(pts)
         return SimpleNamespace(points=pts, actuated=np.zeros((P, 0)), passive=np.zeros((P, 0, 0)))
 
-    def chains_from_ik(self, ik, *, fast: bool = False) -> tuple:
+    def chains_from_ik(self, ik) -> tuple:
         if len(ik.points) != 1:
             raise KinematicsError(f"{self.name}: a chains manipulator is evaluated at its one described posture")
         return self.chain_objects

@@ -3,13 +3,22 @@ the workspace maps, the paper's Table I rows and the PUU/PRPaR rotational ratios
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import warnings
 from typing import Any, Mapping
 
 import numpy as np
 
+from ..assemble.manipulators import build
+from ..assemble.workspace import WorkspaceMap, diagonal_map, evaluate, slice_map
+from ..compare import against_reference
+from ..conventions import principal_compliances
+from ..errors import KinematicsError, SingularityWarning, SolverError
+from .chains import DescribedMachine, build_chains
 from .links import Progress, _tick
-from .results import ChainResponse, LinkModelResult, PostureResult, RatioRow, WorkspaceMap
+from .results import LinkModelResult, PostureResult, RatioRow
+from .shares import spring_shares
 from .studyfile import ManipulatorEntry, Study
 
 logger = logging.getLogger(__name__)
@@ -24,15 +33,11 @@ def build_machine(study: Study, entry: ManipulatorEntry, links: Mapping[str, Map
     ``type = "chains"`` a :class:`linkfea.pipeline.chains.DescribedMachine` of the described chains
     with the links' compliances substituted.
     """
-    from ..assemble.manipulators import build
-
     comp = {}
     for role, ln in entry.links.items():
         per = links[ln]
         comp[role] = (per[link_model] if link_model in per else per["explicit"]).compliance
     if entry.type == "chains":
-        from .chains import DescribedMachine, build_chains
-
         by_link = {ln: comp[role] for role, ln in entry.links.items()}
         chains = build_chains(entry.chains.chains, by_link, source=str(study.source),
                               field=f"manipulators.{entry.name}")
@@ -43,75 +48,17 @@ def build_machine(study: Study, entry: ManipulatorEntry, links: Mapping[str, Map
                  geometry=t.get("geometry"), source=str(study.source), field=f"manipulators.{entry.name}")
 
 
-def _coordinate_units(chain) -> tuple[list[str], list[str]]:
-    """Units of a chain's spring coordinates and passive coordinates, in the order of its Jacobian's labels."""
-    from ..assemble.chain import Joint, Spring
-
-    th, q = [], []
-    for e in chain.elements:
-        if isinstance(e, Joint):
-            u = "mm" if e.kind == "prismatic" else "rad"
-            if e.role == "actuated":
-                th.append(u)
-            elif e.role == "passive":
-                q.append(u)
-        elif isinstance(e, Spring):
-            th += ["mm"] * 3 + ["rad"] * 3
-            q += ["free-direction coordinate"] * int(e.null.shape[-1])
-    return th, q
-
-
-def _chain_responses(res, chains, j: int) -> tuple:
-    """Per chain at posture ``j`` of :func:`linkfea.assemble.workspace.evaluate`'s result under its wrench."""
-    out = []
-    for d, ch in zip(res.chains, chains):
-        tu, qu = _coordinate_units(ch)
-        if len(tu) != len(d.theta_labels) or len(qu) != len(d.q_labels):  # pragma: no cover - defensive
-            tu, qu = [""] * len(d.theta_labels), [""] * len(d.q_labels)
-        out.append(ChainResponse(
-            d.name, np.asarray(d.wrench[j], float),
-            {lab: (float(v), u) for lab, v, u in zip(d.theta_labels, d.dtheta[j], tu)},
-            {lab: (float(v), u) for lab, v, u in zip(d.q_labels, d.dq[j], qu)},
-            int(np.asarray(d.rank_q)[j])))
-    return tuple(out)
-
-
-def _ascending(a: np.ndarray) -> np.ndarray:
-    return np.sort(np.asarray(a, float), axis=-1)
-
-
-def _convert_map(wm) -> WorkspaceMap:
-    """A :class:`linkfea.assemble.workspace.WorkspaceMap` as this module's flat :class:`WorkspaceMap`."""
-    shape = wm.reachable.shape
-    P = np.asarray(wm.points, float).reshape(-1, 3)
-    tr = _ascending(wm.translational.reshape(-1, 3))
-    rot = _ascending(wm.rotational.reshape(-1, 3))
-    ok = np.asarray(wm.reachable).reshape(-1)
-    if wm.kind == "diagonal":
-        return WorkspaceMap("diagonal", P, tr, rot, ok, coordinate=np.asarray(wm.coordinates[0], float))
-    axis = next(a for a in "xyz" if a not in wm.axes)
-    iu, iv = ("xyz".index(a) for a in wm.axes)
-    value = float(P[0, "xyz".index(axis)])
-    return WorkspaceMap("slice", P, tr, rot, ok, u=P[:, iu], v=P[:, iv], axis=axis, value=value,
-                        shape=tuple(shape))
-
-
 def workspace_maps(machine, ws: Mapping[str, Any]) -> dict[str, WorkspaceMap]:
     """The study's workspace maps of one machine (batched; points outside the workspace are NaN)."""
-    import warnings
-
-    from ..assemble.workspace import diagonal_map, slice_map
-    from ..errors import SingularityWarning
-
     out = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SingularityWarning)  # a map may graze singular postures
         if "diagonal" in ws:
             d = ws["diagonal"]
-            out["diagonal"] = _convert_map(diagonal_map(machine, d["start"], d["stop"], d["points"]))
+            out["diagonal"] = diagonal_map(machine, d["start"], d["stop"], d["points"])
         if "slice" in ws:
             d = ws["slice"]
-            out["slice"] = _convert_map(slice_map(machine, d["axis"], d["value"], d["range"], d["points"]))
+            out["slice"] = slice_map(machine, d["axis"], d["value"], d["range"], d["points"])
     return out
 
 
@@ -122,7 +69,8 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
     Returns
     -------
     assembly : dict
-        ``assembly[manipulator][link_model][posture]`` -> :class:`PostureResult`.
+        ``assembly[manipulator][link_model][posture]`` -> :class:`PostureResult` (under a wrench with its
+        chains' responses and the spring shares of :func:`linkfea.pipeline.shares.spring_shares`).
     workspace : dict
         ``workspace[manipulator][link_model][kind]`` -> :class:`WorkspaceMap` (empty tables when
         ``maps`` is false: postures only, e.g. for ``linkfea assemble``).
@@ -133,10 +81,6 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
         A named posture is outside a manipulator's workspace (the study file, the manipulator,
         the posture and the chain are named).
     """
-    from ..assemble.workspace import evaluate
-    from ..compare import principal_compliances
-    from ..errors import KinematicsError, SolverError
-
     assembly: dict = {}
     workspace: dict = {}
     jobs = [(e, lm) for e in study.manipulators.values() for lm in e.link_models]
@@ -150,16 +94,18 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
         except (KinematicsError, SolverError) as exc:
             raise type(exc)(f"{study.source}: manipulators.{e.name} (postures {', '.join(e.postures)}): "
                             f"{_one_line(exc)}") from None
-        chains = machine.chains(pts) if study.wrench is not None else ()
         ms = res.stiffness
         per = {}
         for j, pn in enumerate(e.postures):
             C = np.asarray(ms.C[j], float)
             dfl = None if res.deflection is None else np.asarray(res.deflection[j], float)
-            per[pn] = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, principal_compliances(C),
-                                    int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]),
-                                    np.asarray(ms.soft_direction[j], float), study.wrench, dfl,
-                                    _chain_responses(res, chains, j) if study.wrench is not None else ())
+            pr = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, principal_compliances(C),
+                               int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]),
+                               np.asarray(ms.soft_direction[j], float), study.wrench, dfl,
+                               tuple(c.at(j) for c in res.chains))
+            if dfl is not None and pr.chains:
+                pr = dataclasses.replace(pr, shares=spring_shares(study, links, e.name, lm, pr))
+            per[pn] = pr
         assembly.setdefault(e.name, {})[lm] = per
         # workspace maps need inverse kinematics: a described machine has its one posture only
         workspace.setdefault(e.name, {})[lm] = (workspace_maps(machine, study.workspace)
@@ -174,8 +120,6 @@ def _one_line(exc) -> str:
 
 def reference_rows(study: Study, assembly) -> tuple:
     """Rows of the paper's table (largest principal compliances) for every matching manipulator."""
-    from ..compare import against_reference
-
     if study.reference is None:
         return ()
     rows = []
@@ -201,7 +145,7 @@ def rotational_ratios(study: Study, assembly) -> tuple:
                 for pn in assembly[a][lm]:
                     if pn not in assembly[b][lm]:
                         continue
-                    r = assembly[a][lm][pn].principal.rotational[-1] / assembly[b][lm][pn].principal.rotational[-1]
+                    r = assembly[a][lm][pn].principal.largest_rotational / assembly[b][lm][pn].principal.largest_rotational
                     pa, pb = vals.get("puu", {}).get(pn), vals.get("orthoglide", {}).get(pn)
                     paper = pa["rotational"] / pb["rotational"] if pa and pb else None
                     rows.append(RatioRow(a, b, lm, pn, float(r), paper))

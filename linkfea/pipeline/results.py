@@ -7,7 +7,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..assemble.stiffness import ChainResponse
+from ..assemble.workspace import WorkspaceMap
+from ..conventions import PrincipalCompliances
 from .studyfile import Study
+
+__all__ = ["ChainResponse", "LinkModelResult", "PostureResult", "RatioRow", "SpringShares", "StudyResult",
+           "WorkspaceMap"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,7 +52,7 @@ class PostureResult:
     K, C
         (6, 6) Cartesian stiffness and compliance of the platform (world frame, about ``point``).
     principal
-        :class:`linkfea.compare.Principal` of ``C``.
+        :class:`linkfea.conventions.PrincipalCompliances` of ``C`` (ascending).
     rank, condition, singular
         Of ``K`` (as reported by the assembly).
     soft_direction
@@ -56,14 +62,18 @@ class PostureResult:
     deflection
         (6,) platform twist ``C · wrench`` (mm, rad), or ``None`` without a wrench.
     chains
-        :class:`ChainResponse` per chain under ``wrench`` (empty without a wrench).
+        :class:`linkfea.assemble.stiffness.ChainResponse` per chain under ``wrench``, at this posture
+        (empty without a wrench).
+    shares
+        :class:`SpringShares`: the work ``wᵀ t`` of the load split over the springs (``None`` without a
+        wrench).
     """
 
     posture: str
     point: np.ndarray
     K: np.ndarray
     C: np.ndarray
-    principal: Any
+    principal: PrincipalCompliances
     rank: int = 6
     condition: float = float("nan")
     singular: bool = False
@@ -71,56 +81,49 @@ class PostureResult:
     wrench: np.ndarray | None = None
     deflection: np.ndarray | None = None
     chains: tuple = ()
+    shares: "SpringShares | None" = None
 
 
-@dataclass(frozen=True, eq=False)
-class ChainResponse:
-    """One chain of a manipulator under the study's wrench at one posture (the information after eq. 9).
+@dataclass(frozen=True)
+class SpringShares:
+    """Work ``wᵀ t`` of the load split over the springs of a machine at one posture
+    (:func:`linkfea.pipeline.shares.spring_shares`).
 
     Attributes
     ----------
-    name
-        The chain's name (e.g. ``"puu chain x"``).
-    wrench
-        (6,) the wrench this chain carries at the platform point (world; N, N·mm).
-    spring_deflections
-        Virtual-spring deflection per label (``"act:q"``, ``"foot:dx"``, ...), in the springs' local
-        frames: ``{label: (value, unit)}``, unit ``"mm"`` or ``"rad"``.
-    passive_motions
-        Passive-joint motion per label (``"u1a:q"``; ``"...:free0"`` a free direction of a singular
-        spring, a unit-twist coordinate): ``{label: (value, unit)}``.
-    rank_q
-        Rank of the chain's J_q.
+    total
+        ``wᵀ t``, N·mm.
+    work
+        ``{chain: {spring: Δθᵀ K Δθ}}``, N·mm (springs by label prefix: ``act``, ``foot``, ...;
+        a remainder of several springs without a known stiffness is labelled ``"a + b"``).
+    chain_work
+        ``{chain: w_iᵀ t}``, N·mm.
     """
 
-    name: str
-    wrench: np.ndarray
-    spring_deflections: Mapping[str, tuple]
-    passive_motions: Mapping[str, tuple]
-    rank_q: int
+    total: float
+    work: dict
+    chain_work: dict
 
+    def by_spring(self) -> dict[str, float]:
+        """Work per spring label summed over the chains, N·mm, in first-met order."""
+        out: dict[str, float] = {}
+        for per in self.work.values():
+            for k, v in per.items():
+                out[k] = out.get(k, 0.0) + v
+        return out
 
-@dataclass(frozen=True, eq=False)
-class WorkspaceMap:
-    """Principal compliances over a set of postures.
+    def fractions(self) -> dict[str, float]:
+        """Share of ``wᵀ t`` per spring label (chains summed); NaN when ``wᵀ t`` is 0."""
+        return {k: (v / self.total if self.total else float("nan")) for k, v in self.by_spring().items()}
 
-    ``kind`` is ``"diagonal"`` (``coordinate`` (n,): x = y = z of each point, mm) or
-    ``"slice"`` (``u``, ``v`` (n,), the two in-plane coordinates, ``axis``/``value`` the
-    plane).  ``points`` (n, 3) mm; ``translational``/``rotational`` (n, 3) ascending principal
-    compliances (NaN where the posture is outside the workspace); ``valid`` (n,) bool.
-    """
-
-    kind: str
-    points: np.ndarray
-    translational: np.ndarray
-    rotational: np.ndarray
-    valid: np.ndarray
-    coordinate: np.ndarray | None = None
-    u: np.ndarray | None = None
-    v: np.ndarray | None = None
-    axis: str | None = None
-    value: float | None = None
-    shape: tuple[int, ...] | None = None
+    def chain_fractions(self, chain: str) -> dict[str, float | None]:
+        """Share of ``wᵀ t`` per spring of ``chain``: a remainder ``"a + b"`` gives ``None`` to each of its
+        springs (their split is not known), as does a zero ``wᵀ t``."""
+        out: dict[str, float | None] = {}
+        for k, v in self.work.get(chain, {}).items():
+            for s in k.split(" + "):
+                out[s] = v / self.total if (" + " not in k and self.total) else None
+        return out
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ Study file
                   default fea, beam, multibeam; multibeam_segments = 4), or
                   compliance = 6×6 / stiffness = 6×6 (model "explicit")
     [manipulators.NAME]  type ("puu"|"orthoglide"|"delta"), foot, leg (link names),
-                  actuator_stiffness, parallelogram ("numeric"|"analytic"),
+                  actuator_stiffness, parallelogram ("numeric"|"analytic"|"closed-form"),
                   link_models (optional subset), postures (optional subset of [postures]),
                   [manipulators.NAME.geometry] overrides
                   or type = "chains": [[manipulators.NAME.chains]] tables of chain elements
@@ -38,6 +38,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..assemble.parallelogram import MODELS
 from ..tomlio import read_toml
 from ._checks import _choices, _err, _keys, _matrix6, _number, _resolve_path, _table
 
@@ -45,8 +46,8 @@ from ._checks import _choices, _err, _keys, _matrix6, _number, _resolve_path, _t
 LINK_MODELS = ("fea", "beam", "beam_euler", "multibeam", "explicit")
 #: Models built by default for a link given by its geometry.
 DEFAULT_GEOMETRY_MODELS = ("fea", "beam", "multibeam")
-#: Parallelogram models of the parallelogram machines.
-PARALLELOGRAM_MODELS = ("numeric", "analytic")
+#: Parallelogram models of the parallelogram machines (defined in :mod:`linkfea.assemble.parallelogram`).
+PARALLELOGRAM_MODELS = MODELS
 #: Default number of multi-beam segments.
 DEFAULT_SEGMENTS = 4
 #: The default study file and output root.

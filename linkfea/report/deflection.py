@@ -4,133 +4,24 @@ Per manipulator: the platform deflection ``t = C_m w`` at each posture and link 
 one representative link model (``fea`` if the machine has it) per posture and chain which
 virtual spring takes the deflection — the designer's information after eq. 9 of the paper.
 
-The *share* of a spring is its part of the work of the load, ``wᵀ t``.  For one chain ``i``
-carrying the wrench ``w_i`` (``Σ_i w_i = w``), ``t = J_θ Δθ + J_q Δq``, ``J_qᵀ w_i = 0`` (passive
-joints carry nothing) and ``J_θᵀ w_i = K_θ Δθ``, so ``w_iᵀ t = Σ_springs Δθ_sᵀ K_s Δθ_s``: the
-work splits exactly into the springs' ``Δθᵀ K Δθ`` (twice their strain energies).  For a pure
-force that is the split of the platform's deflection along the force, ``wᵀ t / |F|`` (mm).
-``K_s`` is known to the report for the springs of a study link (its compliance in the link
-frame, which is the spring's local frame) and for a 1-dof spring (an actuator's stiffness, or a
-``type = "chains"`` joint's ``stiffness``); the remaining
-springs of a chain (a parallelogram's equivalent spring) get the remainder ``w_iᵀ t − Σ known``.
+The *share* of a spring is its part of the work of the load, ``wᵀ t``; the pipeline computes it
+(:func:`linkfea.pipeline.shares.spring_shares`, held in ``PostureResult.shares``) and this module
+only formats it.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-from dataclasses import dataclass
 
 import numpy as np
 
+from .blocks import Heading as H
+from .blocks import Image as I  # noqa: E741
+from .blocks import Paragraph as P
+from .blocks import Table as T
+from .blocks import fmt, pct
+
 logger = logging.getLogger(__name__)
-
-_SIX = ("dx", "dy", "dz", "rx", "ry", "rz")
-
-
-@dataclass(frozen=True)
-class SpringShares:
-    """Work ``wᵀ t`` of the load split over the springs of a machine at one posture.
-
-    Attributes
-    ----------
-    total
-        ``wᵀ t``, N·mm.
-    work
-        ``{chain: {spring: Δθᵀ K Δθ}}``, N·mm (springs by label prefix: ``act``, ``foot``, ...;
-        a remainder of several springs without a known stiffness is labelled ``"a + b"``).
-    chain_work
-        ``{chain: w_iᵀ t}``, N·mm.
-    """
-
-    total: float
-    work: dict
-    chain_work: dict
-
-    def by_spring(self) -> dict[str, float]:
-        """Work per spring label summed over the chains, N·mm, in first-met order."""
-        out: dict[str, float] = {}
-        for per in self.work.values():
-            for k, v in per.items():
-                out[k] = out.get(k, 0.0) + v
-        return out
-
-
-def _groups(spring_deflections) -> dict[str, dict[str, tuple]]:
-    """``{"foot": {"dx": (value, unit), ...}, "act": {"q": ...}}`` from ``"foot:dx"`` labels."""
-    out: dict[str, dict[str, tuple]] = {}
-    for lab, vu in spring_deflections.items():
-        pre, _, comp = lab.rpartition(":")
-        out.setdefault(pre or lab, {})[comp] = vu
-    return out
-
-
-def _actuator_stiffness(entry) -> float | None:
-    """A built-in type's actuator stiffness: the study's ``actuator_stiffness`` or the type's default."""
-    k = entry.table.get("actuator_stiffness")
-    if k is not None:
-        return float(k)
-    try:
-        from ..assemble.manipulators import MANIPULATORS
-
-        f = {f.name: f for f in dataclasses.fields(MANIPULATORS[entry.type])}["actuator_stiffness"]
-        return float(f.default)
-    except (KeyError, TypeError, ValueError):
-        return None
-
-
-def _joint_stiffness(entry, chain: str, joint: str) -> float | None:
-    """Stiffness of a 1-dof spring ``joint``: a ``type = "chains"`` element's, else the actuator's."""
-    if entry.chains is not None:
-        for ch in entry.chains.chains:
-            if ch.get("name") == chain:
-                for el in ch.get("elements", ()):
-                    if el.get("name") == joint and el.get("stiffness") is not None:
-                        return float(el["stiffness"])
-        return None
-    return _actuator_stiffness(entry) if joint == "act" else None
-
-
-def _link_compliance(result, link: str, model: str):
-    per = result.links.get(link, {})
-    r = per.get(model) or per.get("explicit") or (next(iter(per.values())) if len(per) == 1 else None)
-    return None if r is None else np.asarray(r.compliance, float)
-
-
-def spring_shares(result, manipulator: str, link_model: str, posture) -> SpringShares:
-    """Split ``wᵀ t`` of :class:`~linkfea.pipeline.PostureResult` ``posture`` over its springs.
-
-    Parameters
-    ----------
-    result
-        The :class:`~linkfea.pipeline.StudyResult` (for the link compliances and actuator stiffness).
-    manipulator, link_model
-        Names of the machine and of the link model ``posture`` was assembled with.
-    posture
-        A posture result with ``wrench``, ``deflection`` and ``chains``.
-    """
-    entry = result.study.manipulators[manipulator]
-    t = np.asarray(posture.deflection, float)
-    work, chain_work = {}, {}
-    for ch in posture.chains:
-        cw = float(np.asarray(ch.wrench, float) @ t)
-        known, unknown = {}, []
-        for name, comps in _groups(ch.spring_deflections).items():
-            link = entry.links.get(name) or entry.links.get(f"{ch.name}.{name}")  # built-in role; chains
-            C = _link_compliance(result, link, link_model) if link else None
-            k = _joint_stiffness(entry, ch.name, name) if len(comps) == 1 else None
-            if C is not None and set(comps) == set(_SIX):
-                d = np.array([comps[c][0] for c in _SIX])
-                known[name] = float(d @ np.linalg.solve(C, d))
-            elif k is not None:
-                known[name] = k * float(next(iter(comps.values()))[0]) ** 2
-            else:
-                unknown.append(name)
-        if unknown:
-            known[" + ".join(unknown)] = cw - sum(known.values())
-        work[ch.name] = known
-        chain_work[ch.name] = cw
-    return SpringShares(float(np.asarray(posture.wrench, float) @ t), work, chain_work)
 
 
 def representative_model(per_model) -> str:
@@ -175,12 +66,6 @@ def _chain_label(names: list[str]) -> str:
 
 def section(result, figures=()) -> list:
     """The section's blocks (``[]`` when the study has no wrench); ``figures`` as from :func:`~.plots.draw_all`."""
-    from . import Heading as H
-    from . import Image as I  # noqa: E741
-    from . import Paragraph as P
-    from . import Table as T
-    from . import fmt, pct
-
     w = result.study.wrench
     if w is None:
         return []
@@ -218,22 +103,18 @@ def section(result, figures=()) -> list:
         if not per:
             continue
         lm = representative_model(per)
-        per_p = {pn: pr for pn, pr in per[lm].items() if pr.deflection is not None and pr.chains}
+        per_p = {pn: pr for pn, pr in per[lm].items() if pr.shares is not None}
         if not per_p:
             continue
         springs: list[str] = []
         for pr in per_p.values():
             for ch in pr.chains:
-                springs += [s for s in _groups(ch.spring_deflections) if s not in springs]
+                springs += [s for s in ch.spring_groups() if s not in springs]
         merged: list = []
         for pn, pr in per_p.items():
-            sh = spring_shares(result, mn, lm, pr)
             for ch in pr.chains:
-                g = _groups(ch.spring_deflections)
-                shares = {}
-                for k, v in sh.work[ch.name].items():
-                    for s in k.split(" + "):
-                        shares[s] = v / sh.total if (" + " not in k and sh.total) else None
+                g = ch.spring_groups()
+                shares = pr.shares.chain_fractions(ch.name)
                 cells = (*[_spring_cell(g[s], shares.get(s), fmt, pct) if s in g else "—" for s in springs],
                          _passive_cell(ch.passive_motions, fmt))
                 same = next((r for r in merged if r[0] == pn and r[2] == cells), None)
@@ -259,8 +140,6 @@ def share_table(result, manipulator: str) -> tuple[str, dict[str, dict[str, floa
     lm = representative_model(per)
     out = {}
     for pn, pr in per[lm].items():
-        if pr.deflection is None or not pr.chains:
-            continue
-        sh = spring_shares(result, manipulator, lm, pr)
-        out[pn] = {k: (v / sh.total if sh.total else float("nan")) for k, v in sh.by_spring().items()}
+        if pr.shares is not None:
+            out[pn] = pr.shares.fractions()
     return lm, out

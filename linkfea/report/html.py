@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 from typing import Sequence
 
-from . import Heading, Image, Paragraph, Table
+from .blocks import Heading, Image, Paragraph, Table
 
 _CSS = """
 body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}

@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from ..conventions import principal_compliances
+
 logger = logging.getLogger(__name__)
 
 #: Name and version of the results schema (bump the version on any change of meaning).
@@ -186,8 +188,6 @@ def _map(wm) -> dict:
 
 def to_dict(result) -> dict:
     """The ``results.json`` document of a :class:`linkfea.pipeline.StudyResult`."""
-    from ..compare import principal_compliances
-
     st = result.study
     links = {
         ln: {

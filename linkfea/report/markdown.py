@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from . import Heading, Image, Paragraph, Table
+from .blocks import Heading, Image, Paragraph, Table
 
 
 def _cell(s: str) -> str:

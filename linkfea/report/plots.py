@@ -23,6 +23,7 @@ from typing import Mapping
 import numpy as np
 
 from ..conventions import TWIST, WRENCH
+from .deflection import share_plot_file, share_table
 
 logger = logging.getLogger(__name__)
 
@@ -41,8 +42,8 @@ class Figure:
 
 
 def _figure(w, h):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure as MplFigure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # lazy: matplotlib is heavy (~0.5 s)
+    from matplotlib.figure import Figure as MplFigure  # lazy: as above
 
     fig = MplFigure(figsize=(w, h), dpi=DPI)  # no layout engine: constrained layout costs ~1 s a figure
     FigureCanvasAgg(fig)
@@ -236,8 +237,6 @@ def draw_all(result, out_dir: Path) -> list[Figure]:
                                "Largest principal translational (top) and rotational (bottom) compliance over a "
                                "plane slice, log10, per link model; blank: outside the workspace.", "workspace"))
     if result.study.wrench is not None:
-        from .deflection import share_plot_file, share_table
-
         for manip, per_model in result.assembly.items():
             if not per_model:
                 continue

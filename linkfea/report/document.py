@@ -1,0 +1,199 @@
+"""The report's document: :func:`build_document` turns a :class:`linkfea.pipeline.StudyResult` (and the
+plots drawn by :mod:`.plots`) into the blocks of :mod:`.blocks`.  It formats what the pipeline
+computed; it computes nothing but ratios of the figures it prints."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from ..conventions import principal_compliances
+from . import deflection
+from .blocks import Heading, Image, Paragraph, Table, fmt, pct
+from .jsonout import HEADLINE_DEFINITION  # noqa: F401  (the JSON's definition of the headline)
+
+
+HEADLINE_TEXT = (
+    "**Headline accuracy** of a link model: the worst relative error of its compliance over all "
+    "load directions, max_w |wᵀ(C_model − C_fea)w| / (wᵀ C_fea w) = max_i |λ_i − 1| with λ_i the "
+    "generalised eigenvalues of (C_model, C_fea). It does not depend on units, on the reference point "
+    "or on the frame, and it bounds the relative error of every diagonal entry and of every principal "
+    "compliance (Courant–Fischer). Principal compliances are the eigenvalues of the translational "
+    "(mm/N) and rotational (rad/(N·mm)) 3×3 blocks of C in the link frame."
+)
+
+TABLE1_TEXT = (
+    "The paper's Table I labels its columns as stiffness (N/mm, N·mm/rad) but lists compliances "
+    "(mm/N, rad/(N·mm)). Computed values are the largest principal compliances of C_m (translational "
+    "and rotational 3×3 blocks); 'ratio' is computed / paper."
+)
+
+
+_TYPE_NAMES = {"puu": "3-PUU", "orthoglide": "3-PRPaR", "delta": "Delta 3-RRPaR"}
+
+
+def _link_section(result) -> list:
+    out: list = [Heading(2, "Links: single beam and multi-beam against FEA"), Paragraph(HEADLINE_TEXT)]
+    rows = []
+    for ln, per in result.comparisons.items():
+        for m, c in per.items():
+            rows.append((ln, m, pct(c.headline), pct(c.worst_principal), pct(c.worst_diagonal),
+                         f"{c.generalised[0]:.3f} … {c.generalised[-1]:.3f}"))
+    if rows:
+        out.append(Table(("link", "model", "headline accuracy", "worst principal error",
+                          "worst diagonal error", "λ range"), tuple(rows), "Link models vs FEA"))
+        out.append(Paragraph("For comparison, the paper (section III.C) reports an accuracy of about 50 % for a "
+                             "single beam and 30 % for four beams on the Orthoglide foot, without defining the "
+                             "figure; λ range < 1 … > 1 means the model is stiffer in some load directions and "
+                             "softer in others."))
+    for ln, per in result.links.items():
+        prow = []
+        for m, r in per.items():
+            p = principal_compliances(r.compliance)
+            prow.append((m, *[fmt(v) for v in p.translational], *[fmt(v) for v in p.rotational]))
+        out.append(Table(("model", "t1 mm/N", "t2", "t3", "r1 rad/(N·mm)", "r2", "r3"), tuple(prow),
+                         f"Principal compliances of link {ln}"))
+    return out
+
+
+def _table1_section(result) -> list:
+    rows_by = {}
+    for r in result.reference_rows:
+        rows_by.setdefault((r.manipulator, r.link_model), {})[(r.posture, r.quantity)] = r
+    if not rows_by:
+        return []
+    postures = list(dict.fromkeys(r.posture for r in result.reference_rows))
+    header = ["manipulator", "link model"]
+    for p in postures:
+        header += [f"{p} k_tran mm/N", f"{p} k_rot rad/(N·mm)"]
+    rows = []
+    papers = {}
+    for (mn, lm), d in rows_by.items():
+        row = [mn, lm]
+        for p in postures:
+            for q in ("translational", "rotational"):
+                r = d.get((p, q))
+                row.append("—" if r is None else f"{fmt(r.computed)} (×{r.ratio:.2f})")
+                if r is not None:
+                    papers.setdefault(mn, {})[(p, q)] = r.paper
+        rows.append(tuple(row))
+    for mn, d in papers.items():
+        row = [f"paper: {_TYPE_NAMES.get(result.study.manipulators[mn].type, mn)}", "FEA (paper)"]
+        for p in postures:
+            for q in ("translational", "rotational"):
+                row.append(fmt(d.get((p, q))))
+        rows.append(tuple(row))
+    out = [Heading(2, "Manipulators: the paper's Table I"), Paragraph(TABLE1_TEXT),
+           Table(tuple(header), tuple(rows), "Largest principal compliances (× computed / paper)")]
+    if result.ratios:
+        ps = list(dict.fromkeys(r.posture for r in result.ratios))
+        by = {}
+        paper = {}
+        for r in result.ratios:
+            by.setdefault((r.puu, r.prpar, r.link_model), {})[r.posture] = r.ratio
+            paper[r.posture] = r.paper
+        rrows = [(f"{a} / {b}", lm, *[f"{d.get(p, float('nan')):.1f}" for p in ps]) for (a, b, lm), d in by.items()]
+        rrows.append(("paper", "FEA", *[("—" if paper.get(p) is None else f"{paper[p]:.1f}") for p in ps]))
+        out += [Heading(3, "Rotational compliance ratio 3-PUU / 3-PRPaR"),
+                Paragraph("Ratio of the largest principal rotational compliances; the paper finds about 10."),
+                Table(("machines", "link model", *ps), tuple(rrows))]
+        out += _translational_pairs(result, ps)
+    return out
+
+
+def _translational_pairs(result, postures) -> list:
+    """Relative difference of the translational compliance of each 3-PUU / 3-PRPaR pair."""
+    rows = []
+    seen = set()
+    for r in result.ratios:
+        key = (r.puu, r.prpar, r.link_model)
+        if key in seen:
+            continue
+        seen.add(key)
+        a, b = result.assembly[r.puu][r.link_model], result.assembly[r.prpar][r.link_model]
+        cells = []
+        for p in postures:
+            if p in a and p in b:
+                ta, tb = a[p].principal.largest_translational, b[p].principal.largest_translational
+                cells.append(f"{(ta - tb) / tb:+.2e}")
+            else:
+                cells.append("—")
+        rows.append((f"{r.puu} vs {r.prpar}", r.link_model, *cells))
+    if not rows:
+        return []
+    return [Heading(3, "Translational compliance 3-PUU vs 3-PRPaR"),
+            Paragraph("Relative difference (PUU − PRPaR)/PRPaR of the largest principal translational "
+                      "compliance. At Q0 every leg is parallel to its actuator and passes through the platform "
+                      "point, so a force is carried axially through one chain (actuator, foot, leg) in both "
+                      "machines; they differ only by the limb's vs the two bars' axial compliance and by the "
+                      "links' force–rotation couplings (the paper finds them equal)."),
+            Table(("machines", "link model", *postures), tuple(rows))]
+
+
+def _manipulator_section(result) -> list:
+    out: list = [Heading(2, "Manipulators: principal compliances at each posture")]
+    for mn, per in result.assembly.items():
+        entry = result.study.manipulators[mn]
+        rows = []
+        for lm, per_p in per.items():
+            for pn, pr in per_p.items():
+                p = pr.principal
+                rows.append((lm, pn, *[fmt(v) for v in p.translational], *[fmt(v) for v in p.rotational],
+                             str(pr.rank), fmt(pr.condition, 2)))
+        out.append(Table(("link model", "posture", "t1 mm/N", "t2", "t3", "r1 rad/(N·mm)", "r2", "r3", "rank",
+                          "cond"), tuple(rows),
+                         f"{mn} ({'; '.join([entry.type, *(f'{r} = {ln}' for r, ln in entry.links.items())])})"))
+    return out
+
+
+def _provenance_section(result) -> list:
+    prov = result.provenance
+    out: list = [Heading(2, "Provenance")]
+    vers = prov.get("versions", {})
+    if vers:
+        out.append(Table(("package", "version"), tuple((k, str(v)) for k, v in vers.items()), "Versions"))
+    rows = []
+    for ln, per in result.links.items():
+        for m, r in per.items():
+            pv = r.provenance
+            mesh = pv.get("mesh") or {}
+            rows.append((ln, m, str(pv.get("cache_key", "—"))[:16], str(pv.get("cached", "—")),
+                         str(mesh.get("dofs", "—")), f"{pv.get('seconds', float('nan')):.2f}"))
+    if rows:
+        out.append(Table(("link", "model", "cache key", "from cache", "mesh DOFs", "seconds"), tuple(rows),
+                         "Link models"))
+    tm = prov.get("timings", {})
+    if tm:
+        out.append(Table(("stage", "seconds"), tuple((k, f"{v:.2f}") for k, v in tm.items()), "Timings"))
+    misc = {k: v for k, v in prov.items()
+            if k not in ("versions", "timings", "warnings") and not isinstance(v, (dict, list))}
+    if misc:
+        out.append(Table(("item", "value"), tuple((k, str(v)) for k, v in misc.items())))
+    return out
+
+
+def build_document(result, figures: Sequence = ()) -> list:
+    """The report's blocks, in order."""
+    st = result.study
+    doc: list = [Heading(1, st.title),
+                 Paragraph(f"Study `{st.name}` from `{st.source}`. Units: mm, N, rad. Frames: link frame at "
+                           "the far joint centre, x along the link; manipulator compliances in the world "
+                           "frame about the platform reference point.")]
+    if st.notes:
+        doc.append(Heading(2, "Assumptions"))
+        doc += [Paragraph("• " + n) for n in st.notes]
+    doc += _link_section(result)
+    doc += [Image(f.file, f.title, f.caption) for f in figures if f.group == "links"]
+    doc += _table1_section(result)
+    doc += _manipulator_section(result)
+    doc += deflection.section(result, figures)
+    ws = [f for f in figures if f.group == "workspace"]
+    if ws:
+        doc.append(Heading(2, "Workspace"))
+        doc += [Image(f.file, f.title, f.caption) for f in ws]
+    warned = result.provenance.get("warnings") or []
+    if warned:
+        doc.append(Heading(2, "Warnings"))
+        doc.append(Paragraph("Suspicious-but-usable results met while computing (each once):"))
+        doc += [Paragraph("• " + w) for w in warned]
+    doc += _provenance_section(result)
+    return doc
