@@ -25,8 +25,14 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 import typer
+from rich.console import Console
 
+from .cache import default_cache
 from .errors import InputError, LinkfeaError
+from .pipeline import assemble_study, load_study, resolve_links
+from .pipeline import run as run_study
+from .report import jsonout
+from .report.terminal import assembly_rows, run_summary
 
 logger = logging.getLogger(__name__)
 
@@ -41,8 +47,6 @@ _CACHE_DIR = typer.Option(None, "--cache", help="Cache folder (default: $LINKFEA
 
 
 def _console(stderr: bool = False):
-    from rich.console import Console
-
     return Console(file=sys.stderr if stderr else sys.stdout, highlight=False, soft_wrap=False)
 
 
@@ -326,23 +330,7 @@ def cache_export(items: list[str] = typer.Argument(..., help="Keys (or prefixes)
         con.print(f"exported {key[:12]} -> {entry}")
 
 
-# -- linkfea assemble / run (wired by the lead: the stages live in linkfea.pipeline) ---------------
-
-def _stage(module: str, name: str):
-    """``module.name``, imported lazily; a LinkfeaError if that stage is not installed yet."""
-    import importlib
-
-    try:
-        mod = importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name and module.startswith(exc.name):
-            raise LinkfeaError(f"{module} is not available in this build") from None
-        raise
-    fn = getattr(mod, name, None)
-    if fn is None:
-        raise LinkfeaError(f"{module}.{name} is not available in this build")
-    return fn
-
+# -- linkfea assemble / run: parse, call the pipeline, print what the report module formats ------------
 
 @app.command()
 @_errors
@@ -355,11 +343,6 @@ def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.
     """Assemble the manipulators of a study from its (cached) link compliances; print the principal
     compliances at each posture (no report files: that is `linkfea run`)."""
     _setup_logging(verbose, quiet)
-    load_study = _stage("linkfea.pipeline", "load_study")
-    resolve_links = _stage("linkfea.pipeline", "resolve_links")
-    assemble_study = _stage("linkfea.pipeline", "assemble_study")
-    from .cache import default_cache
-
     study = load_study(pipeline)
     _check_output(json_out if json_out != "-" else None, "--json", (".json",))
     con = _console(stderr=json_out == "-")
@@ -368,28 +351,14 @@ def assemble(pipeline: Path = typer.Argument(..., help="Study file (pipelines/*.
         links = resolve_links(study, fea_overrides=overrides, cache=default_cache(cache_dir), progress=progress)
         assembly, _ = assemble_study(study, links, progress=progress, maps=False)
     if json_out:
-        import json
-
-        from .report.jsonout import assembly_document
-
-        text = json.dumps(assembly_document(study, assembly), indent=1, allow_nan=False) + "\n"
+        text = jsonout.dumps(jsonout.assembly_document(study, assembly))
         if json_out == "-":
             sys.stdout.write(text)
         else:
             Path(json_out).write_text(text, encoding="utf-8")
-    if quiet:
-        return
-    loaded = study.wrench is not None
-    rows = [("manipulator", "links", "posture", "principal translational, mm/N",
-             "principal rotational, rad/(N·mm)", *(("deflection dx dy dz, mm",) if loaded else ()), "")]
-    for man, by_model in assembly.items():
-        for model, by_posture in by_model.items():
-            for posture, r in by_posture.items():
-                p = r.principal
-                dfl = (" ".join(f"{v:+.3e}" for v in r.deflection[:3]),) if loaded else ()
-                rows.append((man, model, posture, " ".join(f"{v:.3e}" for v in p.translational),
-                             " ".join(f"{v:.3e}" for v in p.rotational), *dfl, "singular" if r.singular else ""))
-    _print_columns(rows, file=sys.stderr if json_out == "-" else None)
+    if not quiet:
+        _print_columns(assembly_rows(assembly, loaded=study.wrench is not None),
+                       file=sys.stderr if json_out == "-" else None)
 
 
 @app.command()
@@ -401,19 +370,13 @@ def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (defaul
         reference: Optional[str] = typer.Option(None, "--reference", help="Override the reference body."),
         cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
     """Run a whole study: links, link models, manipulators, reports."""
-    # LEAD: wired to linkfea.pipeline.run(path, out_dir, *, progress=, fea_overrides=, cache=) (H6's API).
     _setup_logging(verbose, quiet)
-    fn = _stage("linkfea.pipeline", "run")
     overrides = {k: v for k, v in (("size", size), ("order", order), ("reference", reference)) if v is not None}
-    from .cache import default_cache
-
     con = _console()
     with _progress(con, enabled=quiet == 0) as progress:
-        result = fn(pipeline, out, progress=progress, fea_overrides=overrides, cache=default_cache(cache_dir))
-    if quiet == 0 and result is not None:
-        where = getattr(result, "out_dir", result)
-        files = getattr(result, "files", ())
-        con.print(f"wrote {where}" + (f" ({len(files)} files)" if files else ""))
+        result = run_study(pipeline, out, progress=progress, fea_overrides=overrides, cache=default_cache(cache_dir))
+    if quiet == 0:
+        con.print(run_summary(result))
 
 
 def main(argv: list[str] | None = None) -> int:

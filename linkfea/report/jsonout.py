@@ -244,5 +244,10 @@ def to_dict(result) -> dict:
 def write(result, path: Path) -> Path:
     """Write ``results.json`` (strict JSON: no NaN) to ``path``."""
     path = Path(path)
-    path.write_text(json.dumps(to_dict(result), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    path.write_text(dumps(to_dict(result)), encoding="utf-8")
     return path
+
+
+def dumps(document: dict) -> str:
+    """A JSON document as the text linkfea writes (strict JSON, one-space indent, final newline)."""
+    return json.dumps(document, indent=1, allow_nan=False) + "\n"
