@@ -210,3 +210,97 @@ def test_fast_path_with_fea_like_coupled_bar(engine):
     f = evaluate_fast(m, pts, engine=engine)
     assert not f.robust.any()
     assert _rel(f.K, ref.K) < 1e-10
+
+
+# --------------------------------------------------------------------------------------------
+# the engines behind one interface; their hand-written small maths equal to linkfea.conventions
+# --------------------------------------------------------------------------------------------
+from linkfea.assemble import _engines  # noqa: E402
+from linkfea.assemble.smalllinalg import spd_inverse, sym3_eigvals  # noqa: E402
+from linkfea.conventions import adjoint, principal_compliances, rotation_matrix  # noqa: E402
+
+
+def _spd_batch(rng, P, n):
+    A = rng.standard_normal((P, n, n))
+    scale = 10.0 ** rng.uniform(-6, 3, (P, n))          # mixed units, as K with N/mm and N·mm/rad
+    return scale[:, :, None] * (A @ np.swapaxes(A, 1, 2) + n * np.eye(n)) * scale[:, None, :]
+
+
+@pytest.mark.parametrize("engine", ["numpy", pytest.param("numba", marks=pytest.mark.slow)])
+def test_engines_return_the_same_record(engine):
+    """Every engine returns an EngineResult with the same fields and shapes; its principal compliances
+    are ascending and equal conventions.principal_compliances of its own C_m (1e-10 relative: the
+    closed-form 3x3 eigenvalues against LAPACK's eigh on well separated eigenvalues)."""
+    if engine == "numba" and not _engines.available("numba"):
+        pytest.skip("numba not installed")
+    eng = _engines.select(engine, 10)
+    assert eng.NAME == engine
+    m = Orthoglide.example()
+    pts = np.random.default_rng(3).uniform(-60, 60, (50, 3))
+    r = _engines.evaluate_chunk(eng, m, pts, cond_max=1e6)
+    assert isinstance(r, _engines.EngineResult)
+    assert r.K.shape == r.C.shape == (50, 6, 6) and r.condition.shape == r.rank.shape == r.ok.shape == (50,)
+    pc = principal_compliances(r.C)
+    assert np.all(np.diff(r.translational, axis=1) >= 0) and np.all(np.diff(r.rotational, axis=1) >= 0)
+    assert np.allclose(r.translational, pc.translational, rtol=1e-10, atol=0)
+    assert np.allclose(r.rotational, pc.rotational, rtol=1e-10, atol=0)
+
+
+def test_engine_selection_in_one_place():
+    assert _engines.select("numpy", 10**6).NAME == "numpy"
+    assert _engines.select("auto", _engines.AUTO_NUMBA_MIN - 1).NAME == "numpy"
+    with pytest.raises(InputError, match=r"engine = 'gpu'.*\['auto', 'numba', 'numpy'\]"):
+        _engines.select("gpu", 1)
+
+
+def test_spd_inverse_and_its_measures():
+    """The one SPD inverse: M M⁻¹ = I to 1e-10 (Jacobi-scaled residual; conditions up to ~1e4 after
+    scaling); the scaled determinant equals det(D M D) by LAPACK; a non-SPD matrix gives 0 measures."""
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 5, 6):
+        M = _spd_batch(rng, 40, n)
+        inv, ratio, det = spd_inverse(M)
+        d = 1 / np.sqrt(np.diagonal(M, axis1=1, axis2=2))
+        res = (d[:, :, None] * (M @ inv)) / d[:, None, :] - np.eye(n)
+        assert np.abs(res).max() < 1e-10
+        assert np.allclose(det, np.linalg.det(d[:, :, None] * M * d[:, None, :]), rtol=1e-10)
+        assert np.all((ratio > 0) & (ratio <= 1))
+    bad = np.array([[[1.0, 2.0], [2.0, 1.0]]])
+    _, ratio, det = spd_inverse(bad)
+    assert ratio[0] == 0.0 and det[0] == 0.0
+
+
+def test_sym3_eigvals_equal_principal_compliances():
+    rng = np.random.default_rng(2)
+    A = rng.standard_normal((100, 3, 3))
+    A = A + np.swapaxes(A, 1, 2)
+    assert np.allclose(sym3_eigvals(A), np.linalg.eigvalsh(A), rtol=0, atol=1e-12 * np.abs(A).max())
+
+
+@pytest.mark.slow
+def test_numba_hand_written_maths_equal_conventions():
+    """The compiled engine's unrolled adjoint, Cholesky inverse and 3x3 eigenvalues against
+    conventions.adjoint, smalllinalg.spd_inverse and conventions.principal_compliances (1e-12: the
+    same operations in another order, fast-math reassociation)."""
+    pytest.importorskip("numba")
+    from linkfea.assemble._engines import numba_kernel as nk
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        R = rotation_matrix(rng.standard_normal(3), rng.uniform(-3, 3))
+        r = rng.uniform(-500, 500, 3)
+        A = np.empty((6, 6))
+        nk._adjoint(R, r[0], r[1], r[2], A)
+        assert np.allclose(A, adjoint(R, r), rtol=0, atol=1e-12 * 500)
+    for n in (2, 5, 6):
+        M = _spd_batch(rng, 10, n)
+        ref, _, ref_det = spd_inverse(M)
+        for p in range(10):
+            out = np.empty((n, n))
+            det = nk._spd_inv(M[p], out, n, np.empty(n), np.zeros((n, n)), np.zeros((n, n)))
+            assert np.allclose(out, ref[p], rtol=1e-10, atol=0) and det == pytest.approx(ref_det[p], rel=1e-10)
+    for _ in range(20):
+        C = _spd_batch(rng, 1, 6)[0] * 1e-6
+        out = np.empty(3)
+        nk._eig3(0.5 * (C[:3, :3] + C[:3, :3].T), out)
+        assert np.allclose(out, principal_compliances(C).translational, rtol=1e-9, atol=0)

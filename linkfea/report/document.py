@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from ..conventions import principal_compliances
-from . import deflection
+from .deflection import section as deflection_section
 from .blocks import Heading, Image, Paragraph, Table, fmt, pct
 from .jsonout import HEADLINE_DEFINITION  # noqa: F401  (the JSON's definition of the headline)
 
@@ -185,7 +185,7 @@ def build_document(result, figures: Sequence = ()) -> list:
     doc += [Image(f.file, f.title, f.caption) for f in figures if f.group == "links"]
     doc += _table1_section(result)
     doc += _manipulator_section(result)
-    doc += deflection.section(result, figures)
+    doc += deflection_section(result, figures)
     ws = [f for f in figures if f.group == "workspace"]
     if ws:
         doc.append(Heading(2, "Workspace"))

@@ -182,6 +182,21 @@ if AVAILABLE:  # pragma: no branch
                 out[j, i] = out[i, j]
         return det
 
+    @njit(cache=True, error_model="numpy", fastmath=_FM, inline="always")
+    def _adjoint(R, r0, r1, r2, A):
+        """``A = [[R, skew(r) R], [0, R]]`` (:func:`linkfea.conventions.adjoint`, hand-written for numba)."""
+        for i in range(6):
+            for j in range(6):
+                A[i, j] = 0.0
+        for i in range(3):
+            for j in range(3):
+                A[i, j] = R[i, j]
+                A[3 + i, 3 + j] = R[i, j]
+        for j in range(3):
+            A[0, 3 + j] = r1 * R[2, j] - r2 * R[1, j]
+            A[1, 3 + j] = r2 * R[0, j] - r0 * R[2, j]
+            A[2, 3 + j] = r0 * R[1, j] - r1 * R[0, j]
+
     @njit(cache=True, parallel=True, error_model="numpy", fastmath=_FM)
     def chain_kernel(kinds, t_idx, Tc, Tb, twists, kact, m_idx, m_bat, mats_c, mats_b, null_axis, jax, jsg,
                      jvi, jv, K_out, det_out):
@@ -283,17 +298,7 @@ if AVAILABLE:  # pragma: no branch
                             J[i, m] = col[i]
                         m += 1
                     continue
-                for i in range(6):                                # A = [[R, skew(r) R], [0, R]]
-                    for j in range(6):
-                        A[i, j] = 0.0
-                for i in range(3):
-                    for j in range(3):
-                        A[i, j] = R[i, j]
-                        A[3 + i, 3 + j] = R[i, j]
-                for j in range(3):
-                    A[0, 3 + j] = r1 * R[2, j] - r2 * R[1, j]
-                    A[1, 3 + j] = r2 * R[0, j] - r0 * R[2, j]
-                    A[2, 3 + j] = r0 * R[1, j] - r1 * R[0, j]
+                _adjoint(R, r0, r1, r2, A)                       # A = [[R, skew(r) R], [0, R]]
                 M = mats_b[m_idx[e], p] if m_bat[e] else mats_c[m_idx[e]]
                 if k == K_COMPLIANCE:
                     for i in range(6):
@@ -384,6 +389,8 @@ if AVAILABLE:  # pragma: no branch
 
     @njit(cache=True, error_model="numpy", fastmath=_FM)
     def _eig3(A, out):
+        """Eigenvalues of a symmetric 3×3 matrix into ``out``, ascending (closed form, as
+        :func:`linkfea.assemble.smalllinalg.sym3_eigvals`)."""
         a00, a11, a22 = A[0, 0], A[1, 1], A[2, 2]
         a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
         q = (a00 + a11 + a22) / 3.0
