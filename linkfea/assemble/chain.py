@@ -193,11 +193,14 @@ def universal(axis1, axis2, q1, q2, name: str = "") -> tuple[Joint, Joint]:
             Joint("revolute", axis2, q2, name=f"{name}b" if name else ""))
 
 
-def _length_scale(Ktt: np.ndarray, Krr: np.ndarray) -> np.ndarray:
-    """sqrt(tr K_rr / tr K_tt) per posture (mm), 1 where undefined."""
-    tt, rr = np.trace(Ktt, axis1=-2, axis2=-1), np.trace(Krr, axis1=-2, axis2=-1)
-    ok = (tt > 0) & (rr > 0)
-    return np.where(ok, np.sqrt(np.where(ok, rr, 1.0) / np.where(ok, tt, 1.0)), 1.0)
+def trace_ratio_length(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """``sqrt(tr num / tr den)`` over the leading axes of two (..., 3, 3) blocks (mm), 1 where undefined.
+
+    The length ℓ that gives every entry of a 6×6 stiffness or compliance one unit: ``(K_rr, K_tt)``
+    of a stiffness, ``(S_tt, S_rr)`` of a compliance (:mod:`.stiffness`)."""
+    n, d = np.trace(num, axis1=-2, axis2=-1), np.trace(den, axis1=-2, axis2=-1)
+    ok = (n > 0) & (d > 0)
+    return np.where(ok, np.sqrt(np.where(ok, n, 1.0) / np.where(ok, d, 1.0)), 1.0)
 
 
 def _asymmetry(A: np.ndarray) -> float:
@@ -256,7 +259,7 @@ class Spring:
             null = np.zeros(A.shape[:-1] + (0,))
         else:
             # scale rotations by a length so that all entries share units (N/mm)
-            ell = _length_scale(A[..., :3, :3], A[..., 3:, 3:])
+            ell = trace_ratio_length(A[..., 3:, 3:], A[..., :3, :3])
             D = np.ones(ell.shape + (6,))
             D[..., 3:] = 1.0 / ell[..., None]
             As = D[..., :, None] * A * D[..., None, :]          # D K D, twist t = D t_s

@@ -125,10 +125,6 @@ def _label(e, i: int) -> str:
     return e.name or f"{type(e).__name__.lower()}{i}"
 
 
-def _bcast(a: np.ndarray, P: int, tail: tuple) -> np.ndarray:
-    return np.broadcast_to(a, (P,) + tail)
-
-
 def _sl(a: np.ndarray, sl, batched_ndim: int) -> np.ndarray:
     """Slice a possibly batched element array."""
     return a[sl] if (sl is not None and a.ndim == batched_ndim) else a

@@ -47,6 +47,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import InputError, KinematicsError, SingularityWarning, SolverError
+from .chain import trace_ratio_length
 from .jacobian import CHUNK, ChainJacobian
 from .smalllinalg import spd_inverse
 
@@ -72,25 +73,14 @@ def _scale_vec(ell: np.ndarray) -> np.ndarray:
     return D
 
 
-def _trace_ratio(A: np.ndarray, num: slice, den: slice) -> np.ndarray:
-    """sqrt(tr A[num] / tr A[den]) per posture, 1 where undefined."""
-    n = np.trace(A[:, num, num], axis1=1, axis2=2)
-    d = np.trace(A[:, den, den], axis1=1, axis2=2)
-    ok = (n > 0) & (d > 0)
-    return np.where(ok, np.sqrt(np.where(ok, n, 1.0) / np.where(ok, d, 1.0)), 1.0)
-
-
-_TR, _ROT = slice(0, 3), slice(3, 6)
-
-
 def _length_from_compliance(S: np.ndarray) -> np.ndarray:
     """ℓ = sqrt(tr S_tt / tr S_rr), mm."""
-    return _trace_ratio(S, _TR, _ROT)
+    return trace_ratio_length(S[:, :3, :3], S[:, 3:, 3:])
 
 
 def _length_from_stiffness(K: np.ndarray) -> np.ndarray:
     """ℓ = sqrt(tr K_rr / tr K_tt), mm."""
-    return _trace_ratio(K, _ROT, _TR)
+    return trace_ratio_length(K[:, 3:, 3:], K[:, :3, :3])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -40,7 +40,7 @@ import numpy as np
 from ...errors import InputError
 from ..chain import Fixed, Joint, Spring
 from ..parallelogram import realise
-from ._common import (InverseKinematics, check_compliance, check_placement, check_points, check_positive,
+from ._common import (InverseKinematics, rect_bar_compliance, check_compliance, check_placement, check_points, check_positive,
                       check_rotation, check_vector, fail_outside, homogeneous)
 
 #: Chain frames: columns are the chain's local x, y, z axes in machine coordinates.
@@ -182,6 +182,16 @@ class OrthogonalMachine:
 
     n_chains = 3
     passive_names = ("q1", "q2")
+    #: Section ``(b, h)`` (mm) of the example leg or bar of :meth:`example` (eq. 13, aluminium).
+    example_leg_section = (20.0, 10.0)
+
+    @classmethod
+    def example(cls, **kw):
+        """Aluminium links by eq. 13: foot 100×40×20 mm, leg ``leg_length`` (310.25 mm) with the section
+        :attr:`example_leg_section`."""
+        foot = rect_bar_compliance(100.0, 40.0, 20.0)
+        leg = rect_bar_compliance(kw.get("leg_length", 310.25), *cls.example_leg_section)
+        return cls(foot_compliance=kw.pop("foot_compliance", foot), leg_compliance=kw.pop("leg_compliance", leg), **kw)
 
     def inverse_kinematics(self, points) -> InverseKinematics:
         """Rigid inverse kinematics at world points ``(P, 3)`` (or one ``(3,)``), mm.

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from ..chain import Chain, Fixed, Joint
 from ..parallelogram import DEFAULT_MODEL, Parallelogram, check_model
-from ._common import InverseKinematics, check_positive, rect_bar_compliance
+from ._common import InverseKinematics, check_positive
 from ._orthogonal import OrthogonalMachine, tool_transform
 
 logger = logging.getLogger(__name__)
@@ -44,6 +44,9 @@ class Orthoglide(OrthogonalMachine):
 
     parallelogram_width: float = 80.0
     parallelogram: str = DEFAULT_MODEL
+
+    #: :meth:`example`: ONE bar of the parallelogram, 20×10 mm.
+    example_leg_section = (20.0, 10.0)
 
     kind = "orthoglide"
     passive_names = ("q1", "q2")
@@ -69,13 +72,6 @@ class Orthoglide(OrthogonalMachine):
             )
             out.append(Chain(els, name=f"orthoglide chain {'xyz'[i]}"))
         return tuple(out)
-
-    @classmethod
-    def example(cls, **kw) -> "Orthoglide":
-        """Aluminium links by eq. 13 (foot 100×40×20 mm; bar 310.25 mm, 20×10 mm section)."""
-        foot = rect_bar_compliance(100.0, 40.0, 20.0)
-        bar = rect_bar_compliance(kw.get("leg_length", 310.25), 20.0, 10.0)
-        return cls(foot_compliance=kw.pop("foot_compliance", foot), leg_compliance=kw.pop("leg_compliance", bar), **kw)
 
 
 def _tool(i: int, tool_offset):

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..chain import Chain, Fixed, Joint, Spring
-from ._common import InverseKinematics, rect_bar_compliance
+from ._common import InverseKinematics
 from ._orthogonal import OrthogonalMachine, tool_transform
 
 logger = logging.getLogger(__name__)
@@ -46,6 +46,8 @@ class PUU(OrthogonalMachine):
 
     kind = "puu"
     passive_names = ("q1", "q2", "q3", "q4")
+    #: :meth:`example`: the equivalent limb, two bars' section side by side, 2 × (20×10) mm².
+    example_leg_section = (20.0, 20.0)
 
     def inverse_kinematics(self, points) -> InverseKinematics:
         ik = super().inverse_kinematics(points)
@@ -69,10 +71,3 @@ class PUU(OrthogonalMachine):
             )
             out.append(Chain(els, name=f"puu chain {'xyz'[i]}"))
         return tuple(out)
-
-    @classmethod
-    def example(cls, **kw) -> "PUU":
-        """Aluminium links by eq. 13 (foot 100×40×20 mm, limb 310.25 mm, 2 × (20×10) mm² section)."""
-        foot = rect_bar_compliance(100.0, 40.0, 20.0)
-        leg = rect_bar_compliance(kw.get("leg_length", 310.25), 20.0, 20.0)
-        return cls(foot_compliance=kw.pop("foot_compliance", foot), leg_compliance=kw.pop("leg_compliance", leg), **kw)
