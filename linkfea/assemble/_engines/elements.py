@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...conventions import rotation_matrix
 from ..chain import Fixed, Joint, Spring
 from ..parallelogram import analytic_stiffness, closed_form
 from ..smalllinalg import spd_inverse
@@ -90,13 +91,11 @@ def closed_form_parallelogram(bar_compliance, length, width, q, *, model: str, n
     sp = TrustedSpring(stiffness=K, name=name)
     object.__setattr__(sp, "compliance_range", Cr)
     object.__setattr__(sp, "null", null)
-    c, s = np.cos(q), np.sin(q)
-    Ry = np.zeros((q.size, 4, 4))
-    Ry[:, 0, 0] = Ry[:, 2, 2] = c
-    Ry[:, 0, 2], Ry[:, 2, 0] = s, -s
-    Ry[:, 1, 1] = Ry[:, 3, 3] = 1.0
-    RyL = Ry.copy()
-    RyL[:, :3, 3] = float(length) * Ry[:, :3, 0]
-    back = Ry.copy()
-    back[:, 0, 2], back[:, 2, 0] = -s, s
+    RyL = np.zeros((q.size, 4, 4))                 # R_y(q) Tx(L)
+    RyL[:, :3, :3] = rotation_matrix("y", q)
+    RyL[:, :3, 3] = float(length) * RyL[:, :3, 0]
+    RyL[:, 3, 3] = 1.0
+    back = np.zeros((q.size, 4, 4))                # R_y(-q)
+    back[:, :3, :3] = np.swapaxes(RyL[:, :3, :3], 1, 2)
+    back[:, 3, 3] = 1.0
     return (TrustedFixed(RyL, name=f"{name}_bar"), sp, TrustedFixed(back, name=f"{name}_back"))
