@@ -280,8 +280,9 @@ def test_sym3_eigvals_equal_principal_compliances():
 @pytest.mark.slow
 def test_numba_hand_written_maths_equal_conventions():
     """The compiled engine's unrolled adjoint, Cholesky inverse and 3x3 eigenvalues against
-    conventions.adjoint, smalllinalg.spd_inverse and conventions.principal_compliances (1e-12: the
-    same operations in another order, fast-math reassociation)."""
+    conventions.adjoint (1e-12 of |r|), smalllinalg.spd_inverse (1e-10 relative: the same Cholesky in
+    another order, fast-math reassociation) and conventions.principal_compliances (1e-12 of the block's
+    norm on blocks whose eigenvalues span 3 decades: the closed form's accuracy)."""
     pytest.importorskip("numba")
     from linkfea.assemble._engines import numba_kernel as nk
 
@@ -300,7 +301,13 @@ def test_numba_hand_written_maths_equal_conventions():
             det = nk._spd_inv(M[p], out, n, np.empty(n), np.zeros((n, n)), np.zeros((n, n)))
             assert np.allclose(out, ref[p], rtol=1e-10, atol=0) and det == pytest.approx(ref_det[p], rel=1e-10)
     for _ in range(20):
-        C = _spd_batch(rng, 1, 6)[0] * 1e-6
+        # a machine's translational compliance block: eigenvalues within 3 decades (mm/N), any axes
+        Q = rotation_matrix(rng.standard_normal(3), rng.uniform(-3, 3))
+        C = np.zeros((6, 6))
+        C[:3, :3] = Q @ np.diag(10.0 ** rng.uniform(-6, -3, 3)) @ Q.T
+        C[3:, 3:] = np.eye(3)
         out = np.empty(3)
-        nk._eig3(0.5 * (C[:3, :3] + C[:3, :3].T), out)
-        assert np.allclose(out, principal_compliances(C).translational, rtol=1e-9, atol=0)
+        nk._eig3(C[:3, :3], out)
+        ref = principal_compliances(C).translational
+        # the closed form is accurate relative to the block's norm (Smith 1961; smalllinalg.sym3_eigvals)
+        assert np.allclose(out, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
