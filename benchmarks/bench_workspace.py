@@ -26,7 +26,7 @@ import warnings
 
 import numpy as np
 
-from linkfea.assemble import _jitkernel as _jit
+from linkfea.assemble import _engines
 from linkfea.assemble.manipulators import Delta, Orthoglide, PUU
 from linkfea.assemble.workspace import evaluate, evaluate_fast, evaluate_per_posture
 from linkfea.errors import SingularityWarning
@@ -63,7 +63,7 @@ def main(argv=None):
         pts = _grid(m, args.n)
         evaluate_fast(m, pts[:2000], engine="numpy")          # warm-up
         engines = [("numpy", 1), ("numpy", 2)]
-        if _jit.AVAILABLE:
+        if _engines.available("numba"):
             evaluate_fast(m, pts[:2000], engine="numba")      # compile or load the cached kernel
             engines.insert(0, ("numba", None))
         rows = []
