@@ -5,6 +5,7 @@ Conventions (units, wrench/twist order, link frame) are stated once in
 :mod:`linkfea.conventions`.
 """
 
+import importlib
 from importlib.metadata import PackageNotFoundError, version as _version
 
 try:
@@ -27,8 +28,6 @@ _LAZY = {
 def __getattr__(name):
     """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``)."""
     if name in _LAZY:
-        import importlib
-
         mod, attr = _LAZY[name]
         return getattr(importlib.import_module(mod), attr)
     raise AttributeError(f"module 'linkfea' has no attribute {name!r}")

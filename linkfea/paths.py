@@ -14,6 +14,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import platformdirs
+
 #: Environment variable overriding the data folder.
 DATA_ENV = "LINKFEA_DATA"
 #: Environment variable overriding the cache folder.
@@ -48,6 +50,4 @@ def cache_dir(explicit: str | os.PathLike | None = None) -> Path:
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env).expanduser()
-    import platformdirs
-
     return Path(platformdirs.user_cache_dir("linkfea", appauthor=False))

@@ -236,7 +236,8 @@ def _toml_value(v) -> str:
 def export_chains(chains, springs_to_links):
     """Chain tables (chain_from_dict format) of built chains at ONE posture; springs named in
     ``springs_to_links`` become ``link = ...`` references."""
-    from linkfea.assemble.chain import Fixed, Joint, Spring, axis_vector
+    from linkfea.assemble.chain import Fixed, Joint, Spring
+    from linkfea.conventions import axis_vector
 
     out = []
     for ch in chains:
@@ -324,7 +325,7 @@ def test_builtin_orthoglide_with_a_parallelogram_element_naming_its_bar(tmp_path
     machine = build("orthoglide", foot_compliance=foot, leg_compliance=bar, actuator_stiffness=4.0e3,
                     parallelogram="numeric")
     ik = machine.inverse_kinematics([point])
-    chains = machine.chains_from_ik(ik)
+    chains = machine.chains([point])        # realised: the parallelogram as the VJM core's three elements
     described = []
     for i, (ch, d) in enumerate(zip(chains, export_chains(chains, {"foot": "foot", "plg": None}))):
         names = [e["name"] for e in d["elements"]]

@@ -5,12 +5,19 @@ from __future__ import annotations
 
 import logging
 import time
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from .. import models
+from ..cache import Cache, default_cache, key_of, source_fingerprint
+from ..characterise import characterise
+from ..compare import compare_link
+from ..shapes import family
+from ..spec import load_link
 from .results import LinkModelResult
 from .studyfile import LinkEntry, Study
 
@@ -27,13 +34,11 @@ def _tick(progress, stage, fraction=None):
 
 
 def _link_spec(entry: LinkEntry):
-    from ..spec import load_link
 
     return load_link(entry.geometry)
 
 
 def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModelResult:
-    from ..characterise import characterise
 
     opts = {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
     t0 = time.perf_counter()
@@ -63,8 +68,6 @@ def _beam_store(cache):
     """The store of beam-model results: ``<cache root>/models`` (not listed by ``linkfea cache list``)."""
     if cache is False:
         return None
-    from ..cache import Cache, default_cache
-
     if isinstance(cache, Cache):
         root = cache.root
     elif cache is None:
@@ -75,10 +78,6 @@ def _beam_store(cache):
 
 
 def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    from ..cache import key_of, source_fingerprint
-
     vers = {}
     for d in BEAM_KEY_LIBRARIES:
         try:
@@ -93,8 +92,6 @@ def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
 
 
 def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
-    from ..shapes import family
-
     spec = _link_spec(entry)
     t0 = time.perf_counter()
     E, nu = spec.material.E, spec.material.nu
@@ -107,8 +104,6 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     key = _beam_key(spec, model, settings)
 
     def compute() -> dict[str, Any]:
-        from .. import models
-
         fam = family(spec.family)
         if model == "multibeam":
             bm = models.multibeam(fam, dict(spec.params), E, nu, n=settings["segments"], theory=settings["theory"],
@@ -165,8 +160,6 @@ def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = Non
 
 def compare_links(links: Mapping[str, Mapping[str, LinkModelResult]]) -> dict[str, dict[str, Any]]:
     """Each non-FEA model of each link against its FEA compliance (links without ``fea`` are skipped)."""
-    from ..compare import compare_link
-
     out: dict[str, dict[str, Any]] = {}
     for ln, per in links.items():
         if "fea" not in per:

@@ -12,7 +12,7 @@ Study file
                   default fea, beam, multibeam; multibeam_segments = 4), or
                   compliance = 6×6 / stiffness = 6×6 (model "explicit")
     [manipulators.NAME]  type ("puu"|"orthoglide"|"delta"), foot, leg (link names),
-                  actuator_stiffness, parallelogram ("numeric"|"analytic"),
+                  actuator_stiffness, parallelogram ("numeric"|"analytic"|"closed-form"),
                   link_models (optional subset), postures (optional subset of [postures]),
                   [manipulators.NAME.geometry] overrides
                   or type = "chains": [[manipulators.NAME.chains]] tables of chain elements
@@ -38,17 +38,20 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..assemble.manipulators import MANIPULATORS
+from ..assemble.parallelogram import MODELS
 from ..reference import check_model, check_stiffness_ratio
 from ..spec import check_max_dofs, check_order, check_size
 from ..tomlio import read_toml
 from ._checks import _choices, _err, _keys, _matrix6, _number, _resolve_path, _table
+from .chains import CHAINS_KEYS, DEFAULT_POSTURE_NAME, check_chains
 
 #: Link model names (STUDY-SCHEMA.md).
 LINK_MODELS = ("fea", "beam", "beam_euler", "multibeam", "explicit")
 #: Models built by default for a link given by its geometry.
 DEFAULT_GEOMETRY_MODELS = ("fea", "beam", "multibeam")
-#: Parallelogram models of the parallelogram machines.
-PARALLELOGRAM_MODELS = ("numeric", "analytic")
+#: Parallelogram models of the parallelogram machines (defined in :mod:`linkfea.assemble.parallelogram`).
+PARALLELOGRAM_MODELS = MODELS
 #: Default number of multi-beam segments.
 DEFAULT_SEGMENTS = 4
 #: The default study file and output root.
@@ -156,8 +159,6 @@ class Study:
 
 def manipulator_types() -> tuple[str, ...]:
     """Valid manipulator types (the registry :data:`linkfea.assemble.manipulators.MANIPULATORS`)."""
-    from ..assemble.manipulators import MANIPULATORS
-
     return (*MANIPULATORS, "chains")
 
 
@@ -290,8 +291,6 @@ def _link_models(t, roles: Mapping[str, str], links: Mapping[str, LinkEntry], sr
 
 def _chains_entry(name, t, src, links: Mapping[str, LinkEntry]) -> ManipulatorEntry:
     """A ``type = "chains"`` manipulator (:mod:`linkfea.pipeline.chains`): one posture, the described one."""
-    from .chains import CHAINS_KEYS, DEFAULT_POSTURE_NAME, check_chains
-
     fld = f"manipulators.{name}"
     for k in t:
         if k not in CHAINS_KEYS:

@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from ..conventions import principal_compliances
+
 logger = logging.getLogger(__name__)
 
 #: Name and version of the results schema (bump the version on any change of meaning).
@@ -186,8 +188,6 @@ def _map(wm) -> dict:
 
 def to_dict(result) -> dict:
     """The ``results.json`` document of a :class:`linkfea.pipeline.StudyResult`."""
-    from ..compare import principal_compliances
-
     st = result.study
     links = {
         ln: {
@@ -244,5 +244,10 @@ def to_dict(result) -> dict:
 def write(result, path: Path) -> Path:
     """Write ``results.json`` (strict JSON: no NaN) to ``path``."""
     path = Path(path)
-    path.write_text(json.dumps(to_dict(result), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    path.write_text(dumps(to_dict(result)), encoding="utf-8")
     return path
+
+
+def dumps(document: dict) -> str:
+    """A JSON document as the text linkfea writes (strict JSON, one-space indent, final newline)."""
+    return json.dumps(document, indent=1, allow_nan=False) + "\n"

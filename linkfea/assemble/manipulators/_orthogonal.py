@@ -38,7 +38,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...errors import InputError
-from ._common import (InverseKinematics, check_compliance, check_placement, check_points, check_positive,
+from ..chain import Fixed, Joint, Spring
+from ..parallelogram import realise
+from ._common import (InverseKinematics, rect_bar_compliance, check_compliance, check_placement, check_points, check_positive,
                       check_rotation, check_vector, fail_outside, homogeneous)
 
 #: Chain frames: columns are the chain's local x, y, z axes in machine coordinates.
@@ -180,6 +182,16 @@ class OrthogonalMachine:
 
     n_chains = 3
     passive_names = ("q1", "q2")
+    #: Section ``(b, h)`` (mm) of the example leg or bar of :meth:`example` (eq. 13, aluminium).
+    example_leg_section = (20.0, 10.0)
+
+    @classmethod
+    def example(cls, **kw):
+        """Aluminium links by eq. 13: foot 100×40×20 mm, leg ``leg_length`` (310.25 mm) with the section
+        :attr:`example_leg_section`."""
+        foot = rect_bar_compliance(100.0, 40.0, 20.0)
+        leg = rect_bar_compliance(kw.get("leg_length", 310.25), *cls.example_leg_section)
+        return cls(foot_compliance=kw.pop("foot_compliance", foot), leg_compliance=kw.pop("leg_compliance", leg), **kw)
 
     def inverse_kinematics(self, points) -> InverseKinematics:
         """Rigid inverse kinematics at world points ``(P, 3)`` (or one ``(3,)``), mm.
@@ -210,7 +222,6 @@ class OrthogonalMachine:
 
     def _head(self, i: int, rho: np.ndarray) -> tuple:
         """Base, actuator, foot and foot spring of chain ``i`` (shared by both machines)."""
-        from ..chain import Fixed, Joint, Spring
         return (
             Fixed(base_transform(i, self.placement, self.leg_length, self.foot_offset, self.tool_offset),
                   name="base"),
@@ -221,9 +232,10 @@ class OrthogonalMachine:
         )
 
     def chains(self, points) -> tuple:
-        """The three VJM chains (batched over the postures), ending at the platform point."""
-        ik = self.inverse_kinematics(points)
-        return self.chains_from_ik(ik)
+        """The three VJM chains (batched over the postures), ending at the platform point, realised for
+        the VJM core (:func:`linkfea.assemble.parallelogram.realise`)."""
+        return tuple(realise(c) for c in self.chains_from_ik(self.inverse_kinematics(points)))
 
-    def chains_from_ik(self, ik: InverseKinematics, *, fast: bool = False) -> tuple:  # pragma: no cover
+    def chains_from_ik(self, ik: InverseKinematics) -> tuple:  # pragma: no cover
+        """The chains at the IK's postures as described (a parallelogram as one element)."""
         raise NotImplementedError
