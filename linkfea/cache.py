@@ -91,7 +91,8 @@ def solver_backend(requested: str = "auto") -> str:
 
 
 #: linkfea's own modules whose code determines a computed compliance (relative to the package).
-RESULT_SOURCES = ("mesh.py", "elasticity.py", "sparse.py", "multigrid.py", "solve.py", "fit.py", "shapes/*.py")
+RESULT_SOURCES = ("mesh.py", "elasticity.py", "sparse.py", "multigrid.py", "solve.py", "fit.py", "linksurface.py",
+                  "shapes/*.py")
 #: linkfea's own modules whose code determines a beam or multi-beam model.
 MODEL_SOURCES = ("models/*.py", "shapes/*.py")
 
@@ -286,12 +287,25 @@ class Cache:
         return hits[0]
 
     # -- writing ----------------------------------------------------------------------------------
-    def put(self, key: str, payload: Mapping[str, Any]) -> Path:
-        """Store ``payload`` (JSON-able; its ``"key"`` is set to ``key``) atomically; return the entry."""
+    def put(self, key: str, payload: Mapping[str, Any], *, artifacts: Mapping[str, bytes] | None = None) -> Path:
+        """Store ``payload`` (JSON-able; its ``"key"`` is set to ``key``) atomically; return the entry.
+
+        ``artifacts``: extra files of the entry (``name -> bytes``, e.g. ``"surface.npz"``), written in
+        the same temporary folder and moved into place with the payload; their sha256 digests are
+        recorded in ``payload["artifacts"]`` and so covered by the payload's checksum
+        (read back by :meth:`artifact`).
+        """
         if not _is_key(key):
             raise CacheError(f"{key!r} is not a sha256 hex key")
         payload = dict(payload)
         payload["key"] = key
+        artifacts = dict(artifacts or {})
+        for name in artifacts:
+            if name in (_PAYLOAD, _DIGEST) or "/" in name or name.startswith("."):
+                raise CacheError(f"{name!r}: not a valid artifact name")
+        if artifacts:
+            payload["artifacts"] = {n: {"sha256": hashlib.sha256(b).hexdigest(), "bytes": len(b)}
+                                    for n, b in sorted(artifacts.items())}
         data = _encode(payload)
         try:
             self.root.mkdir(parents=True, exist_ok=True)
@@ -299,7 +313,7 @@ class Cache:
         except OSError as exc:
             raise CacheError(f"{self.root}: cannot write the cache ({exc.strerror or exc})") from None
         try:
-            for name, blob in ((_PAYLOAD, data), (_DIGEST, hashlib.sha256(data).hexdigest().encode())):
+            for name, blob in (*artifacts.items(), (_PAYLOAD, data), (_DIGEST, hashlib.sha256(data).hexdigest().encode())):
                 with open(tmp / name, "wb") as fh:
                     fh.write(blob)
                     fh.flush()
@@ -328,6 +342,35 @@ class Cache:
             except CacheError:
                 shutil.rmtree(final, ignore_errors=True)
                 os.replace(tmp, final)
+
+    def artifact(self, key: str, name: str) -> bytes | None:
+        """The bytes of artifact ``name`` of entry ``key`` (see :meth:`put`), or ``None`` if it has none.
+
+        An artifact whose digest does not match its payload's record makes the entry corrupt: a
+        warning, the user-store entry removed (recomputed next time), ``None``.
+        """
+        for store, writable in self._stores():
+            entry = store / key
+            if not entry.is_dir():
+                continue
+            try:
+                rec = (self._read(entry).get("artifacts") or {}).get(name)
+                if rec is None:
+                    return None
+                try:
+                    blob = (entry / name).read_bytes()
+                except OSError as exc:
+                    raise CacheError(f"{entry}: artifact {name} missing ({exc.strerror or exc})") from None
+                if hashlib.sha256(blob).hexdigest() != rec.get("sha256"):
+                    raise CacheError(f"{entry}: artifact {name}: checksum mismatch")
+                return blob
+            except CacheError as exc:
+                msg = f"corrupt cache entry {key[:12]} ignored ({exc})"
+                logger.warning(msg)
+                warnings.warn(msg, CacheWarning, stacklevel=2)
+                if writable:
+                    shutil.rmtree(entry, ignore_errors=True)
+        return None
 
     def get_or_compute(self, key: str, fn: Callable[[], Mapping[str, Any]]) -> tuple[dict[str, Any], bool]:
         """``(payload, hit)``: the stored payload, or ``fn()`` stored then returned.
@@ -398,7 +441,9 @@ class Cache:
                 if not (entry.is_dir() and _is_key(entry.name)):
                     continue
                 try:
-                    self._read(entry)
+                    for name in self._read(entry).get("artifacts") or {}:
+                        if self.artifact(entry.name, name) is None:  # pragma: no cover - artifact() removed it
+                            raise CacheError(f"{entry}: artifact {name} corrupt")
                     ok.append((entry.name, label))
                 except CacheError as exc:
                     bad.append((entry.name, label, str(exc)))
@@ -423,7 +468,8 @@ class Cache:
         payload = self.get(key)
         if payload is None:
             raise CacheError(f"no valid cache entry {key[:12]} in {self.root} to export")
-        return Cache(dest, bundled=()).put(key, payload)
+        arts = {n: self.artifact(key, n) for n in payload.pop("artifacts", None) or {}}
+        return Cache(dest, bundled=()).put(key, payload, artifacts={n: b for n, b in arts.items() if b is not None})
 
 
 def default_cache(root: str | os.PathLike | None = None) -> Cache:

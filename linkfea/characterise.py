@@ -78,6 +78,10 @@ class LinkResult:
         Where the link frame sits (origin, axes, length, description).
     fields
         :class:`FeaFields` when computed in this call, else ``None``.
+    surface
+        :class:`linkfea.linksurface.LinkSurface` (outer surface and the six unit-load fields, for the
+        report's pictures): computed, or read from the entry's ``surface.npz`` artifact on a hit;
+        ``None`` for an entry written without one.
     """
 
     spec: LinkSpec
@@ -92,6 +96,7 @@ class LinkResult:
     provenance: Mapping[str, Any]
     frame: Mapping[str, Any]
     fields: FeaFields | None = None
+    surface: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able result: ``compliance``, ``stiffness`` (6×6 lists), ``frame``, ``quality``, ``mesh``,
@@ -199,8 +204,9 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
         payload = store.get(key)
         if payload is not None:
             logger.info("%s: served from the cache (%s)", spec.name, key[:12])
-            return _from_payload(spec, payload, {"cache": time.perf_counter() - t0,
-                                                 "total": time.perf_counter() - t0})
+            res = _from_payload(spec, payload, {"cache": time.perf_counter() - t0})
+            res = dataclasses.replace(res, surface=_cached_surface(store, key))
+            return dataclasses.replace(res, timings=dict(res.timings, total=time.perf_counter() - t0))
 
     result = _compute(spec, key=key, force=force, solver=solver, progress=progress)
     result = dataclasses.replace(result, provenance={**result.provenance, "key_material": material})
@@ -208,11 +214,30 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
         from .errors import CacheError
 
         try:
-            store.put(key, result.to_dict())
+            arts = {} if result.surface is None else {SURFACE_ARTIFACT: result.surface.to_bytes()}
+            store.put(key, result.to_dict(), artifacts=arts)
         except CacheError as exc:
             logger.warning("result not cached: %s", exc)
     timings = dict(result.timings, total=time.perf_counter() - t0)
     return dataclasses.replace(result, timings=timings)
+
+
+#: Name of the cache-entry artifact holding the :class:`~linkfea.linksurface.LinkSurface`.
+SURFACE_ARTIFACT = "surface.npz"
+
+
+def _cached_surface(store: Cache, key: str):
+    """The entry's surface artifact, or ``None`` (an entry written before surfaces were stored)."""
+    blob = store.artifact(key, SURFACE_ARTIFACT)
+    if blob is None:
+        return None
+    from .linksurface import LinkSurface
+
+    try:
+        return LinkSurface.from_bytes(blob)
+    except (ValueError, KeyError, OSError) as exc:  # an unknown layout: no picture, not an error
+        logger.warning("%s: surface artifact unreadable (%s)", key[:12], exc)
+        return None
 
 
 def _resolve_cache(cache) -> Cache | None:
@@ -278,7 +303,10 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     if np.isfinite(residual):
         prov["solve_residual"] = residual
     C = np.asarray(comp.matrix, dtype=float)
-    return LinkResult(spec=spec, compliance=C, stiffness=np.asarray(comp.stiffness, dtype=float),
+    from .linksurface import link_surface
+
+    surface = link_surface(mesh, cases.displacements)
+    return LinkResult(surface=surface, spec=spec, compliance=C, stiffness=np.asarray(comp.stiffness, dtype=float),
                       raw=np.asarray(comp.raw, dtype=float), quality=_jsonable(dict(comp.quality)),
                       mesh=_jsonable(stats), timings=timings, key=key, cached=False, provenance=prov,
                       frame=_frame(spec), fields=FeaFields(mesh=mesh, cases=cases, fit=comp))

@@ -50,7 +50,8 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
                      "reference": res.spec.reference.model},
         "seconds": time.perf_counter() - t0,
     }
-    return LinkModelResult(entry.name, "fea", np.asarray(res.compliance, float), MappingProxyType(prov))
+    return LinkModelResult(entry.name, "fea", np.asarray(res.compliance, float), MappingProxyType(prov),
+                           surface=res.surface)
 
 
 #: Version of the cached beam-model payloads (bump when the beam models change meaning).

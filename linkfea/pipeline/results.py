@@ -23,12 +23,16 @@ class LinkModelResult:
     provenance
         How it was obtained: ``source`` (geometry file), ``cache_key`` and ``cached``
         (fea), ``mesh`` figures, ``quality``, ``seconds``, model settings.
+    surface
+        ``fea`` only: the :class:`linkfea.linksurface.LinkSurface` (mesh surface and the six unit-load
+        fields) for the report's pictures, or ``None``.
     """
 
     link: str
     model: str
     compliance: np.ndarray
     provenance: Mapping[str, Any] = field(default_factory=dict)
+    surface: Any = None
 
     @property
     def stiffness(self) -> np.ndarray:
