@@ -18,11 +18,14 @@ import numpy as np
 
 from .jsonout import HEADLINE_DEFINITION  # noqa: F401  (re-export)
 
+from . import summary  # noqa: E402  (the summary module needs the blocks' helpers lazily only)
+
 
 @dataclass(frozen=True)
 class Heading:
     level: int
     text: str
+    anchor: str = ""
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class Table:
     header: tuple[str, ...]
     rows: tuple[tuple[str, ...], ...]
     caption: str = ""
+    anchor: str = ""
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,7 @@ class Image:
     file: str
     title: str
     caption: str
+    anchor: str = ""
 
 
 def fmt(x, digits: int = 3) -> str:
@@ -89,7 +94,8 @@ def _link_section(result) -> list:
                          f"{c.generalised[0]:.3f} … {c.generalised[-1]:.3f}"))
     if rows:
         out.append(Table(("link", "model", "headline accuracy", "worst principal error",
-                          "worst diagonal error", "λ range"), tuple(rows), "Link models vs FEA"))
+                          "worst diagonal error", "λ range"), tuple(rows), "Link models vs FEA",
+                         anchor=summary.ANCHOR_LINKS))
         out.append(Paragraph("For comparison, the paper (section III.C) reports an accuracy of about 50 % for a "
                              "single beam and 30 % for four beams on the Orthoglide foot, without defining the "
                              "figure; λ range < 1 … > 1 means the model is stiffer in some load directions and "
@@ -192,7 +198,8 @@ def _manipulator_section(result) -> list:
                              str(pr.rank), fmt(pr.condition, 2)))
         out.append(Table(("link model", "posture", "t1 mm/N", "t2", "t3", "r1 rad/(N·mm)", "r2", "r3", "rank",
                           "cond"), tuple(rows),
-                         f"{mn} ({'; '.join([entry.type, *(f'{r} = {ln}' for r, ln in entry.links.items())])})"))
+                         f"{mn} ({'; '.join([entry.type, *(f'{r} = {ln}' for r, ln in entry.links.items())])})",
+                         anchor=summary.anchor_manipulator(mn)))
     return out
 
 
@@ -222,6 +229,14 @@ def _provenance_section(result) -> list:
     return out
 
 
+def _pictures(figures, group: str, title: str) -> list:
+    pics = [f for f in figures if getattr(f, "group", "") == group]
+    if not pics:
+        return []
+    return [Heading(2, title)] + [Image(f.file, f.title, f.caption, anchor=summary.anchor_picture(f.file))
+                                  for f in pics]
+
+
 def build_document(result, figures: Sequence = ()) -> list:
     """The report's blocks, in order."""
     st = result.study
@@ -229,23 +244,29 @@ def build_document(result, figures: Sequence = ()) -> list:
                  Paragraph(f"Study `{st.name}` from `{st.source}`. Units: mm, N, rad. Frames: link frame at "
                            "the far joint centre, x along the link; manipulator compliances in the world "
                            "frame about the platform reference point.")]
+    record = summary.compute(result)          # the summary's figures, computed once, printed twice
+    doc += summary.section(record, result, figures)
     if st.notes:
         doc.append(Heading(2, "Assumptions"))
         doc += [Paragraph("• " + n) for n in st.notes]
     doc += _link_section(result)
     doc += [Image(f.file, f.title, f.caption) for f in figures if f.group == "links"]
+    doc += _pictures(figures, "pictures-links", "Links: FEA meshes and deformed shapes")
     doc += _table1_section(result)
     doc += _manipulator_section(result)
+    doc += _pictures(figures, "pictures-machines", "Machines at the study's postures")
     from . import deflection
 
     doc += deflection.section(result, figures)
     ws = [f for f in figures if f.group == "workspace"]
-    if ws:
+    extremes = summary.workspace_table(record)
+    if ws or extremes:
         doc.append(Heading(2, "Workspace"))
+        doc += extremes
         doc += [Image(f.file, f.title, f.caption) for f in ws]
     warned = result.provenance.get("warnings") or []
     if warned:
-        doc.append(Heading(2, "Warnings"))
+        doc.append(Heading(2, "Warnings", anchor=summary.ANCHOR_WARNINGS))
         doc.append(Paragraph("Suspicious-but-usable results met while computing (each once):"))
         doc += [Paragraph("• " + w) for w in warned]
     doc += _provenance_section(result)

@@ -180,6 +180,7 @@ def section(result, figures=()) -> list:
     from . import Paragraph as P
     from . import Table as T
     from . import fmt, pct
+    from .summary import anchor_deflection
 
     w = result.study.wrench
     if w is None:
@@ -204,7 +205,7 @@ def section(result, figures=()) -> list:
         if rows:
             out.append(T(("link model", "posture", "dx mm", "dy mm", "dz mm", "|d| mm",
                           *(() if unit_f is None else ("along F mm",)), "rx rad", "ry rad", "rz rad"),
-                         tuple(rows), f"{mn}: platform deflection"))
+                         tuple(rows), f"{mn}: platform deflection", anchor=anchor_deflection(mn)))
     out.append(P("Per chain, for one link model per machine (FEA links if present): the largest component "
                  "of each virtual spring's deflection, in the spring's local frame (actuator: its joint "
                  "coordinate; links: the link frame), with the spring's share of the work wᵀt of the load "

@@ -16,6 +16,9 @@ def render(blocks: Sequence) -> str:
     """Markdown text of the blocks (images are linked by file name, next to the report)."""
     out: list[str] = []
     for b in blocks:
+        if getattr(b, "anchor", ""):
+            out.append(f'<a id="{b.anchor}"></a>')
+            out.append("")
         if isinstance(b, Heading):
             out.append("#" * b.level + " " + b.text)
         elif isinstance(b, Paragraph):

@@ -71,22 +71,24 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
     fig = _figure(3.6 * n + 1.0, 3.9)
     axes = fig.subplots(1, n, squeeze=False)[0]
     fig.subplots_adjust(left=0.07, right=0.86, bottom=0.12, top=0.84, wspace=0.3)
-    vmax = max([float(np.max(np.abs(c.normalised))) for c in comparisons.values()] + [1e-3])
+    vmax = 100 * max([float(np.max(np.abs(c.normalised))) for c in comparisons.values()] + [1e-3])  # per cent
     im = None
     for ax, m in zip(axes, models):
         c = comparisons[m]
         E = c.normalised
-        im = ax.imshow(E, cmap="RdBu_r", vmin=-vmax, vmax=vmax)
+        im = ax.imshow(100 * E, cmap="RdBu_r", vmin=-vmax, vmax=vmax)   # per cent, like the cell labels
         for i in range(6):
             for j in range(6):
                 v = round(100 * E[i, j])
                 ax.text(j, i, f"{v:.0f}" if v else "0", ha="center", va="center", fontsize=7)
         ax.set_xticks(range(6), WRENCH, fontsize=8)
         ax.set_yticks(range(6), TWIST, fontsize=8)
+        ax.set_xlabel("wrench: F in N, M in N·mm", fontsize=7)
+        ax.set_ylabel("twist: d in mm, r in rad", fontsize=7)
         ax.set_title(f"{m} vs {c.reference_model}: headline {100 * c.headline:.1f} %", fontsize=9)
     if im is not None:
         cax = fig.add_axes([0.89, 0.15, 0.015, 0.66])
-        fig.colorbar(im, cax=cax).set_label("(C_model − C_fea)_ij / √(C_ii C_jj)", fontsize=7)
+        fig.colorbar(im, cax=cax).set_label("(C_model − C_fea)_ij / √(C_ii C_jj), per cent", fontsize=7)
     fig.suptitle(f"link {link}: element-wise error (per cent)", fontsize=10)
     return _save(fig, path)
 
@@ -199,6 +201,7 @@ def share_plot(manipulator: str, link_model: str, shares: Mapping, path: Path) -
         ax.barh(y, v, left=left, label=s)
         left = left + v
     ax.set_yticks(y, postures, fontsize=8)
+    ax.set_ylabel("posture (platform point, mm: see the tables)", fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("share of the load's work wᵀt, per cent", fontsize=8)
     ax.set_xlim(0, max(100.0, float(left.max()) if left.size else 100.0))
@@ -248,5 +251,8 @@ def draw_all(result, out_dir: Path) -> list[Figure]:
                 figs.append(Figure(f, f"{manip}: spring shares under the load",
                                    f"Share of each virtual spring (summed over the chains) in the work wᵀt of the "
                                    f"study's load, {lm} links, per posture.", "deflection"))
+    from .pictures import draw_pictures
+
+    figs += draw_pictures(result, out_dir)[0]
     logger.info("drew %d plots into %s", len(figs), out_dir)
     return figs
