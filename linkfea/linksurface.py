@@ -166,4 +166,6 @@ def link_surface(mesh, displacements, *, max_triangles: int = MAX_TRIANGLES) -> 
         remap = np.full(len(P), -1, np.int64)
         remap[used] = np.arange(len(used))
         P, U, T = P[used], U[:, used, :], remap[T]
+    # the precision of the stored artifact, so that a fresh and a cached run draw the same numbers
+    P, U = P.astype(np.float32).astype(float), U.astype(np.float32).astype(float)
     return LinkSurface(P, T, labels, U, n0)
