@@ -179,7 +179,7 @@ def test_link_pictures_for_every_fea_link_also_from_the_cache(small):
 def test_deformed_shapes_move_the_reference_body_as_the_compliance_says(small, tmp_path):
     run, _ = small
     fea = run.result.links["bar"]["fea"]
-    dr = pictures.link_picture("bar", fea.surface, tmp_path / "bar.png")
+    dr = pictures.link_picture("bar", fea.surface, tmp_path / "bar.png", compliance=fea.compliance)
     C = fea.compliance
     ref = dr.reference
     assert len(ref) > 10
@@ -192,11 +192,13 @@ def test_deformed_shapes_move_the_reference_body_as_the_compliance_says(small, t
         # and closely: the pseudo-rigid block (1e4 x E) and the fit residual (quality) allow ~1e-3
         tol = 0.01 * np.abs(rigid).max()
         assert np.abs(u - rigid).max() < tol, (j, np.abs(u - rigid).max(), tol)
-    # the magnification makes the largest drawn displacement about DEFORMED_FRACTION of the extent
+    # the magnification: the largest drawn displacement at most DEFORMED_FRACTION of the extent and the drawn
+    # rotation at most MAX_DRAWN_ROTATION, one of them reached within the rounding to 1, 2, 5 (a factor < 2.5)
     ext = np.max(dr.points.max(0) - dr.points.min(0))
     for j in range(6):
-        dmax = np.linalg.norm(dr.deformed[j] - dr.points, axis=1).max()
-        assert 0.04 * ext < dmax <= pictures.DEFORMED_FRACTION * ext * (1 + 1e-9)
+        dmax = np.linalg.norm(dr.deformed[j] - dr.points, axis=1).max() / (pictures.DEFORMED_FRACTION * ext)
+        rot = dr.scales[j] * np.linalg.norm(C[3:, j]) / pictures.MAX_DRAWN_ROTATION
+        assert dmax <= 1 + 1e-9 and rot <= 1 + 1e-9 and max(dmax, rot) > 0.4, (j, dmax, rot)
 
 
 def test_surface_is_closed_outward_and_decimation_keeps_a_rigid_field():

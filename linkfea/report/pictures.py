@@ -39,6 +39,8 @@ COLOURS = {"link": (0.62, 0.64, 0.67), "clamp": (0.20, 0.40, 0.85), "reference":
 AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
 #: Largest drawn displacement of a deformed panel, as a fraction of the link's largest extent.
 DEFORMED_FRACTION = 0.2
+#: ... and the reference body's drawn rotation at most this, rad (when the compliance is given).
+MAX_DRAWN_ROTATION = 0.35
 _UNIT = {"F": "1 N", "M": "1 N·mm"}
 
 
@@ -61,12 +63,12 @@ def _shade(points, triangles, rgb, light=(0.35, -0.55, 0.75)):
     return np.concatenate([np.clip(rgb * f[:, None], 0, 1), np.ones((len(f), 1))], 1)
 
 
-def _box(ax, lo, hi):
+def _box(ax, lo, hi, zoom=1.0):
     span = np.maximum(hi - lo, 1e-9)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(np.maximum(span, 0.08 * span.max()))
+    ax.set_box_aspect(np.maximum(span, 0.08 * span.max()), zoom=zoom)
 
 
 def _surface(ax, points, triangles, labels, *, alpha=1.0, edges=True):
@@ -124,7 +126,8 @@ def link_picture(link: str, surface, path: Path, *, compliance=None) -> LinkDraw
     U = surface.displacements
     lo, hi = P.min(0), P.max(0)
     extent = float(np.max(hi - lo))
-    ax_len = 0.25 * extent
+    spans = np.sort(hi - lo)
+    ax_len = min(0.25 * extent, max(0.1 * extent, 2.0 * spans[1]))   # visible, without dwarfing a slender link
     fig = _figure(11.0, 7.6)
     # overview: the top row, full width
     ax = fig.add_axes([0.0, 0.50, 1.0, 0.46], projection="3d")
@@ -144,6 +147,9 @@ def link_picture(link: str, surface, path: Path, *, compliance=None) -> LinkDraw
     ax.set_ylabel("y, mm", fontsize=8)
     ax.set_zlabel("z, mm", fontsize=8)
     ax.tick_params(labelsize=7)
+    for k, span in enumerate(bhi - blo):
+        if span < 0.3 * extent:   # a thin direction: few ticks, or the labels overlap
+            getattr(ax, "xyz"[k] + "axis").set_major_locator(__import__("matplotlib").ticker.MaxNLocator(2))
     from matplotlib.patches import Patch
 
     handles = [Patch(color=COLOURS["link"], label="link"), Patch(color=COLOURS["clamp"], label="clamp (fixed)"),
@@ -158,7 +164,11 @@ def link_picture(link: str, surface, path: Path, *, compliance=None) -> LinkDraw
     scales = np.empty(6)
     for j in range(6):
         umax = float(np.max(np.linalg.norm(U[j], axis=1)))
-        s = _nice(DEFORMED_FRACTION * extent / umax) if umax > 0 else 1.0
+        s = DEFORMED_FRACTION * extent / umax if umax > 0 else 1.0
+        if compliance is not None:          # a linearised rotation drawn beyond ~20° distorts the part
+            rot = float(np.linalg.norm(np.asarray(compliance, float)[3:, j]))
+            s = min(s, MAX_DRAWN_ROTATION / rot) if rot > 0 else s
+        s = _nice(s)
         scales[j] = s
         deformed[j] = P + s * U[j]
         r, c = divmod(j, 3)
@@ -167,7 +177,7 @@ def link_picture(link: str, surface, path: Path, *, compliance=None) -> LinkDraw
         _surface(a, deformed[j], T, lab, edges=False)
         dlo = np.minimum(deformed[j].min(0), lo)
         dhi = np.maximum(deformed[j].max(0), hi)
-        _box(a, dlo, dhi)
+        _box(a, dlo, dhi, zoom=1.05)
         a.view_init(elev=24, azim=-125)
         a.set_axis_off()
         name = WRENCH[j]
@@ -354,10 +364,10 @@ def machine_picture(name: str, machine, postures, compliances, path: Path, *, sc
         ax.set_title(f"{pn} = ({', '.join(f'{v:g}' for v in p)}) mm\nlargest compliance {lam[-1]:.2e} mm/N",
                      fontsize=8)
         axes_all.append(ax)
-    fig.suptitle(f"{title or name}: grey bars = actuator axes, squares = actuated joints, thick = feet/arms, "
-                 f"coloured = legs (one colour per chain), black = platform, star = platform point; violet ellipsoid = deflection "
-                 f"under 1 N in every direction, drawn ×{scale:.0e}", fontsize=8, wrap=True)
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.86, wspace=0.02)
+    fig.suptitle(f"{title or name}: grey bars = actuator axes, squares = actuated joints, thick = feet/arms, coloured = "
+                 f"legs (one colour per chain), black = platform,\nstar = platform point; violet ellipsoid = deflection "
+                 f"of the platform point under 1 N in every direction, drawn ×{scale:.0e}", fontsize=8)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.84, wspace=0.02)
     _save(fig, path)
     return MachineDrawing(Path(path), names, pts, tuple(per), np.array(drawn), float(scale))
 

@@ -196,7 +196,7 @@ def section(s: StudySummary, result, figures=()) -> list:
     has_load = result.study.wrench is not None
     if s.machines:
         any_maps = any(mf.maps for mf in s.machines)
-        header = ["machine", "links", "max translational mm/N (posture)", "max rotational rad/(N·mm) (posture)"]
+        header = ["machine", "link model", "max translational mm/N (posture)", "max rotational rad/(N·mm) (posture)"]
         if any_maps:
             header += ["worst translational over the maps mm/N (map)", "worst rotational over the maps rad/(N·mm) (map)"]
         if has_load:
