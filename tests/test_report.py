@@ -147,8 +147,10 @@ def drawn(study, tmp_path_factory):
 
 def test_plots_are_pngs(drawn):
     res, figs, tmp_path = drawn
-    # one heat map (foot has fea), per manipulator one diagonal + one slice
-    assert len(figs) == 1 + 2 * 2
+    # one heat map (foot has fea), per manipulator one diagonal + one slice and one machine picture (the
+    # explicit links have no FEA surface, so no link picture)
+    assert len(figs) == 1 + 2 * 2 + 2
+    assert sorted(f.file for f in figs if f.group == "pictures-machines") == ["mortho_machine.png", "mpuu_machine.png"]
     for f in figs:
         data = (tmp_path / f.file).read_bytes()
         assert data.startswith(PNG_MAGIC)
@@ -179,7 +181,7 @@ def test_markdown_and_html_hold_the_tables(drawn):
         assert s.startswith("data:image/png;base64,")
         assert base64.b64decode(s.split(",", 1)[1]).startswith(PNG_MAGIC)
     assert "http://" not in page and "https://" not in page
-    assert page.count("<table>") == sum(1 for b in blocks if type(b).__name__ == "Table")
+    assert page.count("<table") == sum(1 for b in blocks if type(b).__name__ == "Table")   # some carry an id
 
 
 def test_write_outputs_is_atomic(study, tmp_path, monkeypatch):
@@ -278,7 +280,7 @@ def test_spring_shares_split_the_work(loaded_study):
 def test_report_shows_the_deflection_section(loaded_study, tmp_path):
     res = loaded_result(loaded_study)
     figs = plots.draw_all(dataclasses.replace(res, workspace={}, comparisons={}), tmp_path)
-    assert [f.file for f in figs] == ["mpuu_spring_shares.png", "mortho_spring_shares.png"]
+    assert [f.file for f in figs if f.group == "deflection"] == ["mpuu_spring_shares.png", "mortho_spring_shares.png"]
     for f in figs:
         assert (tmp_path / f.file).read_bytes().startswith(PNG_MAGIC)
     blocks = build_document(res, figs)
@@ -322,7 +324,7 @@ def _assert_self_contained_and_balanced(page, blocks, n_figs):
     assert "http://" not in page and "https://" not in page
     for tag in ("table", "tr", "figure", "p", "h2", "caption", "body", "html"):
         assert page.count(f"<{tag}>") + page.count(f"<{tag} ") == page.count(f"</{tag}>"), tag
-    assert page.count("<table>") == sum(1 for b in blocks if type(b).__name__ == "Table")
+    assert page.count("<table") == sum(1 for b in blocks if type(b).__name__ == "Table")   # some carry an id
 
 
 def test_shares_of_real_chains_sum_to_the_work(loaded_study):
