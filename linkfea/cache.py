@@ -11,7 +11,10 @@ Entry
     A directory ``<root>/<key>/`` with ``payload.json`` (matrices as 6×6 lists
     in round-trip float precision, the spec, frame, quality, mesh figures,
     timings, provenance) and ``payload.sha256`` (hex digest of the payload
-    bytes).  A payload whose digest does not match, or whose recorded key
+    bytes); optional artifacts beside them (``surface.npz``: the link's surface and
+    unit-load fields for the report's pictures, :mod:`linkfea.linksurface`) whose
+    digests the payload records (``payload["artifacts"]``), so the one checksum covers
+    them; read by :meth:`Cache.artifact`.  A payload whose digest does not match, or whose recorded key
     material (``provenance.key_material``) does not hash to its folder's name,
     is never served: it is logged, removed and recomputed.
 Atomicity

@@ -2,6 +2,7 @@
 
 One small FEA study (tests/report_study.py: the 300x20x10 bar at 10 mm P2 elements as every link of
 an Orthoglide and a Delta) is run once per module; its links are then served again from the cache.
+The tests that need it are marked ``slow`` (FEA and the full report, ~30 s together on 2 shared cores).
 
 References (independent of the code under test):
 * summary figures: the detailed tables' cells as rendered (the same strings), and the largest
@@ -60,6 +61,7 @@ def _cell(table, match: dict, column: str) -> str:
     return rows[0][h.index(column)]
 
 
+@pytest.mark.slow
 def test_summary_comes_first_and_its_figures_are_the_tables(small):
     run, _ = small
     res = run.result
@@ -103,6 +105,7 @@ def test_summary_comes_first_and_its_figures_are_the_tables(small):
         assert float(text.rstrip(" %")) == pytest.approx(100 * res.comparisons["bar"][model].headline, abs=0.051)
 
 
+@pytest.mark.slow
 def test_summary_flags_the_calibrated_parameter_and_states_the_accuracy(small):
     run, _ = small
     rec = summary.compute(run.result)
@@ -118,6 +121,7 @@ def test_summary_flags_the_calibrated_parameter_and_states_the_accuracy(small):
     assert any("7.0 %" in f and "bar" in f for f in flags), flags
 
 
+@pytest.mark.slow
 def test_every_in_page_link_resolves_in_html_and_markdown(small):
     run, _ = small
     text = (run.out_dir / "report.html").read_text()
@@ -129,14 +133,14 @@ def test_every_in_page_link_resolves_in_html_and_markdown(small):
     assert md.index("## Summary") < md.index("## Links: single beam")
 
 
-def test_error_heatmap_colour_bar_is_in_per_cent(small):
-    run, _ = small
-    import matplotlib
-
-    matplotlib.use("Agg")
+def test_error_heatmap_colour_bar_is_in_per_cent(tmp_path):
+    from linkfea.compare import compare_link
     from linkfea.report import plots
 
-    comps = run.result.comparisons["bar"]
+    fea = np.diag([1e-5, 4e-5, 4e-5, 1e-7, 2e-7, 2e-7])
+    model = fea.copy()
+    model[1, 1] *= 1.37                                  # one cell 37 % off: the bar must reach 37, not 0.37
+    comps = {"beam": compare_link(model, fea, link="x", model_name="beam")}
     captured = {}
     orig = plots._save
 
@@ -146,13 +150,14 @@ def test_error_heatmap_colour_bar_is_in_per_cent(small):
 
     plots._save = grab
     try:
-        plots.link_heatmap("bar", comps, run.out_dir.parent / "h.png")
+        plots.link_heatmap("x", comps, tmp_path / "h.png")
     finally:
         plots._save = orig
     fig = captured["fig"]
     im = fig.axes[0].images[0]
     # the colour scale spans the largest cell in per cent (cells are labelled 100 * E)
-    assert im.norm.vmax == pytest.approx(100 * max(np.abs(c.normalised).max() for c in comps.values()))
+    assert im.norm.vmax == pytest.approx(37.0)
+    assert im.get_array()[1, 1] == pytest.approx(37.0)
     assert "per cent" in fig.axes[-1].get_ylabel()
     for ax in fig.axes[:-1]:
         assert ax.get_xlabel() and ax.get_ylabel()
@@ -161,6 +166,7 @@ def test_error_heatmap_colour_bar_is_in_per_cent(small):
 # ------------------------------------------------------------------------------------------------ links
 
 
+@pytest.mark.slow
 def test_link_pictures_for_every_fea_link_also_from_the_cache(small):
     run, cache = small
     res = run.result
@@ -176,6 +182,7 @@ def test_link_pictures_for_every_fea_link_also_from_the_cache(small):
     assert np.array_equal(a.surface.displacements, b.surface.displacements)   # float32 both ways
 
 
+@pytest.mark.slow
 def test_deformed_shapes_move_the_reference_body_as_the_compliance_says(small, tmp_path):
     run, _ = small
     fea = run.result.links["bar"]["fea"]
@@ -327,6 +334,7 @@ def test_delta_drawing_is_where_the_kinematics_says():
             assert np.isclose(np.linalg.norm(b0 - a0), m.parallelogram_width)
 
 
+@pytest.mark.slow
 def test_machine_picture_ellipsoid_is_the_translational_compliance(small, tmp_path):
     run, _ = small
     res = run.result
@@ -358,6 +366,7 @@ def _chromium():
     return None
 
 
+@pytest.mark.slow
 def test_report_in_headless_chromium(small, tmp_path):
     exe = _chromium()
     if exe is None:

@@ -141,7 +141,7 @@ def link_picture(link: str, surface, path: Path, *, compliance=None) -> LinkDraw
     ax.scatter([0], [0], [0], color="k", s=14, depthshade=False, zorder=12)
     blo = np.minimum(lo, -0.02 * extent)
     bhi = np.maximum(hi, 1.2 * ax_len)
-    _box(ax, blo, bhi)
+    _box(ax, blo, bhi, zoom=1.45 if extent > 5 * spans[1] else 1.1)    # a slender link fills the width
     ax.view_init(elev=24, azim=-125)
     ax.set_xlabel("x, mm", fontsize=8, labelpad=6)
     ax.set_ylabel("y, mm", fontsize=8)
