@@ -251,6 +251,9 @@ def test_surface_artifact_is_checksummed_with_the_entry(tmp_path):
     assert c.artifact(key, "surface.npz") == b"\x00surface"
     assert c.artifact(key, "other.npz") is None
     assert not list(tmp_path.glob(".tmp-*"))
+    c.export(key, tmp_path / "bundle")                       # an export carries the artifact with its digest
+    assert Cache(tmp_path / "bundle", bundled=()).artifact(key, "surface.npz") == b"\x00surface"
+    assert c.verify().clean
     (tmp_path / key / "surface.npz").write_bytes(b"\x00tampered")
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
