@@ -444,3 +444,33 @@ def test_report_in_headless_chromium(small, tmp_path):
     assert page_state["inner"] == 1280
     assert page_state["scroll"] <= 1280, page_state
     assert page_state["links"] == 0
+
+
+@pytest.mark.slow
+def test_every_plot_axis_has_a_label_with_units(small, tmp_path, monkeypatch):
+    from linkfea.report import plots
+
+    run, _ = small
+    seen = []
+    for mod in (plots, pictures):
+        orig = mod._save
+
+        def grab(fig, path, _orig=orig):
+            seen.append((Path(path).name, fig))
+            return _orig(fig, path)
+
+        monkeypatch.setattr(mod, "_save", grab)
+    figs = plots.draw_all(run.result, tmp_path)
+    assert len(seen) == len(figs) >= 6
+    units = ("mm", "N", "rad", "per cent", "posture")
+    for name, fig in seen:
+        for ax in fig.axes:
+            if not ax.axison:
+                continue                                  # the small deformed-shape panels have no axes
+            if getattr(ax, "_colorbar", None) is not None:
+                label = ax.get_ylabel() or ax.get_xlabel()
+                assert any(u in label for u in units), (name, label)
+                continue
+            labels = [ax.get_xlabel(), ax.get_ylabel()] + ([ax.get_zlabel()] if hasattr(ax, "get_zlabel") else [])
+            for label in labels:
+                assert any(u in label for u in units), (name, labels)

@@ -159,7 +159,7 @@ def compute(result) -> StudySummary:
             if m.range_factor > MAP_RANGE_FLAG:
                 flags.append(f"**{mn}**: over the {m.kind} map the largest translational compliance varies "
                              f"×{m.range_factor:.0f}, rising to [{_fmt(m.translational)}](#{ANCHOR_WORKSPACE}) mm/N at "
-                             f"{_pt(m.translational_at)} — the machine nears a singularity there.")
+                             f"{_pt(m.translational_at)} — a sign of a nearby singularity.")
             if m.unreachable:
                 flags.append(f"**{mn}**: {m.unreachable} of {m.points} points of the {m.kind} map are outside "
                              f"the workspace ([table](#{ANCHOR_WORKSPACE})).")
