@@ -165,7 +165,8 @@ def compute(result) -> StudySummary:
                              f"the workspace ([table](#{ANCHOR_WORKSPACE})).")
         k = st.manipulators[mn].table.get("actuator_stiffness") if hasattr(st.manipulators[mn], "table") else None
         if k is not None and any(re.search(r"calibrat", n, re.I) and re.search(r"K_act|actuator", n) for n in st.notes):
-            flags.append(f"**{mn}**: the actuator stiffness K_act = {float(k):g} is a calibrated parameter "
+            unit = "N·mm/rad" if st.manipulators[mn].type == "delta" else "N/mm"
+            flags.append(f"**{mn}**: the actuator stiffness K_act = {float(k):g} {unit} is a calibrated parameter "
                          "(study notes), not a measured one.")
     links = []
     for ln, per in result.comparisons.items():
