@@ -283,6 +283,8 @@ def _ellipsoid(ax, centre, A, colour):
     S = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], -1)
     X = centre + S @ A.T
     ax.plot_surface(X[..., 0], X[..., 1], X[..., 2], color=colour, alpha=0.35, linewidth=0, shade=True)
+    for k in range(3):                  # the principal axes: a needle-like ellipsoid stays visible
+        ax.plot(*np.stack([centre - A[:, k], centre + A[:, k]]).T, color=colour, lw=1.2)
 
 
 def machine_picture(name: str, machine, postures, compliances, path: Path, *, scale: float,
@@ -307,7 +309,8 @@ def machine_picture(name: str, machine, postures, compliances, path: Path, *, sc
     chains = machine.chains(pts)
     width = getattr(machine, "parallelogram_width", None) if hasattr(machine, "parallelogram") else None
     n = len(names)
-    fig = _figure(4.3 * n, 4.9)
+    width_in = max(4.3 * n, 6.5)
+    fig = _figure(width_in, 4.9)
     drawn, axes_all = [], []
     allp = []
     per = [tuple(chain_drawing(ch, j, parallelogram_width=width) for ch in chains) for j in range(n)]
@@ -364,10 +367,15 @@ def machine_picture(name: str, machine, postures, compliances, path: Path, *, sc
         ax.set_title(f"{pn} = ({', '.join(f'{v:g}' for v in p)}) mm\nlargest compliance {lam[-1]:.2e} mm/N",
                      fontsize=8)
         axes_all.append(ax)
-    fig.suptitle(f"{title or name}: grey bars = actuator axes, squares = actuated joints, thick = feet/arms, coloured = "
-                 f"legs (one colour per chain), black = platform,\nstar = platform point; violet ellipsoid = deflection "
-                 f"of the platform point under 1 N in every direction, drawn ×{scale:.0e}", fontsize=8)
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.84, wspace=0.02)
+    import textwrap
+
+    legend = textwrap.fill(f"{title or name}: grey bars = actuator axes, squares = actuated joints, thick = feet/arms, "
+                           f"coloured = legs (one colour per chain), black = platform, star = platform point; violet "
+                           f"ellipsoid = deflection of the platform point under 1 N in every direction, drawn ×{scale:.0e}",
+                           width=int(15 * width_in))
+    fig.suptitle(legend, fontsize=8)
+    lines = legend.count("\n") + 1
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.9 - 0.03 * lines, wspace=0.02)
     _save(fig, path)
     return MachineDrawing(Path(path), names, pts, tuple(per), np.array(drawn), float(scale))
 
