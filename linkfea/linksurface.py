@@ -88,10 +88,12 @@ class LinkSurface:
 
 def boundary_triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
     """Outward-oriented boundary triangles (corner nodes) of a :class:`linkfea.mesh.LinkMesh` and their labels."""
-    tets = np.asarray(mesh.elements)[:, :4]
+    tets = np.asarray(mesh.elements)[:, :4].astype(np.int64)
     faces = tets[:, _FACES].reshape(-1, 3)                       # (4M, 3), outward for a positive tet
     owner = np.repeat(np.arange(len(tets)), 4)
     key = np.sort(faces, axis=1)
+    if len(mesh.nodes) < 2**21:          # one int64 per face: a 1-D unique, ~10x faster than axis=0
+        key = (key[:, 0] << 42) | (key[:, 1] << 21) | key[:, 2]
     _, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
     once = first[counts == 1]
     tri, own = faces[once], owner[once]
