@@ -11,7 +11,10 @@ Entry
     A directory ``<root>/<key>/`` with ``payload.json`` (matrices as 6×6 lists
     in round-trip float precision, the spec, frame, quality, mesh figures,
     timings, provenance) and ``payload.sha256`` (hex digest of the payload
-    bytes).  A payload whose digest does not match, or whose recorded key
+    bytes); optional artifacts beside them (``surface.npz``: the link's surface and
+    unit-load fields for the report's pictures, :mod:`linkfea.linksurface`) whose
+    digests the payload records (``payload["artifacts"]``), so the one checksum covers
+    them; read by :meth:`Cache.artifact`.  A payload whose digest does not match, or whose recorded key
     material (``provenance.key_material``) does not hash to its folder's name,
     is never served: it is logged, removed and recomputed.
 Atomicity
@@ -295,12 +298,25 @@ class Cache:
         return hits[0]
 
     # -- writing ----------------------------------------------------------------------------------
-    def put(self, key: str, payload: Mapping[str, Any]) -> Path:
-        """Store ``payload`` (JSON-able; its ``"key"`` is set to ``key``) atomically; return the entry."""
+    def put(self, key: str, payload: Mapping[str, Any], *, artifacts: Mapping[str, bytes] | None = None) -> Path:
+        """Store ``payload`` (JSON-able; its ``"key"`` is set to ``key``) atomically; return the entry.
+
+        ``artifacts``: extra files of the entry (``name -> bytes``, e.g. ``"surface.npz"``), written in
+        the same temporary folder and moved into place with the payload; their sha256 digests are
+        recorded in ``payload["artifacts"]`` and so covered by the payload's checksum
+        (read back by :meth:`artifact`).
+        """
         if not _is_key(key):
             raise CacheError(f"{key!r} is not a sha256 hex key")
         payload = dict(payload)
         payload["key"] = key
+        artifacts = dict(artifacts or {})
+        for name in artifacts:
+            if name in (_PAYLOAD, _DIGEST) or "/" in name or name.startswith("."):
+                raise CacheError(f"{name!r}: not a valid artifact name")
+        if artifacts:
+            payload["artifacts"] = {n: {"sha256": hashlib.sha256(b).hexdigest(), "bytes": len(b)}
+                                    for n, b in sorted(artifacts.items())}
         data = _encode(payload)
         try:
             self.root.mkdir(parents=True, exist_ok=True)
@@ -308,7 +324,7 @@ class Cache:
         except OSError as exc:
             raise CacheError(f"{self.root}: cannot write the cache ({exc.strerror or exc})") from None
         try:
-            for name, blob in ((_PAYLOAD, data), (_DIGEST, hashlib.sha256(data).hexdigest().encode())):
+            for name, blob in (*artifacts.items(), (_PAYLOAD, data), (_DIGEST, hashlib.sha256(data).hexdigest().encode())):
                 with open(tmp / name, "wb") as fh:
                     fh.write(blob)
                     fh.flush()
@@ -338,12 +354,42 @@ class Cache:
                 shutil.rmtree(final, ignore_errors=True)
                 os.replace(tmp, final)
 
-    def get_or_compute(self, key: str, fn: Callable[[], Mapping[str, Any]], *,
-                       refresh: bool = False) -> tuple[dict[str, Any], bool]:
+    def artifact(self, key: str, name: str) -> bytes | None:
+        """The bytes of artifact ``name`` of entry ``key`` (see :meth:`put`), or ``None`` if it has none.
+
+        An artifact whose digest does not match its payload's record makes the entry corrupt: a
+        warning, the user-store entry removed (recomputed next time), ``None``.
+        """
+        for store, writable in self._stores():
+            entry = store / key
+            if not entry.is_dir():
+                continue
+            try:
+                rec = (self._read(entry).get("artifacts") or {}).get(name)
+                if rec is None:
+                    return None
+                try:
+                    blob = (entry / name).read_bytes()
+                except OSError as exc:
+                    raise CacheError(f"{entry}: artifact {name} missing ({exc.strerror or exc})") from None
+                if hashlib.sha256(blob).hexdigest() != rec.get("sha256"):
+                    raise CacheError(f"{entry}: artifact {name}: checksum mismatch")
+                return blob
+            except CacheError as exc:
+                msg = f"corrupt cache entry {key[:12]} ignored ({exc})"
+                logger.warning(msg)
+                warnings.warn(msg, CacheWarning, stacklevel=2)
+                if writable:
+                    shutil.rmtree(entry, ignore_errors=True)
+        return None
+
+    def get_or_compute(self, key: str, fn: Callable[[], Mapping[str, Any]], *, refresh: bool = False,
+                       artifacts: Callable[[], Mapping[str, bytes]] | None = None) -> tuple[dict[str, Any], bool]:
         """``(payload, hit)``: the stored payload, or ``fn()`` stored then returned.
 
         ``refresh``: compute even when an entry exists (then stored like any result: :meth:`put`
-        keeps an existing valid entry).  If ``fn`` raises, nothing is
+        keeps an existing valid entry).  ``artifacts``: called after ``fn`` for the entry's extra
+        files (see :meth:`put`).  If ``fn`` raises, nothing is
         stored; if the store cannot be written, a :class:`CacheWarning` says so and the computed
         payload is returned.
         """
@@ -353,7 +399,7 @@ class Cache:
         payload = dict(fn())
         payload["key"] = key
         try:
-            self.put(key, payload)
+            self.put(key, payload, artifacts=artifacts() if artifacts is not None else None)
         except CacheError as exc:
             logger.warning("result not cached: %s", exc)
             warnings.warn(f"result not cached: {exc}", CacheWarning, stacklevel=2)
@@ -411,7 +457,9 @@ class Cache:
                 if not (entry.is_dir() and _is_key(entry.name)):
                     continue
                 try:
-                    self._read(entry)
+                    for name in self._read(entry).get("artifacts") or {}:
+                        if self.artifact(entry.name, name) is None:  # pragma: no cover - artifact() removed it
+                            raise CacheError(f"{entry}: artifact {name} corrupt")
                     ok.append((entry.name, label))
                 except CacheError as exc:
                     bad.append((entry.name, label, str(exc)))
@@ -436,7 +484,8 @@ class Cache:
         payload = self.get(key)
         if payload is None:
             raise CacheError(f"no valid cache entry {key[:12]} in {self.root} to export")
-        return Cache(dest, bundled=()).put(key, payload)
+        arts = {n: self.artifact(key, n) for n in payload.pop("artifacts", None) or {}}
+        return Cache(dest, bundled=()).put(key, payload, artifacts={n: b for n, b in arts.items() if b is not None})
 
 
 def default_cache(root: str | os.PathLike | None = None) -> Cache:

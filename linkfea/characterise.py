@@ -30,6 +30,7 @@ from .cache import (SCHEMA_VERSION, Cache, cache_key, default_cache, is_key_pref
                     library_versions, solver_backend)
 from .conventions import TWIST, UNITS, WRENCH
 from .errors import CacheError, InputError
+from .linksurface import LinkSurface, link_surface
 from .reference import block_options
 from .shapes import family
 from .spec import LinkSpec, check_solver, load_link, with_overrides
@@ -83,6 +84,10 @@ class LinkResult:
         Where the link frame sits (origin, axes, length, description).
     fields
         :class:`FeaFields` when computed in this call, else ``None``.
+    surface
+        :class:`linkfea.linksurface.LinkSurface` (outer surface and the six unit-load fields, for the
+        report's pictures): computed, or read from the entry's ``surface.npz`` artifact on a hit;
+        ``None`` for an entry written without one.
     """
 
     spec: LinkSpec
@@ -97,6 +102,7 @@ class LinkResult:
     provenance: Mapping[str, Any]
     frame: Mapping[str, Any]
     fields: FeaFields | None = None
+    surface: Any = None
 
     @classmethod
     def from_payload(cls, p: Mapping[str, Any], *, spec: LinkSpec | None = None,
@@ -215,14 +221,37 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
     if store is None:
         compute()
     else:
-        payload, hit = store.get_or_compute(key, compute, refresh=keep_fields)
+        payload, hit = store.get_or_compute(key, compute, refresh=keep_fields, artifacts=lambda: _artifacts(computed[0]))
         if hit:
             logger.info("%s: served from the cache (%s)", spec.name, key[:12])
             elapsed = time.perf_counter() - t0
-            return LinkResult.from_payload(payload, spec=spec, timings={"cache": elapsed, "total": elapsed})
+            res = LinkResult.from_payload(payload, spec=spec, timings={"cache": elapsed})
+            res = dataclasses.replace(res, surface=_cached_surface(store, key))
+            return dataclasses.replace(res, timings=dict(res.timings, total=time.perf_counter() - t0))
     result = computed[0]
     timings = dict(result.timings, total=time.perf_counter() - t0)
     return dataclasses.replace(result, timings=timings)
+
+
+#: Name of the cache-entry artifact holding the :class:`~linkfea.linksurface.LinkSurface`.
+SURFACE_ARTIFACT = "surface.npz"
+
+
+def _artifacts(result: LinkResult) -> dict[str, bytes]:
+    """The cache entry's extra files for a computed result: its surface, when it has one."""
+    return {} if result.surface is None else {SURFACE_ARTIFACT: result.surface.to_bytes()}
+
+
+def _cached_surface(store: Cache, key: str):
+    """The entry's surface artifact, or ``None`` (an entry written before surfaces were stored)."""
+    blob = store.artifact(key, SURFACE_ARTIFACT)
+    if blob is None:
+        return None
+    try:
+        return LinkSurface.from_bytes(blob)
+    except (ValueError, KeyError, OSError) as exc:  # an unknown layout: no picture, not an error
+        logger.warning("%s: surface artifact unreadable (%s)", key[:12], exc)
+        return None
 
 
 def _resolve_cache(cache) -> Cache | None:
@@ -287,7 +316,8 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     if np.isfinite(residual):
         prov["solve_residual"] = residual
     C = np.asarray(comp.matrix, dtype=float)
-    return LinkResult(spec=spec, compliance=C, stiffness=np.asarray(comp.stiffness, dtype=float),
+    surface = link_surface(mesh, cases.displacements)
+    return LinkResult(surface=surface, spec=spec, compliance=C, stiffness=np.asarray(comp.stiffness, dtype=float),
                       raw=np.asarray(comp.raw, dtype=float), quality=_jsonable(dict(comp.quality)),
                       mesh=_jsonable(stats), timings=timings, key=key, cached=False, provenance=prov,
                       frame=_frame(spec), fields=FeaFields(mesh=mesh, cases=cases, fit=comp))

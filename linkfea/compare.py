@@ -59,7 +59,7 @@ from typing import Mapping
 import numpy as np
 import scipy.linalg
 
-from .conventions import principal_compliances
+from .conventions import PrincipalCompliances, principal_compliances
 from .errors import InputError
 
 logger = logging.getLogger(__name__)
@@ -106,8 +106,8 @@ class LinkComparison:
     reference_model: str
     relative: np.ndarray
     normalised: np.ndarray
-    principal_model: Principal
-    principal_reference: Principal
+    principal_model: PrincipalCompliances
+    principal_reference: PrincipalCompliances
     principal_error: Mapping[str, np.ndarray]
     generalised: np.ndarray
     headline: float

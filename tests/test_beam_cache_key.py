@@ -34,7 +34,7 @@ def test_every_multibeam_setting_keys(change):
 def test_model_source_code_keys(monkeypatch):
     spec = load_link(GEOMETRY)
     before = links._beam_key(spec, "multibeam", BASE)
-    monkeypatch.setattr(cache_mod, "source_fingerprint", lambda root=None, patterns=(): "edited")
+    monkeypatch.setattr(links, "source_fingerprint", lambda root=None: "edited")  # the name links calls
     assert links._beam_key(spec, "multibeam", BASE) != before
 
 

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 class Heading:
     level: int
     text: str
+    anchor: str = ""
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,7 @@ class Table:
     header: tuple[str, ...]
     rows: tuple[tuple[str, ...], ...]
     caption: str = ""
+    anchor: str = ""
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class Image:
     file: str
     title: str
     caption: str
+    anchor: str = ""
 
 
 def fmt(x, digits: int = 3) -> str:
@@ -52,3 +56,25 @@ def pct(x) -> str:
     if x is None or not np.isfinite(x):
         return "—"
     return f"{100 * float(x):.1f} %"
+
+
+#: Anchors of the detailed tables.
+ANCHOR_LINKS = "link-models"
+ANCHOR_WORKSPACE = "workspace-extremes"
+ANCHOR_WARNINGS = "warnings"
+
+
+def anchor_manipulator(name: str) -> str:
+    return "manipulator-" + _slug(name)
+
+
+def anchor_deflection(name: str) -> str:
+    return "deflection-" + _slug(name)
+
+
+def anchor_picture(file: str) -> str:
+    return "picture-" + _slug(file.rsplit(".", 1)[0])
+
+
+def _slug(s: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", str(s).lower()).strip("-")

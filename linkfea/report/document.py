@@ -10,6 +10,7 @@ from ..conventions import principal_compliances
 from .deflection import section as deflection_section
 from .blocks import Heading, Image, Paragraph, Table, fmt, pct
 from .jsonout import HEADLINE_DEFINITION  # noqa: F401  (the JSON's definition of the headline)
+from . import summary
 
 
 HEADLINE_TEXT = (
@@ -40,7 +41,8 @@ def _link_section(result) -> list:
                          f"{c.generalised[0]:.3f} … {c.generalised[-1]:.3f}"))
     if rows:
         out.append(Table(("link", "model", "headline accuracy", "worst principal error",
-                          "worst diagonal error", "λ range"), tuple(rows), "Link models vs FEA"))
+                          "worst diagonal error", "λ range"), tuple(rows), "Link models vs FEA",
+                         anchor=summary.ANCHOR_LINKS))
         out.append(Paragraph("For comparison, the paper (section III.C) reports an accuracy of about 50 % for a "
                              "single beam and 30 % for four beams on the Orthoglide foot, without defining the "
                              "figure; λ range < 1 … > 1 means the model is stiffer in some load directions and "
@@ -141,7 +143,8 @@ def _manipulator_section(result) -> list:
                              str(pr.rank), fmt(pr.condition, 2)))
         out.append(Table(("link model", "posture", "t1 mm/N", "t2", "t3", "r1 rad/(N·mm)", "r2", "r3", "rank",
                           "cond"), tuple(rows),
-                         f"{mn} ({'; '.join([entry.type, *(f'{r} = {ln}' for r, ln in entry.links.items())])})"))
+                         f"{mn} ({'; '.join([entry.type, *(f'{r} = {ln}' for r, ln in entry.links.items())])})",
+                         anchor=summary.anchor_manipulator(mn)))
     return out
 
 
@@ -171,6 +174,14 @@ def _provenance_section(result) -> list:
     return out
 
 
+def _pictures(figures, group: str, title: str) -> list:
+    pics = [f for f in figures if getattr(f, "group", "") == group]
+    if not pics:
+        return []
+    return [Heading(2, title)] + [Image(f.file, f.title, f.caption, anchor=summary.anchor_picture(f.file))
+                                  for f in pics]
+
+
 def build_document(result, figures: Sequence = ()) -> list:
     """The report's blocks, in order."""
     st = result.study
@@ -178,21 +189,27 @@ def build_document(result, figures: Sequence = ()) -> list:
                  Paragraph(f"Study `{st.name}` from `{st.source}`. Units: mm, N, rad. Frames: link frame at "
                            "the far joint centre, x along the link; manipulator compliances in the world "
                            "frame about the platform reference point.")]
+    record = summary.compute(result)          # the summary's figures, computed once, printed twice
+    doc += summary.section(record, result, figures)
     if st.notes:
         doc.append(Heading(2, "Assumptions"))
         doc += [Paragraph("• " + n) for n in st.notes]
     doc += _link_section(result)
     doc += [Image(f.file, f.title, f.caption) for f in figures if f.group == "links"]
+    doc += _pictures(figures, "pictures-links", "Links: FEA meshes and deformed shapes")
     doc += _table1_section(result)
     doc += _manipulator_section(result)
+    doc += _pictures(figures, "pictures-machines", "Machines at the study's postures")
     doc += deflection_section(result, figures)
     ws = [f for f in figures if f.group == "workspace"]
-    if ws:
+    extremes = summary.workspace_table(record)
+    if ws or extremes:
         doc.append(Heading(2, "Workspace"))
+        doc += extremes
         doc += [Image(f.file, f.title, f.caption) for f in ws]
     warned = result.provenance.get("warnings") or []
     if warned:
-        doc.append(Heading(2, "Warnings"))
+        doc.append(Heading(2, "Warnings", anchor=summary.ANCHOR_WARNINGS))
         doc.append(Paragraph("Suspicious-but-usable results met while computing (each once):"))
         doc += [Paragraph("• " + w) for w in warned]
     doc += _provenance_section(result)

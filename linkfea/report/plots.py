@@ -23,32 +23,11 @@ from typing import Mapping
 import numpy as np
 
 from ..conventions import TWIST, WRENCH
+from .canvas import DPI, Figure, new_figure
 from .deflection import share_plot_file, share_table
+from .pictures import draw_pictures
 
 logger = logging.getLogger(__name__)
-
-#: Resolution of the PNG files, dots per inch.
-DPI = 90
-
-
-@dataclass(frozen=True)
-class Figure:
-    """A drawn plot: ``file`` (name inside the output folder), ``title``, ``caption``, ``group``."""
-
-    file: str
-    title: str
-    caption: str
-    group: str
-
-
-def _figure(w, h):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg  # lazy: matplotlib is heavy (~0.5 s)
-    from matplotlib.figure import Figure as MplFigure  # lazy: as above
-
-    fig = MplFigure(figsize=(w, h), dpi=DPI)  # no layout engine: constrained layout costs ~1 s a figure
-    FigureCanvasAgg(fig)
-    return fig
-
 
 def _save(fig, path: Path) -> Path:
     fig.savefig(path, format="png", dpi=DPI, bbox_inches="tight", pad_inches=0.08)  # keep axis labels whole
@@ -69,25 +48,27 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
     """
     models = list(comparisons)
     n = max(len(models), 1)
-    fig = _figure(3.6 * n + 1.0, 3.9)
+    fig = new_figure(3.6 * n + 1.0, 3.9)
     axes = fig.subplots(1, n, squeeze=False)[0]
     fig.subplots_adjust(left=0.07, right=0.86, bottom=0.12, top=0.84, wspace=0.3)
-    vmax = max([float(np.max(np.abs(c.normalised))) for c in comparisons.values()] + [1e-3])
+    vmax = 100 * max([float(np.max(np.abs(c.normalised))) for c in comparisons.values()] + [1e-3])  # per cent
     im = None
     for ax, m in zip(axes, models):
         c = comparisons[m]
         E = c.normalised
-        im = ax.imshow(E, cmap="RdBu_r", vmin=-vmax, vmax=vmax)
+        im = ax.imshow(100 * E, cmap="RdBu_r", vmin=-vmax, vmax=vmax)   # per cent, like the cell labels
         for i in range(6):
             for j in range(6):
                 v = round(100 * E[i, j])
                 ax.text(j, i, f"{v:.0f}" if v else "0", ha="center", va="center", fontsize=7)
         ax.set_xticks(range(6), WRENCH, fontsize=8)
         ax.set_yticks(range(6), TWIST, fontsize=8)
+        ax.set_xlabel("wrench: F in N, M in N·mm", fontsize=7)
+        ax.set_ylabel("twist: d in mm, r in rad", fontsize=7)
         ax.set_title(f"{m} vs {c.reference_model}: headline {100 * c.headline:.1f} %", fontsize=9)
     if im is not None:
         cax = fig.add_axes([0.89, 0.15, 0.015, 0.66])
-        fig.colorbar(im, cax=cax).set_label("(C_model − C_fea)_ij / √(C_ii C_jj)", fontsize=7)
+        fig.colorbar(im, cax=cax).set_label("(C_model − C_fea)_ij / √(C_ii C_jj), per cent", fontsize=7)
     fig.suptitle(f"link {link}: element-wise error (per cent)", fontsize=10)
     return _save(fig, path)
 
@@ -106,7 +87,7 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
         Optional ``posture name -> {"translational": value, "rotational": value}`` (the paper's
         Table I for this machine type), drawn as black markers at those postures.
     """
-    fig = _figure(9.0, 3.6)
+    fig = new_figure(9.0, 3.6)
     ax_t, ax_r = fig.subplots(1, 2)
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.85, wspace=0.38)
     for model, wm in maps.items():
@@ -145,7 +126,7 @@ def slice_plot(manipulator: str, maps: Mapping, path: Path) -> Path:
     """
     models = list(maps)
     n = len(models)
-    fig = _figure(3.0 * n + 1.2, 5.6)
+    fig = new_figure(3.0 * n + 1.2, 5.6)
     axes = fig.subplots(2, n, squeeze=False)
     fig.subplots_adjust(left=0.08, right=0.86, bottom=0.09, top=0.88, wspace=0.35, hspace=0.45)
     first = maps[models[0]]
@@ -191,7 +172,7 @@ def share_plot(manipulator: str, link_model: str, shares: Mapping, path: Path) -
     """
     postures = list(shares)
     springs = list(dict.fromkeys(s for d in shares.values() for s in d))
-    fig = _figure(7.0, 0.45 * len(postures) + 1.4)
+    fig = new_figure(7.0, 0.45 * len(postures) + 1.4)
     ax = fig.subplots()
     left = np.zeros(len(postures))
     y = np.arange(len(postures))
@@ -200,6 +181,7 @@ def share_plot(manipulator: str, link_model: str, shares: Mapping, path: Path) -
         ax.barh(y, v, left=left, label=s)
         left = left + v
     ax.set_yticks(y, postures, fontsize=8)
+    ax.set_ylabel("posture (platform point, mm: see the tables)", fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("share of the load's work wᵀt, per cent", fontsize=8)
     ax.set_xlim(0, max(100.0, float(left.max()) if left.size else 100.0))
@@ -247,5 +229,6 @@ def draw_all(result, out_dir: Path) -> list[Figure]:
                 figs.append(Figure(f, f"{manip}: spring shares under the load",
                                    f"Share of each virtual spring (summed over the chains) in the work wᵀt of the "
                                    f"study's load, {lm} links, per posture.", "deflection"))
+    figs += draw_pictures(result, out_dir)[0]
     logger.info("drew %d plots into %s", len(figs), out_dir)
     return figs
