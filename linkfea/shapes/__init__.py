@@ -32,7 +32,7 @@ stored as an absolute path; it must exist), ``"vector"`` (three numbers),
 table, checked by the family's ``check``/``normalise``).
 
 Bundled families: ``box``, ``tube``, ``parallelogram_bar``, ``puu_limb``,
-``delta_arm``, ``orthoglide_foot``, ``step`` (and ``taper`` when present).
+``delta_arm``, ``orthoglide_foot``, ``step``, ``l_bracket`` (and ``taper`` when present).
 """
 
 from __future__ import annotations
@@ -60,6 +60,7 @@ _FAMILY_MODULES = (
     "delta_arm",
     "orthoglide_foot",
     "step",
+    "l_bracket",
 )
 #: Parameter kinds understood by :func:`check_params`.
 PARAM_KINDS = ("float", "int", "str", "path", "vector", "selector", "table")

@@ -1,0 +1,562 @@
+"""Discretisation-error estimates of an FEA compliance, and meshing to a tolerance.
+
+A link is characterised on a geometric *ladder* of mesh sizes ``h_k = h · r^k`` (``h`` the
+file's ``[mesh] size``, ``r`` = :data:`RATIO`); every level is an ordinary
+:func:`linkfea.characterise` call, hence cached on its own (the size is part of the key).
+From the last three levels, per entry ``c`` of the 6×6 compliance (and per principal
+compliance), :func:`estimate_term` gives the Richardson-extrapolated value, the observed
+order and the estimated relative error of the finest level and of the extrapolated value.
+
+The rules (justified by the measurements quoted in ``docs/error-estimates.md``):
+
+* effective sizes from the DOF counts, ``h_k ∝ N_k^(-1/3)`` (gmsh's unstructured meshes do
+  not refine by exactly the nominal ratio: measured 0.77–0.82 for a nominal 0.75);
+* differences ``d1 = c1 − c0``, ``d2 = c2 − c1``.  *Monotone* when ``d1 · d2 > 0``: the
+  observed order ``p`` solves ``d1/d2 = (h0^p − h1^p)/(h1^p − h2^p)`` (``ln(d1/d2)/ln(1/r)``
+  for a constant ratio), the extrapolated value is ``c∞ = c2 + d2 h2^p/(h1^p − h2^p)``;
+* *asymptotic* when monotone and :data:`P_MIN` ≤ ``p`` ≤ ``p_theory + 1`` (``p_theory = 2k``:
+  compliance is an energy, P2 → 4); the finest level's estimated error is then
+  ``Fs |c∞ − c2| / |c∞|`` with Roache's three-grid safety factor ``Fs`` = :data:`SAFETY`
+  (1.25), and the extrapolated value's ``(Fs − 1) |c∞ − c2| / |c∞|``;
+* otherwise (*oscillating*: ``d1 · d2 ≤ 0``; *order low*; *order high*) the levels are not in
+  the asymptotic range, the extrapolation is not used (``c∞ := c2``) and the estimate is the
+  conservative ``FALLBACK_SAFETY · max(|d1|, |d2|) / |c2|`` (:data:`FALLBACK_SAFETY` = 3,
+  Roache's factor when the order is not confirmed; it covers an error decaying as slowly as
+  ``h^1`` at r = 0.75, for which the error of the finest level is ``3 |d2|``);
+* no estimate below :data:`NOISE_FLOOR` (3e-4): the scatter of non-nested re-meshing;
+* *structural zero*: ``|c| < ZERO_TOL · sqrt(C_ii C_jj)`` on every level (zero by symmetry; its
+  relative error is meaningless and is not reported).
+
+The *headline* estimate is the figure of :func:`linkfea.compare.compare_link` between the
+finest level and the finest level plus the signed estimated error matrix: the largest
+estimated relative error of the compliance over all load directions.
+
+:func:`converge` drives the ladder: the three levels ``k = -2, -1, 0`` (the finest is the
+file's size: the returned compliance is the one a plain ``characterise`` gives), then
+``k = 1, 2, ...`` while a tolerance is asked and not met, within the DOF limit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from .errors import InputError
+
+logger = logging.getLogger(__name__)
+
+#: Nominal ratio of successive mesh sizes of the ladder.
+RATIO = 0.75
+#: Roache's safety factor of the grid convergence index for three grids with a confirmed order.
+SAFETY = 1.25
+#: Safety factor on the largest of the last two differences when the order is not confirmed.
+FALLBACK_SAFETY = 3.0
+#: Lowest observed order accepted as asymptotic (below it the extrapolation is unreliable).
+P_MIN = 0.5
+#: Smallest relative error estimate reported: the scatter of gmsh's non-nested re-meshing.  On the
+#: box bar (45–52 k DOF, sizes 3.30–3.46 mm) the compliances of nearly equal meshes scatter by
+#: 2–4e-5 (std) on the axial and bending terms, and there the three-level differences (4e-5) are
+#: noise: their Richardson estimates (0.3–4e-4) fall short of the true errors (2.5–6e-4).
+NOISE_FLOOR = 3e-4
+#: Entries below ``ZERO_TOL · sqrt(C_ii C_jj)`` on every level are structural zeros.
+ZERO_TOL = 1e-6
+#: Lowest ladder index: the default ladder is ``k = FIRST_LEVEL .. 0``.
+FIRST_LEVEL = -2
+
+#: Flags of a term.
+ASYMPTOTIC = "asymptotic"
+OSCILLATING = "oscillating"
+ORDER_LOW = "order low"
+ORDER_HIGH = "order high"
+STRUCTURAL_ZERO = "structural zero"
+FLAGS = (ASYMPTOTIC, OSCILLATING, ORDER_LOW, ORDER_HIGH, STRUCTURAL_ZERO)
+
+
+def theoretical_order(order: int) -> float:
+    """Convergence order of an energy-type quantity (compliance) for Pk elements on a smooth
+    solution: ``2k`` (P2 → 4, P1 → 2)."""
+    return 2.0 * int(order)
+
+
+@dataclass(frozen=True)
+class TermEstimate:
+    """The estimate of one quantity from three levels.
+
+    Attributes
+    ----------
+    value
+        The finest level's value (units of the quantity).
+    extrapolated
+        Richardson-extrapolated value; equal to ``value`` unless ``flag == "asymptotic"``.
+    order
+        Observed order of convergence (NaN when not monotone or a structural zero).
+    error
+        Estimated relative error of ``value`` (0 for a structural zero).
+    error_extrapolated
+        Estimated relative error of ``extrapolated``.
+    flag
+        One of :data:`FLAGS`.
+    """
+
+    value: float
+    extrapolated: float
+    order: float
+    error: float
+    error_extrapolated: float
+    flag: str
+
+    #: Direction of the last difference (+1 or -1): the sign of the error where not extrapolated.
+    direction: float = 1.0
+
+    @property
+    def signed_error(self) -> float:
+        """Estimated error of ``value`` towards the converged value, absolute units."""
+        sign = np.sign(self.extrapolated - self.value) or self.direction
+        return float(sign * self.error * abs(self.extrapolated))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"value": self.value, "extrapolated": self.extrapolated,
+                "order": None if not math.isfinite(self.order) else self.order,
+                "error": self.error, "error_extrapolated": self.error_extrapolated, "flag": self.flag}
+
+
+def _solve_order(h: Sequence[float], ratio: float) -> float:
+    """The order p with ``(h0^p − h1^p)/(h1^p − h2^p) = ratio`` (ratio > 0), NaN if outside [0.01, 30]."""
+    import scipy.optimize
+
+    h0, h1, h2 = (float(x) for x in h)
+    lr = math.log(ratio)
+
+    def f(p):
+        return math.log((h0 ** p - h1 ** p) / (h1 ** p - h2 ** p)) - lr
+
+    lo, hi = 0.01, 30.0
+    flo, fhi = f(lo), f(hi)
+    if flo > 0:
+        return 0.0  # the ratio is below the p → 0 limit ln(h0/h1)/ln(h1/h2): order ≤ 0
+    if fhi < 0:
+        return math.inf
+    return float(scipy.optimize.brentq(f, lo, hi, xtol=1e-10))
+
+
+def estimate_term(values: Sequence[float], h: Sequence[float], *, p_theory: float = 4.0,
+                  scale: float | None = None, zero_tol: float = ZERO_TOL, safety: float = SAFETY,
+                  fallback_safety: float = FALLBACK_SAFETY, p_min: float = P_MIN,
+                  floor: float = NOISE_FLOOR) -> TermEstimate:
+    """Richardson estimate of one quantity from three levels (coarse to fine), see the module rules.
+
+    Parameters
+    ----------
+    values : three floats
+        The quantity on the levels, coarsest first.
+    h : three floats
+        Effective mesh sizes (any common unit), decreasing.
+    p_theory
+        Theoretical order (``2k`` for a compliance with Pk elements); ``p_theory + 1`` is the
+        highest order accepted as asymptotic.
+    floor
+        Smallest relative error reported (:data:`NOISE_FLOOR`; ``0`` in the example below).
+    scale
+        Magnitude that makes the quantity "zero by symmetry" when every ``|value| <
+        zero_tol · scale`` (e.g. ``sqrt(C_ii C_jj)`` for an off-diagonal entry); ``None``: never.
+
+    Examples
+    --------
+    An exact h^4 sequence is extrapolated exactly, the estimate is Fs times the true error:
+
+    >>> h = [1.0, 0.75, 0.5625]
+    >>> t = estimate_term([2.0 + x ** 4 for x in h], h, floor=0.0)
+    >>> round(t.order, 6), round(t.extrapolated, 12), t.flag
+    (4.0, 2.0, 'asymptotic')
+    >>> round(t.error / (0.5625 ** 4 / 2.0), 6)
+    1.25
+    """
+    c0, c1, c2 = (float(v) for v in values)
+    h = [float(x) for x in h]
+    if not all(math.isfinite(v) for v in (c0, c1, c2)):
+        raise InputError(f"non-finite level values {[c0, c1, c2]}")
+    if not (h[0] > h[1] > h[2] > 0):
+        raise InputError(f"level sizes must decrease: {h}")
+    if scale is not None and max(abs(c0), abs(c1), abs(c2)) < zero_tol * scale:
+        return TermEstimate(c2, c2, math.nan, 0.0, 0.0, STRUCTURAL_ZERO)
+    d1, d2 = c1 - c0, c2 - c1
+    direction = 1.0 if d2 >= 0 else -1.0
+    if d1 == 0.0 and d2 == 0.0:
+        return TermEstimate(c2, c2, math.nan, floor, floor, ASYMPTOTIC, direction)
+    fallback = max(floor, fallback_safety * max(abs(d1), abs(d2)) / abs(c2)) if c2 != 0 else math.inf
+    if d1 * d2 <= 0:
+        return TermEstimate(c2, c2, math.nan, fallback, fallback, OSCILLATING, direction)
+    p = _solve_order(h, d1 / d2)
+    if not p >= p_min:
+        return TermEstimate(c2, c2, p, fallback, fallback, ORDER_LOW, direction)
+    if p > p_theory + 1.0:
+        return TermEstimate(c2, c2, p, fallback, fallback, ORDER_HIGH, direction)
+    c_inf = c2 + d2 * h[2] ** p / (h[1] ** p - h[2] ** p)
+    rel = abs(c_inf - c2) / abs(c_inf)
+    return TermEstimate(c2, float(c_inf), float(p), max(floor, safety * rel), max(floor, (safety - 1.0) * rel),
+                        ASYMPTOTIC, direction)
+
+
+# -- one ladder ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class Level:
+    """One rung of the ladder: ladder index ``k``, nominal size (mm), DOFs, seconds, cache hit, key,
+    and the compliance (6×6, mm/N, 1/N, rad/(N·mm))."""
+
+    k: int
+    size: float
+    dofs: int
+    seconds: float
+    cached: bool
+    key: str
+    compliance: np.ndarray
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"k": self.k, "size": self.size, "dofs": self.dofs, "seconds": self.seconds,
+                "cached": self.cached, "key": self.key}
+
+
+@dataclass(frozen=True, eq=False)
+class ErrorEstimate:
+    """Per-term error estimate of a compliance from its last three ladder levels.
+
+    Attributes
+    ----------
+    terms : 6×6 tuple of :class:`TermEstimate`
+        One per entry ``C_ij`` (row twist, column wrench).
+    principal : dict
+        ``"translational"``/``"rotational"`` -> three :class:`TermEstimate` of the ascending
+        principal compliances.
+    headline, headline_extrapolated : float
+        Estimated largest relative error over all load directions, of the finest and of the
+        extrapolated matrix.
+    p_theory : float
+        Theoretical order used for the asymptotic check.
+    """
+
+    terms: tuple
+    principal: Mapping[str, tuple]
+    headline: float
+    headline_extrapolated: float
+    p_theory: float
+    safety: float = SAFETY
+    fallback_safety: float = FALLBACK_SAFETY
+
+    def _grid(self, attr: str) -> np.ndarray:
+        return np.array([[getattr(t, attr) for t in row] for row in self.terms], dtype=float)
+
+    @property
+    def compliance(self) -> np.ndarray:
+        """The finest level's compliance."""
+        return self._grid("value")
+
+    @property
+    def extrapolated(self) -> np.ndarray:
+        """Richardson-extrapolated compliance (the finest level's value where not asymptotic), symmetric."""
+        X = self._grid("extrapolated")
+        return 0.5 * (X + X.T)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Estimated relative error of the finest level per entry (0 on structural zeros)."""
+        return self._grid("error")
+
+    @property
+    def error_extrapolated(self) -> np.ndarray:
+        return self._grid("error_extrapolated")
+
+    @property
+    def order(self) -> np.ndarray:
+        return self._grid("order")
+
+    @property
+    def flags(self) -> list[list[str]]:
+        return [[t.flag for t in row] for row in self.terms]
+
+    @property
+    def worst_diagonal(self) -> float:
+        """Largest estimated relative error of the six diagonal entries (finest level)."""
+        return float(np.max(np.diag(self.error)))
+
+    @property
+    def worst_diagonal_extrapolated(self) -> float:
+        return float(np.max(np.diag(self.error_extrapolated)))
+
+    @property
+    def asymptotic(self) -> bool:
+        """Every diagonal entry in the asymptotic range."""
+        return all(self.terms[i][i].flag == ASYMPTOTIC for i in range(6))
+
+    def error_of(self, extrapolated: bool = False) -> float:
+        """The figure the tolerance is checked against: max(worst diagonal, headline) of the
+        returned value (finest, or extrapolated)."""
+        if extrapolated:
+            return max(self.worst_diagonal_extrapolated, self.headline_extrapolated)
+        return max(self.worst_diagonal, self.headline)
+
+    def to_dict(self) -> dict[str, Any]:
+        from .characterise import _jsonable
+
+        return _jsonable({
+            "extrapolated": self.extrapolated,
+            "error": self.error,
+            "error_extrapolated": self.error_extrapolated,
+            "order": [[None if not math.isfinite(v) else v for v in row] for row in self.order.tolist()],
+            "flags": self.flags,
+            "principal": {k: [t.to_dict() for t in v] for k, v in self.principal.items()},
+            "headline": self.headline,
+            "headline_extrapolated": self.headline_extrapolated,
+            "worst_diagonal": self.worst_diagonal,
+            "asymptotic": self.asymptotic,
+            "rules": {"noise_floor": NOISE_FLOOR, "safety": self.safety, "fallback_safety": self.fallback_safety, "p_min": P_MIN,
+                      "p_theory": self.p_theory, "p_max": self.p_theory + 1.0, "zero_tol": ZERO_TOL,
+                      "effective_size": "DOFs^(-1/3)"},
+        })
+
+
+def effective_sizes(dofs: Sequence[int]) -> list[float]:
+    """Effective mesh sizes ``N^(-1/3)`` (relative units) of levels with ``N`` DOFs."""
+    return [float(n) ** (-1.0 / 3.0) for n in dofs]
+
+
+def _headline(C: np.ndarray, signed_err: np.ndarray) -> float:
+    """Largest relative deviation over load directions between ``C`` and ``C + E``."""
+    from .compare import compare_link
+
+    E = 0.5 * (signed_err + signed_err.T)
+    try:
+        return float(compare_link(C, C + E).headline)
+    except InputError:
+        return math.inf
+
+
+def estimate(compliances: Sequence[np.ndarray], dofs: Sequence[int], *, order: int = 2,
+             **rules) -> ErrorEstimate:
+    """:class:`ErrorEstimate` from the last three of ``compliances`` (coarse to fine) with their DOFs.
+
+    ``rules`` are passed to :func:`estimate_term` (``safety``, ``fallback_safety``, ``p_min``, ``zero_tol``).
+    """
+    if len(compliances) < 3 or len(dofs) != len(compliances):
+        raise InputError(f"need three levels or more with their DOFs, got {len(compliances)} and {len(dofs)}")
+    Cs = [0.5 * (np.asarray(C, float) + np.asarray(C, float).T) for C in compliances[-3:]]
+    h = effective_sizes(dofs[-3:])
+    if not (h[0] > h[1] > h[2]):
+        raise InputError(f"levels must have increasing DOFs, got {list(dofs[-3:])}")
+    p_theory = theoretical_order(order)
+    d = np.sqrt(np.abs(np.outer(np.diag(Cs[-1]), np.diag(Cs[-1]))))
+    terms = tuple(tuple(estimate_term([C[i, j] for C in Cs], h, p_theory=p_theory,
+                                      scale=None if i == j else d[i, j], **rules)
+                        for j in range(6)) for i in range(6))
+    principal = {}
+    for name, sl in (("translational", slice(0, 3)), ("rotational", slice(3, 6))):
+        eig = [np.linalg.eigvalsh(C[sl, sl]) for C in Cs]
+        principal[name] = tuple(estimate_term([e[n] for e in eig], h, p_theory=p_theory, **rules)
+                                for n in range(3))
+    signed = np.array([[t.signed_error for t in row] for row in terms])
+    C2 = Cs[-1]
+    X = np.array([[t.extrapolated for t in row] for row in terms])
+    X = 0.5 * (X + X.T)
+    err_x = np.array([[t.error_extrapolated for t in row] for row in terms])
+    signed_x = np.sign(signed) * err_x * np.abs(X)
+    return ErrorEstimate(terms=terms, principal=principal, headline=_headline(C2, signed),
+                         headline_extrapolated=_headline(X, signed_x), p_theory=p_theory,
+                         safety=rules.get("safety", SAFETY),
+                         fallback_safety=rules.get("fallback_safety", FALLBACK_SAFETY))
+
+
+# -- the tolerance driver ----------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class Convergence:
+    """A ladder run: its levels, the estimate from the last three, the returned compliance.
+
+    Attributes
+    ----------
+    levels : tuple of :class:`Level`
+        Coarse to fine.
+    estimate : :class:`ErrorEstimate`
+    extrapolate : bool
+        ``True``: :attr:`compliance` is the extrapolated matrix, else the finest level's.
+    tolerance : float or None
+        The relative tolerance asked for.
+    reached : bool
+        The tolerance was met (always ``True`` without a tolerance).
+    stopped : str
+        Why the ladder stopped: ``"estimate"`` (no tolerance), ``"tolerance"`` or ``"dof limit"``.
+    result
+        The finest level's :class:`linkfea.characterise.LinkResult`.
+    """
+
+    levels: tuple
+    estimate: ErrorEstimate
+    extrapolate: bool
+    tolerance: float | None
+    reached: bool
+    stopped: str
+    result: Any
+    ratio: float = RATIO
+
+    @property
+    def compliance(self) -> np.ndarray:
+        return self.estimate.extrapolated if self.extrapolate else self.levels[-1].compliance
+
+    @property
+    def error(self) -> float:
+        """The estimated relative error of the returned value (max of the diagonal and headline figures)."""
+        return self.estimate.error_of(self.extrapolate)
+
+    @property
+    def computed(self) -> int:
+        return sum(not lv.cached for lv in self.levels)
+
+    @property
+    def cache_hits(self) -> int:
+        return sum(lv.cached for lv in self.levels)
+
+    def to_dict(self) -> dict[str, Any]:
+        from .characterise import _jsonable
+
+        return _jsonable({
+            "ratio": self.ratio,
+            "levels": [lv.to_dict() for lv in self.levels],
+            "returned": "extrapolated" if self.extrapolate else "finest",
+            "compliance": self.compliance,
+            "tolerance": self.tolerance,
+            "reached": self.reached,
+            "stopped": self.stopped,
+            "error": self.error,
+            "estimate": self.estimate.to_dict(),
+        })
+
+
+def parse_tolerance(value: Any, *, field: str = "tolerance", source: str | None = None) -> float:
+    """A relative tolerance from ``0.005``, ``"0.005"`` or ``"0.5%"``: a number in (0, 1).
+
+    >>> parse_tolerance("0.5%"), parse_tolerance(0.005), parse_tolerance("1e-3")
+    (0.005, 0.005, 0.001)
+    """
+    allowed = "a relative tolerance > 0 and < 1, e.g. 0.005 or 0.5%"
+    raw = value
+    if isinstance(value, bool):
+        raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field)
+    if isinstance(value, str):
+        s = value.strip()
+        pct = s.endswith("%")
+        try:
+            value = float(s[:-1] if pct else s)
+        except ValueError:
+            raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field) from None
+        if pct:
+            value = value / 100.0
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or not 0.0 < value < 1.0:
+        raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field)
+    return float(value)
+
+
+def ladder_size(size: float, k: int, ratio: float = RATIO) -> float:
+    """Nominal size of ladder level ``k``: ``size · ratio^k`` rounded to 6 significant digits (so that
+    the same level has the same cache key in every call)."""
+    return float(f"{size * ratio ** k:.6g}")
+
+
+def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False, ratio: float = RATIO,
+             max_dofs: int | None = None, characterise: Callable | None = None,
+             progress: Callable | None = None, **kwargs) -> Convergence:
+    """Characterise ``spec`` on the ladder and estimate the discretisation error; refine to a tolerance.
+
+    Parameters
+    ----------
+    spec
+        A :class:`linkfea.spec.LinkSpec` or a link definition file; its ``[mesh] size`` is level 0,
+        its ``[mesh] tolerance`` (if any) is used when ``tolerance`` is ``None``.
+    tolerance
+        Relative tolerance on the estimated error of every diagonal entry and of the headline
+        measure of the returned value; ``None``: the three levels ``k = -2, -1, 0`` only.
+    extrapolate
+        Return (and check against the tolerance) the extrapolated compliance instead of the finest level's.
+    ratio
+        Ladder ratio (nominal sizes ``size · ratio^k``), in (0.5, 0.95).
+    max_dofs
+        DOF limit (default: the spec's); the ladder stops before a level predicted (or meshed)
+        beyond it, with a warning giving the error reached.
+    characterise
+        The level function (default :func:`linkfea.characterise`), called as
+        ``characterise(spec, size=..., **kwargs)``.
+    progress
+        ``progress(stage, fraction)``; the stage names the level.
+    kwargs
+        Passed to ``characterise`` (``cache``, ``solver``, ``force`` ...).
+    """
+    from .spec import LinkSpec, load_link
+
+    if characterise is None:
+        from .characterise import characterise
+    if not isinstance(spec, LinkSpec):
+        spec = load_link(spec)
+    if not 0.5 < ratio < 0.95:
+        raise InputError(f"{ratio!r}: must be > 0.5 and < 0.95", field="ratio")
+    if tolerance is None:
+        tolerance = getattr(spec.mesh, "tolerance", None)
+    if tolerance is not None:
+        tolerance = parse_tolerance(tolerance)
+    limit = int(max_dofs if max_dofs is not None else spec.mesh.max_dofs)
+    note = progress or (lambda stage, fraction=None: None)
+
+    levels: list[Level] = []
+    last = None
+
+    def run(k: int) -> bool:
+        nonlocal last
+        size = ladder_size(spec.mesh.size, k, ratio)
+        t = time.perf_counter()
+        try:
+            res = characterise(spec, size=size, max_dofs=limit,
+                               progress=lambda s, f=None: note(f"level {k:+d} ({size:g} mm): {s}", f), **kwargs)
+        except InputError as exc:
+            if getattr(exc, "field", None) == "mesh.size" and "above the limit" in str(exc) and len(levels) >= 3:
+                return False
+            raise
+        dofs = int(res.mesh.get("dofs") or 0)
+        levels.append(Level(k=k, size=size, dofs=dofs, seconds=time.perf_counter() - t, cached=bool(res.cached),
+                            key=res.key, compliance=np.asarray(res.compliance, float)))
+        last = res
+        logger.info("level %+d: %g mm, %d DOFs, %s", k, size, dofs, "cached" if res.cached else "computed")
+        return True
+
+    for k in range(FIRST_LEVEL, 1):
+        run(k)
+    order = int(spec.mesh.order)
+    est = estimate([lv.compliance for lv in levels], [lv.dofs for lv in levels], order=order)
+    stopped = "estimate" if tolerance is None else "tolerance"
+    reached = True
+    if tolerance is not None:
+        while est.error_of(extrapolate) > tolerance:
+            growth = levels[-1].dofs / max(levels[-2].dofs, 1)
+            predicted = levels[-1].dofs * max(growth, 1.0)
+            if predicted > limit or not run(levels[-1].k + 1):
+                reached, stopped = False, "dof limit"
+                break
+            est = estimate([lv.compliance for lv in levels], [lv.dofs for lv in levels], order=order)
+        if reached and est.error_of(extrapolate) > tolerance:
+            reached = False
+    conv = Convergence(levels=tuple(levels), estimate=est, extrapolate=extrapolate, tolerance=tolerance,
+                       reached=reached, stopped=stopped, result=last, ratio=ratio)
+    if tolerance is not None and not reached:
+        warnings.warn(f"{spec.name}: tolerance {100 * tolerance:.3g} % not reached within the DOF limit "
+                      f"({limit:,}): estimated error {100 * conv.error:.3g} % at {levels[-1].dofs:,} DOFs "
+                      f"(size {levels[-1].size:g} mm); result marked not converged", stacklevel=2)
+    return conv
+
+
+def with_estimate(result, conv: Convergence):
+    """``result`` (a LinkResult) with its compliance replaced by the returned value of ``conv``."""
+    C = conv.compliance
+    return dataclasses.replace(result, compliance=C, stiffness=np.linalg.inv(C))
