@@ -4,6 +4,7 @@ Commands::
 
     linkfea link GEOMETRY.toml [--json FILE|-] [--vtu FILE] [--size MM] [--order 1|2]
                  [--reference block|rigid|distributing] [--stiffness-ratio R] [--force]
+                 [--estimate] [--tolerance 0.5%] [--extrapolate] [--max-dofs N]
                  [--cache DIR] [--no-cache] [-v/-q]
     linkfea cache list | show KEY | verify | clear [--yes]
     linkfea assemble PIPELINE.toml [--json FILE|-] (assembly stage only)
@@ -119,6 +120,15 @@ def link(
                                                     help="Block modulus / link modulus (block model)."),
     force: bool = typer.Option(False, "--force", help="Mesh even above the DOF limit."),
     solver: str = typer.Option("auto", "--solver", help="Sparse solver: auto, pardiso, cholmod, scipy or pmg (multigrid CG, P2 block/distributing)."),
+    estimate: bool = typer.Option(False, "--estimate",
+                                  help="Also solve the two coarser ladder levels (size/0.75, size/0.75^2) and "
+                                       "estimate the discretisation error of every term (docs/error-estimates.md)."),
+    tolerance: Optional[str] = typer.Option(None, "--tolerance",
+                                            help="Refine until the estimated relative FEA error of every diagonal "
+                                                 "term and of the headline is below it: 0.005 or 0.5%."),
+    extrapolate: bool = typer.Option(False, "--extrapolate",
+                                     help="Return the Richardson-extrapolated compliance (implies --estimate)."),
+    max_dofs: Optional[int] = typer.Option(None, "--max-dofs", help="DOF limit of a mesh (the ladder stops there)."),
     cache_dir: Optional[Path] = _CACHE_DIR,
     no_cache: bool = typer.Option(False, "--no-cache", help="Neither read nor write the cache."),
     verbose: int = _VERBOSE,
@@ -130,17 +140,45 @@ def link(
     from .characterise import characterise
     from .spec import load_link
 
-    spec = load_link(geometry, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio)
+    if tolerance is not None:
+        from .convergence import parse_tolerance
+
+        tolerance = parse_tolerance(tolerance, field="--tolerance")
+    spec = load_link(geometry, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio,
+                     max_dofs=max_dofs)
     _check_output(json_out if json_out != "-" else None, "--json", (".json",))
     _check_output(vtu, "--vtu", (".vtu", ".vtk"))
     cache = False if no_cache else default_cache(cache_dir)
     summary_console = _console(stderr=json_out == "-")
+    ladder = estimate or extrapolate or tolerance is not None or spec.mesh.tolerance is not None
+    conv = None
     with _progress(summary_console, enabled=quiet == 0) as progress:
-        res = characterise(spec, force=force, solver=solver, cache=cache, keep_fields=vtu is not None,
-                           progress=progress)
+        if ladder:
+            from .convergence import converge, with_estimate
+
+            conv = converge(spec, tolerance=tolerance, extrapolate=extrapolate, force=force, solver=solver,
+                            cache=cache, progress=progress)
+            res = with_estimate(conv.result, conv)
+            if vtu is not None:
+                res = characterise(spec, size=conv.levels[-1].size, force=force, solver=solver, cache=cache,
+                                   keep_fields=True, progress=progress)
+        else:
+            res = characterise(spec, force=force, solver=solver, cache=cache, keep_fields=vtu is not None,
+                               progress=progress)
     if vtu is not None:
         res.write_vtu(vtu)
-    if json_out == "-":
+    if conv is not None:
+        import json
+
+        from .characterise import _atomic_write_text
+
+        doc = dict(res.to_dict(), convergence=conv.to_dict())
+        text = json.dumps(doc, indent=1, allow_nan=False)
+        if json_out == "-":
+            sys.stdout.write(text + "\n")
+        elif json_out:
+            _atomic_write_text(Path(json_out), text + "\n")
+    elif json_out == "-":
         sys.stdout.write(res.to_json() + "\n")
     elif json_out:
         res.write_json(json_out)
@@ -148,6 +186,10 @@ def link(
         from .summary import print_summary
 
         print_summary(summary_console, res)
+        if conv is not None:
+            from .convergence_summary import print_convergence
+
+            print_convergence(summary_console, conv)
 
 
 def _check_output(path, option: str, suffixes: tuple[str, ...]) -> None:

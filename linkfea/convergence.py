@@ -16,16 +16,18 @@ The rules (justified by the measurements quoted in ``docs/error-estimates.md``):
   for a constant ratio), the extrapolated value is ``c∞ = c2 + d2 h2^p/(h1^p − h2^p)``;
 * *asymptotic* when monotone and :data:`P_MIN` ≤ ``p`` ≤ ``p_theory + 1`` (``p_theory = 2k``:
   compliance is an energy, P2 → 4); the finest level's estimated error is then
-  ``Fs |c∞ − c2| / |c∞|`` with Roache's three-grid safety factor ``Fs`` = :data:`SAFETY`
-  (1.25), and the extrapolated value's ``(Fs − 1) |c∞ − c2| / |c∞|``;
+  ``Fs |c∞(q) − c2| / |c∞|`` with Roache's three-grid safety factor ``Fs`` = :data:`SAFETY`
+  (1.25) and ``q = min(p, P_ESTIMATE_MAX = 2)`` (edge singularities set the asymptotic rate of
+  these parts, see :data:`P_ESTIMATE_MAX`), and the extrapolated value's
+  ``max((Fs − 1) |c∞ − c2|, |c∞(q) − c∞|) / |c∞|``;
 * otherwise (*oscillating*: ``d1 · d2 ≤ 0``; *order low*; *order high*) the levels are not in
   the asymptotic range, the extrapolation is not used (``c∞ := c2``) and the estimate is the
   conservative ``FALLBACK_SAFETY · max(|d1|, |d2|) / |c2|`` (:data:`FALLBACK_SAFETY` = 3,
   Roache's factor when the order is not confirmed; it covers an error decaying as slowly as
   ``h^1`` at r = 0.75, for which the error of the finest level is ``3 |d2|``);
 * no estimate below :data:`NOISE_FLOOR` (3e-4): the scatter of non-nested re-meshing;
-* *structural zero*: ``|c| < ZERO_TOL · sqrt(C_ii C_jj)`` on every level (zero by symmetry; its
-  relative error is meaningless and is not reported).
+* *structural zero*: ``|c| < ZERO_TOL · sqrt(C_ii C_jj)`` (1e-3) on the finest level (zero by
+  symmetry, up to mesh asymmetry; its relative error is meaningless and is not reported).
 
 The *headline* estimate is the figure of :func:`linkfea.compare.compare_link` between the
 finest level and the finest level plus the signed estimated error matrix: the largest
@@ -65,8 +67,18 @@ P_MIN = 0.5
 #: 2–4e-5 (std) on the axial and bending terms, and there the three-level differences (4e-5) are
 #: noise: their Richardson estimates (0.3–4e-4) fall short of the true errors (2.5–6e-4).
 NOISE_FLOOR = 3e-4
-#: Entries below ``ZERO_TOL · sqrt(C_ii C_jj)`` on every level are structural zeros.
-ZERO_TOL = 1e-6
+#: Highest order used for the error ESTIMATE (the extrapolated value uses the observed order): the
+#: asymptotic rate of these parts is set by edge singularities (clamped edges, re-entrant corners).
+#: Measured: least-squares fits over seven levels (7 k–445 k DOF) give p = 1.4–2.3 on the box bar
+#: and 1.9–3.2 on the L-bracket, while three-level orders scatter between 0 and 6 (re-meshing
+#: noise); an order of 4 seen on three coarse levels made the estimate miss the L-bracket's error
+#: by 1.8x, the capped one does not.
+P_ESTIMATE_MAX = 2.0
+#: Off-diagonal entries below ``ZERO_TOL · sqrt(C_ii C_jj)`` on the finest level are structural zeros.
+#: Measured: the couplings that vanish by symmetry come out of gmsh's asymmetric meshes at up to
+#: 2.7e-5 of that bound on the box bar and 1.4e-4 on the L-bracket (levels 1.07–4.5 mm; 6.4e-4 at
+#: 6 mm); the smallest genuine coupling there is 4.7e-3, the bar's bending couplings 0.87.
+ZERO_TOL = 1e-3
 #: Lowest ladder index: the default ladder is ``k = FIRST_LEVEL .. 0``.
 FIRST_LEVEL = -2
 
@@ -149,7 +161,7 @@ def _solve_order(h: Sequence[float], ratio: float) -> float:
 def estimate_term(values: Sequence[float], h: Sequence[float], *, p_theory: float = 4.0,
                   scale: float | None = None, zero_tol: float = ZERO_TOL, safety: float = SAFETY,
                   fallback_safety: float = FALLBACK_SAFETY, p_min: float = P_MIN,
-                  floor: float = NOISE_FLOOR) -> TermEstimate:
+                  floor: float = NOISE_FLOOR, p_estimate_max: float = P_ESTIMATE_MAX) -> TermEstimate:
     """Richardson estimate of one quantity from three levels (coarse to fine), see the module rules.
 
     Parameters
@@ -163,8 +175,10 @@ def estimate_term(values: Sequence[float], h: Sequence[float], *, p_theory: floa
         highest order accepted as asymptotic.
     floor
         Smallest relative error reported (:data:`NOISE_FLOOR`; ``0`` in the example below).
+    p_estimate_max
+        Highest order used for the error estimate (:data:`P_ESTIMATE_MAX`; 4 in the example).
     scale
-        Magnitude that makes the quantity "zero by symmetry" when every ``|value| <
+        Magnitude that makes the quantity "zero by symmetry" when the finest ``|value| <
         zero_tol · scale`` (e.g. ``sqrt(C_ii C_jj)`` for an off-diagonal entry); ``None``: never.
 
     Examples
@@ -172,7 +186,7 @@ def estimate_term(values: Sequence[float], h: Sequence[float], *, p_theory: floa
     An exact h^4 sequence is extrapolated exactly, the estimate is Fs times the true error:
 
     >>> h = [1.0, 0.75, 0.5625]
-    >>> t = estimate_term([2.0 + x ** 4 for x in h], h, floor=0.0)
+    >>> t = estimate_term([2.0 + x ** 4 for x in h], h, floor=0.0, p_estimate_max=4.0)
     >>> round(t.order, 6), round(t.extrapolated, 12), t.flag
     (4.0, 2.0, 'asymptotic')
     >>> round(t.error / (0.5625 ** 4 / 2.0), 6)
@@ -184,7 +198,7 @@ def estimate_term(values: Sequence[float], h: Sequence[float], *, p_theory: floa
         raise InputError(f"non-finite level values {[c0, c1, c2]}")
     if not (h[0] > h[1] > h[2] > 0):
         raise InputError(f"level sizes must decrease: {h}")
-    if scale is not None and max(abs(c0), abs(c1), abs(c2)) < zero_tol * scale:
+    if scale is not None and abs(c2) < zero_tol * scale:
         return TermEstimate(c2, c2, math.nan, 0.0, 0.0, STRUCTURAL_ZERO)
     d1, d2 = c1 - c0, c2 - c1
     direction = 1.0 if d2 >= 0 else -1.0
@@ -198,10 +212,14 @@ def estimate_term(values: Sequence[float], h: Sequence[float], *, p_theory: floa
         return TermEstimate(c2, c2, p, fallback, fallback, ORDER_LOW, direction)
     if p > p_theory + 1.0:
         return TermEstimate(c2, c2, p, fallback, fallback, ORDER_HIGH, direction)
-    c_inf = c2 + d2 * h[2] ** p / (h[1] ** p - h[2] ** p)
-    rel = abs(c_inf - c2) / abs(c_inf)
-    return TermEstimate(c2, float(c_inf), float(p), max(floor, safety * rel), max(floor, (safety - 1.0) * rel),
-                        ASYMPTOTIC, direction)
+    def richardson(q):
+        return c2 + d2 * h[2] ** q / (h[1] ** q - h[2] ** q)
+
+    c_inf = richardson(p)
+    c_cap = richardson(min(p, p_estimate_max))
+    err = safety * abs(c_cap - c2) / abs(c_inf)
+    err_x = max((safety - 1.0) * abs(c_inf - c2), abs(c_cap - c_inf)) / abs(c_inf)
+    return TermEstimate(c2, float(c_inf), float(p), max(floor, err), max(floor, err_x), ASYMPTOTIC, direction)
 
 
 # -- one ladder ----------------------------------------------------------------------------------
@@ -316,7 +334,7 @@ class ErrorEstimate:
             "headline_extrapolated": self.headline_extrapolated,
             "worst_diagonal": self.worst_diagonal,
             "asymptotic": self.asymptotic,
-            "rules": {"noise_floor": NOISE_FLOOR, "safety": self.safety, "fallback_safety": self.fallback_safety, "p_min": P_MIN,
+            "rules": {"noise_floor": NOISE_FLOOR, "p_estimate_max": P_ESTIMATE_MAX, "safety": self.safety, "fallback_safety": self.fallback_safety, "p_min": P_MIN,
                       "p_theory": self.p_theory, "p_max": self.p_theory + 1.0, "zero_tol": ZERO_TOL,
                       "effective_size": "DOFs^(-1/3)"},
         })
@@ -558,5 +576,7 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
 
 def with_estimate(result, conv: Convergence):
     """``result`` (a LinkResult) with its compliance replaced by the returned value of ``conv``."""
+    if not conv.extrapolate:
+        return result
     C = conv.compliance
     return dataclasses.replace(result, compliance=C, stiffness=np.linalg.inv(C))

@@ -15,6 +15,8 @@ File format (one table per section; every key outside these is refused)::
     size = 3.0             # target element size, mm, > 0
     order = 2              # 1 or 2 (default 2)
     max_dofs = 1500000     # optional: refuse larger meshes unless forced
+    tolerance = 0.005      # optional: refine until the estimated FEA error is below it
+                           # (relative, or "0.5%"; linkfea.convergence); not part of the key
 
     [reference]            # optional
     model = "block"        # "block" (default), "rigid" or "distributing"
@@ -63,18 +65,21 @@ ALGORITHMS = ("hxt", "delaunay", "frontal", "mmg3d")
 
 _SECTIONS = ("link", "material", "mesh", "reference")
 _MATERIAL_KEYS = ("name", "E", "nu")
-_MESH_KEYS = ("size", "order", "max_dofs", "algorithm")
+_MESH_KEYS = ("size", "order", "max_dofs", "algorithm", "tolerance")
 _REFERENCE_KEYS = ("model", "stiffness_ratio", "block_thickness")
 
 
 @dataclass(frozen=True)
 class MeshSpec:
-    """Mesh options of a link: target size (mm), element order, DOF limit, 3-D algorithm."""
+    """Mesh options of a link: target size (mm), element order, DOF limit, 3-D algorithm, and the
+    relative tolerance on the estimated discretisation error (``None``: mesh at ``size`` only;
+    see :mod:`linkfea.convergence`)."""
 
     size: float
     order: int = 2
     max_dofs: int = DEFAULT_MAX_DOFS
     algorithm: str = DEFAULT_ALGORITHM
+    tolerance: float | None = None
 
 
 @dataclass(frozen=True)
@@ -149,6 +154,8 @@ class LinkSpec:
         d["params"] = {k: self.params[k] for k in sorted(self.params)}  # as given (paths absolute)
         d["material"]["name"] = self.material.name
         d["mesh"]["max_dofs"] = self.mesh.max_dofs
+        if self.mesh.tolerance is not None:
+            d["mesh"]["tolerance"] = self.mesh.tolerance
         d["reference"] = dataclasses.asdict(self.reference)
         d["source"] = self.source
         return d
@@ -235,15 +242,17 @@ def spec_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Lin
 def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | None = None,
                    reference: str | None = None, stiffness_ratio: float | None = None,
                    block_thickness: float | None = None, max_dofs: int | None = None,
-                   algorithm: str | None = None, source: str = "command line") -> LinkSpec:
+                   algorithm: str | None = None, tolerance: float | str | None = None,
+                   source: str = "command line") -> LinkSpec:
     """A copy of ``spec`` with the given settings replaced (``None`` keeps the file's value).
 
     Values are validated exactly as in the file; the error names the option, e.g.
     ``command line: mesh.size: -1.0: must be a number > 0 (mm)``.
     """
     mesh = {"size": spec.mesh.size, "order": spec.mesh.order, "max_dofs": spec.mesh.max_dofs,
-            "algorithm": spec.mesh.algorithm}
-    for k, v in (("size", size), ("order", order), ("max_dofs", max_dofs), ("algorithm", algorithm)):
+            "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance}
+    for k, v in (("size", size), ("order", order), ("max_dofs", max_dofs), ("algorithm", algorithm),
+                 ("tolerance", tolerance)):
         if v is not None:
             mesh[k] = v
     ref = dataclasses.asdict(spec.reference)
@@ -252,7 +261,7 @@ def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | No
         if v is not None:
             ref[k] = v
     if mesh == {"size": spec.mesh.size, "order": spec.mesh.order, "max_dofs": spec.mesh.max_dofs,
-                "algorithm": spec.mesh.algorithm} and ref == dataclasses.asdict(spec.reference):
+                "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance} and ref == dataclasses.asdict(spec.reference):
         return spec
     from .shapes import family as get_family
 
@@ -311,7 +320,12 @@ def _mesh(sec: Mapping, source) -> MeshSpec:
     if algorithm not in allowed:
         raise InputError(f"{algorithm!r}: must be one of {', '.join(allowed)}", source=source,
                          field="mesh.algorithm")
-    return MeshSpec(size=size, order=int(order), max_dofs=max_dofs, algorithm=algorithm)
+    tolerance = sec.get("tolerance")
+    if tolerance is not None:
+        from .convergence import parse_tolerance
+
+        tolerance = parse_tolerance(tolerance, field="mesh.tolerance", source=source)
+    return MeshSpec(size=size, order=int(order), max_dofs=max_dofs, algorithm=algorithm, tolerance=tolerance)
 
 
 def _reference(sec: Mapping, fam, params: Mapping, source) -> ReferenceSpec:
