@@ -222,6 +222,32 @@ def estimate_term(values: Sequence[float], h: Sequence[float], *, p_theory: floa
     return TermEstimate(c2, float(c_inf), float(p), max(floor, err), max(floor, err_x), ASYMPTOTIC, direction)
 
 
+def fit_order(values: Sequence[float], h: Sequence[float], *, p_range: tuple[float, float] = (0.2, 8.0)
+              ) -> tuple[float, float]:
+    """Least-squares fit ``c(h) = c∞ + a h^p`` over four or more levels: ``(p, c∞)``.
+
+    Less sensitive to re-meshing noise than the three-level order (every level counts); ``p`` is
+    searched on a 0.02 grid of ``p_range``.
+
+    >>> h = [1.0, 0.8, 0.6, 0.45]
+    >>> p, c = fit_order([3.0 - 0.1 * x ** 1.5 for x in h], h)
+    >>> round(p, 2), round(c, 9)
+    (1.5, 3.0)
+    """
+    v = np.asarray(values, float)
+    h = np.asarray(h, float)
+    if v.size < 4 or v.size != h.size:
+        raise InputError(f"need four levels or more with their sizes, got {v.size} and {h.size}")
+    best = (math.inf, math.nan, math.nan)
+    for p in np.arange(p_range[0], p_range[1] + 1e-9, 0.02):
+        A = np.c_[np.ones_like(h), h ** p]
+        coef = np.linalg.lstsq(A, v, rcond=None)[0]
+        r = float(np.sum((A @ coef - v) ** 2))
+        if r < best[0]:
+            best = (r, float(p), float(coef[0]))
+    return best[1], best[2]
+
+
 # -- one ladder ----------------------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)
@@ -432,6 +458,14 @@ class Convergence:
         return self.estimate.error_of(self.extrapolate)
 
     @property
+    def ladder_order(self) -> list[float] | None:
+        """:func:`fit_order` of the six diagonal entries over every level (four or more), else ``None``."""
+        if len(self.levels) < 4:
+            return None
+        h = effective_sizes([lv.dofs for lv in self.levels])
+        return [fit_order([lv.compliance[i, i] for lv in self.levels], h)[0] for i in range(6)]
+
+    @property
     def computed(self) -> int:
         return sum(not lv.cached for lv in self.levels)
 
@@ -451,6 +485,7 @@ class Convergence:
             "reached": self.reached,
             "stopped": self.stopped,
             "error": self.error,
+            "ladder_order": self.ladder_order,
             "estimate": self.estimate.to_dict(),
         })
 

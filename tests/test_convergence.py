@@ -1,0 +1,293 @@
+"""Discretisation-error estimates (linkfea.convergence) against known and measured errors.
+
+References and tolerances
+-------------------------
+* Synthetic sequences ``c(h) = c∞ + a h^p`` (closed form): the observed order and ``c∞`` are
+  recovered to 1e-9 (a root find on smooth functions); the estimate is exactly ``Fs = 1.25`` times
+  the true error for ``p ≤ 2`` and larger (the order is capped at 2 for the estimate) above.
+* Box cantilever 300×20×10 mm (steel, pseudo-rigid block): the "true" error of a ladder's finest
+  level (25 k and 46 k DOF) is measured against a mesh ten to twenty times larger (size 1.42 mm,
+  445 k DOF).  That reference itself is ~3e-4 (torsion) and ~1e-4 (other terms) from converged
+  (its own three-level estimate, docs/error-estimates.md), small beside the errors measured
+  (0.8 % torsion, 2–6e-4 elsewhere).  Measured true/estimate over the axial, bending, coupling and
+  torsion terms: 0.23–1.33.  Asserted: within [1/8, 2] — the estimate is at most 2× optimistic
+  (where the levels' differences are at the re-meshing noise, the noise floor of 3e-4 carries the
+  estimate) and at most 8× pessimistic (the conservative fallback on pre-asymptotic levels).
+* L-bracket (re-entrant edge): the reference is a 181 k DOF mesh (size 1.07 mm).  Its own error
+  is not small (slow convergence), so the measured error is a LOWER bound of the true one:
+  asserted estimate ≥ measured error (measured ratio 0.14–0.68) and estimate ≤ 8× measured.
+  The order fitted over five levels of the in-plane terms (loaded across the corner) is below
+  the bar's axial and bending orders over a ladder of similar DOFs (measured 2.2 vs ≥ 3.3).
+* Tolerance runs: the estimated error of the returned value is below the tolerance and, on the
+  box, so is the error measured against the 445 k DOF reference; the second, tighter call reuses
+  every level of the first (counted through the cache-hit flags of the levels).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from linkfea.characterise import characterise
+from linkfea.cli import app
+from linkfea.convergence import (ASYMPTOTIC, FALLBACK_SAFETY, NOISE_FLOOR, ORDER_HIGH, ORDER_LOW, OSCILLATING,
+                                 SAFETY, STRUCTURAL_ZERO, converge, effective_sizes, estimate,
+                                 estimate_term, fit_order, ladder_size, parse_tolerance)
+from linkfea.errors import InputError
+from linkfea.spec import load_link, with_overrides
+
+ROOT = Path(__file__).resolve().parents[1]
+BOX = ROOT / "geometry" / "box_300x20x10.toml"
+LB = ROOT / "geometry" / "l_bracket.toml"
+runner = CliRunner()
+
+#: The bracket of true/estimate on the bar (see the module docstring).
+BRACKET = (1 / 8, 2.0)
+#: The bar's terms: axial, bending (two planes), torsion, bending rotations and the couplings.
+BAR_TERMS = [(0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5), (1, 5), (2, 4)]
+
+
+# -- the rules on closed-form sequences -----------------------------------------------------------
+
+H = [1.0, 0.77, 0.61]   # non-constant ratios, as gmsh's DOF-based sizes are
+
+
+@pytest.mark.parametrize("p", [0.8, 1.0, 2.0, 3.0, 4.0, 4.9])
+def test_exact_power_law_recovered(p):
+    c_inf, a = 2.5, -0.3
+    vals = [c_inf + a * h ** p for h in H]
+    t = estimate_term(vals, H, floor=0.0)
+    assert t.flag == ASYMPTOTIC
+    assert t.order == pytest.approx(p, abs=1e-9)
+    assert t.extrapolated == pytest.approx(c_inf, rel=1e-9)
+    true = abs(vals[-1] - c_inf) / c_inf
+    if p <= 2.0:
+        assert t.error == pytest.approx(SAFETY * true, rel=1e-9)
+    else:  # the estimate uses order 2: more conservative
+        assert t.error > SAFETY * true
+    # the extrapolated value is exact here; its uncertainty is the spread between the orders
+    assert t.error_extrapolated >= (SAFETY - 1) * true * 0.999
+
+
+def test_oscillating_levels_fall_back_to_three_times_the_largest_difference():
+    t = estimate_term([1.0, 1.01, 1.005], H, floor=0.0)
+    assert t.flag == OSCILLATING and math.isnan(t.order)
+    assert t.extrapolated == 1.005
+    assert t.error == pytest.approx(FALLBACK_SAFETY * 0.01 / 1.005)
+
+
+def test_order_outside_the_asymptotic_range_is_flagged():
+    low = estimate_term([1.0, 1.001, 1.002], H, floor=0.0)  # equal steps on shrinking h: p < 0.5
+    assert low.flag == ORDER_LOW and low.error == pytest.approx(FALLBACK_SAFETY * 0.001 / 1.002, rel=1e-6)
+    high = estimate_term([2.0 + h ** 8 for h in H], H, floor=0.0)
+    assert high.flag == ORDER_HIGH and high.order == pytest.approx(8.0, abs=1e-6)
+    assert high.error == pytest.approx(FALLBACK_SAFETY * (H[0] ** 8 - H[1] ** 8) / (2 + H[2] ** 8))
+
+
+def test_noise_floor_and_structural_zeros():
+    t = estimate_term([1.0, 1.0 + 1e-9, 1.0 + 1.5e-9], H)
+    assert t.error == NOISE_FLOOR
+    C = np.diag([1e-5, 6e-3, 2.5e-2, 8e-7, 8.5e-7, 2e-7])
+    C[1, 5] = C[5, 1] = 3e-5          # a genuine coupling (0.87 of its bound)
+    levels = []
+    rng = np.random.default_rng(1)
+    for h in H:
+        Ck = C * (1 + 0.01 * h ** 2)
+        noise = rng.normal(size=(6, 6)) * 1e-8 * np.sqrt(np.outer(np.diag(C), np.diag(C)))
+        levels.append(Ck + noise + noise.T)
+    dofs = [int(round(h ** -3 * 1e4)) for h in H]
+    e = estimate(levels, dofs)
+    assert e.terms[0][1].flag == STRUCTURAL_ZERO and e.error[0, 1] == 0.0
+    assert e.terms[1][5].flag == ASYMPTOTIC
+    assert e.order[1, 5] == pytest.approx(2.0, abs=0.01)
+    # every entry scaled alike: the headline (worst over load directions) equals the common error
+    assert e.headline == pytest.approx(e.worst_diagonal, rel=1e-3)
+    assert e.headline == pytest.approx(SAFETY * 0.01 * H[2] ** 2, rel=2e-3)  # error relative to C∞
+
+
+def test_effective_sizes_and_ladder():
+    assert effective_sizes([1000, 8000]) == pytest.approx([0.1, 0.05])
+    assert ladder_size(4.5, -2) == 8.0 and ladder_size(4.5, 1) == 3.375
+    p, c = fit_order([3.0 + 0.2 * h ** 2.5 for h in H + [0.5]], H + [0.5])
+    assert p == pytest.approx(2.5, abs=0.011) and c == pytest.approx(3.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("text, value", [("0.5%", 0.005), ("0.005", 0.005), (0.02, 0.02), ("1e-3", 0.001),
+                                         (" 2 % ", 0.02)])
+def test_parse_tolerance(text, value):
+    assert parse_tolerance(text) == pytest.approx(value)
+
+
+@pytest.mark.parametrize("bad", ["0", "-1%", "100%", "1", "1.5", "abc", "nan", "%", "inf"])
+def test_bad_tolerance_on_the_command_line(tmp_path, bad):
+    root = tmp_path / "cache"
+    r = runner.invoke(app, ["link", str(BOX), "--tolerance", bad, "--cache", str(root)])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: --tolerance: "), r.stderr
+    assert "> 0 and < 1" in lines[0] and "Traceback" not in r.output
+    assert not root.exists() or list(root.iterdir()) == []
+
+
+@pytest.mark.parametrize("bad", ["0.0", "1.0", "\"lots\"", "true"])
+def test_bad_tolerance_in_the_file(tmp_path, bad):
+    geo = tmp_path / "bar.toml"
+    geo.write_text(BOX.read_text().replace("order = 2", f"order = 2\ntolerance = {bad}"))
+    r = runner.invoke(app, ["link", str(geo), "--cache", str(tmp_path / "c")])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {geo}: mesh.tolerance: "), r.stderr
+
+
+def test_file_tolerance_is_read_and_not_part_of_the_key(tmp_path):
+    from linkfea.cache import cache_key
+
+    geo = tmp_path / "bar.toml"
+    geo.write_text(BOX.read_text().replace("order = 2", "order = 2\ntolerance = \"0.5%\""))
+    spec = load_link(geo)
+    assert spec.mesh.tolerance == 0.005
+    assert cache_key(spec) == cache_key(load_link(BOX))
+
+
+# -- FEA: the bar and the L-bracket against finer meshes -------------------------------------------
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("conv-cache")
+
+
+@pytest.fixture(scope="module")
+def box_reference(cache):
+    return characterise(BOX, size=1.42, cache=cache).compliance
+
+
+@pytest.fixture(scope="module")
+def lb_reference(cache):
+    return characterise(LB, size=1.07, cache=cache).compliance
+
+
+def _true(C, ref):
+    return np.abs(C - ref) / np.abs(ref)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("finest", [4.5, 3.375], ids=["25k", "46k"])
+def test_box_estimate_brackets_the_true_error(cache, box_reference, finest):
+    conv = converge(with_overrides(load_link(BOX), size=finest), cache=cache)
+    assert [lv.size for lv in conv.levels] == [ladder_size(finest, k) for k in (-2, -1, 0)]
+    assert conv.levels[-1].dofs <= 60_000
+    est = conv.estimate
+    true = _true(conv.levels[-1].compliance, box_reference)
+    for i, j in BAR_TERMS:
+        ratio = true[i, j] / est.error[i, j]
+        assert BRACKET[0] <= ratio <= BRACKET[1], (i, j, true[i, j], est.error[i, j], est.flags[i][j])
+    # torsion is the slowest term: it sets the headline
+    assert est.headline == pytest.approx(est.error[3, 3], rel=0.05)
+    # the bar's symmetric couplings (e.g. axial-bending) are recognised as zeros
+    for i, j in [(0, 1), (0, 2), (1, 2), (0, 3), (3, 4)]:
+        assert est.flags[i][j] == STRUCTURAL_ZERO
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("finest", [ladder_size(4.5, 2), ladder_size(4.5, 3)], ids=["21k", "41k"])
+def test_l_bracket_estimate_bounds_the_error(cache, lb_reference, finest):
+    conv = converge(with_overrides(load_link(LB), size=finest), cache=cache)
+    assert conv.levels[-1].dofs <= 60_000
+    est = conv.estimate
+    measured = _true(conv.levels[-1].compliance, lb_reference)
+    for i in range(6):
+        assert measured[i, i] <= est.error[i, i] <= 8 * measured[i, i], (i, measured[i, i], est.error[i, i])
+    from linkfea.compare import compare_link
+
+    assert compare_link(conv.levels[-1].compliance, lb_reference).headline <= est.headline
+
+
+@pytest.mark.slow
+def test_l_bracket_converges_more_slowly_than_the_bar(cache):
+    """Ladder-fitted orders (five/four levels, 3–46 k DOF): the bracket's in-plane terms (dx/Fx,
+    rz/Mz: loaded across the re-entrant edge) below the bar's axial and bending terms."""
+    def orders(path, size, levels):
+        spec = with_overrides(load_link(path), size=size)
+        conv = converge(spec, cache=cache)
+        for k in range(1, levels - 2):
+            conv = converge(with_overrides(spec, size=ladder_size(size, k)), cache=cache)
+        ks = range(-2, levels - 2)
+        Cs = [characterise(spec, size=ladder_size(size, k), cache=cache) for k in ks]
+        h = effective_sizes([r.mesh["dofs"] for r in Cs])
+        return [fit_order([r.compliance[i, i] for r in Cs], h)[0] for i in range(6)]
+
+    bar = orders(BOX, 4.5, 4)              # 8, 6, 4.5, 3.375 mm
+    bracket = orders(LB, 3.375, 5)         # 6, 4.5, 3.375, 2.53, 1.90 mm
+    bar_smooth = min(bar[i] for i in (0, 1, 2, 4, 5))
+    assert max(bracket[0], bracket[5]) < bar_smooth, (bracket, bar)
+    assert max(bracket[0], bracket[5]) < 3.0 < 4.0  # below the P2 smooth-solution rate
+
+
+# -- meshing to a tolerance ---------------------------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path, size, loose, tight", [(BOX, 6.0, 0.04, 0.015), (LB, 3.0, 0.04, 0.012)],
+                         ids=["box", "l_bracket"])
+def test_tolerance_reached_and_levels_reused(tmp_path, box_reference, path, size, loose, tight):
+    spec = with_overrides(load_link(path), size=size)
+    store = tmp_path / "cache"
+    first = converge(spec, tolerance=loose, cache=store, max_dofs=60_000)
+    assert first.reached and first.error <= loose
+    assert first.computed == len(first.levels) and first.cache_hits == 0
+    second = converge(spec, tolerance=tight, cache=store, max_dofs=60_000)
+    assert second.reached and second.error <= tight
+    assert len(second.levels) > len(first.levels)
+    assert second.cache_hits == len(first.levels)
+    assert second.computed == len(second.levels) - len(first.levels)
+    assert [lv.key for lv in second.levels[:len(first.levels)]] == [lv.key for lv in first.levels]
+    if path == BOX:   # the error measured against the 445 k DOF mesh is below the tolerance too
+        true = _true(second.levels[-1].compliance, box_reference)
+        assert np.max(np.diag(true)) <= tight
+
+
+@pytest.mark.slow
+def test_unreachable_tolerance_warns_with_the_figure_and_marks_the_result(tmp_path):
+    out = tmp_path / "lb.json"
+    r = runner.invoke(app, ["link", str(LB), "--tolerance", "0.1%", "--max-dofs", "30000",
+                            "--cache", str(tmp_path / "c"), "--json", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(warn) == 1 and "tolerance 0.1 % not reached" in warn[0], r.stderr
+    doc = json.loads(out.read_text())
+    conv = doc["convergence"]
+    assert conv["reached"] is False and conv["stopped"] == "dof limit"
+    assert f"estimated error {100 * conv['error']:.3g} %" in warn[0]
+    assert conv["error"] > 0.001
+    assert all(lv["dofs"] <= 30_000 for lv in conv["levels"])
+    assert conv["returned"] == "finest"
+    assert doc["compliance"] == conv["compliance"]
+
+
+@pytest.mark.slow
+def test_cli_estimate_json_and_extrapolate(tmp_path):
+    store = tmp_path / "c"
+    out = tmp_path / "bar.json"
+    r = runner.invoke(app, ["link", str(BOX), "--size", "6", "--estimate", "--cache", str(store), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "estimated relative FEA error" in r.stdout and "mesh ladder" in r.stdout
+    doc = json.loads(out.read_text())
+    conv = doc["convergence"]
+    assert [lv["size"] for lv in conv["levels"]] == [10.6667, 8.0, 6.0]
+    assert all(set(lv) >= {"size", "dofs", "seconds", "cached"} for lv in conv["levels"])
+    est = conv["estimate"]
+    assert len(est["error"]) == 6 and len(est["flags"][0]) == 6 and est["rules"]["safety"] == SAFETY
+    plain = characterise(BOX, size=6.0, cache=store)
+    assert plain.cached and np.allclose(doc["compliance"], plain.compliance, rtol=0, atol=0)
+    r2 = runner.invoke(app, ["link", str(BOX), "--size", "6", "--extrapolate", "--cache", str(store),
+                             "--json", str(out), "-q"])
+    assert r2.exit_code == 0, r2.output
+    doc2 = json.loads(out.read_text())
+    assert doc2["convergence"]["returned"] == "extrapolated"
+    assert all(lv["cached"] for lv in doc2["convergence"]["levels"])
+    assert np.allclose(doc2["compliance"], doc2["convergence"]["estimate"]["extrapolated"])
