@@ -609,6 +609,21 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
     return conv
 
 
+def fea_error_record(conv: Convergence) -> dict[str, Any]:
+    """The compact record a study keeps of a link's estimate (``links.LINK.fea.provenance.fea_error``
+    of ``results.json``): relative errors, signed absolute errors, flags, levels, tolerance."""
+    from .characterise import _jsonable
+
+    est = conv.estimate
+    signed = np.array([[t.signed_error for t in row] for row in est.terms])
+    return _jsonable({
+        "headline": est.headline, "worst_diagonal": est.worst_diagonal, "error": est.error,
+        "signed_error": 0.5 * (signed + signed.T), "extrapolated": est.extrapolated, "flags": est.flags,
+        "asymptotic": est.asymptotic, "tolerance": conv.tolerance, "reached": conv.reached,
+        "levels": [lv.to_dict() for lv in conv.levels], "returned": "finest",
+    })
+
+
 def with_estimate(result, conv: Convergence):
     """``result`` (a LinkResult) with its compliance replaced by the returned value of ``conv``."""
     if not conv.extrapolate:

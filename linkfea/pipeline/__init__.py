@@ -141,7 +141,7 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         ``progress(stage, fraction)`` (the CLI shows it with rich).
     fea_overrides
         FEA settings overriding the study's ``[fea]`` (``size``, ``order``, ``reference``,
-        ``stiffness_ratio``, ``max_dofs``, ``force``).
+        ``stiffness_ratio``, ``max_dofs``, ``force``, ``tolerance``, ``estimate``).
     cache
         The compliance cache for :func:`linkfea.characterise.characterise`.
 
@@ -172,6 +172,9 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         t = time.perf_counter()
         assembly, workspace = assemble_study(study, links, progress=progress)
         timings["assemble"] = time.perf_counter() - t
+        from .uncertainty import table1_uncertainty
+
+        fea_uncertainty = table1_uncertainty(study, links, assembly)
     seen = {}
     for w in caught:
         seen.setdefault(f"{w.category.__name__}: {w.message}", w)
@@ -192,7 +195,7 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         "warnings": list(seen),
     }
     result = StudyResult(study, links, comparisons, assembly, workspace, reference_rows(study, assembly),
-                         rotational_ratios(study, assembly), prov)
+                         rotational_ratios(study, assembly), prov, fea_uncertainty)
     out = Path(out_dir) if out_dir is not None else default_out_dir(study)
     t = time.perf_counter()
     _tick(progress, "reports", None)

@@ -38,7 +38,17 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
     opts = {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
     t0 = time.perf_counter()
     sub = None if progress is None else (lambda stage, frac: progress(f"fea {entry.name}: {stage}", frac))
-    res = characterise(entry.geometry, cache=cache, progress=sub, **opts)
+    fea_error = None
+    if fea.get("tolerance") is not None or fea.get("estimate"):
+        from ..convergence import converge, fea_error_record
+        from ..spec import load_link
+
+        spec = load_link(entry.geometry, **{k: v for k, v in opts.items() if k != "force"})
+        conv = converge(spec, tolerance=fea.get("tolerance"), cache=cache, progress=sub,
+                        force=bool(opts.get("force", False)))
+        res, fea_error = conv.result, fea_error_record(conv)
+    else:
+        res = characterise(entry.geometry, cache=cache, progress=sub, **opts)
     prov = {
         "source": str(entry.geometry),
         "cache_key": res.key,
@@ -50,6 +60,8 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
                      "reference": res.spec.reference.model},
         "seconds": time.perf_counter() - t0,
     }
+    if fea_error is not None:
+        prov["fea_error"] = fea_error
     return LinkModelResult(entry.name, "fea", np.asarray(res.compliance, float), MappingProxyType(prov))
 
 

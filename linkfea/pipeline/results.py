@@ -157,6 +157,9 @@ class StudyResult:
         :class:`RatioRow` per (PUU, PRPaR) pair, link model and posture.
     provenance
         Versions, timings per stage (s), cache keys, host, date.
+    fea_uncertainty
+        Propagated FEA uncertainty of the manipulators' largest principal compliances
+        (:func:`linkfea.pipeline.uncertainty.table1_uncertainty`; empty without link estimates).
     """
 
     study: Study
@@ -167,3 +170,4 @@ class StudyResult:
     reference_rows: tuple = ()
     ratios: tuple = ()
     provenance: Mapping[str, Any] = field(default_factory=dict)
+    fea_uncertainty: Mapping[str, Any] = field(default_factory=dict)

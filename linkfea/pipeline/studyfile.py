@@ -53,7 +53,7 @@ DEFAULT_SEGMENTS = 4
 DEFAULT_PIPELINE = "pipelines/orthoglide.toml"
 
 _SECTIONS = ("study", "fea", "links", "manipulators", "postures", "load", "workspace", "reference", "outputs")
-_FEA_KEYS = ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force")
+_FEA_KEYS = ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force", "tolerance", "estimate")
 _LINK_KEYS = ("geometry", "models", "multibeam_segments", "compliance", "stiffness")
 _MANIP_KEYS = ("type", "foot", "leg", "actuator_stiffness", "parallelogram", "geometry", "link_models", "postures")
 _WORKSPACE_KEYS = ("diagonal", "slice")
@@ -198,6 +198,14 @@ def _fea_section(raw, src) -> dict[str, Any]:
         if not isinstance(fea["force"], bool):
             raise _err(f"{fea['force']!r}: must be true or false", src, "fea.force")
         out["force"] = fea["force"]
+    if "tolerance" in fea:  # relative; refine each FEA link until its estimated error is below it
+        from ..convergence import parse_tolerance
+
+        out["tolerance"] = parse_tolerance(fea["tolerance"], field="fea.tolerance", source=str(src))
+    if "estimate" in fea:  # solve the error-estimate ladder (linkfea.convergence) at the given size
+        if not isinstance(fea["estimate"], bool):
+            raise _err(f"{fea['estimate']!r}: must be true or false", src, "fea.estimate")
+        out["estimate"] = fea["estimate"]
     return out
 
 

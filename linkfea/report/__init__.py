@@ -80,16 +80,34 @@ TABLE1_TEXT = (
 _TYPE_NAMES = {"puu": "3-PUU", "orthoglide": "3-PRPaR", "delta": "Delta 3-RRPaR"}
 
 
+FEA_UNCERTAINTY_TEXT = (
+    "**FEA uncertainty**: the estimated discretisation error of the FEA compliance itself, as the same "
+    "headline figure (worst relative error over all load directions), from a ladder of three or more meshes "
+    "(Richardson extrapolation with a safety factor, docs/error-estimates.md); '—' when the study did not ask "
+    "for it (`[fea] tolerance` or `[fea] estimate = true`). A comparison is flagged (⚠) when the FEA "
+    "uncertainty exceeds a fifth of the model's error: that model error is then not resolved by the reference."
+)
+
+
 def _link_section(result) -> list:
+    from .jsonout import fea_uncertainty, uncertainty_not_small
+
     out: list = [Heading(2, "Links: single beam and multi-beam against FEA"), Paragraph(HEADLINE_TEXT)]
     rows = []
+    any_unc = False
     for ln, per in result.comparisons.items():
+        unc = fea_uncertainty(result, ln)
+        any_unc = any_unc or unc is not None
         for m, c in per.items():
-            rows.append((ln, m, pct(c.headline), pct(c.worst_principal), pct(c.worst_diagonal),
+            flag = "⚠ not small" if uncertainty_not_small(unc, c.headline) else ""
+            rows.append((ln, m, pct(c.headline), _pct_fine(unc) + (f" {flag}" if flag else ""),
+                         pct(c.worst_principal), pct(c.worst_diagonal),
                          f"{c.generalised[0]:.3f} … {c.generalised[-1]:.3f}"))
     if rows:
-        out.append(Table(("link", "model", "headline accuracy", "worst principal error",
+        out.append(Table(("link", "model", "headline accuracy", "FEA uncertainty", "worst principal error",
                           "worst diagonal error", "λ range"), tuple(rows), "Link models vs FEA"))
+        if any_unc:
+            out.append(Paragraph(FEA_UNCERTAINTY_TEXT))
         out.append(Paragraph("For comparison, the paper (section III.C) reports an accuracy of about 50 % for a "
                              "single beam and 30 % for four beams on the Orthoglide foot, without defining the "
                              "figure; λ range < 1 … > 1 means the model is stiffer in some load directions and "
@@ -106,6 +124,13 @@ def _link_section(result) -> list:
     return out
 
 
+def _pct_fine(x) -> str:
+    """A small fraction as per cent with two significant digits; ``—`` for missing."""
+    if x is None or not np.isfinite(x):
+        return "—"
+    return f"{100 * float(x):.2g} %"
+
+
 def _table1_section(result) -> list:
     rows_by = {}
     for r in result.reference_rows:
@@ -118,12 +143,15 @@ def _table1_section(result) -> list:
         header += [f"{p} k_tran mm/N", f"{p} k_rot rad/(N·mm)"]
     rows = []
     papers = {}
+    unc = (getattr(result, "fea_uncertainty", None) or {}).get("values", {})
     for (mn, lm), d in rows_by.items():
         row = [mn, lm]
         for p in postures:
             for q in ("translational", "rotational"):
                 r = d.get((p, q))
-                row.append("—" if r is None else f"{fmt(r.computed)} (×{r.ratio:.2f})")
+                u = unc.get(mn, {}).get(p, {}).get(q) if lm == "fea" else None
+                row.append("—" if r is None else f"{fmt(r.computed)} (×{r.ratio:.2f})"
+                           + ("" if u is None else f" ±{_pct_fine(u)}"))
                 if r is not None:
                     papers.setdefault(mn, {})[(p, q)] = r.paper
         rows.append(tuple(row))
@@ -135,6 +163,13 @@ def _table1_section(result) -> list:
         rows.append(tuple(row))
     out = [Heading(2, "Manipulators: the paper's Table I"), Paragraph(TABLE1_TEXT),
            Table(tuple(header), tuple(rows), "Largest principal compliances (× computed / paper)")]
+    if unc:
+        links = ", ".join(result.fea_uncertainty.get("links", []))
+        out.append(Paragraph(
+            "± figures: FEA uncertainty of C_m propagated from the links' estimates (" + links + "): the "
+            "manipulators are assembled again with every such link's compliance moved by its estimated "
+            "discretisation error (C + E, in the direction of convergence), and the relative change of the "
+            "largest principal compliance is shown — a bound by re-assembly, not a first-order formula."))
     if result.ratios:
         ps = list(dict.fromkeys(r.posture for r in result.ratios))
         by = {}

@@ -14,7 +14,8 @@ workspace).  Top-level keys::
     link_comparisons{LINK: {MODEL: {reference_model, headline_accuracy, headline_definition,
                          generalised_eigenvalues, worst_load_scaled, worst_principal_error,
                          worst_diagonal_error, relative_error, normalised_error,
-                         principal_compliance_error{translational,rotational}}}},
+                         principal_compliance_error{translational,rotational},
+                         fea_uncertainty, fea_uncertainty_not_small}}},
     load{wrench, frame, units} | null,
     manipulators{MANIP: {type, links{ROLE: LINK}, link_models, [chains (type "chains")],
                          results{LINK_MODEL: {POSTURE: {point, stiffness, compliance,
@@ -25,10 +26,11 @@ workspace).  Top-level keys::
                                                           passive_motions{LABEL: {value, unit}},
                                                           rank_q}}]   (with a [load] wrench)
                          }}}}},
-    table1[{manipulator, type, link_model, posture, quantity, computed, paper, ratio}],
+    table1[{manipulator, type, link_model, posture, quantity, computed, paper, ratio, fea_uncertainty}],
     rotational_ratio[{puu, prpar, link_model, posture, ratio, paper}],
     workspace{MANIP: {LINK_MODEL: {diagonal|slice: {points, translational, rotational, valid,
                          coordinate | (axis, value, u, v, shape)}}}},
+    fea_uncertainty{links, method, values{MANIP: {POSTURE: {translational, rotational}}}} | {},
     provenance{...}
 """
 
@@ -46,7 +48,10 @@ logger = logging.getLogger(__name__)
 
 #: Name and version of the results schema (bump the version on any change of meaning).
 SCHEMA = "linkfea.results"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: A comparison is flagged when the FEA's own estimated uncertainty (headline) exceeds this fraction
+#: of the model's headline error: the model error is then not resolved by the reference.
+FEA_UNCERTAINTY_FLAG = 0.2
 #: Definition of the headline accuracy, repeated in every results.json.
 HEADLINE_DEFINITION = (
     "max over load directions w of |w'(C_model - C_fea)w| / (w'C_fea w) = max_i |lambda_i - 1|, "
@@ -97,8 +102,24 @@ def _principal(p, with_directions: bool) -> dict:
     }
 
 
-def _comparison(c) -> dict:
+def fea_uncertainty(result, link: str) -> float | None:
+    """The estimated FEA uncertainty (headline) of ``link``'s fea model, ``None`` without an estimate."""
+    r = result.links.get(link, {}).get("fea")
+    rec = None if r is None else r.provenance.get("fea_error")
+    return None if not rec else rec.get("headline")
+
+
+def uncertainty_not_small(fea_unc: float | None, model_error: float) -> bool | None:
+    """``True`` when the FEA's uncertainty exceeds :data:`FEA_UNCERTAINTY_FLAG` of the model error."""
+    if fea_unc is None:
+        return None
+    return bool(fea_unc > FEA_UNCERTAINTY_FLAG * abs(model_error))
+
+
+def _comparison(c, fea_unc: float | None = None) -> dict:
     return {
+        "fea_uncertainty": fea_unc,
+        "fea_uncertainty_not_small": uncertainty_not_small(fea_unc, c.headline),
         "reference_model": c.reference_model,
         "headline_accuracy": c.headline,
         "headline_definition": HEADLINE_DEFINITION,
@@ -201,7 +222,9 @@ def to_dict(result) -> dict:
         }
         for ln, per in result.links.items()
     }
-    comps = {ln: {m: _comparison(c) for m, c in per.items()} for ln, per in result.comparisons.items()}
+    comps = {ln: {m: _comparison(c, fea_uncertainty(result, ln)) for m, c in per.items()}
+             for ln, per in result.comparisons.items()}
+    unc = dict(getattr(result, "fea_uncertainty", {}) or {})
     manips = manipulator_records(st, result.assembly)
     table1 = [
         {
@@ -213,6 +236,8 @@ def to_dict(result) -> dict:
             "computed": r.computed,
             "paper": r.paper,
             "ratio": r.ratio,
+            "fea_uncertainty": (unc.get("values", {}).get(r.manipulator, {}).get(r.posture, {}).get(r.quantity)
+                                if r.link_model == "fea" else None),
         }
         for r in result.reference_rows
     ]
@@ -236,6 +261,7 @@ def to_dict(result) -> dict:
         "table1": table1,
         "rotational_ratio": ratios,
         "workspace": ws,
+        "fea_uncertainty": unc,
         "provenance": dict(result.provenance),
     }
     return plain(doc)
