@@ -295,3 +295,52 @@ def test_cli_estimate_json_and_extrapolate(tmp_path):
     assert doc2["convergence"]["returned"] == "extrapolated"
     assert all(lv["cached"] for lv in doc2["convergence"]["levels"])
     assert np.allclose(doc2["compliance"], doc2["convergence"]["estimate"]["extrapolated"])
+
+
+# -- studies: [fea] tolerance / estimate, and the propagation to Table I ------------------------------
+
+@pytest.mark.parametrize("text, fragment", [("tolerance = 0", "fea.tolerance"), ("tolerance = \"5\"", "fea.tolerance"),
+                                            ("estimate = 1", "fea.estimate")])
+def test_bad_study_fea_tolerance(tmp_path, text, fragment):
+    from linkfea.pipeline.studyfile import _fea_section
+
+    with pytest.raises(InputError) as e:
+        _fea_section({"fea": dict([tuple(x.strip().strip('"') for x in text.split("="))])}, tmp_path / "s.toml")
+    assert fragment in str(e.value)
+    assert _fea_section({"fea": {"tolerance": "0.5%", "estimate": True}}, "s.toml") == {"tolerance": 0.005,
+                                                                                         "estimate": True}
+
+
+def test_table1_uncertainty_by_reassembly(tmp_path):
+    """Every link moved by eps·C: the machine's largest principal compliances move by a positive
+    fraction ≤ eps (the actuators' compliance does not move); E = 0 moves nothing."""
+    import dataclasses
+    from types import MappingProxyType
+
+    from linkfea.pipeline import LinkModelResult, assemble_study, load_study
+    from linkfea.pipeline.uncertainty import table1_uncertainty
+    from test_pipeline import explicit_study
+
+    study = load_study(explicit_study(tmp_path))
+    study = dataclasses.replace(study, manipulators={n: dataclasses.replace(e, link_models=("fea",))
+                                                     for n, e in study.manipulators.items()})
+    eps = 0.01
+    given = {ln: np.asarray(per["explicit"].compliance) for ln, per in _explicit_links(study).items()}
+    for scale in (eps, 0.0):
+        links = {ln: {"fea": LinkModelResult(ln, "fea", C, MappingProxyType({"fea_error": {"signed_error": scale * C}}))}
+                 for ln, C in given.items()}
+        assembly, _ = assemble_study(study, links, maps=False)
+        unc = table1_uncertainty(study, links, assembly)
+        assert sorted(unc["links"]) == sorted(links)
+        vals = [v for per in unc["values"].values() for q in per.values() for v in q.values()]
+        assert vals and all(0.0 <= v <= scale * (1 + 1e-9) for v in vals)
+        if scale:
+            # compliances of a chain's links add: a quantity carried by the links alone moves by eps
+            # (measured: the rotational ones), one shared with the actuators by less, never by nothing
+            assert max(vals) == pytest.approx(eps, rel=1e-6) and min(vals) > 0
+
+
+def _explicit_links(study):
+    from linkfea.pipeline import resolve_links
+
+    return resolve_links(study, cache=False)

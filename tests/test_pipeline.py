@@ -215,7 +215,7 @@ def test_quick_outputs_exist_and_parse(quick):
     names = {p.name for p in quick.out_dir.iterdir()}
     assert {"report.html", "report.md", "results.json", "provenance.json", "study.toml"} <= names
     doc = json.loads((quick.out_dir / "results.json").read_text())
-    assert doc["schema"] == "linkfea.results" and doc["schema_version"] == 1
+    assert doc["schema"] == "linkfea.results" and doc["schema_version"] == 2
     for k in ("links", "link_comparisons", "manipulators", "table1", "rotational_ratio", "workspace", "provenance"):
         assert k in doc
     assert set(doc["manipulators"]) == {"puu", "orthoglide", "delta"}

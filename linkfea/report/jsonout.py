@@ -71,6 +71,8 @@ UNITS = {
 #: Name and version of the ``linkfea assemble --json`` document (the ``manipulators`` records of
 #: ``results.json`` with the study, units, postures and load).
 ASSEMBLY_SCHEMA = "linkfea.assembly"
+#: Its version (unchanged by version 2 of ``linkfea.results``, which added the FEA error estimates).
+ASSEMBLY_SCHEMA_VERSION = 1
 
 
 def plain(x: Any) -> Any:
@@ -187,7 +189,7 @@ def assembly_document(study, assembly) -> dict:
     """The ``linkfea assemble --json`` document: the assembly records of ``results.json``."""
     return plain({
         "schema": ASSEMBLY_SCHEMA,
-        "schema_version": SCHEMA_VERSION,
+        "schema_version": ASSEMBLY_SCHEMA_VERSION,
         "study": {"name": study.name, "title": study.title, "source": str(study.source)},
         "units": UNITS,
         "postures": dict(study.postures),
