@@ -22,11 +22,12 @@ _LAZY = {
     "LinkSpec": ("linkfea.spec", "LinkSpec"),
     "Cache": ("linkfea.cache", "Cache"),
     "load_compliance": ("linkfea.cache", "load_compliance"),
+    "converge": ("linkfea.convergence", "converge"),
 }
 
 
 def __getattr__(name):
-    """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``, ``load_compliance``)."""
+    """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``, ``load_compliance``, ``converge``)."""
     if name in _LAZY:
         import importlib
 
