@@ -344,3 +344,35 @@ def _explicit_links(study):
     from linkfea.pipeline import resolve_links
 
     return resolve_links(study, cache=False)
+
+
+# -- the l_bracket family ------------------------------------------------------------------------
+
+def test_l_bracket_volume_frame_and_bad_parameters():
+    """CAD and mesh volume vs the closed form (arm + upright); clamp nodes on x = -length, reference
+    nodes on y = 0 centred on the origin (tolerances as tests/test_shapes.py: 1e-6 relative CAD,
+    1e-6 mm positions, 0.02 mm centroid); rise/length not above 1.5 thickness refused."""
+    from linkfea.mesh import MeshOptions, generate, gmsh_session
+    from linkfea.shapes import BlockOptions, check_params, family
+
+    fam = family("l_bracket")
+    p = check_params(fam, {"length": 60.0, "rise": 40.0, "thickness": 10.0, "depth": 10.0})
+    ref = (60.0 + 5.0) * 10.0 * 10.0 + (40.0 - 10.0) * 10.0 * 10.0
+    with gmsh_session() as gmsh:
+        sb = fam.build(p, block=None)
+        cad = sum(gmsh.model.occ.getMass(3, t) for t in sb.link)
+    assert cad == pytest.approx(ref, rel=1e-6) and sb.volume == pytest.approx(ref, rel=1e-12)
+    mesh = generate(fam, p, MeshOptions(size=5.0), block=BlockOptions(thickness=5.0))
+    assert mesh.stats["volume"] == pytest.approx(ref, rel=1e-6)
+    X = mesh.nodes
+    np.testing.assert_allclose(X[mesh.clamp_nodes][:, 0], -60.0, atol=1e-6)
+    np.testing.assert_allclose(X[mesh.reference_nodes][:, 1], 0.0, atol=1e-6)
+    tri = X[mesh.reference_faces[:, :3]]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    centroid = (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+    np.testing.assert_allclose(centroid, 0.0, atol=0.02)
+    assert area.sum() == pytest.approx(10.0 * 10.0, rel=1e-9)   # the upright's end face
+    for bad, fld in (({"rise": 14.0}, "link.rise"), ({"length": 12.0}, "link.length"), ({"depth": 0.0}, "link.depth")):
+        with pytest.raises(InputError) as e:
+            check_params(fam, dict(p, **bad))
+        assert fld in str(e.value)

@@ -145,8 +145,9 @@ CASES = {
         ({"web_thickness": 32.0}, "link.web_thickness"),
     ]),
 }
-#: Families whose cases are built in tests/test_step.py (they need a file).
-ELSEWHERE = {"step"}
+#: Families whose cases are built elsewhere: tests/test_step.py (they need a file), and
+#: tests/test_convergence.py (l_bracket: its reference face is y = 0, not the x = 0 of this file's checks).
+ELSEWHERE = {"step", "l_bracket"}
 NAMES = sorted(CASES)
 
 
