@@ -14,10 +14,10 @@ _SHORT = {"asymptotic": "", "oscillating": " osc", "order low": " p-low", "order
           "structural zero": ""}
 
 
-def _cell(c: float, err: float, flag: str) -> str:
+def _cell(err: float, flag: str) -> str:
     if flag == "structural zero":
-        return f"{c: .3e}  (zero)"
-    return f"{c: .3e} ±{100 * err:.2g}%{_SHORT.get(flag, '')}"
+        return "zero"
+    return f"{100 * err:.2g}{_SHORT.get(flag, '')}"
 
 
 def print_convergence(console, conv) -> None:
@@ -38,16 +38,25 @@ def print_convergence(console, conv) -> None:
 
     which = "extrapolated" if conv.extrapolate else "finest level"
     err = est.error_extrapolated if conv.extrapolate else est.error
-    C = conv.compliance
-    t = Table(title=f"C ({which}) ± estimated relative FEA error", box=box.SIMPLE_HEAD, show_edge=False,
+    if conv.extrapolate:
+        console.print("returned: the Richardson-extrapolated C (the table above is the finest level's)")
+        C = conv.compliance
+        ct = Table(title="C extrapolated", box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, padding=(0, 1))
+        ct.add_column("")
+        for w in WRENCH:
+            ct.add_column(w, justify="right")
+        for i, name in enumerate(TWIST):
+            ct.add_row(name, *(f"{C[i, j]: .3e}" for j in range(6)))
+        console.print(ct)
+    t = Table(title=f"estimated relative FEA error of C ({which}), %", box=box.SIMPLE_HEAD, show_edge=False,
               pad_edge=False, padding=(0, 1),
               caption=Text("osc: levels oscillate; p-low/p-high: order outside the asymptotic range "
-                           "(conservative estimate: 3 x the largest last difference); (zero): zero by symmetry"))
+                           "(conservative estimate: 3 x the largest last difference); zero: zero by symmetry"))
     t.add_column("")
     for w in WRENCH:
         t.add_column(w, justify="right")
     for i, name in enumerate(TWIST):
-        t.add_row(name, *(_cell(C[i, j], err[i, j], est.terms[i][j].flag) for j in range(6)))
+        t.add_row(name, *(_cell(err[i, j], est.terms[i][j].flag) for j in range(6)))
     console.print(t)
     orders = [est.terms[i][i].order for i in range(6)]
     console.print("observed order (diagonal): " + ", ".join(

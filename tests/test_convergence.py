@@ -279,7 +279,7 @@ def test_cli_estimate_json_and_extrapolate(tmp_path):
     out = tmp_path / "bar.json"
     r = runner.invoke(app, ["link", str(BOX), "--size", "6", "--estimate", "--cache", str(store), "--json", str(out)])
     assert r.exit_code == 0, r.output
-    assert "estimated relative FEA error" in r.stdout and "mesh ladder" in r.stdout
+    assert "estimated relative FEA error of C" in r.stdout and "mesh ladder" in r.stdout
     doc = json.loads(out.read_text())
     conv = doc["convergence"]
     assert [lv["size"] for lv in conv["levels"]] == [10.6667, 8.0, 6.0]
