@@ -376,3 +376,25 @@ def test_l_bracket_volume_frame_and_bad_parameters():
         with pytest.raises(InputError) as e:
             check_params(fam, dict(p, **bad))
         assert fld in str(e.value)
+
+
+@pytest.mark.slow
+def test_study_with_fea_estimate_reports_the_uncertainty(tmp_path):
+    """A study with `[fea] estimate = true`: results.json (schema 2) carries the link's fea_error and
+    each comparison's FEA uncertainty and flag; the report's link table shows the column."""
+    from linkfea import pipeline
+    from test_pipeline import explicit_study
+
+    extra = (f'\n[fea]\nsize = 8.0\nestimate = true\n[links.box]\ngeometry = "{BOX.as_posix()}"\n'
+             'models = ["fea", "beam"]\n')
+    run = pipeline.run(explicit_study(tmp_path, extra=extra), tmp_path / "out", cache=tmp_path / "c")
+    doc = json.loads((run.out_dir / "results.json").read_text())
+    assert doc["schema_version"] == 2
+    rec = doc["links"]["box"]["fea"]["provenance"]["fea_error"]
+    assert [lv["size"] for lv in rec["levels"]] == [ladder_size(8.0, k) for k in (-2, -1, 0)]
+    comp = doc["link_comparisons"]["box"]["beam"]
+    assert comp["fea_uncertainty"] == pytest.approx(rec["headline"])
+    assert comp["fea_uncertainty_not_small"] == (rec["headline"] > 0.2 * comp["headline_accuracy"])
+    assert doc["fea_uncertainty"] == {}   # no manipulator is assembled with the fea links here
+    md = (run.out_dir / "report.md").read_text()
+    assert "FEA uncertainty" in md
