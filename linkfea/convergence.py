@@ -81,6 +81,10 @@ P_ESTIMATE_MAX = 2.0
 ZERO_TOL = 1e-3
 #: Lowest ladder index: the default ladder is ``k = FIRST_LEVEL .. 0``.
 FIRST_LEVEL = -2
+#: Successive levels must differ by this DOF factor (else the coarser one is dropped); at most
+#: MAX_EXTRA_COARSE levels below FIRST_LEVEL are tried to find three distinct ones.
+MIN_DOF_GROWTH = 1.05
+MAX_EXTRA_COARSE = 3
 
 #: Flags of a term.
 ASYMPTOTIC = "asymptotic"
@@ -563,29 +567,35 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
     limit = int(max_dofs if max_dofs is not None else spec.mesh.max_dofs)
     note = progress or (lambda stage, fraction=None: None)
 
-    levels: list[Level] = []
-    last = None
+    results: dict[int, Any] = {}
 
-    def run(k: int) -> bool:
-        nonlocal last
+    def run(k: int, allow_limit: bool) -> Level | None:
         size = ladder_size(spec.mesh.size, k, ratio)
         t = time.perf_counter()
         try:
             res = characterise(spec, size=size, max_dofs=limit,
                                progress=lambda s, f=None: note(f"level {k:+d} ({size:g} mm): {s}", f), **kwargs)
         except InputError as exc:
-            if getattr(exc, "field", None) == "mesh.size" and "above the limit" in str(exc) and len(levels) >= 3:
-                return False
+            if allow_limit and getattr(exc, "field", None) == "mesh.size" and "above the limit" in str(exc):
+                return None
             raise
+        results[k] = res
         dofs = int(res.mesh.get("dofs") or 0)
-        levels.append(Level(k=k, size=size, dofs=dofs, seconds=time.perf_counter() - t, cached=bool(res.cached),
-                            key=res.key, compliance=np.asarray(res.compliance, float)))
-        last = res
         logger.info("level %+d: %g mm, %d DOFs, %s", k, size, dofs, "cached" if res.cached else "computed")
-        return True
+        return Level(k=k, size=size, dofs=dofs, seconds=time.perf_counter() - t, cached=bool(res.cached),
+                     key=res.key, compliance=np.asarray(res.compliance, float))
 
-    for k in range(FIRST_LEVEL, 1):
-        run(k)
+    # k = -2, -1, 0; a level whose DOFs do not exceed the next finer one's by MIN_DOF_GROWTH is the
+    # same mesh in effect (gmsh sizes small features on its own): it is dropped and a coarser one added
+    levels = _distinct([run(k, False) for k in range(FIRST_LEVEL, 1)])
+    k = FIRST_LEVEL
+    while len(levels) < 3:
+        k -= 1
+        if k < FIRST_LEVEL - MAX_EXTRA_COARSE:
+            raise InputError(f"{spec.mesh.size!r}: the mesh hardly changes with the size (DOFs "
+                             f"{', '.join(str(lv.dofs) for lv in levels)} down to {ladder_size(spec.mesh.size, k + 1)} mm); "
+                             "no error estimate: use a smaller size", source=spec.source, field="mesh.size")
+        levels = _distinct([run(k, False)] + levels)
     order = int(spec.mesh.order)
     est = estimate([lv.compliance for lv in levels], [lv.dofs for lv in levels], order=order)
     stopped = "estimate" if tolerance is None else "tolerance"
@@ -594,12 +604,15 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
         while est.error_of(extrapolate) > tolerance:
             growth = levels[-1].dofs / max(levels[-2].dofs, 1)
             predicted = levels[-1].dofs * max(growth, 1.0)
-            if predicted > limit or not run(levels[-1].k + 1):
+            new = None if predicted > limit else run(levels[-1].k + 1, True)
+            if new is None:
                 reached, stopped = False, "dof limit"
                 break
+            levels = _distinct(levels + [new])
             est = estimate([lv.compliance for lv in levels], [lv.dofs for lv in levels], order=order)
         if reached and est.error_of(extrapolate) > tolerance:
             reached = False
+    last = results[levels[-1].k]
     conv = Convergence(levels=tuple(levels), estimate=est, extrapolate=extrapolate, tolerance=tolerance,
                        reached=reached, stopped=stopped, result=last, ratio=ratio)
     if tolerance is not None and not reached:
@@ -607,6 +620,19 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
                       f"({limit:,}): estimated error {100 * conv.error:.3g} % at {levels[-1].dofs:,} DOFs "
                       f"(size {levels[-1].size:g} mm); result marked not converged", stacklevel=2)
     return conv
+
+
+def _distinct(levels: list[Level]) -> list[Level]:
+    """``levels`` (coarse to fine) without those whose DOFs do not stay below the next finer kept
+    level's by the factor :data:`MIN_DOF_GROWTH` (the finer one is kept)."""
+    kept: list[Level] = []
+    for lv in reversed(levels):
+        if not kept or lv.dofs * MIN_DOF_GROWTH <= kept[-1].dofs:
+            kept.append(lv)
+        else:
+            logger.info("level %+d (%g mm, %d DOFs) dropped: not coarser than level %+d (%d DOFs)",
+                        lv.k, lv.size, lv.dofs, kept[-1].k, kept[-1].dofs)
+    return kept[::-1]
 
 
 def fea_error_record(conv: Convergence) -> dict[str, Any]:

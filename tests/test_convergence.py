@@ -398,3 +398,56 @@ def test_study_with_fea_estimate_reports_the_uncertainty(tmp_path):
     assert doc["fea_uncertainty"] == {}   # no manipulator is assembled with the fea links here
     md = (run.out_dir / "report.md").read_text()
     assert "FEA uncertainty" in md
+
+
+# -- the ladder driver with a stand-in for characterise (closed-form levels) ---------------------------
+
+def _fake(dofs_of, calls):
+    """A characterise stand-in: DOFs from ``dofs_of(size)``, C = C∞ (1 + 0.001 h²) with h = 100 DOFs^(-1/3),
+    the DOF limit enforced like linkfea.mesh; ``calls`` counts the sizes computed (a dict as cache)."""
+    from types import SimpleNamespace
+
+    C_inf = np.diag([1e-5, 6e-3, 2.5e-2, 8e-7, 8.5e-7, 2e-7])
+
+    def characterise(spec, *, size, max_dofs, progress=None, **kw):
+        n = dofs_of(size)
+        if n > max_dofs:
+            raise InputError(f"{size!r} mm gives {n:,} estimated DOFs, above the limit of {max_dofs:,}",
+                             field="mesh.size")
+        cached = size in calls
+        calls[size] = calls.get(size, 0) + (0 if cached else 1)
+        h = 100.0 * n ** (-1 / 3)
+        return SimpleNamespace(mesh={"dofs": n}, compliance=C_inf * (1 + 0.001 * h ** 2), cached=cached,
+                               key=f"k{size}")
+
+    return characterise
+
+
+def test_driver_refines_to_the_tolerance_then_stops_at_the_limit():
+    spec = with_overrides(load_link(BOX), size=4.0)
+    calls: dict = {}
+    fake = _fake(lambda s: int(1e6 / s ** 3), calls)
+    conv = converge(spec, tolerance=0.01, characterise=fake)
+    true = 0.001 * (100 * conv.levels[-1].dofs ** (-1 / 3)) ** 2
+    assert conv.reached and conv.error <= 0.01 and conv.stopped == "tolerance"
+    assert conv.estimate.worst_diagonal == pytest.approx(SAFETY * true, rel=0.02)  # exact h² law: Fs × true
+    n1 = len(conv.levels)
+    assert conv.computed == n1 and n1 > 3
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        tight = converge(spec, tolerance=1e-3, characterise=fake, max_dofs=200_000)
+    assert not tight.reached and tight.stopped == "dof limit"
+    assert tight.cache_hits == n1 and all(lv.dofs <= 200_000 for lv in tight.levels)
+    assert len(w) == 1 and f"estimated error {100 * tight.error:.3g} %" in str(w[0].message)
+    assert max(calls.values()) == 1   # no level computed twice
+
+
+def test_driver_drops_levels_that_are_the_same_mesh():
+    """gmsh sizing small features itself: sizes 5.33 and 7.1 mm give the 4 mm mesh's DOFs; the ladder
+    reaches further down (9.5, 12.6 mm) for three distinct levels and keeps the file's size finest."""
+    spec = with_overrides(load_link(BOX), size=4.0)
+    conv = converge(spec, characterise=_fake(lambda s: 15625 if s < 9 else int(1e6 / s ** 3), {}))
+    assert conv.levels[-1].size == 4.0
+    assert [lv.k for lv in conv.levels] == [-4, -3, 0]
+    with pytest.raises(InputError, match="hardly changes"):
+        converge(spec, characterise=_fake(lambda s: 1000, {}))
