@@ -22,11 +22,12 @@ _LAZY = {
     "load_link": ("linkfea.spec", "load_link"),
     "LinkSpec": ("linkfea.spec", "LinkSpec"),
     "Cache": ("linkfea.cache", "Cache"),
+    "converge": ("linkfea.convergence", "converge"),
 }
 
 
 def __getattr__(name):
-    """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``)."""
+    """Lazy exports (``load_link``, ``LinkSpec``, ``Cache``, ``converge``)."""
     if name in _LAZY:
         mod, attr = _LAZY[name]
         return getattr(importlib.import_module(mod), attr)

@@ -15,6 +15,8 @@ File format (one table per section; every key outside these is refused)::
     size = 3.0             # target element size, mm, > 0
     order = 2              # 1 or 2 (default 2)
     max_dofs = 1500000     # optional: refuse larger meshes unless forced
+    tolerance = 0.005      # optional: refine until the estimated FEA error is below it
+                           # (relative, or "0.5%"; linkfea.convergence); not part of the key
 
     [reference]            # optional
     model = "block"        # "block" (default), "rigid" or "distributing"
@@ -33,6 +35,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -67,7 +70,7 @@ SOLVER_DISTRIBUTIONS = {name: dist for name, _, dist in DIRECT_BACKENDS} | {"pmg
 
 _SECTIONS = ("link", "material", "mesh", "reference")
 _MATERIAL_KEYS = ("name", "E", "nu")
-_MESH_KEYS = ("size", "order", "max_dofs", "algorithm")
+_MESH_KEYS = ("size", "order", "max_dofs", "algorithm", "tolerance")
 _REFERENCE_KEYS = ("model", "stiffness_ratio", "block_thickness")
 
 
@@ -87,6 +90,9 @@ class MeshOptions:
         Mesh even beyond ``max_dofs`` (a run-time choice: not part of a file or the cache key).
     algorithm
         gmsh 3-D algorithm, a key of :data:`ALGORITHMS`.
+    tolerance
+        Relative tolerance on the estimated discretisation error (:func:`check_tolerance`), or
+        ``None``: mesh at ``size`` only (see :mod:`linkfea.convergence`); not part of the cache key.
     """
 
     size: float
@@ -94,6 +100,7 @@ class MeshOptions:
     max_dofs: int = DEFAULT_MAX_DOFS
     force: bool = False
     algorithm: str = DEFAULT_ALGORITHM
+    tolerance: float | None = None
 
 
 @dataclass(frozen=True)
@@ -168,6 +175,8 @@ class LinkSpec:
         d["params"] = {k: self.params[k] for k in sorted(self.params)}  # as given (paths absolute)
         d["material"]["name"] = self.material.name
         d["mesh"]["max_dofs"] = self.mesh.max_dofs
+        if self.mesh.tolerance is not None:
+            d["mesh"]["tolerance"] = self.mesh.tolerance
         d["reference"] = dataclasses.asdict(self.reference)
         d["source"] = self.source
         return d
@@ -258,15 +267,17 @@ def spec_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Lin
 def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | None = None,
                    reference: str | None = None, stiffness_ratio: float | None = None,
                    block_thickness: float | None = None, max_dofs: int | None = None,
-                   algorithm: str | None = None, source: str = "command line") -> LinkSpec:
+                   algorithm: str | None = None, tolerance: float | str | None = None,
+                   source: str = "command line") -> LinkSpec:
     """A copy of ``spec`` with the given settings replaced (``None`` keeps the file's value).
 
     Values are validated exactly as in the file; the error names the option, e.g.
     ``command line: mesh.size: -1.0: must be a number > 0 (mm)``.
     """
     mesh = {"size": spec.mesh.size, "order": spec.mesh.order, "max_dofs": spec.mesh.max_dofs,
-            "algorithm": spec.mesh.algorithm}
-    for k, v in (("size", size), ("order", order), ("max_dofs", max_dofs), ("algorithm", algorithm)):
+            "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance}
+    for k, v in (("size", size), ("order", order), ("max_dofs", max_dofs), ("algorithm", algorithm),
+                 ("tolerance", tolerance)):
         if v is not None:
             mesh[k] = v
     ref = dataclasses.asdict(spec.reference)
@@ -275,7 +286,7 @@ def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | No
         if v is not None:
             ref[k] = v
     if mesh == {"size": spec.mesh.size, "order": spec.mesh.order, "max_dofs": spec.mesh.max_dofs,
-                "algorithm": spec.mesh.algorithm} and ref == dataclasses.asdict(spec.reference):
+                "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance} and ref == dataclasses.asdict(spec.reference):
         return spec
     fam = get_family(spec.family)
     return dataclasses.replace(spec, mesh=_mesh(mesh, source), reference=_reference(ref, fam, spec.params, source))
@@ -310,7 +321,8 @@ def _mesh(sec: Mapping, source) -> MeshOptions:
         raise InputError("missing; target element size, mm (> 0)", source=source, field="mesh.size")
     return check_mesh_options(MeshOptions(size=sec["size"], order=sec.get("order", DEFAULT_ORDER),
                                           max_dofs=sec.get("max_dofs", DEFAULT_MAX_DOFS),
-                                          algorithm=sec.get("algorithm", DEFAULT_ALGORITHM)), source=source)
+                                          algorithm=sec.get("algorithm", DEFAULT_ALGORITHM),
+                                          tolerance=sec.get("tolerance")), source=source)
 
 
 def check_size(v, *, source: str | None = None, field: str = "mesh.size") -> float:
@@ -344,12 +356,39 @@ def check_solver(v, *, source: str | None = None, field: str = "solver") -> str:
     return v
 
 
+def check_tolerance(value: Any, *, source: str | None = None, field: str = "mesh.tolerance") -> float:
+    """A relative tolerance on the estimated discretisation error, from ``0.005``, ``"0.005"`` or
+    ``"0.5%"``: a float in (0, 1), else :class:`InputError`.
+
+    >>> check_tolerance("0.5%"), check_tolerance(0.005), check_tolerance("1e-3")
+    (0.005, 0.005, 0.001)
+    """
+    allowed = "a relative tolerance > 0 and < 1, e.g. 0.005 or 0.5%"
+    raw = value
+    if isinstance(value, bool):
+        raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field)
+    if isinstance(value, str):
+        text = value.strip()
+        pct = text.endswith("%")
+        try:
+            value = float(text[:-1] if pct else text)
+        except ValueError:
+            raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field) from None
+        if pct:
+            value = value / 100.0
+    if not isinstance(value, (int, float)) or not math.isfinite(value) or not 0.0 < value < 1.0:
+        raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field)
+    return float(value)
+
+
 def check_mesh_options(options: MeshOptions, *, source: str | None = None) -> MeshOptions:
     """``options`` with every field checked (and numbers normalised), else :class:`InputError`."""
+    tol = options.tolerance
     return dataclasses.replace(options, size=check_size(options.size, source=source),
                                order=check_order(options.order, source=source),
                                max_dofs=check_max_dofs(options.max_dofs, source=source),
-                               algorithm=check_algorithm(options.algorithm, source=source))
+                               algorithm=check_algorithm(options.algorithm, source=source),
+                               tolerance=None if tol is None else check_tolerance(tol, source=source))
 
 
 def _reference(sec: Mapping, fam, params: Mapping, source) -> ReferenceSpec:

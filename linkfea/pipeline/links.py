@@ -16,6 +16,7 @@ from .. import models
 from ..cache import Cache, default_cache, key_of, source_fingerprint
 from ..characterise import characterise
 from ..compare import compare_link
+from ..convergence import converge, fea_error_record
 from ..shapes import family
 from ..spec import load_link
 from .results import LinkModelResult
@@ -34,16 +35,21 @@ def _tick(progress, stage, fraction=None):
 
 
 def _link_spec(entry: LinkEntry):
-
     return load_link(entry.geometry)
 
 
 def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModelResult:
-
     opts = {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
     t0 = time.perf_counter()
     sub = None if progress is None else (lambda stage, frac: progress(f"fea {entry.name}: {stage}", frac))
-    res = characterise(entry.geometry, cache=cache, progress=sub, **opts)
+    fea_error = None
+    if fea.get("tolerance") is not None or fea.get("estimate"):
+        spec = load_link(entry.geometry, **{k: v for k, v in opts.items() if k != "force"})
+        conv = converge(spec, tolerance=fea.get("tolerance"), cache=cache, progress=sub,
+                        force=bool(opts.get("force", False)))
+        res, fea_error = conv.result, fea_error_record(conv)
+    else:
+        res = characterise(entry.geometry, cache=cache, progress=sub, **opts)
     prov = {
         "source": str(entry.geometry),
         "cache_key": res.key,
@@ -55,6 +61,8 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
                      "reference": res.spec.reference.model},
         "seconds": time.perf_counter() - t0,
     }
+    if fea_error is not None:
+        prov["fea_error"] = fea_error
     return LinkModelResult(entry.name, "fea", np.asarray(res.compliance, float), MappingProxyType(prov),
                            surface=res.surface)
 

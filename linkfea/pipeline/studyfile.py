@@ -41,7 +41,7 @@ import numpy as np
 from ..assemble.manipulators import MANIPULATORS
 from ..assemble.parallelogram import MODELS
 from ..reference import check_model, check_stiffness_ratio
-from ..spec import check_max_dofs, check_order, check_size
+from ..spec import check_max_dofs, check_order, check_size, check_tolerance
 from ..tomlio import read_toml
 from ._checks import _choices, _err, _keys, _matrix6, _number, _resolve_path, _table
 from .chains import CHAINS_KEYS, DEFAULT_POSTURE_NAME, check_chains
@@ -58,7 +58,7 @@ DEFAULT_SEGMENTS = 4
 DEFAULT_PIPELINE = "pipelines/orthoglide.toml"
 
 _SECTIONS = ("study", "fea", "links", "manipulators", "postures", "load", "workspace", "reference", "outputs")
-_FEA_KEYS = ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force")
+_FEA_KEYS = ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force", "tolerance", "estimate")
 _FEA_CHECKS = {"size": check_size, "order": check_order, "reference": check_model,
                "stiffness_ratio": check_stiffness_ratio, "max_dofs": check_max_dofs}
 _LINK_KEYS = ("geometry", "models", "multibeam_segments", "compliance", "stiffness")
@@ -189,6 +189,12 @@ def _fea_section(raw, src) -> dict[str, Any]:
         if not isinstance(fea["force"], bool):
             raise _err(f"{fea['force']!r}: must be true or false", src, "fea.force")
         out["force"] = fea["force"]
+    if "tolerance" in fea:  # relative; refine each FEA link until its estimated error is below it
+        out["tolerance"] = check_tolerance(fea["tolerance"], source=str(src), field="fea.tolerance")
+    if "estimate" in fea:  # solve the error-estimate ladder (linkfea.convergence) at the given size
+        if not isinstance(fea["estimate"], bool):
+            raise _err(f"{fea['estimate']!r}: must be true or false", src, "fea.estimate")
+        out["estimate"] = fea["estimate"]
     return out
 
 

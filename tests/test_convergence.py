@@ -1,0 +1,454 @@
+"""Discretisation-error estimates (linkfea.convergence) against known and measured errors.
+
+References and tolerances
+-------------------------
+* Synthetic sequences ``c(h) = c∞ + a h^p`` (closed form): the observed order and ``c∞`` are
+  recovered to 1e-9 (a root find on smooth functions); the estimate is exactly ``Fs = 1.25`` times
+  the true error for ``p ≤ 2`` and larger (the order is capped at 2 for the estimate) above.
+* Box cantilever 300×20×10 mm (steel, pseudo-rigid block): the "true" error of a ladder's finest
+  level (25 k and 46 k DOF) is measured against a mesh four to eight times larger (size 1.9 mm,
+  203 k DOF).  That reference itself is ~8e-4 (torsion) and ~1e-4 (other terms) from converged
+  (extrapolated from 1.9/1.42/1.07 mm, docs/error-estimates.md), small beside the errors measured
+  (0.3–0.8 % torsion, 2–6e-4 elsewhere).  Measured true/estimate over the axial, bending,
+  coupling and torsion terms: 0.22–1.33.  Asserted: within [1/8, 2] — the estimate is at most 2× optimistic
+  (where the levels' differences are at the re-meshing noise, the noise floor of 3e-4 carries the
+  estimate) and at most 8× pessimistic (the conservative fallback on pre-asymptotic levels).
+* L-bracket (re-entrant edge): the reference is a 181 k DOF mesh (size 1.07 mm).  Its own error
+  is not small (slow convergence), so the measured error is a LOWER bound of the true one:
+  asserted estimate ≥ measured error (measured ratio 0.08–0.68) and estimate ≤ 15× measured.
+  The order fitted over five levels of the in-plane terms (loaded across the corner) is below
+  the bar's axial and bending orders over a ladder of similar DOFs (measured 2.2 vs ≥ 3.3).
+* Tolerance runs: the estimated error of the returned value is below the tolerance and, on the
+  box, so is the error measured against the 445 k DOF reference; the second, tighter call reuses
+  every level of the first (counted through the cache-hit flags of the levels).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from linkfea.characterise import characterise
+from linkfea.cli import app
+from linkfea.convergence import (ASYMPTOTIC, FALLBACK_SAFETY, NOISE_FLOOR, ORDER_HIGH, ORDER_LOW, OSCILLATING,
+                                 SAFETY, STRUCTURAL_ZERO, converge, effective_sizes, estimate,
+                                 estimate_term, fit_order, ladder_size)
+from linkfea.spec import check_tolerance
+from linkfea.errors import InputError
+from linkfea.spec import load_link, with_overrides
+
+ROOT = Path(__file__).resolve().parents[1]
+BOX = ROOT / "geometry" / "box_300x20x10.toml"
+LB = ROOT / "geometry" / "l_bracket.toml"
+runner = CliRunner()
+
+#: The bracket of true/estimate on the bar (see the module docstring).
+BRACKET = (1 / 8, 2.0)
+#: How much larger than the error measured against the 181 k DOF mesh the bracket's estimate may be:
+#: measured up to 12x (ry/My at 21 k DOF, observed order 0.8, whose Richardson factor is ~4 and whose
+#: measured error understates the true one, the reference converging slowly itself).
+LB_PESSIMISM = 15.0
+#: The bar's terms: axial, bending (two planes), torsion, bending rotations and the couplings.
+BAR_TERMS = [(0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5), (1, 5), (2, 4)]
+
+
+# -- the rules on closed-form sequences -----------------------------------------------------------
+
+H = [1.0, 0.77, 0.61]   # non-constant ratios, as gmsh's DOF-based sizes are
+
+
+@pytest.mark.parametrize("p", [0.8, 1.0, 2.0, 3.0, 4.0, 4.9])
+def test_exact_power_law_recovered(p):
+    c_inf, a = 2.5, -0.3
+    vals = [c_inf + a * h ** p for h in H]
+    t = estimate_term(vals, H, floor=0.0)
+    assert t.flag == ASYMPTOTIC
+    assert t.order == pytest.approx(p, abs=1e-9)
+    assert t.extrapolated == pytest.approx(c_inf, rel=1e-9)
+    true = abs(vals[-1] - c_inf) / c_inf
+    if p <= 2.0:
+        assert t.error == pytest.approx(SAFETY * true, rel=1e-9)
+    else:  # the estimate uses order 2: more conservative
+        assert t.error > SAFETY * true
+    # the extrapolated value is exact here; its uncertainty is the spread between the orders
+    assert t.error_extrapolated >= (SAFETY - 1) * true * 0.999
+
+
+def test_oscillating_levels_fall_back_to_three_times_the_largest_difference():
+    t = estimate_term([1.0, 1.01, 1.005], H, floor=0.0)
+    assert t.flag == OSCILLATING and math.isnan(t.order)
+    assert t.extrapolated == 1.005
+    assert t.error == pytest.approx(FALLBACK_SAFETY * 0.01 / 1.005)
+
+
+def test_order_outside_the_asymptotic_range_is_flagged():
+    low = estimate_term([1.0, 1.001, 1.002], H, floor=0.0)  # equal steps on shrinking h: p < 0.5
+    assert low.flag == ORDER_LOW and low.error == pytest.approx(FALLBACK_SAFETY * 0.001 / 1.002, rel=1e-6)
+    high = estimate_term([2.0 + h ** 8 for h in H], H, floor=0.0)
+    assert high.flag == ORDER_HIGH and high.order == pytest.approx(8.0, abs=1e-6)
+    assert high.error == pytest.approx(FALLBACK_SAFETY * (H[0] ** 8 - H[1] ** 8) / (2 + H[2] ** 8))
+
+
+def test_noise_floor_and_structural_zeros():
+    t = estimate_term([1.0, 1.0 + 1e-9, 1.0 + 1.5e-9], H)
+    assert t.error == NOISE_FLOOR
+    C = np.diag([1e-5, 6e-3, 2.5e-2, 8e-7, 8.5e-7, 2e-7])
+    C[1, 5] = C[5, 1] = 3e-5          # a genuine coupling (0.87 of its bound)
+    levels = []
+    rng = np.random.default_rng(1)
+    for h in H:
+        Ck = C * (1 + 0.01 * h ** 2)
+        noise = rng.normal(size=(6, 6)) * 1e-8 * np.sqrt(np.outer(np.diag(C), np.diag(C)))
+        levels.append(Ck + noise + noise.T)
+    dofs = [int(round(h ** -3 * 1e4)) for h in H]
+    e = estimate(levels, dofs)
+    assert e.terms[0][1].flag == STRUCTURAL_ZERO and e.error[0, 1] == 0.0
+    assert e.terms[1][5].flag == ASYMPTOTIC
+    assert e.order[1, 5] == pytest.approx(2.0, abs=0.01)
+    # every entry scaled alike: the headline (worst over load directions) equals the common error
+    assert e.headline == pytest.approx(e.worst_diagonal, rel=1e-3)
+    assert e.headline == pytest.approx(SAFETY * 0.01 * H[2] ** 2, rel=2e-3)  # error relative to C∞
+
+
+def test_effective_sizes_and_ladder():
+    assert effective_sizes([1000, 8000]) == pytest.approx([0.1, 0.05])
+    assert ladder_size(4.5, -2) == 8.0 and ladder_size(4.5, 1) == 3.375
+    p, c = fit_order([3.0 + 0.2 * h ** 2.5 for h in H + [0.5]], H + [0.5])
+    assert p == pytest.approx(2.5, abs=0.011) and c == pytest.approx(3.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("text, value", [("0.5%", 0.005), ("0.005", 0.005), (0.02, 0.02), ("1e-3", 0.001),
+                                         (" 2 % ", 0.02)])
+def test_check_tolerance(text, value):
+    assert check_tolerance(text) == pytest.approx(value)
+
+
+@pytest.mark.parametrize("bad", ["0", "-1%", "100%", "1", "1.5", "abc", "nan", "%", "inf"])
+def test_bad_tolerance_on_the_command_line(tmp_path, bad):
+    root = tmp_path / "cache"
+    r = runner.invoke(app, ["link", str(BOX), "--tolerance", bad, "--cache", str(root)])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: --tolerance: "), r.stderr
+    assert "> 0 and < 1" in lines[0] and "Traceback" not in r.output
+    assert not root.exists() or list(root.iterdir()) == []
+
+
+@pytest.mark.parametrize("bad", ["0.0", "1.0", "\"lots\"", "true"])
+def test_bad_tolerance_in_the_file(tmp_path, bad):
+    geo = tmp_path / "bar.toml"
+    geo.write_text(BOX.read_text().replace("order = 2", f"order = 2\ntolerance = {bad}"))
+    r = runner.invoke(app, ["link", str(geo), "--cache", str(tmp_path / "c")])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {geo}: mesh.tolerance: "), r.stderr
+
+
+def test_file_tolerance_is_read_and_not_part_of_the_key(tmp_path):
+    from linkfea.cache import cache_key
+
+    geo = tmp_path / "bar.toml"
+    geo.write_text(BOX.read_text().replace("order = 2", "order = 2\ntolerance = \"0.5%\""))
+    spec = load_link(geo)
+    assert spec.mesh.tolerance == 0.005
+    assert cache_key(spec) == cache_key(load_link(BOX))
+
+
+# -- FEA: the bar and the L-bracket against finer meshes -------------------------------------------
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("conv-cache")
+
+
+@pytest.fixture(scope="module")
+def box_reference(cache):
+    return characterise(BOX, size=1.9, cache=cache).compliance
+
+
+@pytest.fixture(scope="module")
+def lb_reference(cache):
+    return characterise(LB, size=1.07, cache=cache).compliance
+
+
+def _true(C, ref):
+    return np.abs(C - ref) / np.abs(ref)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("finest", [4.5, 3.375], ids=["25k", "46k"])
+def test_box_estimate_brackets_the_true_error(cache, box_reference, finest):
+    conv = converge(with_overrides(load_link(BOX), size=finest), cache=cache)
+    assert [lv.size for lv in conv.levels] == [ladder_size(finest, k) for k in (-2, -1, 0)]
+    assert conv.levels[-1].dofs <= 60_000
+    est = conv.estimate
+    true = _true(conv.levels[-1].compliance, box_reference)
+    for i, j in BAR_TERMS:
+        ratio = true[i, j] / est.error[i, j]
+        assert BRACKET[0] <= ratio <= BRACKET[1], (i, j, true[i, j], est.error[i, j], est.flags[i][j])
+    # torsion is the slowest term: it sets the headline
+    assert est.headline == pytest.approx(est.error[3, 3], rel=0.05)
+    # the bar's symmetric couplings (e.g. axial-bending) are recognised as zeros
+    for i, j in [(0, 1), (0, 2), (1, 2), (0, 3), (3, 4)]:
+        assert est.flags[i][j] == STRUCTURAL_ZERO
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("finest", [ladder_size(4.5, 2), ladder_size(4.5, 3)], ids=["21k", "41k"])
+def test_l_bracket_estimate_bounds_the_error(cache, lb_reference, finest):
+    conv = converge(with_overrides(load_link(LB), size=finest), cache=cache)
+    assert conv.levels[-1].dofs <= 60_000
+    est = conv.estimate
+    measured = _true(conv.levels[-1].compliance, lb_reference)
+    for i in range(6):
+        assert measured[i, i] <= est.error[i, i] <= LB_PESSIMISM * measured[i, i], (i, measured[i, i], est.error[i, i])
+    from linkfea.compare import compare_link
+
+    assert compare_link(conv.levels[-1].compliance, lb_reference).headline <= est.headline
+
+
+@pytest.mark.slow
+def test_l_bracket_converges_more_slowly_than_the_bar(cache):
+    """Ladder-fitted orders (five/four levels, 3–46 k DOF): the bracket's in-plane terms (dx/Fx,
+    rz/Mz: loaded across the re-entrant edge) below the bar's axial and bending terms."""
+    def orders(path, size, levels):
+        spec = with_overrides(load_link(path), size=size)
+        conv = converge(spec, cache=cache)
+        for k in range(1, levels - 2):
+            conv = converge(with_overrides(spec, size=ladder_size(size, k)), cache=cache)
+        ks = range(-2, levels - 2)
+        Cs = [characterise(spec, size=ladder_size(size, k), cache=cache) for k in ks]
+        h = effective_sizes([r.mesh["dofs"] for r in Cs])
+        return [fit_order([r.compliance[i, i] for r in Cs], h)[0] for i in range(6)]
+
+    bar = orders(BOX, 4.5, 4)              # 8, 6, 4.5, 3.375 mm
+    bracket = orders(LB, 3.375, 5)         # 6, 4.5, 3.375, 2.53, 1.90 mm
+    bar_smooth = min(bar[i] for i in (0, 1, 2, 4, 5))
+    assert max(bracket[0], bracket[5]) < bar_smooth, (bracket, bar)
+    assert max(bracket[0], bracket[5]) < 3.0 < 4.0  # below the P2 smooth-solution rate
+
+
+# -- meshing to a tolerance ---------------------------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path, size, loose, tight", [(BOX, 6.0, 0.04, 0.015), (LB, 3.0, 0.04, 0.012)],
+                         ids=["box", "l_bracket"])
+def test_tolerance_reached_and_levels_reused(tmp_path, box_reference, path, size, loose, tight):
+    spec = with_overrides(load_link(path), size=size)
+    store = tmp_path / "cache"
+    first = converge(spec, tolerance=loose, cache=store, max_dofs=60_000)
+    assert first.reached and first.error <= loose
+    assert first.computed == len(first.levels) and first.cache_hits == 0
+    second = converge(spec, tolerance=tight, cache=store, max_dofs=60_000)
+    assert second.reached and second.error <= tight
+    assert len(second.levels) > len(first.levels)
+    assert second.cache_hits == len(first.levels)
+    assert second.computed == len(second.levels) - len(first.levels)
+    assert [lv.key for lv in second.levels[:len(first.levels)]] == [lv.key for lv in first.levels]
+    if path == BOX:   # the error measured against the 203 k DOF mesh is below the tolerance too
+        true = _true(second.levels[-1].compliance, box_reference)
+        assert np.max(np.diag(true)) <= tight
+
+
+@pytest.mark.slow
+def test_unreachable_tolerance_warns_with_the_figure_and_marks_the_result(tmp_path):
+    out = tmp_path / "lb.json"
+    r = runner.invoke(app, ["link", str(LB), "--tolerance", "0.1%", "--max-dofs", "30000",
+                            "--cache", str(tmp_path / "c"), "--json", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(warn) == 1 and "tolerance 0.1 % not reached" in warn[0], r.stderr
+    doc = json.loads(out.read_text())
+    conv = doc["convergence"]
+    assert conv["reached"] is False and conv["stopped"] == "dof limit"
+    assert f"estimated error {100 * conv['error']:.3g} %" in warn[0]
+    assert conv["error"] > 0.001
+    assert all(lv["dofs"] <= 30_000 for lv in conv["levels"])
+    assert conv["returned"] == "finest"
+    assert doc["compliance"] == conv["compliance"]
+
+
+@pytest.mark.slow
+def test_cli_estimate_json_and_extrapolate(tmp_path):
+    store = tmp_path / "c"
+    out = tmp_path / "bar.json"
+    r = runner.invoke(app, ["link", str(BOX), "--size", "6", "--estimate", "--cache", str(store), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "estimated relative FEA error of C" in r.stdout and "mesh ladder" in r.stdout
+    doc = json.loads(out.read_text())
+    conv = doc["convergence"]
+    assert [lv["size"] for lv in conv["levels"]] == [10.6667, 8.0, 6.0]
+    assert all(set(lv) >= {"size", "dofs", "seconds", "cached"} for lv in conv["levels"])
+    est = conv["estimate"]
+    assert len(est["error"]) == 6 and len(est["flags"][0]) == 6 and est["rules"]["safety"] == SAFETY
+    plain = characterise(BOX, size=6.0, cache=store)
+    assert plain.cached and np.allclose(doc["compliance"], plain.compliance, rtol=0, atol=0)
+    r2 = runner.invoke(app, ["link", str(BOX), "--size", "6", "--extrapolate", "--cache", str(store),
+                             "--json", str(out), "-q"])
+    assert r2.exit_code == 0, r2.output
+    doc2 = json.loads(out.read_text())
+    assert doc2["convergence"]["returned"] == "extrapolated"
+    assert all(lv["cached"] for lv in doc2["convergence"]["levels"])
+    assert np.allclose(doc2["compliance"], doc2["convergence"]["estimate"]["extrapolated"])
+
+
+# -- studies: [fea] tolerance / estimate, and the propagation to Table I ------------------------------
+
+@pytest.mark.parametrize("text, fragment", [("tolerance = 0", "fea.tolerance"), ("tolerance = \"5\"", "fea.tolerance"),
+                                            ("estimate = 1", "fea.estimate")])
+def test_bad_study_fea_tolerance(tmp_path, text, fragment):
+    from linkfea.pipeline.studyfile import _fea_section
+
+    with pytest.raises(InputError) as e:
+        _fea_section({"fea": dict([tuple(x.strip().strip('"') for x in text.split("="))])}, tmp_path / "s.toml")
+    assert fragment in str(e.value)
+    assert _fea_section({"fea": {"tolerance": "0.5%", "estimate": True}}, "s.toml") == {"tolerance": 0.005,
+                                                                                         "estimate": True}
+
+
+def test_table1_uncertainty_by_reassembly(tmp_path):
+    """Every link moved by eps·C: the machine's largest principal compliances move by a positive
+    fraction ≤ eps (the actuators' compliance does not move); E = 0 moves nothing."""
+    import dataclasses
+    from types import MappingProxyType
+
+    from linkfea.pipeline import LinkModelResult, assemble_study, load_study
+    from linkfea.pipeline.uncertainty import table1_uncertainty
+    from test_pipeline import explicit_study
+
+    study = load_study(explicit_study(tmp_path))
+    study = dataclasses.replace(study, manipulators={n: dataclasses.replace(e, link_models=("fea",))
+                                                     for n, e in study.manipulators.items()})
+    eps = 0.01
+    given = {ln: np.asarray(per["explicit"].compliance) for ln, per in _explicit_links(study).items()}
+    for scale in (eps, 0.0):
+        links = {ln: {"fea": LinkModelResult(ln, "fea", C, MappingProxyType({"fea_error": {"signed_error": scale * C}}))}
+                 for ln, C in given.items()}
+        assembly, _ = assemble_study(study, links, maps=False)
+        unc = table1_uncertainty(study, links, assembly)
+        assert sorted(unc["links"]) == sorted(links)
+        vals = [v for per in unc["values"].values() for q in per.values() for v in q.values()]
+        assert vals and all(0.0 <= v <= scale * (1 + 1e-9) for v in vals)
+        if scale:
+            # compliances of a chain's links add: a quantity carried by the links alone moves by eps
+            # (measured: the rotational ones), one shared with the actuators by less, never by nothing
+            assert max(vals) == pytest.approx(eps, rel=1e-6) and min(vals) > 0
+
+
+def _explicit_links(study):
+    from linkfea.pipeline import resolve_links
+
+    return resolve_links(study, cache=False)
+
+
+# -- the l_bracket family ------------------------------------------------------------------------
+
+def test_l_bracket_volume_frame_and_bad_parameters():
+    """CAD and mesh volume vs the closed form (arm + upright); clamp nodes on x = -length, reference
+    nodes on y = 0 centred on the origin (tolerances as tests/test_shapes.py: 1e-6 relative CAD,
+    1e-6 mm positions, 0.02 mm centroid); rise/length not above 1.5 thickness refused."""
+    from linkfea.mesh import MeshOptions, generate, gmsh_session
+    from linkfea.shapes import BlockOptions, check_params, family
+
+    fam = family("l_bracket")
+    p = check_params(fam, {"length": 60.0, "rise": 40.0, "thickness": 10.0, "depth": 10.0})
+    ref = (60.0 + 5.0) * 10.0 * 10.0 + (40.0 - 10.0) * 10.0 * 10.0
+    with gmsh_session() as gmsh:
+        sb = fam.build(p, block=None)
+        cad = sum(gmsh.model.occ.getMass(3, t) for t in sb.link)
+    assert cad == pytest.approx(ref, rel=1e-6) and sb.volume == pytest.approx(ref, rel=1e-12)
+    mesh = generate(fam, p, MeshOptions(size=5.0), block=BlockOptions(thickness=5.0))
+    assert mesh.stats["volume"] == pytest.approx(ref, rel=1e-6)
+    X = mesh.nodes
+    np.testing.assert_allclose(X[mesh.clamp_nodes][:, 0], -60.0, atol=1e-6)
+    np.testing.assert_allclose(X[mesh.reference_nodes][:, 1], 0.0, atol=1e-6)
+    tri = X[mesh.reference_faces[:, :3]]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    centroid = (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+    np.testing.assert_allclose(centroid, 0.0, atol=0.02)
+    assert area.sum() == pytest.approx(10.0 * 10.0, rel=1e-9)   # the upright's end face
+    for bad, fld in (({"rise": 14.0}, "link.rise"), ({"length": 12.0}, "link.length"), ({"depth": 0.0}, "link.depth")):
+        with pytest.raises(InputError) as e:
+            check_params(fam, dict(p, **bad))
+        assert fld in str(e.value)
+
+
+@pytest.mark.slow
+def test_study_with_fea_estimate_reports_the_uncertainty(tmp_path):
+    """A study with `[fea] estimate = true`: results.json (schema 2) carries the link's fea_error and
+    each comparison's FEA uncertainty and flag; the report's link table shows the column."""
+    from linkfea import pipeline
+    from test_pipeline import explicit_study
+
+    extra = (f'\n[fea]\nsize = 8.0\nestimate = true\n[links.box]\ngeometry = "{BOX.as_posix()}"\n'
+             'models = ["fea", "beam"]\n')
+    run = pipeline.run(explicit_study(tmp_path, extra=extra), tmp_path / "out", cache=tmp_path / "c")
+    doc = json.loads((run.out_dir / "results.json").read_text())
+    assert doc["schema_version"] == 2
+    rec = doc["links"]["box"]["fea"]["provenance"]["fea_error"]
+    assert [lv["size"] for lv in rec["levels"]] == [ladder_size(8.0, k) for k in (-2, -1, 0)]
+    comp = doc["link_comparisons"]["box"]["beam"]
+    assert comp["fea_uncertainty"] == pytest.approx(rec["headline"])
+    assert comp["fea_uncertainty_not_small"] == (rec["headline"] > 0.2 * comp["headline_accuracy"])
+    assert doc["fea_uncertainty"] == {}   # no manipulator is assembled with the fea links here
+    md = (run.out_dir / "report.md").read_text()
+    assert "FEA uncertainty" in md
+
+
+# -- the ladder driver with a stand-in for characterise (closed-form levels) ---------------------------
+
+def _fake(dofs_of, calls):
+    """A characterise stand-in: DOFs from ``dofs_of(size)``, C = C∞ (1 + 0.001 h²) with h = 100 DOFs^(-1/3),
+    the DOF limit enforced like linkfea.mesh; ``calls`` counts the sizes computed (a dict as cache)."""
+    from types import SimpleNamespace
+
+    C_inf = np.diag([1e-5, 6e-3, 2.5e-2, 8e-7, 8.5e-7, 2e-7])
+
+    def characterise(spec, *, size, max_dofs, progress=None, **kw):
+        n = dofs_of(size)
+        if n > max_dofs:
+            raise InputError(f"{size!r} mm gives {n:,} estimated DOFs, above the limit of {max_dofs:,}",
+                             field="mesh.size")
+        cached = size in calls
+        calls[size] = calls.get(size, 0) + (0 if cached else 1)
+        h = 100.0 * n ** (-1 / 3)
+        return SimpleNamespace(mesh={"dofs": n}, compliance=C_inf * (1 + 0.001 * h ** 2), cached=cached,
+                               key=f"k{size}")
+
+    return characterise
+
+
+def test_driver_refines_to_the_tolerance_then_stops_at_the_limit():
+    spec = with_overrides(load_link(BOX), size=4.0)
+    calls: dict = {}
+    fake = _fake(lambda s: int(1e6 / s ** 3), calls)
+    conv = converge(spec, tolerance=0.01, characterise=fake)
+    true = 0.001 * (100 * conv.levels[-1].dofs ** (-1 / 3)) ** 2
+    assert conv.reached and conv.error <= 0.01 and conv.stopped == "tolerance"
+    assert conv.estimate.worst_diagonal == pytest.approx(SAFETY * true, rel=0.02)  # exact h² law: Fs × true
+    n1 = len(conv.levels)
+    assert conv.computed == n1 and n1 > 3
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        tight = converge(spec, tolerance=1e-3, characterise=fake, max_dofs=200_000)
+    assert not tight.reached and tight.stopped == "dof limit"
+    assert tight.cache_hits == n1 and all(lv.dofs <= 200_000 for lv in tight.levels)
+    assert len(w) == 1 and f"estimated error {100 * tight.error:.3g} %" in str(w[0].message)
+    assert max(calls.values()) == 1   # no level computed twice
+
+
+def test_driver_drops_levels_that_are_the_same_mesh():
+    """gmsh sizing small features itself: sizes 5.33 and 7.1 mm give the 4 mm mesh's DOFs; the ladder
+    reaches further down (9.5, 12.6 mm) for three distinct levels and keeps the file's size finest."""
+    spec = with_overrides(load_link(BOX), size=4.0)
+    conv = converge(spec, characterise=_fake(lambda s: 15625 if s < 9 else int(1e6 / s ** 3), {}))
+    assert conv.levels[-1].size == 4.0
+    assert [lv.k for lv in conv.levels] == [-4, -3, 0]
+    with pytest.raises(InputError, match="hardly changes"):
+        converge(spec, characterise=_fake(lambda s: 1000, {}))
