@@ -32,16 +32,20 @@ class Material:
         Poisson's ratio, in (-1, 0.5).
     name
         Name in the material table, or ``None`` when E and nu were given directly.
+    density
+        Mass density in t/mm³ (the mass unit consistent with mm, N, MPa: 1 t/mm³ = 1e12 kg/m³;
+        steel 7.85e-9), ``None`` when unknown.  Not part of the cache key (no compliance depends on it).
     """
 
     E: float
     nu: float
     name: str | None = None
+    density: float | None = None  # t/mm³ (mm-N-MPa consistent: 7.85e-9 for steel), None if unknown
 
 
 def check_material(E, nu, *, name: str | None = None, source: str | None = None,
-                   prefix: str = "material") -> Material:
-    """Validate ``E`` and ``nu`` and return a :class:`Material`.
+                   prefix: str = "material", density=None) -> Material:
+    """Validate ``E``, ``nu`` (and ``density``, t/mm³, if given) and return a :class:`Material`.
 
     Raises
     ------
@@ -56,7 +60,13 @@ def check_material(E, nu, *, name: str | None = None, source: str | None = None,
     if not -1.0 < nu < 0.5:
         raise InputError(f"{nu!r}: must be in (-1, 0.5) (Poisson's ratio)", source=source,
                          field=f"{prefix}.nu")
-    return Material(E=float(E), nu=float(nu), name=name)
+    if density is not None:
+        if (isinstance(density, bool) or not isinstance(density, (int, float)) or not math.isfinite(density)
+                or not 0 < density < 1e-6):
+            raise InputError(f"{density!r}: must be a number in (0, 1e-6) (density, t/mm³; steel 7.85e-9)",
+                             source=source, field=f"{prefix}.density")
+        density = float(density)
+    return Material(E=float(E), nu=float(nu), name=name, density=density)
 
 
 def load_materials(path: str | Path | None = None) -> dict[str, Material]:
@@ -71,7 +81,7 @@ def load_materials(path: str | Path | None = None) -> dict[str, Material]:
         if not isinstance(entry, dict):
             raise InputError(f"{entry!r}: must be a table with E and nu", source=str(path), field=name)
         out[name] = check_material(entry.get("E"), entry.get("nu"), name=name, source=str(path),
-                                   prefix=name)
+                                   prefix=name, density=entry.get("density"))
     return out
 
 

@@ -418,7 +418,12 @@ def gmsh_session(name: str = "link", *, verbosity: int = 0) -> Iterator[Any]:
 
     if gmsh.isInitialized():
         gmsh.finalize()
-    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    # gmsh installs a SIGINT handler, which Python allows only in the main thread (a Dask worker
+    # runs tasks in other threads): interruptible there only.
+    import threading
+
+    gmsh.initialize(["-noenv"], readConfigFiles=False,
+                    interruptible=threading.current_thread() is threading.main_thread())
     try:
         gmsh.option.setNumber("General.Terminal", 1 if verbosity > 0 else 0)
         gmsh.option.setNumber("General.Verbosity", verbosity)

@@ -29,7 +29,7 @@ def _tick(progress, stage, fraction=None):
 def _link_spec(entry: LinkEntry):
     from ..spec import load_link
 
-    return load_link(entry.geometry)
+    return entry.spec if entry.spec is not None else load_link(entry.geometry)
 
 
 def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModelResult:
@@ -38,7 +38,8 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
     opts = {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
     t0 = time.perf_counter()
     sub = None if progress is None else (lambda stage, frac: progress(f"fea {entry.name}: {stage}", frac))
-    res = characterise(entry.geometry, cache=cache, progress=sub, **opts)
+    res = characterise(entry.spec if entry.spec is not None else entry.geometry, cache=cache, progress=sub,
+                       **opts)
     prov = {
         "source": str(entry.geometry),
         "cache_key": res.key,

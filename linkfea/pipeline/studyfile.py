@@ -79,6 +79,9 @@ class LinkEntry:
         (6, 6) compliance for an explicit link (from ``compliance`` or ``inv(stiffness)``).
     multibeam_segments
         N for the multi-beam model.
+    spec
+        A :class:`linkfea.spec.LinkSpec` to use instead of reading ``geometry`` (a design point of
+        ``linkfea sweep``: the geometry file's content with parameters changed), else ``None``.
     """
 
     name: str
@@ -86,6 +89,7 @@ class LinkEntry:
     geometry: Path | None = None
     explicit: np.ndarray | None = None
     multibeam_segments: int = DEFAULT_SEGMENTS
+    spec: Any = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -397,7 +401,13 @@ def load_study(path: str | os.PathLike) -> Study:
         One line naming the file, the field, the bad value and the valid choices.
     """
     src = Path(path)
-    raw = read_toml(src)
+    return study_from_dict(read_toml(src), src)
+
+
+def study_from_dict(raw: Mapping[str, Any], src: str | os.PathLike) -> Study:
+    """Validate parsed study-file content ``raw`` as if read from ``src`` (relative paths resolve
+    against ``src``'s folder; errors name ``src``); :func:`load_study` is ``read_toml`` + this."""
+    src = Path(src)
     base = src.resolve().parent
     _keys(raw, _SECTIONS, src, "")
     name, title, notes = _study_section(raw, src)
