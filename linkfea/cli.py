@@ -8,6 +8,8 @@ Commands::
     linkfea cache list | show KEY | verify | clear [--yes]
     linkfea assemble PIPELINE.toml [--json FILE|-] (assembly stage only)
     linkfea run [PIPELINE.toml] [--out DIR] (the whole study)
+    linkfea sweep SWEEP.toml [--out DIR] [--workers N] [--scheduler ADDRESS] [--cache DIR]
+                  (a design study on Dask; exit 10 + n when n design points failed)
 
 Every :class:`linkfea.errors.LinkfeaError` becomes one line ``error: <message>``
 on stderr and exit code 2 (:class:`~linkfea.errors.InputError`) or 1 (others);
@@ -414,6 +416,106 @@ def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (defaul
         where = getattr(result, "out_dir", result)
         files = getattr(result, "files", ())
         con.print(f"wrote {where}" + (f" ({len(files)} files)" if files else ""))
+
+
+# -- linkfea sweep --------------------------------------------------------------------------------
+
+#: Exit code of a sweep in which ``n`` design points failed: ``SWEEP_FAILED_BASE + min(n, 115)``.
+SWEEP_FAILED_BASE = 10
+
+
+class _SweepProgress:
+    """A rich progress bar (FEA tasks, designs; counts and ETA) on a terminal; one plain line per
+    finished design elsewhere."""
+
+    def __init__(self, console, *, enabled: bool):
+        self.console, self.enabled = console, enabled
+        self.live = enabled and console.is_terminal
+        self.bar = None
+        self.done = 0
+        self.params: set[str] = set()
+
+    def start(self, *, fea_tasks, designs, resumed, executor):
+        if not self.enabled:
+            return
+        ex = executor or {}
+        where = {"local": f"local cluster, {ex.get('workers')} worker processes",
+                 "scheduler": f"scheduler {ex.get('address')}, {ex.get('workers')} workers",
+                 "none": "everything cached: no cluster"}.get(ex.get("kind"), "")
+        self.console.print(f"sweep: {designs} design points ({resumed} already finished), {fea_tasks} FEA tasks "
+                           f"to run; {where}", markup=False, highlight=False, soft_wrap=True)
+        if ex.get("dashboard"):
+            self.console.print(f"Dask dashboard: {ex['dashboard']}", markup=False, highlight=False, soft_wrap=True)
+        self.done = resumed
+        if self.live:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TimeRemainingColumn(), console=self.console)
+            self.bar.__enter__()
+            self.t_fea = self.bar.add_task("FEA tasks", total=fea_tasks)
+            self.t_des = self.bar.add_task("designs", total=designs, completed=resumed)
+
+    def fea_done(self, ok):
+        if self.bar is not None:
+            self.bar.advance(self.t_fea)
+
+    def design_done(self, row, total):
+        self.done += 1
+        if self.bar is not None:
+            self.bar.advance(self.t_des)
+        elif self.enabled:
+            vals = ", ".join(f"{k} = {row[k]!r}" for k in row if k not in ("design",) and k in self.params)
+            tail = f"failed: {row.get('error')}" if row.get("status") != "ok" else f"ok ({row.get('seconds', 0):.1f} s)"
+            self.console.print(f"design {row['design']} [{self.done}/{total}] {vals}: {tail}", markup=False,
+                               highlight=False, soft_wrap=True)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+            self.bar = None
+
+
+@app.command()
+@_errors
+def sweep(sweep_file: Path = typer.Argument(..., help="Sweep file (pipelines/*.toml with a [sweep] table)."),
+          out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default out/<sweep name>)."),
+          workers: Optional[int] = typer.Option(None, "--workers",
+                                                help="Local worker processes (default: the cores, capped by memory)."),
+          scheduler: Optional[str] = typer.Option(None, "--scheduler",
+                                                  help="An existing Dask cluster: tcp://HOST:PORT or a scheduler file."),
+          no_plots: bool = typer.Option(False, "--no-plots", help="No PNG plots in the report."),
+          cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
+    """A design study: every design point of a sweep file, FEA and assembly on Dask distributed."""
+    _setup_logging(verbose, quiet)
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    from .cache import default_cache
+    from .sweep import run_sweep
+
+    con = _console()
+    rep = _SweepProgress(con, enabled=quiet == 0)
+    try:
+        from .sweep import load_sweep
+
+        rep.params = {p.path for p in load_sweep(sweep_file).parameters}
+        res = run_sweep(sweep_file, out, cache=default_cache(cache_dir), workers=workers, scheduler=scheduler,
+                        reporter=rep, plots=not no_plots)
+    except KeyboardInterrupt:
+        rep.close()
+        print("interrupted: the finished design points are kept; run the same command again to resume",
+              file=sys.stderr)
+        raise typer.Exit(130) from None
+    finally:
+        rep.close()
+    s = res.run.summary
+    if quiet == 0:
+        con.print(f"{s['ok']} of {s['designs']} design points ok, {s['failed']} failed; FEA: {s['fea_computed']} "
+                  f"computed, {s['fea_cached']} from the cache; {s['seconds']:.1f} s; wrote {res.out_dir}",
+                  markup=False, highlight=False, soft_wrap=True)
+    if s["failed"]:
+        print(f"error: {s['failed']} of {s['designs']} design points failed (see results.csv, column error)",
+              file=sys.stderr)
+        raise typer.Exit(SWEEP_FAILED_BASE + min(int(s["failed"]), 115))
 
 
 def main(argv: list[str] | None = None) -> int:

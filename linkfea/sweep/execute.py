@@ -193,6 +193,7 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
     # everything local first: rows whose FEA is all cached (link sweeps), then the cluster
     need_cluster = bool(to_run) or plan.sweep.kind == "study" and bool(todo)
     client = cluster = None
+    submitted: list = []
     try:
         if need_cluster:
             n = workers or default_workers(plan, store)
@@ -216,6 +217,7 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
                               key=f"linkfea-fea-{t.key}", pure=False)
             meta[f.key] = ("fea", t.key)
             futs.append(f)
+            submitted.append(f)
         ac = as_completed(futs)
 
         def submit_design(d: Design) -> None:
@@ -224,6 +226,7 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
             f = client.submit(_design_entry, dict(d.document), str(plan.sweep.base), fea, dens, root,
                               key=f"linkfea-design-{d.key}", pure=False)
             meta[f.key] = ("design", d)
+            submitted.append(f)
             counts["design_tasks"] += 1
             ac.add(f)
 
@@ -267,8 +270,9 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
     finally:
         if client is not None:
             try:
-                if cluster is None:
-                    client.cancel([f for f in client.futures.values()]) if client.futures else None
+                pending = [f for f in submitted if not f.done()]
+                if pending:  # interrupted: do not leave our tasks on a user's cluster
+                    client.cancel(pending)
                 client.close()
             finally:
                 if cluster is not None:
