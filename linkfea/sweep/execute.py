@@ -102,8 +102,8 @@ def _client(workers: int | None, scheduler: str | None, dashboard: bool):
         return client, None, {"kind": "scheduler", "address": client.scheduler.address, "workers": n,
                               "dashboard": client.dashboard_link if dashboard else None}
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0" if dashboard else None,
-                           silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+                           dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": bool(dashboard)},
+                           worker_dashboard_address=None, silence_logs=logging.ERROR, env=dict(WORKER_ENV))
     client = Client(cluster)
     return client, cluster, {"kind": "local", "address": cluster.scheduler_address, "workers": workers,
                              "dashboard": client.dashboard_link if dashboard else None}
