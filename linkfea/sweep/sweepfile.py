@@ -215,6 +215,18 @@ def sample(parameters: tuple[Parameter, ...], method: str, *, samples: int | Non
     return out
 
 
+def _flatten(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Unquoted keys (``link.width = [...]`` is TOML for a nested table) as dotted paths."""
+    out = {}
+    for k, v in params.items():
+        p = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, Mapping) and not set(v) & set(_RANGE_KEYS):
+            out.update(_flatten(v, p))
+        else:
+            out[p] = v
+    return out
+
+
 def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read and validate a sweep file and draw its design points (nothing is computed).
 
@@ -267,6 +279,6 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         raise _err("missing or empty: at least one \"dotted.path\" = [values] in [sweep.parameters]", src,
                    "sweep.parameters")
     doc = base_document(kind, base)
-    parameters = tuple(_parameter(p, v, doc, src, method) for p, v in params.items())
+    parameters = tuple(_parameter(p, v, doc, src, method) for p, v in _flatten(params).items())
     points = sample(parameters, method, samples=samples, seed=seed, src=src)
     return Sweep(name, src, kind, base, doc, method, samples, seed, objective, parameters, tuple(points), raw)
