@@ -497,7 +497,8 @@ def sweep(sweep_file: Path = typer.Argument(..., help="Sweep file (pipelines/*.t
     try:
         from .sweep import load_sweep
 
-        rep.params = {p.path for p in load_sweep(sweep_file).parameters}
+        pts = load_sweep(sweep_file).points  # the plain lines show the parameters that vary
+        rep.params = {k for k in (pts[0] if pts else {}) if len({repr(p[k]) for p in pts}) > 1}
         res = run_sweep(sweep_file, out, cache=default_cache(cache_dir), workers=workers, scheduler=scheduler,
                         reporter=rep, plots=not no_plots)
     except KeyboardInterrupt:
