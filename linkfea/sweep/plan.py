@@ -20,7 +20,7 @@ from .sweepfile import LINK_SECTIONS, Sweep
 
 #: linkfea sources whose code determines a design row (beyond the FEA payloads, keyed by their own key).
 DESIGN_SOURCES = ("assemble/*.py", "assemble/manipulators/*.py", "pipeline/*.py", "models/*.py", "shapes/*.py",
-                  "sweep/*.py", "compare.py", "materials.py", "dotted.py")
+                  "sweep/plan.py", "sweep/tasks.py", "compare.py", "materials.py", "dotted.py")
 #: Version of a stored design row (bump when the row's meaning changes).
 ROW_SCHEMA = 1
 _FEA_OPTS = ("size", "order", "reference", "stiffness_ratio", "max_dofs")

@@ -67,7 +67,9 @@ def _fmt(v) -> str:
 def documents(sweep, run, *, plots: bool = True) -> dict[str, Any]:
     """``report.md``, ``report.html`` and the PNG plots (``plots/*.png``) as files for :func:`write_outputs`."""
     rows = list(run.rows)
-    params = [p.path for p in sweep.parameters]
+    # the parameters that vary (a single-valued one is a setting of the study, stated in sweep.json)
+    params = [p.path for p in sweep.parameters if len({repr(r.get(p.path)) for r in rows}) > 1] or \
+        [p.path for p in sweep.parameters]
     files: dict[str, Any] = {}
     md = [f"# Sweep {sweep.name}", "",
           f"Base: {sweep.kind} `{sweep.base}`; method {sweep.method}; {len(rows)} design points "
@@ -77,6 +79,10 @@ def documents(sweep, run, *, plots: bool = True) -> dict[str, Any]:
     figs = []
     for fr in fronts(sweep, rows):
         m, c = _num(rows, fr["mass"]), _num(rows, fr["compliance"])
+        if len(rows) > 1 and len(set(m[np.isfinite(m)])) <= 1 and len(set(c[np.isfinite(c)])) <= 1:
+            md += [f"## {fr['title']}", "", f"Mass and `{fr['compliance']}` do not depend on the swept parameters "
+                   f"({_fmt(m[0])} kg, {_fmt(c[0])} {fr['unit']}).", ""]
+            continue
         mask = pareto(m, c)
         idx = np.flatnonzero(mask)
         idx = idx[np.argsort(m[idx])]
@@ -101,6 +107,8 @@ def documents(sweep, run, *, plots: bool = True) -> dict[str, Any]:
         md.append("")
     if plots:
         for fr in fronts(sweep, rows):
+            if len(set(_num(rows, fr["compliance"]).tolist())) <= 1 and len(rows) > 1:
+                continue
             for col in ([fr["compliance"], fr["mass"]]):
                 name = f"plots/{_slug(col)}_vs_parameters.png"
                 if name in files:

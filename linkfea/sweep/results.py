@@ -43,7 +43,9 @@ def table(rows: Sequence[Mapping[str, Any]], parameters: Sequence[str]):
     import pyarrow as pa
 
     cols = columns(rows, parameters)
-    data = {c: [r.get(c) for r in rows] for c in cols}
+    # a list or table value (e.g. a swept list of link models) as its JSON text: CSV has no lists
+    data = {c: [json.dumps(v) if isinstance(v, (list, dict)) else v for v in (r.get(c) for r in rows)]
+            for c in cols}
     arrays = {}
     for c, vals in data.items():
         nums = [v for v in vals if v is not None]
