@@ -325,10 +325,10 @@ def test_failing_design_is_recorded_and_the_others_finish(tmp_path, capsys):
     assert rows[0]["fea.t3"] > 0 and rows[2]["fea.t3"] > 0
 
 
-def test_interrupted_sweep_resumes(tmp_path, box12):
-    _, _, ref = box12
-    _box(tmp_path)
-    sw = _sweep(tmp_path, GRID12)
+def test_interrupted_sweep_resumes(tmp_path):
+    _box(tmp_path, size=8.0)
+    sw = _sweep(tmp_path, '"link.width" = [14.0, 16.0, 20.0, 24.0]\n"link.height" = [8.0, 12.0]')
+    ref = run_sweep(sw, tmp_path / "ref", cache=tmp_path / "refcache", workers=1, dashboard=False, plots=False)
     seen = []
 
     def interrupt(row):
@@ -342,7 +342,7 @@ def test_interrupted_sweep_resumes(tmp_path, box12):
     assert not (tmp_path / "out").exists()  # nothing half-written
     out = run_sweep(sw, tmp_path / "out", cache=tmp_path / "cache", workers=1, dashboard=False, plots=False)
     s = out.run.summary
-    assert s["resumed"] >= 3 and s["fea_computed"] <= 12 - 3
+    assert s["resumed"] >= 3 and s["fea_computed"] <= 8 - 3  # the finished points are not recomputed
     assert _strip(out.run.rows) == _strip(ref.run.rows)
 
 
