@@ -91,8 +91,16 @@ def main() -> None:
         assert strip(o1.run.rows) == strip(o2.run.rows)
         fea = [r["seconds"] for r in o1.run.rows]
         print(f"{n}-point box sweep, P2 {args.size:g} mm, {o1.run.rows[0]['dofs']}-{max(r['dofs'] for r in o1.run.rows)} DOF")
-        print(f"  1 local worker : {t1:6.1f} s  {3600 * n / t1:7.0f} designs/h  (FEA per design {min(fea):.2f}-{max(fea):.2f} s)")
-        print(f"  2 local workers: {t2:6.1f} s  {3600 * n / t2:7.0f} designs/h  scaling t1/t2 = {t1 / t2:.2f}")
+        fea2 = [r["seconds"] for r in o2.run.rows]
+        print(f"  1 local worker : {t1:6.1f} s  {3600 * n / t1:7.0f} designs/h  (FEA task wall time {min(fea):.2f}-{max(fea):.2f} s, "
+              f"sum {sum(fea):.1f} s)")
+        print(f"  2 local workers: {t2:6.1f} s  {3600 * n / t2:7.0f} designs/h  scaling t1/t2 = {t1 / t2:.2f}  "
+              f"(FEA task wall time sum {sum(fea2):.1f} s: {sum(fea2) / sum(fea):.2f}x the 1-worker sum; >1 = the "
+              f"workers compete for cores)")
+        try:
+            print(f"  load average during the runs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        except OSError:  # pragma: no cover
+            pass
         sched, procs = _scheduler(tmp)
         try:
             ts, os_ = _run(sw, tmp / "c3", scheduler=str(sched))
