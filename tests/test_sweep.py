@@ -200,7 +200,7 @@ def test_outputs_written(box12):
     doc = json.loads((out.out_dir / "sweep.json").read_text())
     assert len(doc["points"]) == 12 and doc["summary"]["designs"] == 12
     assert "Pareto front" in (out.out_dir / "report.md").read_text()
-    assert not any(p.name.startswith(".") for p in out.out_dir.parent.iterdir() if p.name.startswith(".out"))
+    assert not [p for p in out.out_dir.parent.iterdir() if p.name.startswith(".out.tmp-")]  # no temp left
 
 
 def test_rerun_is_served_from_the_cache(box12):
