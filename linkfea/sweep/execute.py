@@ -244,7 +244,10 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
                     new_fea[ident] = int(bool(res.get("computed")))
                     counts["fea_computed"] += int(bool(res.get("computed")))
                     counts["fea_worker_hits"] += int(not res.get("computed"))
-                    if store.get(ident) is None:  # a cluster without the shared folder
+                    if p.get("key") != ident:  # a worker with other library versions: another key
+                        logger.warning("FEA task %s came back under key %s (the worker's versions differ); "
+                                       "not stored in the client's cache", ident[:12], str(p.get("key"))[:12])
+                    elif store.get(ident) is None:  # a cluster without the shared folder
                         store.put(ident, p)
                 else:
                     fea_errors[ident] = res["error"]
