@@ -8,7 +8,10 @@ Run: ``python benchmarks/bench_sweep.py [--size MM] [--points N]``.  In throw-aw
 2. the same sweep through a ``dask scheduler`` + two ``dask worker --nthreads 1`` on 127.0.0.1;
 3. Dask's overhead per task: 200 cache-hit FEA tasks through one local worker against the same
    call made directly in this process (per task, ms);
-4. the re-run of sweep 1 served from its cache (the whole sweep, s).
+4. the re-run of sweep 1 served from its cache (the whole sweep, s);
+5. a control without Dask: three box characterisations in one plain process, alone and with two such
+   processes at once: the parallelism this machine actually gives (on an idle 2-core machine the pair
+   takes as long as one alone; on a shared one it shows why a sweep cannot scale there).
 """
 
 from __future__ import annotations
@@ -74,6 +77,30 @@ def _scheduler(tmp: Path):
     with Client(scheduler_file=str(sched)) as c:
         c.wait_for_workers(2, timeout=120)
     return sched, procs
+
+
+CONTROL = """
+import sys, time
+sys.path.insert(0, {root!r})
+from linkfea.characterise import characterise
+from linkfea.sweep.tasks import pinned
+g = {geom!r}
+characterise(g, size=6.0, cache=False)
+t = time.perf_counter()
+with pinned():
+    for k in range(3):
+        characterise(g, size=4.0 + k / 1000, cache=False)
+print(time.perf_counter() - t)
+"""
+
+
+def _control() -> tuple[float, list[float]]:
+    code = CONTROL.format(root=str(ROOT), geom=str(ROOT / "geometry" / "box_300x20x10.toml"))
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
+    run = lambda: subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)  # noqa: E731
+    alone = float(run().communicate()[0])
+    pair = [run(), run()]
+    return alone, [float(p.communicate()[0]) for p in pair]
 
 
 def main() -> None:
@@ -147,6 +174,9 @@ def main() -> None:
         print(f"  per task (cache-hit FEA task): direct {1e3 * direct:.1f} ms; through Dask {1e3 * dask_batch:.1f} ms "
               f"batched (overhead {1e3 * (dask_batch - direct):+.1f} ms), {1e3 * dask_serial:.1f} ms one at a time "
               f"(overhead {1e3 * (dask_serial - direct):+.1f} ms)")
+        alone, pair = _control()
+        print(f"  control without Dask (3 FEA, P2 4 mm): one process alone {alone:.1f} s; two at once "
+              f"{pair[0]:.1f} s and {pair[1]:.1f} s: throughput x{2 * alone / max(pair):.2f} from the second core")
         tr, orr = _run(sw, tmp / "c1", workers=2)
         print(f"  re-run served from the cache: {tr:.2f} s for {n} designs ({orr.run.summary['resumed']} resumed, "
               f"no cluster: {orr.run.executor['kind'] == 'none'})")
