@@ -405,3 +405,22 @@ def test_actuator_stiffness_sweep_runs_no_fea_after_the_first_point(tmp_path):
     # mass: 3 x (foot + leg), foot aluminium 100x30x20, leg steel 300x20x10
     m = 3 * (_density("aluminium") * 100 * 30 * 20 + _density("steel") * 300 * 20 * 10) * 1e3
     assert rows[0]["orthoglide.link_mass_kg"] == pytest.approx(m, rel=1e-9)
+
+
+def test_dotted_paths_module():
+    from linkfea import dotted
+    from linkfea.errors import InputError
+
+    doc = {"link": {"width": 20.0, "height": 10.0}, "mesh": {"size": 3.0}, "links": {"foot": {"models": ["fea"]}}}
+    new = dotted.assign(doc, {"link.width": 12.0, "mesh.order": 1, "links.foot.models": ["fea", "beam"]})
+    assert new["link"] == {"width": 12.0, "height": 10.0} and new["mesh"] == {"size": 3.0, "order": 1}
+    assert doc["link"]["width"] == 20.0 and doc["links"]["foot"]["models"] == ["fea"]  # a deep copy
+    with pytest.raises(InputError, match=r"no table .lnk.; valid paths: link\.):
+        dotted.assign(doc, {"lnk.width": 1.0})
+    with pytest.raises(InputError, match="not a table"):
+        dotted.assign(doc, {"link.width.x": 1.0})
+    with pytest.raises(InputError, match="is a table, not a value"):
+        dotted.assign(doc, {"link": 1.0})
+    with pytest.raises(InputError, match="dotted path"):
+        dotted.split("link..width")
+    assert sorted(dotted.leaf_paths(doc)) == ["link.height", "link.width", "links.foot.models", "mesh.size"]
