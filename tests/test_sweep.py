@@ -415,7 +415,7 @@ def test_dotted_paths_module():
     new = dotted.assign(doc, {"link.width": 12.0, "mesh.order": 1, "links.foot.models": ["fea", "beam"]})
     assert new["link"] == {"width": 12.0, "height": 10.0} and new["mesh"] == {"size": 3.0, "order": 1}
     assert doc["link"]["width"] == 20.0 and doc["links"]["foot"]["models"] == ["fea"]  # a deep copy
-    with pytest.raises(InputError, match=r"no table .lnk.; valid paths: link\.):
+    with pytest.raises(InputError, match=r"no table .lnk.\); valid paths: link\."):
         dotted.assign(doc, {"lnk.width": 1.0})
     with pytest.raises(InputError, match="not a table"):
         dotted.assign(doc, {"link.width.x": 1.0})
