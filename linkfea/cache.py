@@ -89,28 +89,32 @@ def solver_backend(requested: str = "auto") -> str:
     return next(name for name, module, _ in DIRECT_BACKENDS if find_spec(module) is not None)
 
 
+#: Parts of the package that only present results (terminal summaries, reports, sweep outputs):
+#: no computed number depends on them.  Paths relative to the package; a folder ends in ``/``.
+PRESENTATION = ("cli.py", "summary.py", "convergence_summary.py", "report/", "sweep/report.py",
+                "sweep/results.py")
 #: Parts of the package that cannot change a cached result (a link compliance or a beam model):
-#: they only present results (``cli.py``, ``summary.py``, ``report/``) or consume link
-#: compliances downstream of the cache (``compare.py``, ``assemble/``, ``pipeline/``).  Paths
-#: relative to the package; a folder ends in ``/``.
-FINGERPRINT_EXCLUDED = ("cli.py", "summary.py", "report/", "compare.py", "assemble/", "pipeline/")
+#: :data:`PRESENTATION`, and the consumers of link compliances downstream of the cache
+#: (``compare.py``, ``assemble/``, ``pipeline/``, ``sweep/``, ``calibrate/``).
+FINGERPRINT_EXCLUDED = PRESENTATION + ("compare.py", "assemble/", "pipeline/", "sweep/", "calibrate/")
 
 
-def fingerprint_sources(root: str | os.PathLike) -> list[Path]:
+def fingerprint_sources(root: str | os.PathLike, exclude: tuple[str, ...] = FINGERPRINT_EXCLUDED) -> list[Path]:
     """The source files the fingerprint hashes: every ``*.py`` under the package folder ``root``
-    (recursively) except :data:`FINGERPRINT_EXCLUDED`, sorted by relative path."""
+    (recursively) except ``exclude`` (default :data:`FINGERPRINT_EXCLUDED`), sorted by relative path."""
     root = Path(root)
     out = []
     for f in sorted(root.rglob("*.py")):
         rel = f.relative_to(root).as_posix()
         if "__pycache__" in rel or any(rel == x or (x.endswith("/") and rel.startswith(x))
-                                       for x in FINGERPRINT_EXCLUDED):
+                                       for x in exclude):
             continue
         out.append(f)
     return out
 
 
-def source_fingerprint(root: str | os.PathLike | None = None) -> str:
+def source_fingerprint(root: str | os.PathLike | None = None, *,
+                       exclude: tuple[str, ...] = FINGERPRINT_EXCLUDED) -> str:
     """sha256 over linkfea's own result-determining source files (:func:`fingerprint_sources`).
 
     The rule: every module of the package can change a cached compliance or beam model (a
@@ -119,21 +123,22 @@ def source_fingerprint(root: str | os.PathLike | None = None) -> str:
     editable install keeps its version number while its code changes; this keys the cache on
     the code itself so that a changed mesher, solver, fit, family, convention or model never
     serves an old result.  For the installed package (``root=None``) it is computed once per
-    process, i.e. for the code this process runs.
+    process, i.e. for the code this process runs.  A result that also depends on the assembly
+    (a sweep's design row) passes ``exclude=PRESENTATION``.
     """
     if root is None:
-        return _package_fingerprint()
+        return _package_fingerprint(tuple(exclude))
     root = Path(root)
     h = hashlib.sha256()
-    for f in fingerprint_sources(root):
+    for f in fingerprint_sources(root, exclude):
         h.update(f.relative_to(root).as_posix().encode() + b"\0")
         h.update(f.read_bytes())
     return h.hexdigest()
 
 
-@functools.lru_cache(maxsize=1)
-def _package_fingerprint() -> str:
-    return source_fingerprint(Path(__file__).resolve().parent)
+@functools.lru_cache(maxsize=4)
+def _package_fingerprint(exclude: tuple[str, ...]) -> str:
+    return source_fingerprint(Path(__file__).resolve().parent, exclude=exclude)
 
 
 def library_versions(solver: str = "auto") -> dict[str, str | None]:

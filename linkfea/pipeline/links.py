@@ -18,7 +18,7 @@ from ..characterise import characterise
 from ..compare import compare_link
 from ..convergence import converge, fea_error_record
 from ..shapes import family
-from ..spec import load_link
+from ..spec import load_link, with_overrides
 from .results import LinkModelResult
 from .studyfile import LinkEntry, Study
 
@@ -35,7 +35,7 @@ def _tick(progress, stage, fraction=None):
 
 
 def _link_spec(entry: LinkEntry):
-    return load_link(entry.geometry)
+    return entry.spec if entry.spec is not None else load_link(entry.geometry)
 
 
 def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModelResult:
@@ -43,13 +43,14 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
     t0 = time.perf_counter()
     sub = None if progress is None else (lambda stage, frac: progress(f"fea {entry.name}: {stage}", frac))
     fea_error = None
+    base = _link_spec(entry)
     if fea.get("tolerance") is not None or fea.get("estimate"):
-        spec = load_link(entry.geometry, **{k: v for k, v in opts.items() if k != "force"})
+        spec = with_overrides(base, **{k: v for k, v in opts.items() if k != "force"})
         conv = converge(spec, tolerance=fea.get("tolerance"), cache=cache, progress=sub,
                         force=bool(opts.get("force", False)))
         res, fea_error = conv.result, fea_error_record(conv)
     else:
-        res = characterise(entry.geometry, cache=cache, progress=sub, **opts)
+        res = characterise(base, cache=cache, progress=sub, **opts)
     prov = {
         "source": str(entry.geometry),
         "cache_key": res.key,
