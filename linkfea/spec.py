@@ -174,13 +174,14 @@ class LinkSpec:
         d = self.canonical()
         d["params"] = {k: self.params[k] for k in sorted(self.params)}  # as given (paths absolute)
         d["material"]["name"] = self.material.name
+        if self.material.density is not None:  # t/mm³; for masses, not a compliance input
+            d["material"]["density"] = self.material.density
         d["mesh"]["max_dofs"] = self.mesh.max_dofs
         if self.mesh.tolerance is not None:
             d["mesh"]["tolerance"] = self.mesh.tolerance
         d["reference"] = dataclasses.asdict(self.reference)
         d["source"] = self.source
         return d
-
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "LinkSpec":
@@ -190,7 +191,7 @@ class LinkSpec:
         ref_keys = {f.name for f in dataclasses.fields(ReferenceSpec)}
         m = d["material"]
         return cls(family=d["family"], params=d.get("params", {}),
-                   material=Material(m["E"], m["nu"], m.get("name")),
+                   material=Material(m["E"], m["nu"], m.get("name"), m.get("density")),
                    mesh=MeshOptions(**{k: v for k, v in d["mesh"].items() if k in mesh_keys}),
                    reference=ReferenceSpec(**{k: v for k, v in d.get("reference", {}).items() if k in ref_keys}),
                    source=d.get("source"))
