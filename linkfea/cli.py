@@ -416,6 +416,26 @@ def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (defaul
         con.print(f"wrote {where}" + (f" ({len(files)} files)" if files else ""))
 
 
+@app.command()
+@_errors
+def calibrate(calibration: Path = typer.Argument(..., help="Calibration file (pipelines/*_calibration.toml)."),
+              out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default out/<name>)."),
+              no_fea: bool = typer.Option(False, "--no-fea", help="Skip the FEA correction and confirmation."),
+              starts: Optional[int] = typer.Option(None, "--starts", help="Override [fit] starts."),
+              cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
+    """Fit a study's free parameters to measured or published stiffness (see docs/calibration-files.md)."""
+    _setup_logging(verbose, quiet)
+    from .cache import default_cache
+    from .calibrate.run import run as run_calibration
+
+    con = _console()
+    with _progress(con, enabled=quiet == 0) as progress:
+        result, where, files = run_calibration(calibration, out, fea=False if no_fea else None, progress=progress,
+                                               starts=starts, cache=default_cache(cache_dir))
+    if quiet == 0:
+        con.print(f"wrote {where} ({len(files)} files)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``linkfea`` console script; returns the exit code."""
     try:

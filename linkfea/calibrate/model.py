@@ -1,0 +1,154 @@
+"""Parameters → predicted targets, through linkfea's own link models and VJM.
+
+For a parameter vector the expanded study document (:func:`linkfea.calibrate.calfile.expand`)
+gets the free values at their paths; every link the targets' manipulators use gets its
+closed-form compliance (:mod:`.closedform`), optionally corrected by a fixed congruence to a
+reference compliance (:func:`.closedform.correction`); the manipulators are built by
+:func:`linkfea.assemble.manipulators.build` and evaluated at the targets' postures by
+:func:`linkfea.assemble.workspace.evaluate_fast`; each target's statistic is read from the
+6×6 compliance ``C_m`` (:func:`statistic`).
+"""
+
+from __future__ import annotations
+
+import copy
+import warnings
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from .calfile import Calibration, Target
+from .closedform import link_compliance
+from .paths import _set_path, get_path
+
+_BLK = {"translational": slice(0, 3), "rotational": slice(3, 6)}
+
+
+def statistic(C: np.ndarray, t: Target, *, statistic_override: str | None = None) -> float:
+    """The quantity of target ``t`` read from a manipulator compliance ``C`` (6×6).
+
+    ``block``: of the 3×3 block, ``diagonal`` = the mean of its diagonal entries (at the
+    Orthoglide's diagonal postures the three are equal, ``C_xx = C_yy = C_zz``), ``max`` / ``min`` =
+    its largest / smallest eigenvalue, ``mean`` = trace / 3 (the same number as ``diagonal``,
+    kept as a name for the mean principal compliance); ``entry``: ``C[row, column]``;
+    ``deflection``: ``(C w)[component]``.
+    """
+    if t.kind == "entry":
+        return float(C[t.row, t.column])
+    if t.kind == "deflection":
+        return float((C @ np.asarray(t.wrench))[t.component])
+    B = C[_BLK[t.block], _BLK[t.block]]
+    s = statistic_override or t.statistic
+    if s in ("diagonal", "mean"):
+        return float(np.trace(B) / 3.0)
+    ev = np.linalg.eigvalsh(0.5 * (B + B.T))
+    return float(ev[-1] if s == "max" else ev[0])
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """Predicted target values and the manipulator compliances they came from."""
+
+    values: np.ndarray
+    compliances: Mapping[str, Mapping[str, np.ndarray]]  # manipulator -> posture -> (6, 6)
+    links: Mapping[str, np.ndarray]
+
+
+class Model:
+    """The fit's forward model of a :class:`Calibration`.
+
+    Parameters
+    ----------
+    cal
+        The calibration.
+    corrections
+        ``link name -> S`` (6×6): the link's compliance is ``S C(p) Sᵀ`` (start-point correction).
+    link_override
+        ``link name -> (6, 6)``: a fixed compliance used instead of the closed form (the FEA
+        confirmation substitutes the FEA compliances here).
+    """
+
+    def __init__(self, cal: Calibration, *, corrections: Mapping[str, np.ndarray] | None = None,
+                 link_override: Mapping[str, np.ndarray] | None = None):
+        self.cal = cal
+        self.corrections = dict(corrections or {})
+        self.link_override = dict(link_override or {})
+        self.manipulators = tuple(dict.fromkeys(t.manipulator for t in cal.targets))
+        self.postures = {m: tuple(p for p in cal.study.manipulators[m].postures
+                                  if any(t.manipulator == m and t.posture == p for t in cal.targets))
+                         for m in self.manipulators}
+        self.links = tuple(dict.fromkeys(ln for m in self.manipulators
+                                         for ln in cal.study.manipulators[m].links.values()))
+        self.nfev = 0
+
+    # -- parameters -----------------------------------------------------------------------------
+    def document(self, values) -> dict[str, Any]:
+        """The expanded study document with the free values set (a copy)."""
+        doc = copy.deepcopy(dict(self.cal.document))
+        for f, v in zip(self.cal.free, np.asarray(values, float)):
+            for p in f.paths:
+                _set_path(doc, p, float(v))
+        return doc
+
+    def start(self) -> np.ndarray:
+        return np.array([f.start for f in self.cal.free])
+
+    # -- links ----------------------------------------------------------------------------------
+    def link_compliances(self, doc) -> dict[str, np.ndarray]:
+        out = {}
+        for ln in self.links:
+            if ln in self.link_override:
+                out[ln] = self.link_override[ln]
+                continue
+            e = self.cal.study.links[ln]
+            if e.geometry is None:
+                out[ln] = e.explicit
+                continue
+            t = doc["links"][ln]
+            C = link_compliance(t["family"], t["link"], float(t["material"]["E"]), float(t["material"]["nu"]))
+            S = self.corrections.get(ln)
+            out[ln] = C if S is None else S @ C @ S.T
+        return out
+
+    # -- manipulators ---------------------------------------------------------------------------
+    def _machine(self, name, doc, links):
+        from ..assemble.manipulators import build
+
+        entry = self.cal.study.manipulators[name]
+        t = doc["manipulators"][name]
+        return build(entry.type, foot_compliance=links[entry.links["foot"]],
+                     leg_compliance=links[entry.links["leg"]], actuator_stiffness=t.get("actuator_stiffness"),
+                     parallelogram=t.get("parallelogram"), geometry=t.get("geometry"),
+                     source=str(self.cal.study.source), field=f"manipulators.{name}")
+
+    def compliances(self, values) -> tuple[dict, dict]:
+        """``(C[manipulator][posture], link compliances)`` at the parameter values."""
+        from ..assemble.workspace import evaluate_fast
+        from ..errors import SingularityWarning
+
+        doc = self.document(values)
+        links = self.link_compliances(doc)
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for m in self.manipulators:
+            machine = self._machine(m, doc, links)
+            pts = np.array([self.cal.study.postures[p] for p in self.postures[m]])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", SingularityWarning)
+                res = evaluate_fast(machine, pts, engine="numpy")
+            out[m] = {p: np.asarray(res.C[j]) for j, p in enumerate(self.postures[m])}
+        self.nfev += 1
+        return out, links
+
+    def predict(self, values, *, statistic_override: Mapping[str, str] | None = None) -> Prediction:
+        """Predicted target values (``statistic_override``: block statistic by target label)."""
+        C, links = self.compliances(values)
+        so = statistic_override or {}
+        v = np.array([statistic(C[t.manipulator][t.posture], t, statistic_override=so.get(t.label))
+                      for t in self.cal.targets])
+        return Prediction(v, C, links)
+
+
+def study_value(cal: Calibration, path: str) -> float:
+    """The expanded study's value at ``path``."""
+    return float(get_path(dict(cal.document), path))
