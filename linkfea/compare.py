@@ -39,8 +39,8 @@ Manipulator level
 -----------------
 :func:`principal_compliances` of a manipulator compliance ``C_m`` (eigenvalues and
 directions of its 3×3 blocks), :func:`rotational_ratio` and :func:`against_reference`
-(the paper's Table I, which lists COMPLIANCES despite its stiffness label: the largest
-principal compliance is compared, see ``data/reference/table1.toml``).
+(the paper's Table I, which lists COMPLIANCES despite its stiffness label: the statistic its
+``[meta] statistic`` names is compared, the other one shown beside it, see ``data/reference/table1.toml``).
 
 >>> import numpy as np
 >>> Cf = np.diag([1e-4, 2e-3, 3e-3, 1e-6, 2e-6, 3e-6])
@@ -238,12 +238,37 @@ def rotational_ratio(C_a, C_b) -> float:
     return float(principal_compliances(C_a).rotational[-1] / principal_compliances(C_b).rotational[-1])
 
 
+#: Statistics of a 3×3 block compared with the paper's Table I (``[meta] statistic`` of the table):
+#: ``"diagonal"``: its diagonal entry (the mean of the three; at the table's diagonal postures they are
+#: equal), ``"max"``: its largest eigenvalue (principal compliance).
+TABLE_STATISTICS = ("diagonal", "max")
+
+
+def block_statistic(C, quantity: str, statistic: str) -> float:
+    """``statistic`` (:data:`TABLE_STATISTICS`) of the ``quantity`` (translational/rotational) block of ``C``."""
+    C = _as_compliance(C, "compliance")
+    B = C[BLOCKS[quantity], BLOCKS[quantity]]
+    if statistic == "diagonal":
+        return float(np.trace(B) / 3.0)
+    if statistic == "max":
+        return float(np.linalg.eigvalsh(B)[-1])
+    raise InputError(f"statistic = {statistic!r}: must be one of {', '.join(TABLE_STATISTICS)}",
+                     field="meta.statistic")
+
+
+def table_statistic(table: Mapping) -> str:
+    """The statistic a reference table lists (``[meta] statistic``; ``"max"`` when absent)."""
+    s = (table or {}).get("meta", {}).get("statistic", "max")
+    return s if s in TABLE_STATISTICS else "max"
+
+
 @dataclass(frozen=True)
 class ReferenceRow:
     """One manipulator at one posture against the paper's value.
 
-    ``computed`` and ``paper`` are the largest principal compliances (translational mm/N,
-    rotational rad/(N·mm)); ``ratio`` = computed / paper.
+    ``computed``: the table's statistic (:func:`table_statistic`) of the block (translational mm/N,
+    rotational rad/(N·mm)); ``other``: the other statistic of :data:`TABLE_STATISTICS`, shown beside it;
+    ``ratio`` = computed / paper.
     """
 
     manipulator: str
@@ -252,29 +277,36 @@ class ReferenceRow:
     quantity: str
     computed: float
     paper: float
+    statistic: str = "max"
+    other: float = float("nan")
 
     @property
     def ratio(self) -> float:
         return self.computed / self.paper
 
+    @property
+    def other_ratio(self) -> float:
+        return self.other / self.paper
+
 
 def against_reference(
     manipulator: str, manipulator_type: str, link_model: str, posture: str, C, table: Mapping
 ) -> list[ReferenceRow]:
-    """Rows comparing the largest principal compliances of ``C`` with ``table``.
+    """Rows comparing the table's statistic of the blocks of ``C`` with ``table`` (and the other statistic).
 
     ``table`` is the parsed ``data/reference/table1.toml``; its ``values`` are keyed by
-    manipulator TYPE (``"puu"``, ``"orthoglide"``) and posture name.  Returns ``[]`` when the
-    table has no value for this type and posture.
+    manipulator TYPE (``"puu"``, ``"orthoglide"``) and posture name; ``[meta] statistic`` names
+    what it lists (:func:`table_statistic`).  Returns ``[]`` when the table has no value for this
+    type and posture.
     """
     vals = table.get("values", {}).get(manipulator_type, {}).get(posture)
     if not vals:
         return []
-    p = principal_compliances(C)
+    st = table_statistic(table)
+    ot = next(s for s in TABLE_STATISTICS if s != st)
     rows = []
     for q in ("translational", "rotational"):
         if q in vals:
-            rows.append(
-                ReferenceRow(manipulator, link_model, posture, q, float(getattr(p, q)[-1]), float(vals[q]))
-            )
+            rows.append(ReferenceRow(manipulator, link_model, posture, q, block_statistic(C, q, st),
+                                     float(vals[q]), st, block_statistic(C, q, ot)))
     return rows

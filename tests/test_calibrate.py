@@ -31,7 +31,7 @@ from linkfea.errors import InputError
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "pipelines" / "orthoglide.toml"
 
-TRUE = {"K_act": 5.0e3, "bar_height": 14.0, "bar_width": 10.0, "web_thickness": 16.0,
+TRUE = {"K_act": 5.0e3, "bar_height": 14.0, "tool_offset": 60.0, "web_thickness": 16.0,
         "limb_width": 9.0, "area_factor": 2.5}
 
 FREE = """
@@ -44,9 +44,9 @@ name = "bar_height"
 path = "links.parallelogram_bar.link.bar_height"
 bounds = [4.0, 40.0]
 [[free]]
-name = "bar_width"
-path = "links.parallelogram_bar.link.bar_width"
-bounds = [4.0, 40.0]
+name = "tool_offset"
+paths = ["manipulators.puu.geometry.tool_offset.0", "manipulators.orthoglide.geometry.tool_offset.0"]
+bounds = [5.0, 120.0]
 [[free]]
 name = "web_thickness"
 path = "links.foot.link.web_thickness"
@@ -98,7 +98,7 @@ def test_synthetic_recovery_within_three_sigma(synthetic):
     cal, truth, res = synthetic
     names = list(res.names)
     ident = dict(zip(names, res.ident.identifiable))
-    for n in ("K_act", "bar_height", "bar_width", "web_thickness"):
+    for n in ("K_act", "bar_height", "tool_offset", "web_thickness"):
         assert ident[n], f"{n} should be identifiable"
         i = names.index(n)
         z = (math.log(res.x[i]) - math.log(truth[i])) / res.ident.sigma_u[i]

@@ -92,6 +92,22 @@ def build_document(result, figs):
         blocks.append(Paragraph(f"Other reading, its own best fit with the same free parameters: worst "
                                 f"{100 * wo:.2f} %, χ²/dof = {result.other.chi2_red:.3g}; "
                                 f"χ² ratio other / adopted = {result.other.chi2 / max(res.chi2, 1e-300):.3g}."))
+    if result.evidence:
+        rows = []
+        for e in result.evidence:
+            d, m = e.ranges["diagonal"], e.ranges["max"]
+            rows.append((f"{e.manipulator} {e.block} {e.posture}/{e.base}", f"{e.target:.3f}",
+                         f"{d[0]:.3f} … {d[2]:.3f} (median {d[1]:.3f})", "yes" if d[0] <= e.target <= d[2] else "NO",
+                         f"{m[0]:.3f} … {m[2]:.3f} (median {m[1]:.3f})", "yes" if m[0] <= e.target <= m[2] else "NO"))
+        n_d = sum(e.ranges["diagonal"][0] <= e.target <= e.ranges["diagonal"][2] for e in result.evidence)
+        n_m = sum(e.ranges["max"][0] <= e.target <= e.ranges["max"][2] for e in result.evidence)
+        blocks += [Heading(2, "Which reading? Posture ratios under each statistic"),
+                   Paragraph("A ratio of the same block statistic at two postures of one machine does not depend on "
+                             "the compliances' overall scale. Ranges over Sobol samples of the free parameters' "
+                             f"bounds box: the targets' ratio lies inside the diagonal-entry range for {n_d} of "
+                             f"{len(result.evidence)} ratios and inside the largest-eigenvalue range for {n_m}."),
+                   Table(("ratio", "target", "diagonal entry: range", "inside", "largest eigenvalue: range",
+                          "inside"), tuple(rows))]
     blocks += [Heading(2, "Fitted parameters"),
                _fit_table(res, cal, "95 % intervals from the targets' stated uncertainties (not scaled by χ²)"),
                _combinations(res, cal)]
@@ -161,6 +177,10 @@ def plain(result) -> dict:
             "predicted": [float(v) for v in conf.predicted], "settings": dict(conf.settings),
             "links": {k: v.tolist() for k, v in conf.links.items()}, "refit": fr(conf.refit)},
         "timings": dict(result.timings),
+        "reading_evidence": [{"manipulator": e.manipulator, "block": e.block, "posture": e.posture, "base": e.base,
+                              "target_ratio": e.target,
+                              "ranges": {k: {"min": v[0], "median": v[1], "max": v[2], "share_within_5pct": v[3]}
+                                         for k, v in e.ranges.items()}} for e in result.evidence],
     }
 
 

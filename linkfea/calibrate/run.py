@@ -42,6 +42,7 @@ class CalibrationResult:
     confirmation: Confirmation | None
     corrections: Mapping[str, np.ndarray]
     timings: Mapping[str, float]
+    evidence: tuple = ()  # linkfea.calibrate.evidence.RatioRange rows
 
 
 def other_reading(cal: Calibration) -> Calibration:
@@ -82,7 +83,7 @@ def confirm(cal: Calibration, res: FitResult, corrections, *, cache=None, progre
 
 
 def calibrate(path, *, fea: bool | None = None, readings: bool = True, cache=None, progress=None,
-              starts: int | None = None) -> CalibrationResult:
+              starts: int | None = None, evidence_samples: int = 64) -> CalibrationResult:
     """Load, fit (both readings of the block targets), confirm by FEA."""
     t0 = time.perf_counter()
     cal = load_calibration(path)
@@ -104,13 +105,20 @@ def calibrate(path, *, fea: bool | None = None, readings: bool = True, cache=Non
         t = time.perf_counter()
         other = fit(Model(alt, corrections=corr), starts=starts, progress=progress)
         tm["fit_other_reading"] = time.perf_counter() - t
+    ev = ()
+    if readings and has_block:
+        from .evidence import ratio_ranges
+
+        t = time.perf_counter()
+        ev = ratio_ranges(Model(cal, corrections=corr), samples=evidence_samples, seed=cal.seed, progress=progress)
+        tm["evidence"] = time.perf_counter() - t
     conf = None
     if fea:
         t = time.perf_counter()
         conf = confirm(cal, res, corr, cache=cache, progress=progress)
         tm["confirm"] = time.perf_counter() - t
     tm["total"] = time.perf_counter() - t0
-    return CalibrationResult(cal, res, other, other_at, conf, corr, tm)
+    return CalibrationResult(cal, res, other, other_at, conf, corr, tm, ev)
 
 
 def run(path, out_dir=None, *, fea: bool | None = None, readings: bool = True, cache=None, progress=None,

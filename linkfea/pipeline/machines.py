@@ -173,7 +173,7 @@ def _one_line(exc) -> str:
 
 
 def reference_rows(study: Study, assembly) -> tuple:
-    """Rows of the paper's table (largest principal compliances) for every matching manipulator."""
+    """Rows of the paper's table (the table's statistic, the other beside it) for every matching manipulator."""
     from ..compare import against_reference
 
     if study.reference is None:
@@ -188,7 +188,14 @@ def reference_rows(study: Study, assembly) -> tuple:
 
 
 def rotational_ratios(study: Study, assembly) -> tuple:
-    """PUU / PRPaR ratios of the largest principal rotational compliance, per link model and posture."""
+    """PUU / PRPaR ratios of the rotational compliance, per link model and posture.
+
+    The statistic is the reference table's (``[meta] statistic``: the block's diagonal entry or its
+    largest eigenvalue, :func:`linkfea.compare.table_statistic`; the largest eigenvalue without a table).
+    """
+    from ..compare import block_statistic, table_statistic
+
+    stat = table_statistic(study.reference or {})
     puus = [m for m, e in study.manipulators.items() if e.type == "puu" and m in assembly]
     prs = [m for m, e in study.manipulators.items() if e.type == "orthoglide" and m in assembly]
     vals = (study.reference or {}).get("values", {})
@@ -201,7 +208,8 @@ def rotational_ratios(study: Study, assembly) -> tuple:
                 for pn in assembly[a][lm]:
                     if pn not in assembly[b][lm]:
                         continue
-                    r = assembly[a][lm][pn].principal.rotational[-1] / assembly[b][lm][pn].principal.rotational[-1]
+                    r = (block_statistic(assembly[a][lm][pn].C, "rotational", stat)
+                         / block_statistic(assembly[b][lm][pn].C, "rotational", stat))
                     pa, pb = vals.get("puu", {}).get(pn), vals.get("orthoglide", {}).get(pn)
                     paper = pa["rotational"] / pb["rotational"] if pa and pb else None
                     rows.append(RatioRow(a, b, lm, pn, float(r), paper))

@@ -72,9 +72,14 @@ HEADLINE_TEXT = (
 
 TABLE1_TEXT = (
     "The paper's Table I labels its columns as stiffness (N/mm, N·mm/rad) but lists compliances "
-    "(mm/N, rad/(N·mm)). Computed values are the largest principal compliances of C_m (translational "
-    "and rotational 3×3 blocks); 'ratio' is computed / paper."
+    "(mm/N, rad/(N·mm)). Computed values are the statistic the table lists (data/reference/table1.toml "
+    "[meta] statistic: 'diagonal' = the diagonal entry C_xx = C_yy = C_zz of the translational or "
+    "rotational 3×3 block of C_m at these diagonal postures, 'max' = its largest eigenvalue), × computed / "
+    "paper; in brackets the other statistic and its ratio. Why the diagonal reading: "
+    "pipelines/table1_calibration.toml and README."
 )
+
+_STAT_NAMES = {"diagonal": "Diagonal entries", "max": "Largest principal compliances"}
 
 
 _TYPE_NAMES = {"puu": "3-PUU", "orthoglide": "3-PRPaR", "delta": "Delta 3-RRPaR"}
@@ -123,7 +128,9 @@ def _table1_section(result) -> list:
         for p in postures:
             for q in ("translational", "rotational"):
                 r = d.get((p, q))
-                row.append("—" if r is None else f"{fmt(r.computed)} (×{r.ratio:.2f})")
+                row.append("—" if r is None else f"{fmt(r.computed)} (×{r.ratio:.2f}) "
+                                                 f"[{r.statistic == 'max' and 'diag' or 'max'}: {fmt(r.other)} "
+                                                 f"×{r.other_ratio:.2f}]")
                 if r is not None:
                     papers.setdefault(mn, {})[(p, q)] = r.paper
         rows.append(tuple(row))
@@ -134,7 +141,8 @@ def _table1_section(result) -> list:
                 row.append(fmt(d.get((p, q))))
         rows.append(tuple(row))
     out = [Heading(2, "Manipulators: the paper's Table I"), Paragraph(TABLE1_TEXT),
-           Table(tuple(header), tuple(rows), "Largest principal compliances (× computed / paper)")]
+           Table(tuple(header), tuple(rows), f"{_STAT_NAMES[result.reference_rows[0].statistic]} of C_m "
+                                             "(× computed / paper) [the other statistic]")]
     if result.ratios:
         ps = list(dict.fromkeys(r.posture for r in result.ratios))
         by = {}
@@ -145,7 +153,8 @@ def _table1_section(result) -> list:
         rrows = [(f"{a} / {b}", lm, *[f"{d.get(p, float('nan')):.1f}" for p in ps]) for (a, b, lm), d in by.items()]
         rrows.append(("paper", "FEA", *[("—" if paper.get(p) is None else f"{paper[p]:.1f}") for p in ps]))
         out += [Heading(3, "Rotational compliance ratio 3-PUU / 3-PRPaR"),
-                Paragraph("Ratio of the largest principal rotational compliances; the paper finds about 10."),
+                Paragraph(f"Ratio of the rotational compliances ({result.reference_rows[0].statistic} statistic "
+                          "of the 3×3 block, as Table I); the paper finds about 10."),
                 Table(("machines", "link model", *ps), tuple(rrows))]
         out += _translational_pairs(result, ps)
     return out

@@ -213,6 +213,8 @@ def to_dict(result) -> dict:
             "computed": r.computed,
             "paper": r.paper,
             "ratio": r.ratio,
+            "statistic": r.statistic,
+            "other_statistic_value": r.other,
         }
         for r in result.reference_rows
     ]
