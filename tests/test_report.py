@@ -121,10 +121,13 @@ def test_results_json_keys_and_numbers(study):
     # ratio of largest rotational compliances 2e-6 / 2e-7 = 10
     rr = {(x["posture"]): x["ratio"] for x in doc["rotational_ratio"]}
     assert rr["Q0"] == pytest.approx(10.0)
-    # Table I rows: computed = largest principal (3e-4 at Q0), paper 2.78e-4 (data/reference/table1.toml)
+    # Table I rows: computed = the table's statistic, the diagonal entry (here the mean of the diagonal
+    # 3e-4, 1.5e-4, 1e-4 = 11/18 * 3e-4), the largest principal (3e-4) beside it; paper 2.78e-4
     t = [x for x in doc["table1"] if x["manipulator"] == "mpuu" and x["posture"] == "Q0"
          and x["quantity"] == "translational"][0]
-    assert t["computed"] == pytest.approx(3e-4) and t["paper"] == pytest.approx(2.78e-4)
+    assert t["statistic"] == "diagonal"
+    assert t["computed"] == pytest.approx(3e-4 * 11 / 18) and t["paper"] == pytest.approx(2.78e-4)
+    assert t["other_statistic_value"] == pytest.approx(3e-4)
     # the outside posture of the slice is null
     assert doc["workspace"]["mpuu"]["fea"]["slice"]["translational"][0][0] is None
     assert doc["workspace"]["mpuu"]["fea"]["slice"]["valid"][0] is False

@@ -3,7 +3,7 @@
 A ratio of one block statistic at two postures of the same machine (Table I: ``Q1/Q0``, ``Q2/Q0``)
 does not depend on the overall scale of the compliances, so it tests the READING of the table more
 directly than a fit does.  :func:`ratio_ranges` evaluates the calibration's forward model at
-``samples`` Sobol points of its free parameters' bounds box (log scale where the parameter is) and
+``samples`` Latin-hypercube points of its free parameters' bounds box (log scale where the parameter is) and
 reports, per machine, block and posture pair, the range of the ratio under each statistic beside
 the target's ratio: a published ratio outside the range every admissible parameter set gives under
 a statistic is evidence against that reading (within the model and the bounds).
@@ -44,7 +44,7 @@ def ratio_ranges(model: Model, *, samples: int = 64, seed: int = 0, progress=Non
     for t in cal.targets:
         if t.kind == "block":
             groups.setdefault((t.manipulator, t.block), []).append(t)
-    pts = qmc.Sobol(len(lo), scramble=True, seed=seed).random(samples)
+    pts = qmc.LatinHypercube(len(lo), seed=seed).random(samples)
     vals = {s: {k: [] for k in groups} for s in STATS}
     for n, p in enumerate(pts):
         if progress is not None:

@@ -5,7 +5,7 @@ Residuals
     uncertainty of target ``i``; a deflection target of either sign uses ``ln|·|`` and must keep
     its sign).  Parameters are fitted as ``u = ln p`` (``scale = "log"``) or ``u = p``
     (``"linear"``) within their bounds, by :func:`scipy.optimize.least_squares` (``trf``) from
-    the file's start and ``starts − 1`` Sobol points of the bounds box (seeded).
+    the file's start and ``starts − 1`` Latin-hypercube points of the bounds box (seeded).
 
 Identifiability (at the best optimum)
     ``J = ∂r/∂u`` by central differences; ``J = U S Vᵀ``.  A right singular vector ``v_k``
@@ -152,7 +152,7 @@ def _starts(prob: _Problem, x0, n: int, seed: int) -> list[np.ndarray]:
     out = [prob.to_u(np.clip(x0, prob.lo, prob.hi))]
     if n > 1:
         lo, hi = prob.to_u(prob.lo), prob.to_u(prob.hi)
-        pts = qmc.Sobol(len(lo), scramble=True, seed=seed).random(max(n - 1, 1))[: n - 1]
+        pts = qmc.LatinHypercube(len(lo), seed=seed).random(n - 1)
         out += [lo + p * (hi - lo) for p in pts]
     return out
 

@@ -29,13 +29,22 @@ def _g(x) -> str:
 
 def _fit_table(res, cal, title):
     rows = []
+    k = math.sqrt(max(res.chi2_red, 1.0)) if np.isfinite(res.chi2_red) else math.nan
     for i, f in enumerate(cal.free):
         ok = bool(res.ident.identifiable[i])
         ci = f"[{_g(res.low95[i])}, {_g(res.high95[i])}]" if ok else "not identifiable"
+        if ok and np.isfinite(k):
+            u, su = res.u[i], res.ident.sigma_u[i] * k
+            lo, hi = (u - 1.96 * su, u + 1.96 * su)
+            if f.scale == "log":
+                lo, hi = math.exp(lo), math.exp(hi)
+            sc = f"[{_g(lo)}, {_g(hi)}]"
+        else:
+            sc = "—"
         rows.append((f.name, ", ".join(f.paths), f"[{f.low:g}, {f.high:g}]", f"{f.start:g}",
-                     _g(res.x[i]) if ok else f"({_g(res.x[i])}, not determined)", ci,
-                     "at bound" if res.at_bound[i] else ""))
-    return Table(("parameter", "paths", "bounds", "start", "fitted", "95 % interval", ""), tuple(rows), title)
+                     _g(res.x[i]) if ok else "not identifiable", ci, sc, "at bound" if res.at_bound[i] else ""))
+    return Table(("parameter", "paths", "bounds", "start", "fitted", "95 % interval",
+                  f"95 % × √(χ²/dof) = ×{k:.3g}", ""), tuple(rows), title)
 
 
 def _combinations(res, cal):
@@ -153,7 +162,7 @@ def plain(result) -> dict:
     def fr(r):
         if r is None:
             return None
-        return {"parameters": {n: {"value": float(x), "identifiable": bool(i),
+        return {"parameters": {n: {"value": float(x) if i else None, "at_optimum": float(x), "identifiable": bool(i),
                                    "low95": None if not np.isfinite(lo) else float(lo),
                                    "high95": None if not np.isfinite(hi) else float(hi), "at_bound": bool(b)}
                                for n, x, i, lo, hi, b in zip(r.names, r.x, r.ident.identifiable, r.low95, r.high95,

@@ -1,0 +1,87 @@
+"""The bundled Table I calibration (``pipelines/table1_calibration.toml``).
+
+References and tolerances
+-------------------------
+* The paper's Table I (``data/reference/table1.toml``, read here independently of the calibration
+  file): its posture ratios Q1/Q0, Q2/Q0 of the 3-PUU's rotational column (1.153, 1.234).  Under the
+  largest-eigenvalue reading the bundled model cannot produce them for ANY parameter set in the
+  file's bounds (the smallest of 64 Latin-hypercube samples is > 1.2 × the paper's ratio: the legs'
+  resisting couples tilt at Q1, Q2); under the diagonal-entry reading the median of the samples is
+  within 5 % of the paper's ratio.  Both margins are wide (measured: 1.80 vs 1.153 and 1.14 vs 1.153),
+  so sampling noise does not decide the test.
+* FEA confirmation (slow, coarse 8 mm P2 FEA through an isolated cache): every target predicted with
+  the FEA links at the fitted parameters lies within 10 % of the same target predicted by the fit's
+  (start-corrected) closed forms — the fast model the fit trusted is confirmed to 10 %; every fitted
+  parameter lies inside its bounds and each fitted link geometry passes the family's own checks
+  (it was meshed).
+* NOT met (strict xfail, so the test fails the day it passes): all twelve within 5 % of the paper
+  under the adopted reading.  With the bundled link families and plausible bounds the best fit misses
+  the translational Q0 entries by ~46 % (see README "Which number Table I lists").
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from linkfea.calibrate import Model, load_calibration
+from linkfea.tomlio import read_toml
+
+ROOT = Path(__file__).resolve().parents[1]
+CAL = ROOT / "pipelines" / "table1_calibration.toml"
+TABLE = read_toml(ROOT / "data" / "reference" / "table1.toml")
+
+
+def test_bundled_file_is_the_paper_table():
+    cal = load_calibration(CAL)
+    vals = TABLE["values"]
+    kinds = {"puu": "puu", "orthoglide": "orthoglide"}
+    assert len(cal.targets) == 12
+    for t in cal.targets:
+        assert t.value == vals[kinds[t.manipulator]][t.posture][t.block]
+        assert t.statistic == TABLE["meta"]["statistic"] == "diagonal"
+
+
+def test_reading_evidence_puu_rotational_ratios():
+    from linkfea.calibrate.evidence import ratio_ranges
+
+    cal = load_calibration(CAL)
+    rows = {(e.manipulator, e.block, e.posture): e for e in ratio_ranges(Model(cal), samples=64, seed=0)}
+    v = TABLE["values"]["puu"]
+    for p in ("Q1", "Q2"):
+        paper = v[p]["rotational"] / v["Q0"]["rotational"]
+        e = rows[("puu", "rotational", p)]
+        assert e.target == pytest.approx(paper, rel=1e-12)
+        assert e.ranges["max"][0] > 1.1 * paper, (p, e.ranges["max"], paper)
+        assert abs(e.ranges["diagonal"][1] / paper - 1) < 0.05, (p, e.ranges["diagonal"], paper)
+        assert e.ranges["diagonal"][0] <= paper <= e.ranges["diagonal"][2]
+
+
+@pytest.fixture(scope="module")
+def table1_fit():
+    from linkfea.calibrate.run import calibrate
+
+    return calibrate(CAL, fea=True, readings=False, starts=1)
+
+
+@pytest.mark.slow
+def test_table1_fea_confirms_the_fit(table1_fit):
+    r = table1_fit
+    f = r.fit
+    assert r.confirmation is not None
+    dev = r.confirmation.predicted / f.predicted - 1
+    assert np.max(np.abs(dev)) < 0.10, dev
+    lo = np.array([p.low for p in r.cal.free])
+    hi = np.array([p.high for p in r.cal.free])
+    assert np.all((f.x >= lo * (1 - 1e-9)) & (f.x <= hi * (1 + 1e-9)))
+    assert set(r.confirmation.links) == {"foot", "puu_limb", "parallelogram_bar"}
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="not reached: the bundled link families cannot reproduce Table I's "
+                                       "translational column within 5 % under either reading (README)")
+def test_table1_all_twelve_within_5_percent(table1_fit):
+    y = np.array([t.value for t in table1_fit.cal.targets])
+    assert np.max(np.abs(table1_fit.fit.predicted / y - 1)) < 0.05
