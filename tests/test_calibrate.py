@@ -194,3 +194,27 @@ def test_bad_input_one_line_exit_2(tmp_path, capsys, body, field, words):
     assert code == 2
     assert len(err) == 1 and err[0].startswith(f"error: {f}: {field}: ") and words in err[0], err
     assert not out.exists()
+
+
+def test_cli_writes_reports(tmp_path, capsys):
+    """``linkfea calibrate --no-fea`` on a two-parameter problem: exit 0, the three reports, the JSON's
+    numbers are the fit's (K_act recovered from targets simulated at 5e3 N/mm without noise, to 1e-6)."""
+    import json
+
+    from linkfea.cli import main
+
+    free = ('[[free]]\nname = "K_act"\npaths = ["manipulators.puu.actuator_stiffness", '
+            '"manipulators.orthoglide.actuator_stiffness"]\nbounds = [1e3, 1e5]\n'
+            '[[free]]\nname = "bar_height"\npath = "links.parallelogram_bar.link.bar_height"\nbounds = [4.0, 40.0]\n')
+    cal0 = load_calibration(_write(tmp_path, "[fit]\nstarts = 1\n" + free + _targets()))
+    y = Model(cal0).predict([5e3, 14.0]).values
+    f = _write(tmp_path, "[fit]\nstarts = 2\n" + free + _targets(y.tolist()), name="cli.toml")
+    out = tmp_path / "out"
+    assert main(["calibrate", str(f), "--out", str(out), "--no-fea", "-q"]) == 0
+    assert {p.name for p in out.iterdir()} >= {"report.md", "report.html", "results.json", "convergence.png"}
+    doc = json.loads((out / "results.json").read_text())
+    k = doc["fit"]["parameters"]["K_act"]
+    assert k["identifiable"] and k["value"] == pytest.approx(5e3, rel=1e-6)
+    assert k["low95"] < k["value"] < k["high95"]
+    md = (out / "report.md").read_text()
+    assert "Which reading?" in md and "Singular values" in md

@@ -3,9 +3,9 @@
 * :func:`link_heatmap` — per link, one 6×6 panel per model: the element-wise error of the
   model's compliance against FEA, normalised by ``sqrt(C_f,ii C_f,jj)`` (see
   :mod:`linkfea.compare`), annotated in per cent;
-* :func:`diagonal_plot` — per manipulator, the largest principal translational (mm/N) and
-  rotational (rad/(N·mm)) compliance along the workspace diagonal x = y = z, one line per
-  link model, the named postures marked;
+* :func:`diagonal_plot` — per manipulator, the translational (mm/N) and rotational (rad/(N·mm))
+  compliance along the workspace diagonal x = y = z (the reference table's statistic solid, the
+  other dashed), one line per link model, the named postures marked;
 * :func:`slice_plot` — per manipulator, the same two figures over a plane slice of the
   workspace, one column per link model (filled contours; postures outside the workspace blank).
 
@@ -92,8 +92,13 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
 
 
 def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapping | None = None,
-                  reference: Mapping | None = None) -> Path:
-    """Largest principal compliances along the workspace diagonal, one line per link model.
+                  reference: Mapping | None = None, statistic: str = "max") -> Path:
+    """Principal compliances along the workspace diagonal, one line per link model.
+
+    ``statistic``: what the solid lines show (the reference table's, :func:`linkfea.compare.table_statistic`):
+    ``"max"`` the largest principal compliance, ``"diagonal"`` the diagonal entry of the block, which on the
+    workspace diagonal equals the mean of the three principal compliances (120° symmetry); the other one is
+    drawn dashed.
 
     Parameters
     ----------
@@ -110,8 +115,11 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.85, wspace=0.38)
     for model, wm in maps.items():
         s = wm.coordinate
-        ax_t.plot(s, wm.translational[:, -1], label=model)
-        ax_r.plot(s, wm.rotational[:, -1], label=model)
+        for ax, v in ((ax_t, wm.translational), (ax_r, wm.rotational)):
+            mean, top = np.mean(v, axis=1), v[:, -1]
+            main, other = (mean, top) if statistic == "diagonal" else (top, mean)
+            line, = ax.plot(s, main, label=model)
+            ax.plot(s, other, color=line.get_color(), ls="--", lw=0.7)
     for name, p in (postures or {}).items():
         p = np.asarray(p, float)
         ref = (reference or {}).get(name)
@@ -123,8 +131,9 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
             for ax in (ax_t, ax_r):
                 ax.axvline(p[0], color="0.6", lw=0.8, ls=":")
                 ax.text(p[0], 1.0, name, transform=ax.get_xaxis_transform(), fontsize=7, ha="center", va="bottom")
-    ax_t.set_ylabel("max translational compliance, mm/N")
-    ax_r.set_ylabel("max rotational compliance, rad/(N·mm)")
+    what = "diagonal-entry" if statistic == "diagonal" else "max"
+    ax_t.set_ylabel(f"{what} translational compliance, mm/N")
+    ax_r.set_ylabel(f"{what} rotational compliance, rad/(N·mm)")
     for ax in (ax_t, ax_r):
         ax.set_xlabel("x = y = z, mm")
         ax.set_yscale("log")
@@ -224,10 +233,15 @@ def draw_all(result, out_dir: Path) -> list[Figure]:
             f = f"{manip}_diagonal.png"
             mtype = result.study.manipulators[manip].type
             ref = (result.study.reference or {}).get("values", {}).get(mtype)
-            diagonal_plot(manip, diag, out_dir / f, postures=result.study.postures, reference=ref)
+            from ..compare import table_statistic
+
+            stat = table_statistic(result.study.reference or {})
+            diagonal_plot(manip, diag, out_dir / f, postures=result.study.postures, reference=ref, statistic=stat)
+            solid, dashed = (("Diagonal entry (= mean principal compliance on this line)", "largest principal")
+                             if stat == "diagonal" else ("Largest principal", "diagonal entry"))
             figs.append(Figure(f, f"{manip}: along the workspace diagonal",
-                               "Largest principal translational and rotational compliance of C_m, "
-                               "per link model.", "workspace"))
+                               f"{solid} translational and rotational compliance of C_m, per link model (solid; "
+                               f"the table's statistic); {dashed} dashed.", "workspace"))
         sl = {m: maps["slice"] for m, maps in per_model.items() if "slice" in maps}
         if sl:
             f = f"{manip}_slice.png"
