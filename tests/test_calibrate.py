@@ -218,3 +218,24 @@ def test_cli_writes_reports(tmp_path, capsys):
     assert k["low95"] < k["value"] < k["high95"]
     md = (out / "report.md").read_text()
     assert "Which reading?" in md and "Singular values" in md
+
+
+def test_foot_angle_is_a_turn_of_the_foot_frame(tmp_path):
+    """The virtual ``foot_angle`` path: angle a gives the same C_m as the study with foot_frame @ R_x(a)
+    written out (independently, through linkfea.assemble.manipulators.build), to 1e-12."""
+    from linkfea.assemble.manipulators import build
+    from linkfea.assemble.workspace import evaluate_fast
+    from linkfea.conventions import rotation_matrix
+
+    body = ('[[free]]\npath = "manipulators.puu.geometry.foot_angle"\nscale = "linear"\nbounds = [-3.2, 3.2]\n'
+            + ONE_TARGET)
+    cal = load_calibration(_write(tmp_path, body))
+    m = Model(cal)
+    C, links = m.compliances([0.7])
+    FF = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    ref = build("puu", foot_compliance=links["foot"], leg_compliance=links["puu_limb"], actuator_stiffness=4e3,
+                geometry={"foot_frame": FF @ rotation_matrix([1, 0, 0], 0.7)})
+    Cr = evaluate_fast(ref, np.zeros((1, 3)), engine="numpy").C[0]
+    assert np.allclose(C["puu"]["Q0"], Cr, rtol=1e-12, atol=1e-12 * np.abs(Cr).max())
+    C0, _ = m.compliances([0.0])
+    assert not np.allclose(C0["puu"]["Q0"], Cr, rtol=1e-6, atol=0)

@@ -110,7 +110,8 @@ def expand(study) -> dict[str, Any]:
 
     ``links.NAME.link.*`` / ``links.NAME.material.{E,nu}``: the link's geometry file (parameters with
     defaults filled in, the material's E and nu); ``manipulators.NAME.actuator_stiffness`` and
-    ``manipulators.NAME.geometry.*``: the machine's values, defaults of its type filled in.
+    ``manipulators.NAME.geometry.*``: the machine's values, defaults of its type filled in, plus the
+    virtual ``foot_angle`` (rad, 0: the study's ``foot_frame``) of machines with a foot frame.
     """
     import dataclasses
 
@@ -137,7 +138,13 @@ def expand(study) -> dict[str, Any]:
             if f.name in geometry_parameters(m.type) and f.name not in g:
                 v = getattr(ex, f.name)
                 g[f.name] = v.tolist() if isinstance(v, np.ndarray) else v
+        if "foot_frame" in g:
+            g[FOOT_ANGLE] = 0.0  # virtual: the foot frame turned about its own x axis (rad), see model.py
     return doc
+
+
+#: The virtual geometry key of a foot's mounting angle (rad, about the foot's x axis, from ``foot_frame``).
+FOOT_ANGLE = "foot_angle"
 
 
 def _numeric(v) -> bool:

@@ -115,11 +115,18 @@ class Model:
     def _machine(self, name, doc, links):
         from ..assemble.manipulators import build
 
+        from ..conventions import rotation_matrix
+        from .calfile import FOOT_ANGLE
+
         entry = self.cal.study.manipulators[name]
         t = doc["manipulators"][name]
+        geom = dict(t.get("geometry") or {})
+        angle = float(geom.pop(FOOT_ANGLE, 0.0))
+        if angle:
+            geom["foot_frame"] = np.asarray(geom["foot_frame"], float) @ rotation_matrix([1.0, 0.0, 0.0], angle)
         return build(entry.type, foot_compliance=links[entry.links["foot"]],
                      leg_compliance=links[entry.links["leg"]], actuator_stiffness=t.get("actuator_stiffness"),
-                     parallelogram=t.get("parallelogram"), geometry=t.get("geometry"),
+                     parallelogram=t.get("parallelogram"), geometry=geom,
                      source=str(self.cal.study.source), field=f"manipulators.{name}")
 
     def compliances(self, values) -> tuple[dict, dict]:

@@ -38,7 +38,7 @@ def _fit_table(res, cal, title):
             lo, hi = (u - 1.96 * su, u + 1.96 * su)
             if f.scale == "log":
                 lo, hi = math.exp(lo), math.exp(hi)
-            sc = f"[{_g(lo)}, {_g(hi)}]"
+            sc = f"[{_g(lo)}, {_g(hi)}]" + (" (wider than the bounds)" if lo < f.low and hi > f.high else "")
         else:
             sc = "—"
         rows.append((f.name, ", ".join(f.paths), f"[{f.low:g}, {f.high:g}]", f"{f.start:g}",
@@ -112,7 +112,7 @@ def build_document(result, figs):
         n_m = sum(e.ranges["max"][0] <= e.target <= e.ranges["max"][2] for e in result.evidence)
         blocks += [Heading(2, "Which reading? Posture ratios under each statistic"),
                    Paragraph("A ratio of the same block statistic at two postures of one machine does not depend on "
-                             "the compliances' overall scale. Ranges over Sobol samples of the free parameters' "
+                             "the compliances' overall scale. Ranges over Latin-hypercube samples of the free parameters' "
                              f"bounds box: the targets' ratio lies inside the diagonal-entry range for {n_d} of "
                              f"{len(result.evidence)} ratios and inside the largest-eigenvalue range for {n_m}."),
                    Table(("ratio", "target", "diagonal entry: range", "inside", "largest eigenvalue: range",
@@ -124,7 +124,9 @@ def build_document(result, figs):
         rf = result.confirmation.refit
         rows = tuple((f.name, _g(res.x[i]), _g(rf.x[i]), _pct(rf.x[i], res.x[i])) for i, f in enumerate(cal.free))
         blocks += [Heading(2, "FEA confirmation"),
-                   Paragraph(f"The fitted links characterised by FEA (mesh size {result.confirmation.settings}); "
+                   Paragraph(f"The fitted links characterised by FEA (mesh size "
+                             f"{result.confirmation.settings.get('size') or 'of the study'} mm, order "
+                             f"{result.confirmation.settings.get('order') or 'of the study'}; cached); "
                              "the fit repeated with the closed forms corrected to these FEA compliances moves "
                              "the parameters as follows."),
                    Table(("parameter", "fitted (closed forms)", "refit (FEA-corrected)", "shift"), rows)]
