@@ -107,7 +107,14 @@ class _Problem:
         return np.where(self.log, np.log(np.where(self.log, x, 1.0)), x)
 
     def residuals(self, u):
-        m = self.model.predict(self.to_x(u)).values
+        from ..errors import KinematicsError
+
+        try:
+            m = self.model.predict(self.to_x(u)).values
+        except KinematicsError:  # a posture outside the workspace of this parameter set: far from any target
+            r = np.full(len(self.y), 1e3)
+            self.history.append(0.5 * float(r @ r))
+            return r
         with np.errstate(invalid="ignore", divide="ignore"):
             r = (np.log(np.abs(m)) - np.log(np.abs(self.y))) / self.s
         r = np.where((np.sign(m) == np.sign(self.y)) & np.isfinite(r), r, 1e6)
@@ -177,6 +184,7 @@ def fit(model: Model, *, starts: int | None = None, seed: int | None = None, rto
     prob = _Problem(model)
     lo_u, hi_u = prob.to_u(prob.lo), prob.to_u(prob.hi)
     eps = 1e-12 * np.maximum(1.0, np.abs(hi_u - lo_u))
+    model.predict(model.start())  # the start must be a valid machine: KinematicsError names the posture
     results = []
     for k, u0 in enumerate(_starts(prob, model.start(), starts, seed)):
         if progress is not None:
