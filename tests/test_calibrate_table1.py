@@ -85,3 +85,12 @@ def test_table1_fea_confirms_the_fit(table1_fit):
 def test_table1_all_twelve_within_5_percent(table1_fit):
     y = np.array([t.value for t in table1_fit.cal.targets])
     assert np.max(np.abs(table1_fit.fit.predicted / y - 1)) < 0.05
+
+
+def test_free_leg_variant_loads_and_ties_the_lengths():
+    cal = load_calibration(ROOT / "pipelines" / "table1_calibration_free_leg.toml")
+    leg = next(f for f in cal.free if f.name == "leg_length")
+    assert set(leg.paths) == {"manipulators.puu.geometry.leg_length", "manipulators.orthoglide.geometry.leg_length",
+                              "links.parallelogram_bar.link.length", "links.puu_limb.link.length"}
+    doc = Model(cal).document([f.start if f.name != "leg_length" else 350.0 for f in cal.free])
+    assert doc["links"]["puu_limb"]["link"]["length"] == doc["manipulators"]["puu"]["geometry"]["leg_length"] == 350.0
