@@ -32,6 +32,7 @@ import typer
 from rich.console import Console
 
 from .cache import cache_key, default_cache
+from .calibrate.run import run as run_calibration
 from .characterise import LinkResult, _atomic_write_text, characterise
 from .convergence import converge, with_estimate
 from .convergence_summary import print_convergence
@@ -482,6 +483,24 @@ def sweep(sweep_file: Path = typer.Argument(..., help="Sweep file (pipelines/*.t
         print(f"error: {s['failed']} of {s['designs']} design points failed (see results.csv, column error)",
               file=sys.stderr)
         raise typer.Exit(SWEEP_FAILED_BASE + min(int(s["failed"]), 115))
+
+
+@app.command()
+@_errors
+def calibrate(calibration: Path = typer.Argument(..., help="Calibration file (pipelines/*_calibration.toml)."),
+              out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default out/<name>)."),
+              no_fea: bool = typer.Option(False, "--no-fea", help="Skip the FEA correction and confirmation."),
+              starts: Optional[int] = typer.Option(None, "--starts", help="Override [fit] starts."),
+              cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
+    """Fit a study's free parameters to measured or published stiffness (see docs/calibration-files.md)."""
+    _setup_logging(verbose, quiet)
+
+    con = _console()
+    with _progress(con, enabled=quiet == 0) as progress:
+        result, where, files = run_calibration(calibration, out, fea=False if no_fea else None, progress=progress,
+                                               starts=starts, cache=default_cache(cache_dir))
+    if quiet == 0:
+        con.print(f"wrote {where} ({len(files)} files)")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,12 +1,13 @@
 """Dotted paths into parsed TOML documents (``"link.width"``, ``"links.foot.material.name"``).
 
-Used by ``linkfea sweep`` (and meant for ``linkfea calibrate``): a parameter is addressed by a
+Used by ``linkfea sweep`` and ``linkfea calibrate``: a parameter is addressed by a
 dotted path into the base file's parsed TOML; :func:`assign` applies values to a deep copy and the
 caller validates the modified document with the same loader a hand-written file goes through.
 
 Rules: every table on the way must exist in the document; the last key may be new (a key the file
 omits, e.g. an optional family parameter or ``fea.size``) — the loader then accepts or refuses it
 with its own list of valid keys.  An unknown table is refused here, naming the valid paths nearby.
+A key that is a whole number indexes an existing list element (``"geometry.tool_offset.0"``).
 
 >>> doc = {"link": {"width": 20.0, "height": 10.0}, "mesh": {"size": 3.0}}
 >>> assign(doc, {"link.width": 12.0})["link"]
@@ -73,26 +74,45 @@ def check_path(doc: Mapping[str, Any], path: str, *, source: str | None = None) 
     parts = split(path, source=source)
     node: Any = doc
     for i, key in enumerate(parts[:-1]):
-        if not isinstance(node, Mapping) or key not in node or not isinstance(node[key], Mapping):
-            what = "not a table" if isinstance(node, Mapping) and key in node else "no table"
+        child = _child(node, key)
+        if not isinstance(child, (Mapping, list)):
+            what = "no table" if child is _MISSING else "not a table"
             raise InputError(f"unknown path ({what} {'.'.join(parts[:i + 1])!r}); valid paths: "
                              f"{_nearby(doc, parts, i)}", source=source, field=path)
-        node = node[key]
-    if isinstance(node.get(parts[-1]), Mapping):
+        node = child
+    if isinstance(node, list) and _child(node, parts[-1]) is _MISSING:
+        raise InputError(f"no element {parts[-1]!r} in a list of {len(node)}", source=source, field=path)
+    if isinstance(_child(node, parts[-1]), Mapping):
         raise InputError(f"is a table, not a value; valid paths: {_nearby(doc, parts, len(parts))}",
                          source=source, field=path)
     return parts
 
 
+_MISSING = object()
+
+
+def _child(node: Any, key: str) -> Any:
+    """``node[key]`` for a table, ``node[int(key)]`` for a list and a whole-number key; else missing."""
+    if isinstance(node, Mapping):
+        return node.get(key, _MISSING)
+    if isinstance(node, list) and key.isdigit() and int(key) < len(node):
+        return node[int(key)]
+    return _MISSING
+
+
 def get(doc: Mapping[str, Any], path: str, default: Any = KeyError) -> Any:
-    """The value at ``path``; ``default`` (or a KeyError) when it is missing."""
+    """The value at ``path``; ``default`` (or a KeyError) when it is missing.
+
+    >>> get({"g": {"offset": [0.0, 0.0, 30.0]}}, "g.offset.2")
+    30.0
+    """
     node: Any = doc
     for key in split(path):
-        if not isinstance(node, Mapping) or key not in node:
+        node = _child(node, key)
+        if node is _MISSING:
             if default is KeyError:
                 raise KeyError(path)
             return default
-        node = node[key]
     return node
 
 
@@ -105,6 +125,9 @@ def assign(doc: Mapping[str, Any], values: Mapping[str, Any] | Iterable[tuple[st
         parts = check_path(out, path, source=source)
         node = out
         for key in parts[:-1]:
-            node = node[key]
-        node[parts[-1]] = copy.deepcopy(value)
+            node = _child(node, key)
+        if isinstance(node, list):
+            node[int(parts[-1])] = copy.deepcopy(value)
+        else:
+            node[parts[-1]] = copy.deepcopy(value)
     return out

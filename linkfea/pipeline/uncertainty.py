@@ -4,8 +4,9 @@ Method (a bound by re-assembly, not a first-order formula): every FEA link that 
 estimate (``[fea] tolerance`` or ``[fea] estimate = true``, :mod:`linkfea.convergence`) is moved
 by its signed estimated error, ``C + E`` (``E_ij`` = the estimated error of ``C_ij`` in the
 direction of convergence, structural zeros unchanged); the manipulators assembled with the
-``fea`` links are assembled again with these matrices, and the relative change of each largest
-principal compliance of ``C_m`` is the propagated FEA uncertainty.  Compliances of the links of
+``fea`` links are assembled again with these matrices, and the relative change of the statistic
+Table I lists (:func:`linkfea.compare.table_statistic`: the diagonal entry of each 3×3 block of
+``C_m``, or its largest eigenvalue) is the propagated FEA uncertainty.  Compliances of the links of
 a serial chain add, so the change is of the order of the links' estimated errors weighted by
 their share of the machine's compliance; links without an estimate contribute nothing (the
 record says which links were included).
@@ -19,6 +20,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..compare import block_statistic, table_statistic
 from .machines import assemble_study
 
 logger = logging.getLogger(__name__)
@@ -44,14 +46,15 @@ def table1_uncertainty(study, links: Mapping[str, Mapping[str, Any]], assembly) 
     sub = dataclasses.replace(study, manipulators={n: dataclasses.replace(e, link_models=("fea",))
                                                    for n, e in manips.items()})
     moved, _ = assemble_study(sub, shifted, maps=False)
+    stat = table_statistic(study.reference or {})
     values: dict = {}
     for mn, per in moved.items():
         for pn, pr in per["fea"].items():
             base = assembly[mn]["fea"][pn]
             for q in QUANTITIES:
-                a = float(getattr(base.principal, q)[-1])
-                b = float(getattr(pr.principal, q)[-1])
+                a = block_statistic(base.C, q, stat)
+                b = block_statistic(pr.C, q, stat)
                 values.setdefault(mn, {}).setdefault(pn, {})[q] = abs(b - a) / abs(a)
     return {"links": has, "values": values,
             "method": "re-assembly with every estimated FEA link moved by its signed estimated error "
-                      "(C + E); relative change of the largest principal compliances of C_m"}
+                      f"(C + E); relative change of the {stat} statistic of C_m's 3x3 blocks (as Table I)"}

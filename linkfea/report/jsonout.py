@@ -240,6 +240,8 @@ def to_dict(result) -> dict:
             "ratio": r.ratio,
             "fea_uncertainty": (unc.get("values", {}).get(r.manipulator, {}).get(r.posture, {}).get(r.quantity)
                                 if r.link_model == "fea" else None),
+            "statistic": r.statistic,
+            "other_statistic_value": r.other,
         }
         for r in result.reference_rows
     ]
