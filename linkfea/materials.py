@@ -1,7 +1,24 @@
-"""Materials: Young's modulus E (MPa) and Poisson's ratio nu, by name or given directly.
+"""Materials: isotropic, transversely isotropic and orthotropic linear elastic, by name or given directly.
 
-The named materials live in ``<data>/materials.toml`` (see :mod:`linkfea.paths`),
-one table per name with ``E``, ``nu`` and an optional ``description``.
+The named materials live in ``<data>/materials.toml`` (see :mod:`linkfea.paths`), one table per
+name.  A table is one of
+
+``model = "isotropic"`` (the default)
+    ``E`` (MPa) and ``nu``.
+``model = "transversely_isotropic"``
+    axis 1 is the symmetry axis (the fibre): ``E1``, ``E2``, ``nu12``, ``G12``, ``nu23``; then
+    ``E3 = E2``, ``nu13 = nu12``, ``G13 = G12`` and ``G23 = E2 / (2 (1 + nu23))``.
+``model = "orthotropic"``
+    the nine engineering constants ``E1, E2, E3`` (MPa), ``nu12, nu13, nu23`` (``nu_ij`` =
+    −ε_j/ε_i under stress along i) and ``G12, G13, G23`` (MPa).
+``model = "wound"``
+    a filament-wound tube wall: a balanced ±``winding_angle`` (degrees from the tube axis)
+    laminate of the named unidirectional ``ply``, smeared to an equivalent homogeneous
+    orthotropic layer (:func:`wound_layer`), with axes 1 = tube axis, 2 = hoop, 3 = radial.
+
+Every table may carry ``density`` (t/mm³, e.g. steel 7.85e-9) and ``description``.  The compliance
+of every anisotropic set is checked positive definite (:func:`check_constants`); the error names the
+condition that fails.
 
 >>> m = material_by_name("steel")
 >>> (m.E, m.nu)
@@ -14,6 +31,9 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
 
 from .errors import InputError
 from .paths import materials_file
@@ -21,29 +41,98 @@ from .tomlio import read_toml
 
 logger = logging.getLogger(__name__)
 
+#: Material models of a table's ``model`` key.
+MODELS = ("isotropic", "transversely_isotropic", "orthotropic", "wound")
+#: The nine engineering constants of an orthotropic material, in :attr:`Material.constants` order.
+ORTHOTROPIC_KEYS = ("E1", "E2", "E3", "nu12", "nu13", "nu23", "G12", "G13", "G23")
+TRANSVERSE_KEYS = ("E1", "E2", "nu12", "G12", "nu23")
+_VOIGT = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))  # 11, 22, 33, 23, 13, 12
+
 
 @dataclass(frozen=True)
 class Material:
-    """An isotropic linear elastic material.
+    """A linear elastic material.
 
     Attributes
     ----------
     E
-        Young's modulus, MPa (N/mm²), > 0.
+        Young's modulus, MPa (N/mm²), > 0; for an anisotropic material E1 (along material axis 1).
     nu
-        Poisson's ratio, in (-1, 0.5).
+        Poisson's ratio, in (-1, 0.5); for an anisotropic material nu12.
     name
-        Name in the material table, or ``None`` when E and nu were given directly.
+        Name in the material table, or ``None`` when given directly.
+    density
+        t/mm³ (e.g. steel 7.85e-9), or ``None`` when not given.
+    model
+        ``"isotropic"`` or ``"orthotropic"`` (transversely isotropic and wound sets are stored as
+        their nine orthotropic constants).
+    constants
+        ``()`` for isotropic, else the nine :data:`ORTHOTROPIC_KEYS` values (MPa, -).
     """
 
     E: float
     nu: float
     name: str | None = None
+    density: float | None = None
+    model: str = "isotropic"
+    constants: tuple[float, ...] = ()
+
+    @property
+    def isotropic(self) -> bool:
+        return self.model == "isotropic"
+
+    def engineering(self) -> dict[str, float]:
+        """The nine orthotropic engineering constants (isotropic: E, nu and G = E/2(1+nu))."""
+        if self.isotropic:
+            G = self.E / (2 * (1 + self.nu))
+            vals = (self.E,) * 3 + (self.nu,) * 3 + (G,) * 3
+        else:
+            vals = self.constants
+        return dict(zip(ORTHOTROPIC_KEYS, vals))
+
+    def compliance(self) -> np.ndarray:
+        """6×6 compliance in material axes (Voigt 11, 22, 33, 23, 13, 12; engineering shear
+        strains), 1/MPa."""
+        c = self.engineering()
+        E1, E2, E3, n12, n13, n23, G12, G13, G23 = (c[k] for k in ORTHOTROPIC_KEYS)
+        S = np.zeros((6, 6))
+        S[0, 0], S[1, 1], S[2, 2] = 1 / E1, 1 / E2, 1 / E3
+        S[0, 1] = S[1, 0] = -n12 / E1
+        S[0, 2] = S[2, 0] = -n13 / E1
+        S[1, 2] = S[2, 1] = -n23 / E2
+        S[3, 3], S[4, 4], S[5, 5] = 1 / G23, 1 / G13, 1 / G12
+        return S
+
+    def stiffness(self) -> np.ndarray:
+        """6×6 stiffness in material axes (the inverse of :meth:`compliance`), MPa."""
+        return np.linalg.inv(self.compliance())
+
+    def canonical(self) -> dict[str, Any]:
+        """The result-determining content (what a cache key hashes)."""
+        if self.isotropic:
+            return {"E": float(self.E), "nu": float(self.nu)}
+        return {"model": "orthotropic", **{k: float(v) for k, v in self.engineering().items()}}
+
+    def beam_moduli(self) -> tuple[float, float]:
+        """(axial modulus, shear modulus) a beam along material axis 1 uses: (E1, G12), MPa.
+
+        Exact for the axial and the bending terms of a homogeneous section whose axis 1 is the
+        beam axis; for shear and torsion G12 is exact in the plane 1-2 and G13 in the plane 1-3
+        (the beam models take G12 for both, see :mod:`linkfea.models.sections`).
+        """
+        c = self.engineering()
+        return c["E1"], c["G12"]
+
+
+def _number(v, *, source, field) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise InputError(f"{v!r}: must be a finite number", source=source, field=field)
+    return float(v)
 
 
 def check_material(E, nu, *, name: str | None = None, source: str | None = None,
-                   prefix: str = "material") -> Material:
-    """Validate ``E`` and ``nu`` and return a :class:`Material`.
+                   prefix: str = "material", density=None) -> Material:
+    """Validate an isotropic ``E`` and ``nu`` and return a :class:`Material`.
 
     Raises
     ------
@@ -51,26 +140,212 @@ def check_material(E, nu, *, name: str | None = None, source: str | None = None,
         ``E`` not a finite number > 0, or ``nu`` not a number in (-1, 0.5).
     """
     for key, v in (("E", E), ("nu", nu)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InputError(f"{v!r}: must be a finite number", source=source, field=f"{prefix}.{key}")
+        _number(v, source=source, field=f"{prefix}.{key}")
     if E <= 0:
         raise InputError(f"{E!r}: must be > 0 (Young's modulus, MPa)", source=source, field=f"{prefix}.E")
     if not -1.0 < nu < 0.5:
         raise InputError(f"{nu!r}: must be in (-1, 0.5) (Poisson's ratio)", source=source,
                          field=f"{prefix}.nu")
-    return Material(E=float(E), nu=float(nu), name=name)
+    return Material(E=float(E), nu=float(nu), name=name, density=_density(density, source, prefix))
 
+
+def _density(v, source, prefix) -> float | None:
+    if v is None:
+        return None
+    v = _number(v, source=source, field=f"{prefix}.density")
+    if v <= 0:
+        raise InputError(f"{v!r}: must be > 0 (t/mm³, e.g. steel 7.85e-9)", source=source,
+                         field=f"{prefix}.density")
+    return v
+
+
+def check_constants(c: Mapping[str, float], *, source: str | None = None, prefix: str = "material") -> None:
+    """Check that the orthotropic compliance of the engineering constants ``c`` is positive definite.
+
+    The conditions (Lempriere 1968; Jones, *Mechanics of Composite Materials*, §2.4): every
+    ``E_i > 0`` and ``G_ij > 0``; ``|nu_ij| < sqrt(E_i / E_j)``; and
+    ``Δ = 1 − ν12 ν21 − ν23 ν32 − ν13 ν31 − 2 ν21 ν32 ν13 > 0`` (``ν_ji = ν_ij E_j / E_i``).
+
+    Raises
+    ------
+    InputError
+        Naming the first condition that fails, with its value.
+    """
+    for k in ("E1", "E2", "E3", "G12", "G13", "G23"):
+        if c[k] <= 0:
+            raise InputError(f"{c[k]!r}: must be > 0 (MPa; compliance not positive definite)",
+                             source=source, field=f"{prefix}.{k}")
+    for (i, j) in ((1, 2), (1, 3), (2, 3)):
+        nu, Ei, Ej = c[f"nu{i}{j}"], c[f"E{i}"], c[f"E{j}"]
+        bound = math.sqrt(Ei / Ej)
+        if not abs(nu) < bound:
+            raise InputError(f"{nu!r}: |nu{i}{j}| must be < sqrt(E{i}/E{j}) = {bound:.4g} "
+                             "(compliance not positive definite)", source=source, field=f"{prefix}.nu{i}{j}")
+    E1, E2, E3 = c["E1"], c["E2"], c["E3"]
+    n12, n13, n23 = c["nu12"], c["nu13"], c["nu23"]
+    n21, n31, n32 = n12 * E2 / E1, n13 * E3 / E1, n23 * E3 / E2
+    delta = 1 - n12 * n21 - n23 * n32 - n13 * n31 - 2 * n21 * n32 * n13
+    if not delta > 0:
+        raise InputError(f"1 - nu12 nu21 - nu23 nu32 - nu13 nu31 - 2 nu21 nu32 nu13 = {delta:.4g}: must be > 0 "
+                         "(compliance not positive definite)", source=source, field=f"{prefix}.nu23")
+
+
+def _constants(entry: Mapping, keys, *, source, prefix) -> dict[str, float]:
+    missing = [k for k in keys if k not in entry]
+    if missing:
+        raise InputError(f"missing; a {entry.get('model')} material needs {', '.join(keys)}",
+                         source=source, field=f"{prefix}.{missing[0]}")
+    return {k: _number(entry[k], source=source, field=f"{prefix}.{k}") for k in keys}
+
+
+_COMMON = ("model", "density", "description", "name")
+
+
+def _check_table_keys(entry: Mapping, allowed, *, source, prefix) -> None:
+    unknown = sorted(set(entry) - set(allowed) - set(_COMMON))
+    if unknown:
+        raise InputError(f"unknown key {unknown[0]!r} for model {entry.get('model', 'isotropic')!r}; "
+                         f"valid keys: {', '.join(tuple(allowed) + _COMMON[:3])}", source=source,
+                         field=f"{prefix}.{unknown[0]}")
+
+
+def material_from_table(entry: Mapping[str, Any], *, name: str | None = None, source: str | None = None,
+                        prefix: str = "material", plies: Mapping[str, Material] | None = None,
+                        extra_keys=()) -> Material:
+    """A :class:`Material` from one table (a ``materials.toml`` entry or a link file's ``[material]``).
+
+    ``plies`` resolves the ``ply`` of a ``wound`` table (default: the bundled table);
+    ``extra_keys`` are keys the caller handles (e.g. ``axes``), ignored here.
+    """
+    entry = {k: v for k, v in entry.items() if k not in extra_keys}
+    model = entry.get("model", "isotropic")
+    if model not in MODELS:
+        raise InputError(f"{model!r}: unknown material model; valid models: {', '.join(MODELS)}",
+                         source=source, field=f"{prefix}.model")
+    density = _density(entry.get("density"), source, prefix)
+    if model == "isotropic":
+        _check_table_keys(entry, ("E", "nu"), source=source, prefix=prefix)
+        for k in ("E", "nu"):
+            if k not in entry:
+                raise InputError("missing; an isotropic material needs E (MPa) and nu", source=source,
+                                 field=f"{prefix}.{k}")
+        return check_material(entry["E"], entry["nu"], name=name, source=source, prefix=prefix,
+                              density=density)
+    if model == "orthotropic":
+        _check_table_keys(entry, ORTHOTROPIC_KEYS, source=source, prefix=prefix)
+        c = _constants(entry, ORTHOTROPIC_KEYS, source=source, prefix=prefix)
+    elif model == "transversely_isotropic":
+        _check_table_keys(entry, TRANSVERSE_KEYS, source=source, prefix=prefix)
+        t = _constants(entry, TRANSVERSE_KEYS, source=source, prefix=prefix)
+        if t["E2"] <= 0 or not -1.0 < t["nu23"] < 1.0:
+            raise InputError(f"{t['nu23']!r}: nu23 must be in (-1, 1) and E2 > 0 (the transverse plane "
+                             "is isotropic; compliance not positive definite)", source=source,
+                             field=f"{prefix}.nu23")
+        c = {"E1": t["E1"], "E2": t["E2"], "E3": t["E2"], "nu12": t["nu12"], "nu13": t["nu12"],
+             "nu23": t["nu23"], "G12": t["G12"], "G13": t["G12"], "G23": t["E2"] / (2 * (1 + t["nu23"]))}
+    else:  # wound
+        _check_table_keys(entry, ("ply", "winding_angle"), source=source, prefix=prefix)
+        for k in ("ply", "winding_angle"):
+            if k not in entry:
+                raise InputError("missing; a wound material needs ply (a material name) and winding_angle "
+                                 "(degrees from the tube axis)", source=source, field=f"{prefix}.{k}")
+        table = plies if plies is not None else load_materials()
+        ply = entry["ply"]
+        if not isinstance(ply, str) or ply not in table or table[ply].isotropic:
+            valid = sorted(k for k, m in table.items() if not m.isotropic)
+            raise InputError(f"{ply!r}: must name an anisotropic material; valid plies: {', '.join(valid)}",
+                             source=source, field=f"{prefix}.ply")
+        theta = _number(entry["winding_angle"], source=source, field=f"{prefix}.winding_angle")
+        if not 0.0 <= theta <= 90.0:
+            raise InputError(f"{theta!r}: must be in [0, 90] (degrees from the tube axis)", source=source,
+                             field=f"{prefix}.winding_angle")
+        c = wound_layer(table[ply], theta)
+    check_constants(c, source=source, prefix=prefix)
+    return Material(E=c["E1"], nu=c["nu12"], name=name, density=density, model="orthotropic",
+                    constants=tuple(float(c[k]) for k in ORTHOTROPIC_KEYS))
+
+
+# --- rotations ----------------------------------------------------------------------------------
+
+def bond_matrix(R) -> np.ndarray:
+    """Stress transformation (Bond) matrices ``M`` (..., 6, 6) of rotations ``R`` (..., 3, 3).
+
+    ``R``'s columns are the material axes in the link frame (``x_link = R x_mat``); then
+    ``σ_link = M σ_mat`` and ``C_link = M C_mat Mᵀ`` (Voigt 11, 22, 33, 23, 13, 12 with
+    engineering shear strains).
+    """
+    R = np.asarray(R, float)
+    M = np.empty(R.shape[:-2] + (6, 6))
+    for I, (i, j) in enumerate(_VOIGT):
+        for J, (k, l) in enumerate(_VOIGT):
+            M[..., I, J] = R[..., i, k] * R[..., j, l]
+            if k != l:
+                M[..., I, J] += R[..., i, l] * R[..., j, k]
+    return M
+
+
+def rotate_stiffness(C, R) -> np.ndarray:
+    """``C`` (6, 6, material axes) in the link frame for rotations ``R`` (..., 3, 3): (..., 6, 6)."""
+    M = bond_matrix(R)
+    return M @ np.asarray(C, float) @ np.swapaxes(M, -1, -2)
+
+
+def _about3(theta_deg: float) -> np.ndarray:
+    t = math.radians(theta_deg)
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def wound_layer(ply: Material, theta: float) -> dict[str, float]:
+    """Engineering constants of a balanced ±``theta`` (degrees) laminate of ``ply``, smeared to one
+    equivalent homogeneous orthotropic layer (axes: 1 = tube axis, 2 = hoop, 3 = wall normal).
+
+    In-plane constants (E1, E2, nu12, G12) by classical lamination theory: the membrane stiffness
+    ``A/h = (Q̄(+θ) + Q̄(−θ))/2`` of the plane-stress reduced ply stiffnesses ``Q̄`` (Jones, §4.2);
+    ``A16 = A26 = 0`` for a balanced laminate.  Out-of-plane constants (E3, nu13, nu23, G13, G23)
+    from the equal-strain (Voigt) average of the two rotated 3-D ply stiffnesses.
+
+    Limits: the membrane behaviour of a wall of many thin ±θ ply pairs; the bending–twisting
+    coupling (D16, D26) of a finite stack, the free-edge and ply-level stresses, the winding
+    pattern's crossovers and the lower fibre fraction of wet winding are not represented, and
+    the out-of-plane constants are an upper (Voigt) estimate.
+    """
+    S = ply.compliance()
+    ip = [0, 1, 5]  # 11, 22, 12 (plane stress)
+    A = np.zeros((3, 3))
+    Cavg = np.zeros((6, 6))
+    C = ply.stiffness()
+    for sign in (1.0, -1.0):
+        R = _about3(sign * theta)
+        Cr = rotate_stiffness(C, R)
+        Cavg += 0.5 * Cr
+        Sr = np.linalg.inv(Cr)
+        A += 0.5 * np.linalg.inv(Sr[np.ix_(ip, ip)])  # Q̄ = (in-plane compliance)⁻¹ under σ33 = τ13 = τ23 = 0
+    a = np.linalg.inv(A)
+    Sav = np.linalg.inv(Cavg)
+    del S
+    return {"E1": 1 / a[0, 0], "E2": 1 / a[1, 1], "E3": 1 / Sav[2, 2],
+            "nu12": -a[0, 1] / a[0, 0], "nu13": -Sav[0, 2] / Sav[0, 0], "nu23": -Sav[1, 2] / Sav[1, 1],
+            "G12": 1 / a[2, 2], "G13": 1 / Sav[4, 4], "G23": 1 / Sav[3, 3]}
+
+
+# --- the table ------------------------------------------------------------------------------------
 
 def load_materials(path: str | Path | None = None) -> dict[str, Material]:
     """All named materials of the table at ``path`` (default: :func:`linkfea.paths.materials_file`)."""
     path = Path(path) if path is not None else materials_file()
     table = read_toml(path)
-    out = {}
+    out: dict[str, Material] = {}
+    wound = []
     for name, entry in table.items():
         if not isinstance(entry, dict):
             raise InputError(f"{entry!r}: must be a table with E and nu", source=str(path), field=name)
-        out[name] = check_material(entry.get("E"), entry.get("nu"), name=name, source=str(path),
-                                   prefix=name)
+        if entry.get("model") == "wound":
+            wound.append(name)
+            continue
+        out[name] = material_from_table(entry, name=name, source=str(path), prefix=name)
+    for name in wound:  # their plies are plain entries, read above
+        out[name] = material_from_table(table[name], name=name, source=str(path), prefix=name, plies=out)
     return out
 
 
