@@ -1,0 +1,281 @@
+"""scikit-fem path of the solve stage: general (anisotropic, per-region, user-defined) materials.
+
+The mesh, element and basis are scikit-fem's: the gmsh mesh goes through :mod:`meshio` into
+``MeshTet2`` (curved second-order elements, isoparametric) or ``MeshTet`` (straight-sided ones:
+an affine map, exact with the degree-2 rule), the element is ``ElementVector(ElementTetP2())``
+(or P1) and :func:`basis` a :class:`skfem.Basis` over the elements of one region.  The stiffness
+of a linear elastic material is the scikit-fem ``BilinearForm`` :data:`anisotropic_elasticity`,
+``a(u, v) = ∫ ε(v) : C(x) : ε(u) dV`` with the 6×6 elasticity matrix ``C`` (Voigt 11, 22, 33, 23,
+13, 12, engineering shear strains) given per quadrature point in the link frame
+(:func:`stiffness_field`: the material's constants rotated from its axes, fixed or cylindrical).
+
+:func:`assemble_regions` builds the upper triangle of the global matrix in linkfea's DOF numbering
+(``3 p + i``), region by region: isotropic regions by the fast kernel
+(:func:`linkfea.solve.elasticity.assemble_upper`), anisotropic ones by
+:func:`assemble_elasticity` (the same form, evaluated for all local DOF pairs of a chunk of
+elements at once; tests check it equal to ``skfem.asm(anisotropic_elasticity, ...)``), and a
+user's own scikit-fem ``BilinearForm`` by ``skfem.asm``.  The direct solvers take the result as
+they take the fast kernel's.
+
+Units: mm, MPa; the matrix is N/mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+from skfem import Basis, BilinearForm, ElementTetP1, ElementTetP2, ElementVector, MeshTet2, asm
+from skfem.io.meshio import from_meshio
+from skfem.helpers import sym_grad
+
+from ..errors import InputError, SolverError
+from ..materials import Material, rotate_stiffness
+from .elasticity import affine_elements, assemble_upper
+
+#: Quadrature degree of the scikit-fem basis: 2 is exact for P2 (and P1) stiffness on straight-sided
+#: elements; curved P2 elements get 5 (like the fast kernel's 14-point rule; their integrand is rational).
+INTORDER_AFFINE = 2
+INTORDER_CURVED = 5
+#: Elements per chunk of :func:`assemble_elasticity` (bounds its temporary arrays to ~100 MB).
+CHUNK = 2048
+#: Material-axes choices of :class:`RegionLaw` besides an explicit pair of directions.
+AXES = ("link", "cylindrical")
+
+
+@dataclass(frozen=True)
+class RegionLaw:
+    """The material of one region of a link and its axes.
+
+    Attributes
+    ----------
+    material
+        The material (:class:`linkfea.materials.Material`).
+    axes
+        ``"link"`` (material axes 1, 2, 3 = link x, y, z), ``"cylindrical"`` (about the link x
+        axis: 1 = axial x, 2 = hoop, 3 = radial, per quadrature point), or a 3×3 tuple whose
+        rows are the directions of material axes 1, 2, 3 in the link frame (orthonormal).
+    form
+        A user's scikit-fem ``BilinearForm`` over the vector basis (N/mm), assembled by
+        ``skfem.asm`` instead of the material (its ``material`` then only names the region's
+        material for reports); ``form_kwargs`` are passed to ``asm``.
+    """
+
+    material: Material
+    axes: Any = "link"
+    form: Any = None
+    form_kwargs: Mapping[str, Any] | None = None
+
+    @property
+    def isotropic(self) -> bool:
+        return self.form is None and self.material.isotropic
+
+
+def axes_matrix(axes, *, source: str | None = None, field: str = "material.axes") -> np.ndarray | str:
+    """``"link"``/``"cylindrical"``, or a (3, 3) rotation whose columns are the material axes in the
+    link frame, from ``axes`` (a name, or the directions of axes 1 and 2, or of 1, 2 and 3).
+
+    Raises
+    ------
+    InputError
+        Not a choice, not two or three 3-vectors, zero, or not perpendicular (|cos| > 1e-6).
+    """
+    if isinstance(axes, str):
+        if axes not in AXES:
+            raise InputError(f"{axes!r}: must be one of {', '.join(AXES)} or [[a1], [a2]] (the directions "
+                             "of material axes 1 and 2 in the link frame)", source=source, field=field)
+        return axes
+    try:
+        A = np.array(axes, dtype=float)
+    except (TypeError, ValueError):
+        A = np.zeros(0)
+    if A.ndim != 2 or A.shape[1] != 3 or A.shape[0] not in (2, 3) or not np.all(np.isfinite(A)):
+        raise InputError(f"{axes!r}: must be [[a1], [a2]]: the directions of material axes 1 and 2 in the "
+                         f"link frame (or one of {', '.join(AXES)})", source=source, field=field)
+    n = np.linalg.norm(A, axis=1)
+    if np.any(n == 0):
+        raise InputError(f"{axes!r}: the axis directions must be non-zero", source=source, field=field)
+    A = A / n[:, None]
+    if abs(A[0] @ A[1]) > 1e-6:
+        raise InputError(f"{axes!r}: axes 1 and 2 must be perpendicular (cos = {A[0] @ A[1]:.3g})",
+                         source=source, field=field)
+    a3 = np.cross(A[0], A[1])
+    if A.shape[0] == 3 and np.linalg.norm(A[2] - a3) > 1e-6:
+        raise InputError(f"{axes!r}: axis 3 must be axis 1 × axis 2 (right-handed)", source=source, field=field)
+    return np.column_stack([A[0], A[1], a3])
+
+
+# --- mesh and basis ---------------------------------------------------------------------------
+
+def skfem_mesh(nodes, elements):
+    """The scikit-fem mesh of linkfea's ``nodes``/``elements`` (gmsh tet10 or tet4 order), via meshio.
+
+    Returns ``(mesh, order)``: ``MeshTet2`` when some P2 element is curved, else ``MeshTet`` on the
+    vertices (P2 DOFs on its edges).
+    """
+    import meshio  # lazy: only on the scikit-fem path
+    from ..mesh import GMSH_TO_VTK_TET10  # lazy: linkfea.mesh imports this package
+
+    X = np.asarray(nodes, float)
+    el = np.asarray(elements, np.int64)
+    order = 2 if el.shape[1] == 10 else 1
+    if order == 2 and not affine_elements(X, el).all():
+        used = np.unique(el)
+        new = np.full(len(X), -1, np.int64)
+        new[used] = np.arange(len(used))
+        m = meshio.Mesh(X[used], [("tetra10", new[el][:, GMSH_TO_VTK_TET10])])
+        return from_meshio(m), order
+    verts = np.unique(el[:, :4])
+    vid = np.full(len(X), -1, np.int64)
+    vid[verts] = np.arange(len(verts))
+    m = meshio.Mesh(X[verts], [("tetra", vid[el[:, :4]])])
+    return from_meshio(m), order
+
+
+def basis(nodes, elements, *, subset=None, mesh_and_order=None) -> tuple[Basis, np.ndarray]:
+    """A vector P2 (or P1) :class:`skfem.Basis` of the mesh over the elements ``subset`` (default all)
+    and the map ``dof[k]`` from its DOF ``k`` to linkfea's DOF ``3 p + i``.
+
+    The DOFs are matched to linkfea's nodes by position (the basis' DOF locations; a curved
+    ``MeshTet2`` keeps gmsh's mid-edge nodes), so the map does not depend on scikit-fem's numbering.
+    """
+    from scipy.spatial import cKDTree  # lazy: only here
+
+    m, order = mesh_and_order or skfem_mesh(nodes, elements)
+    elem = ElementVector(ElementTetP2() if order == 2 else ElementTetP1())
+    intorder = INTORDER_CURVED if isinstance(m, MeshTet2) else INTORDER_AFFINE
+    kw = {} if subset is None else {"elements": np.asarray(subset, np.int64)}
+    b = Basis(m, elem, intorder=intorder, **kw)
+    X = np.asarray(nodes, float)
+    tree = cKDTree(X)
+    dof = np.empty(b.N, np.int64)
+    scale = np.abs(X).max() + 1.0
+    for i in range(3):
+        ks = np.concatenate([b.nodal_dofs[i], b.edge_dofs[i]] if order == 2 else [b.nodal_dofs[i]])
+        dist, node = tree.query(b.doflocs[:, ks].T)
+        if dist.max() > 1e-9 * scale:
+            raise SolverError("the scikit-fem DOF locations do not match the mesh nodes")
+        dof[ks] = 3 * node + i
+    return b, dof
+
+
+# --- the form ---------------------------------------------------------------------------------
+
+def voigt_strain(u) -> list:
+    """Engineering strains [ε11, ε22, ε33, γ23, γ13, γ12] of a vector field (scikit-fem ``u``)."""
+    e = sym_grad(u)
+    return [e[0, 0], e[1, 1], e[2, 2], 2 * e[1, 2], 2 * e[0, 2], 2 * e[0, 1]]
+
+
+@BilinearForm
+def anisotropic_elasticity(u, v, w):
+    """``ε(v) : C : ε(u)`` with ``w.C`` the (6, 6, elements, points) elasticity matrix in the global
+    frame (Voigt, engineering shear strains), MPa."""
+    C = w.C.value
+    eu, ev = voigt_strain(u), voigt_strain(v)
+    out = 0.0
+    for I in range(6):
+        s = C[I, 0] * eu[0]
+        for J in range(1, 6):
+            s = s + C[I, J] * eu[J]
+        out = out + s * ev[I]
+    return out
+
+
+def stiffness_field(b: Basis, law: RegionLaw) -> np.ndarray:
+    """The region's elasticity matrix at the quadrature points of ``b``: (6, 6, elements, points) for
+    cylindrical axes, else (6, 6, 1, 1) (constant), MPa, link frame."""
+    C = law.material.stiffness()
+    axes = law.axes
+    if isinstance(axes, str) and axes == "link":
+        return C[:, :, None, None]
+    if not isinstance(axes, str):
+        return rotate_stiffness(C, np.asarray(axes, float))[:, :, None, None]
+    x = b.mapping.F(b.X)  # (3, elements, points), mm
+    r = np.hypot(x[1], x[2])
+    if np.any(r < 1e-9 * (np.abs(x).max() + 1.0)):
+        raise InputError("cylindrical material axes need the region off the link's x axis (r > 0); "
+                         "use axes = \"link\" for a solid rod", field="material.axes")
+    e1 = np.zeros(x.shape)
+    e1[0] = 1.0
+    e3 = np.stack([np.zeros_like(r), x[1] / r, x[2] / r])  # radial
+    e2 = np.cross(e3, e1, axis=0)  # hoop: e1 × e2 = e3
+    R = np.stack([e1, e2, e3], axis=1)  # (3 link, 3 material, elements, points)
+    Cq = rotate_stiffness(C, np.moveaxis(R, (0, 1), (-2, -1)))  # (elements, points, 6, 6)
+    return np.moveaxis(Cq, (-2, -1), (0, 1))
+
+
+def _strain_matrices(b: Basis, sl: slice) -> np.ndarray:
+    """Voigt strains of the local basis functions: (elements, points, 6, local DOFs)."""
+    B = np.stack([np.stack([c[sl] for c in voigt_strain(phi[0])]) for phi in b.basis])  # (n, 6, e, q)
+    return B.transpose(2, 3, 1, 0)
+
+
+def assemble_elasticity(b: Basis, C: np.ndarray, *, chunk: int = CHUNK) -> sp.coo_matrix:
+    """``asm(anisotropic_elasticity, b, C=C)`` evaluated for all local DOF pairs at once (chunks of
+    elements, batched ``Bᵀ C B`` per quadrature point): the same matrix, in scikit-fem's numbering."""
+    nel, nq = b.nelems, b.X.shape[1]
+    rows, cols, vals = [], [], []
+    for s in range(0, nel, chunk):
+        sl = slice(s, min(s + chunk, nel))
+        B = _strain_matrices(b, sl)  # (e, q, 6, n)
+        Cs = C[:, :, sl] if C.shape[2] > 1 else C
+        Cq = np.broadcast_to(np.moveaxis(Cs, (0, 1), (-2, -1)), B.shape[:2] + (6, 6))
+        CB = np.matmul(Cq, B) * b.dx[sl][:, :, None, None]
+        Ke = np.einsum("eqIi,eqIj->eij", B, CB, optimize=True)
+        ed = b.element_dofs[:, sl]
+        rows.append(np.broadcast_to(ed[:, None, :], (ed.shape[0],) * 2 + (ed.shape[1],)).transpose(2, 0, 1).ravel())
+        cols.append(np.broadcast_to(ed[None, :, :], (ed.shape[0],) * 2 + (ed.shape[1],)).transpose(2, 0, 1).ravel())
+        vals.append(Ke.ravel())
+    return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(b.N, b.N))
+
+
+def _to_linkfea_upper(K, dof, n_dofs: int) -> sp.csr_matrix:
+    K = sp.coo_matrix(K)
+    r, c = dof[K.row], dof[K.col]
+    keep = r <= c
+    return sp.csr_matrix((K.data[keep], (r[keep], c[keep])), shape=(n_dofs, n_dofs))
+
+
+def region_matrix(nodes, elements, law: RegionLaw, *, mesh_and_order=None, subset=None) -> sp.csr_matrix:
+    """Upper triangle (CSR, linkfea numbering) of the stiffness of the elements ``subset`` with ``law``."""
+    b, dof = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order)
+    n = 3 * len(nodes)
+    if law.form is not None:
+        return _to_linkfea_upper(asm(law.form, b, **dict(law.form_kwargs or {})), dof, n)
+    return _to_linkfea_upper(assemble_elasticity(b, stiffness_field(b, law)), dof, n)
+
+
+def assemble_regions(nodes, elements, element_law: np.ndarray, laws: Sequence[RegionLaw]) -> sp.csr_matrix:
+    """Upper triangle (CSR, diagonal included, DOF ``3 p + i``) of the global stiffness, N/mm.
+
+    Parameters
+    ----------
+    nodes : (N, 3), elements : (M, 10) or (M, 4)
+        The mesh (gmsh node order).
+    element_law : (M,) int
+        Index into ``laws`` of each element (−1: not assembled).
+    laws
+        One :class:`RegionLaw` per index: isotropic ones go to the fast kernel, others to scikit-fem.
+    """
+    X = np.asarray(nodes, float)
+    el = np.asarray(elements, np.int64)
+    element_law = np.asarray(element_law)
+    n = 3 * len(X)
+    U = sp.csr_matrix((n, n))
+    mo = None
+    for k, law in enumerate(laws):
+        idx = np.flatnonzero(element_law == k)
+        if not len(idx):
+            continue
+        if law.isotropic:
+            U = U + assemble_upper(X, el[idx], law.material.E, law.material.nu)
+        else:
+            mo = mo or skfem_mesh(X, el)
+            U = U + region_matrix(X, el, law, mesh_and_order=mo, subset=idx)
+    U = U.tocsr()
+    U.sum_duplicates()
+    U.eliminate_zeros()
+    return U
