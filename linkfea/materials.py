@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -327,6 +327,98 @@ def wound_layer(ply: Material, theta: float) -> dict[str, float]:
     return {"E1": 1 / a[0, 0], "E2": 1 / a[1, 1], "E3": 1 / Sav[2, 2],
             "nu12": -a[0, 1] / a[0, 0], "nu13": -Sav[0, 2] / Sav[0, 0], "nu23": -Sav[1, 2] / Sav[1, 1],
             "G12": 1 / a[2, 2], "G13": 1 / Sav[4, 4], "G23": 1 / Sav[3, 3]}
+
+
+#: Material-axes choices of :class:`RegionLaw` besides an explicit pair of directions.
+AXES = ("link", "cylindrical")
+
+
+@dataclass(frozen=True)
+class RegionLaw:
+    """The material of one region of a link and its axes.
+
+    Attributes
+    ----------
+    material
+        The material (:class:`linkfea.materials.Material`).
+    axes
+        ``"link"`` (material axes 1, 2, 3 = link x, y, z), ``"cylindrical"`` (about the link x
+        axis: 1 = axial x, 2 = hoop, 3 = radial, per quadrature point), or a 3×3 rotation
+        (nested tuples) whose columns are the material axes 1, 2, 3 in the link frame
+        (:func:`axes_matrix` makes one from a file's ``axes = [[a1], [a2]]``).
+    form
+        A user's scikit-fem ``BilinearForm`` over the vector basis (N/mm), assembled by
+        ``skfem.asm`` instead of the material (its ``material`` then only names the region's
+        material for reports); ``form_kwargs`` are passed to ``asm``.
+    """
+
+    material: Material
+    axes: Any = "link"
+    form: Any = None
+    form_kwargs: Mapping[str, Any] | None = None
+
+    @property
+    def isotropic(self) -> bool:
+        return self.form is None and self.material.isotropic
+
+    def canonical(self) -> dict[str, Any]:
+        """Result-determining content: the material's constants and, if anisotropic, the axes."""
+        out = dict(self.material.canonical())
+        if not self.material.isotropic:
+            out["axes"] = self.axes if isinstance(self.axes, str) else [[float(x) for x in r] for r in self.axes]
+        if self.form is not None:
+            out["form"] = f"{getattr(self.form, '__module__', '?')}.{getattr(self.form, '__qualname__', repr(self.form))}"
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """:meth:`canonical` plus the material's name (for reports and cache payloads)."""
+        return {**self.canonical(), "name": self.material.name}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "RegionLaw":
+        """The law recorded by :meth:`to_dict` (not re-validated)."""
+        if d.get("model", "isotropic") == "isotropic":
+            mat = Material(d["E"], d["nu"], d.get("name"))
+        else:
+            c = tuple(float(d[k]) for k in ORTHOTROPIC_KEYS)
+            mat = Material(c[0], c[3], d.get("name"), model="orthotropic", constants=c)
+        axes = d.get("axes", "link")
+        return cls(mat, axes if isinstance(axes, str) else tuple(tuple(r) for r in axes))
+
+
+def axes_matrix(axes, *, source: str | None = None, field: str = "material.axes") -> np.ndarray | str:
+    """``"link"``/``"cylindrical"``, or a (3, 3) rotation whose columns are the material axes in the
+    link frame, from ``axes`` (a name, or the directions of axes 1 and 2, or of 1, 2 and 3).
+
+    Raises
+    ------
+    InputError
+        Not a choice, not two or three 3-vectors, zero, or not perpendicular (|cos| > 1e-6).
+    """
+    if isinstance(axes, str):
+        if axes not in AXES:
+            raise InputError(f"{axes!r}: must be one of {', '.join(AXES)} or [[a1], [a2]] (the directions "
+                             "of material axes 1 and 2 in the link frame)", source=source, field=field)
+        return axes
+    try:
+        A = np.array(axes, dtype=float)
+    except (TypeError, ValueError):
+        A = np.zeros(0)
+    if A.ndim != 2 or A.shape[1] != 3 or A.shape[0] not in (2, 3) or not np.all(np.isfinite(A)):
+        raise InputError(f"{axes!r}: must be [[a1], [a2]]: the directions of material axes 1 and 2 in the "
+                         f"link frame (or one of {', '.join(AXES)})", source=source, field=field)
+    n = np.linalg.norm(A, axis=1)
+    if np.any(n == 0):
+        raise InputError(f"{axes!r}: the axis directions must be non-zero", source=source, field=field)
+    A = A / n[:, None]
+    if abs(A[0] @ A[1]) > 1e-6:
+        raise InputError(f"{axes!r}: axes 1 and 2 must be perpendicular (cos = {A[0] @ A[1]:.3g})",
+                         source=source, field=field)
+    a3 = np.cross(A[0], A[1])
+    if A.shape[0] == 3 and np.linalg.norm(A[2] - a3) > 1e-6:
+        raise InputError(f"{axes!r}: axis 3 must be axis 1 × axis 2 (right-handed)", source=source, field=field)
+    return np.column_stack([A[0], A[1], a3])
+
 
 
 # --- the table ------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ from typing import Any, Iterator, Mapping
 import numpy as np
 
 from .errors import GeometryError, InputError, LinkfeaError
+from .shapes import region_names
 from .shapes.selectors import select_surfaces
 from .solve.elasticity import TET10_EDGES, affine_elements, tet_gradients  # noqa: F401  (TET10_EDGES: LinkMesh's order)
 from .spec import ALGORITHMS, MeshOptions, check_mesh_options  # noqa: F401  (MeshOptions: the mesher's input)
@@ -60,7 +61,13 @@ class LinkMesh:
     stats : mapping
         Figures of the mesher: ``nodes``, ``elements``, ``dofs``, ``seconds``, ``size`` (mm),
         ``order``, ``volume`` (mesh volume of region 0, mm³), ``block_elements``,
-        ``estimated_dofs``.
+        ``estimated_dofs``, ``regions`` (elements per material region).
+    material_region : (M,) int or None
+        Index into ``region_names`` of each link element's material region (−1 for block
+        elements); ``None``: every link element is in region 0.
+    region_names : tuple of str
+        The family's material regions (:func:`linkfea.shapes.region_names`), gmsh physical
+        groups of those names.
     """
 
     nodes: np.ndarray
@@ -71,6 +78,14 @@ class LinkMesh:
     reference_faces: np.ndarray
     order: int
     stats: Mapping[str, Any] = field(default_factory=dict)
+    material_region: np.ndarray | None = None
+    region_names: tuple[str, ...] = ("link",)
+
+    def element_regions(self) -> np.ndarray:
+        """(M,) int: :attr:`material_region`, filled in (0 for link elements, −1 for the block)."""
+        if self.material_region is not None:
+            return np.asarray(self.material_region)
+        return np.where(np.asarray(self.region) == 0, 0, -1)
 
     @property
     def block_nodes(self) -> np.ndarray:
@@ -92,7 +107,8 @@ class LinkMesh:
         R = np.asarray(R, float)
         nodes = self.nodes @ R.T + np.asarray(p, float)
         return LinkMesh(nodes, self.elements, self.region, self.clamp_nodes, self.reference_nodes,
-                        self.reference_faces, self.order, dict(self.stats))
+                        self.reference_faces, self.order, dict(self.stats), self.material_region,
+                        self.region_names)
 
 
 def estimate_dofs(volume: float, area: float, size: float, order: int) -> int:
@@ -132,11 +148,12 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         gmsh failed, or the clamp or reference selector matched no surface.
     """
     options = check_mesh_options(options, source=source)
+    names = region_names(family_module, params)
     t0 = time.perf_counter()
     with gmsh_session(getattr(family_module, "NAME", "link")) as gmsh:
         try:
             build = family_module.build(dict(params), block=block)
-            link_vols, block_vols = _fragment(gmsh, build)
+            link_vols, block_vols, vol_region = _fragment(gmsh, build, names)
         except LinkfeaError:  # a family's own InputError / GeometryError passes unchanged
             raise
         except Exception as exc:  # gmsh raises plain Exception
@@ -150,10 +167,13 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         est = estimate_dofs(vol_all, area, float(options.size), options.order)
         _check_limit(est, options, source, "estimated")
         clamp_s, ref_s = _select(gmsh, build, link_vols, source)
-        _groups(gmsh, link_vols, block_vols, clamp_s, ref_s)
+        _groups(gmsh, link_vols, block_vols, clamp_s, ref_s, vol_region, names)
         _mesh(gmsh, options, source)
         out = _extract(gmsh, link_vols, block_vols, clamp_s, ref_s, options.order)
+        counts = [len(gmsh.model.mesh.getElementsByType(4, t)[0]) for t in link_vols]
     nodes, elements, region, clamp, ref, faces = out
+    mat_region = np.full(len(elements), -1, np.int16)
+    mat_region[: sum(counts)] = np.repeat([vol_region[t] for t in link_vols], counts)
     mesh_volume = float(element_volumes(nodes, elements[region == 0]).sum())
     stats = {
         "nodes": int(len(nodes)),
@@ -166,11 +186,12 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         "order": int(options.order),
         "volume": mesh_volume,
         "geometry_volume": float(volume),
+        "regions": {n: int(np.count_nonzero(mat_region == k)) for k, n in enumerate(names)},
     }
     _check_limit(stats["dofs"], options, source, "meshed")
     logger.info("meshed %d nodes, %d elements, %d DOFs in %.2f s", stats["nodes"], stats["elements"],
                 stats["dofs"], stats["seconds"])
-    return LinkMesh(nodes, elements, region, clamp, ref, faces, options.order, stats)
+    return LinkMesh(nodes, elements, region, clamp, ref, faces, options.order, stats, mat_region, names)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -185,21 +206,35 @@ def _check_limit(dofs: int, options: MeshOptions, source, what: str) -> None:
             source=source, field="mesh.size")
 
 
-def _fragment(gmsh, build) -> tuple[list[int], list[int]]:
+def _fragment(gmsh, build, names) -> tuple[list[int], list[int], dict[int, int]]:
+    """Fragment link and block volumes; the link and block volumes after it, and the material
+    region index (into ``names``) of each link volume."""
     occ = gmsh.model.occ
     link = [(3, t) for t in build.link]
     blk = [(3, t) for t in build.block]
+    of_input = {}
+    for name, tags in dict(build.regions).items():
+        if name not in names:
+            raise GeometryError(f"the family built region {name!r}, not one of {', '.join(names)}")
+        for t in tags:
+            of_input[t] = names.index(name)
     if blk or len(link) > 1:
         _, mapping = occ.fragment(link, blk)
         occ.synchronize()
         link_vols = sorted({t for m in mapping[: len(link)] for d, t in m if d == 3})
         block_vols = sorted({t for m in mapping[len(link):] for d, t in m if d == 3} - set(link_vols))
+        vol_region = {}
+        for (_, t_in), m in zip(link, mapping[: len(link)]):
+            for d, t in m:
+                if d == 3:
+                    vol_region.setdefault(t, of_input.get(t_in, 0))
     else:
         occ.synchronize()
         link_vols, block_vols = [t for _, t in link], []
+        vol_region = {t: of_input.get(t, 0) for t in link_vols}
     if not link_vols:
         raise GeometryError("the family built no link volume")
-    return link_vols, block_vols
+    return link_vols, block_vols, vol_region
 
 
 def _select(gmsh, build, link_vols, source) -> tuple[list[int], list[int]]:
@@ -220,9 +255,13 @@ def _select(gmsh, build, link_vols, source) -> tuple[list[int], list[int]]:
     return clamp, ref
 
 
-def _groups(gmsh, link_vols, block_vols, clamp, ref) -> None:
+def _groups(gmsh, link_vols, block_vols, clamp, ref, vol_region, names) -> None:
     m = gmsh.model
     m.setPhysicalName(3, m.addPhysicalGroup(3, link_vols), "link")
+    for k, name in enumerate(names):  # the material regions (a single "link" region is the group above)
+        vols = [t for t in link_vols if vol_region[t] == k]
+        if vols and name != "link":
+            m.setPhysicalName(3, m.addPhysicalGroup(3, vols), name)
     if block_vols:
         m.setPhysicalName(3, m.addPhysicalGroup(3, block_vols), "block")
     m.setPhysicalName(2, m.addPhysicalGroup(2, clamp), "clamp")

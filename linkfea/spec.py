@@ -9,7 +9,11 @@ File format (one table per section; every key outside these is refused)::
     height = 10.0
 
     [material]             # required: a name from data/materials.toml ...
-    name = "steel"         # ... or E = 210000.0 and nu = 0.3 (MPa)
+    name = "steel"         # ... or E = 210000.0 and nu = 0.3 (MPa), or model = "orthotropic" and
+                           # its constants (linkfea.materials); axes = "link" (default),
+                           # "cylindrical" or [[a1], [a2]] (material axes 1, 2 in the link frame)
+    [material.fittings]    # optional, per material region of the family (linkfea.shapes.region_names):
+    name = "aluminium_7075"  # the same keys; regions without a table take [material]
 
     [mesh]                 # required
     size = 3.0             # target element size, mm, > 0
@@ -22,7 +26,7 @@ File format (one table per section; every key outside these is refused)::
     block_thickness = 10.0 # mm (block model only; default from the family)
 
 :meth:`LinkSpec.canonical` is the part of a spec that changes the computed
-compliance (family, parameters, E and nu, mesh size/order/algorithm, the reference
+compliance (family, parameters, E and nu or every region's material and axes, mesh size/order/algorithm, the reference
 model and, for ``block``, its ratio and thickness); it is what the cache hashes.
 Command-line overrides go through :func:`with_overrides`, validated like the file.
 """
@@ -39,10 +43,11 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 from .errors import InputError, check_number
-from .materials import Material, check_material, load_materials, material_by_name
+from .materials import (MODELS, Material, RegionLaw, axes_matrix, check_material, load_materials,
+                        material_by_name, material_from_table)
 from .reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, FALLBACK_BLOCK_THICKNESS,
                         check_block_thickness, check_model, check_stiffness_ratio, default_block_thickness)
-from .shapes import check_params, families, family as get_family
+from .shapes import check_params, families, family as get_family, region_names
 from .tomlio import read_toml
 
 logger = logging.getLogger(__name__)
@@ -66,7 +71,8 @@ SOLVERS = ("auto",) + tuple(name for name, _, _ in DIRECT_BACKENDS) + ("pmg",)
 SOLVER_DISTRIBUTIONS = {name: dist for name, _, dist in DIRECT_BACKENDS} | {"pmg": "numba"}
 
 _SECTIONS = ("link", "material", "mesh", "reference")
-_MATERIAL_KEYS = ("name", "E", "nu")
+_MATERIAL_KEYS = ("name", "E", "nu", "model", "E1", "E2", "E3", "nu12", "nu13", "nu23", "G12", "G13", "G23",
+                  "ply", "winding_angle", "density", "axes")
 _MESH_KEYS = ("size", "order", "max_dofs", "algorithm")
 _REFERENCE_KEYS = ("model", "stiffness_ratio", "block_thickness")
 
@@ -116,13 +122,16 @@ class LinkSpec:
     params
         The family's parameters with defaults filled in (read-only mapping), mm.
     material
-        E (MPa) and nu.
+        The link's material (with ``regions``: that of its first region), E (MPa) and nu.
     mesh
         Mesh options.
     reference
         Reference-body model and its settings.
     source
         The file it came from (``None`` if built in code); not part of equality or the key.
+    regions
+        Empty for one isotropic material everywhere; else every material region of the family
+        (:func:`linkfea.shapes.region_names`) -> its :class:`linkfea.materials.RegionLaw`.
     """
 
     family: str
@@ -131,9 +140,17 @@ class LinkSpec:
     mesh: MeshOptions
     reference: ReferenceSpec = ReferenceSpec()
     source: str | None = field(default=None, compare=False)
+    regions: Mapping[str, RegionLaw] = field(default_factory=dict)
 
     def __post_init__(self):
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        object.__setattr__(self, "regions", MappingProxyType(dict(self.regions)))
+
+    def region_laws(self) -> dict[str, RegionLaw]:
+        """Every material region -> its law (one ``RegionLaw(material)`` per region without ``regions``)."""
+        if self.regions:
+            return dict(self.regions)
+        return {n: RegionLaw(self.material) for n in region_names(get_family(self.family), self.params)}
 
     def __hash__(self) -> int:
         return hash(self.canonical_json())
@@ -152,7 +169,8 @@ class LinkSpec:
         return {
             "family": self.family,
             "params": _canonical_params(self.family, self.params),
-            "material": {"E": float(self.material.E), "nu": float(self.material.nu)},
+            "material": ({"E": float(self.material.E), "nu": float(self.material.nu)} if not self.regions
+                         else {"regions": {k: v.canonical() for k, v in sorted(self.regions.items())}}),
             "mesh": {"size": float(self.mesh.size), "order": int(self.mesh.order),
                      "algorithm": self.mesh.algorithm},
             "reference": ref,
@@ -166,7 +184,10 @@ class LinkSpec:
         """Everything, for reports: :meth:`canonical` plus material name, DOF limit and source."""
         d = self.canonical()
         d["params"] = {k: self.params[k] for k in sorted(self.params)}  # as given (paths absolute)
-        d["material"]["name"] = self.material.name
+        if self.regions:
+            d["material"] = {"regions": {k: v.to_dict() for k, v in sorted(self.regions.items())}}
+        else:
+            d["material"]["name"] = self.material.name
         d["mesh"]["max_dofs"] = self.mesh.max_dofs
         d["reference"] = dataclasses.asdict(self.reference)
         d["source"] = self.source
@@ -180,8 +201,9 @@ class LinkSpec:
         mesh_keys = {f.name for f in dataclasses.fields(MeshOptions)} - {"force"}
         ref_keys = {f.name for f in dataclasses.fields(ReferenceSpec)}
         m = d["material"]
-        return cls(family=d["family"], params=d.get("params", {}),
-                   material=Material(m["E"], m["nu"], m.get("name")),
+        regions = {k: RegionLaw.from_dict(v) for k, v in m.get("regions", {}).items()}
+        material = next(iter(regions.values())).material if regions else Material(m["E"], m["nu"], m.get("name"))
+        return cls(family=d["family"], params=d.get("params", {}), material=material, regions=regions,
                    mesh=MeshOptions(**{k: v for k, v in d["mesh"].items() if k in mesh_keys}),
                    reference=ReferenceSpec(**{k: v for k, v in d.get("reference", {}).items() if k in ref_keys}),
                    source=d.get("source"))
@@ -248,11 +270,11 @@ def spec_from_dict(data: Mapping[str, Any], *, source: str | None = None) -> Lin
     fam = get_family(fam_name, source=source)
     params = check_params(fam, link, source=source)
 
-    material = _material(data["material"], source)
+    material, regions = _materials(data["material"], region_names(fam, params), source)
     mesh = _mesh(data["mesh"], source)
     reference = _reference(data.get("reference", {}), fam, params, source)
     return LinkSpec(family=fam_name, params=params, material=material, mesh=mesh,
-                    reference=reference, source=source)
+                    reference=reference, source=source, regions=regions)
 
 
 def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | None = None,
@@ -291,17 +313,52 @@ def _check_keys(table: Mapping, allowed, prefix: str, source, *, what: str = "ke
                          source=source, field=where)
 
 
-def _material(sec: Mapping, source) -> Material:
-    _check_keys(sec, _MATERIAL_KEYS, "material", source)
+def _materials(sec: Mapping, names: tuple[str, ...], source) -> tuple[Material, dict[str, RegionLaw]]:
+    """The ``[material]`` section: the default material and, unless it is one isotropic material
+    everywhere, every region's :class:`RegionLaw`."""
+    tables = {k: v for k, v in sec.items() if isinstance(v, Mapping)}
+    top = {k: v for k, v in sec.items() if k not in tables}
+    for k in tables:
+        if k not in names:
+            raise InputError(f"unknown region {k!r}; valid regions of this link: {', '.join(names)}",
+                             source=source, field=f"material.{k}")
+    default = _law(top, source, "material") if top or not tables else None
+    laws = {}
+    for n in names:
+        if n in tables:
+            laws[n] = _law(tables[n], source, f"material.{n}")
+        elif default is not None:
+            laws[n] = default
+        else:
+            raise InputError(f"missing; region {n!r} has no material: give [material.{n}] or a [material] "
+                             "default", source=source, field=f"material.{n}")
+    first = laws[names[0]]
+    if not tables and first.isotropic:
+        return first.material, {}
+    return first.material, laws
+
+
+def _law(sec: Mapping, source, prefix: str) -> RegionLaw:
+    _check_keys(sec, _MATERIAL_KEYS, prefix, source)
+    axes = axes_matrix(sec.get("axes", "link"), source=source, field=f"{prefix}.axes")
+    mat = _material({k: v for k, v in sec.items() if k != "axes"}, source, prefix)
+    return RegionLaw(mat, axes if isinstance(axes, str) else tuple(tuple(float(x) for x in r) for r in axes))
+
+
+def _material(sec: Mapping, source, prefix: str = "material") -> Material:
     if "name" in sec:
-        if "E" in sec or "nu" in sec:
-            raise InputError("give either name or E and nu, not both", source=source, field="material")
-        return material_by_name(sec["name"], source=source)
-    if "E" not in sec or "nu" not in sec:
+        if set(sec) - {"name", "density"}:
+            other = sorted(set(sec) - {"name", "density"})[0]
+            raise InputError(f"give either name or the constants ({other}), not both", source=source,
+                             field=f"{prefix}.{other}")
+        m = material_by_name(sec["name"], source=source, field=f"{prefix}.name")
+        return m
+    if sec.get("model", "isotropic") == "isotropic" and ("E" not in sec or "nu" not in sec):
         missing = "E" if "E" not in sec else "nu"
         raise InputError(f"missing; give name (one of {', '.join(sorted(load_materials()))}) "
-                         "or both E (MPa) and nu", source=source, field=f"material.{missing}")
-    return check_material(sec["E"], sec["nu"], source=source)
+                         f"or both E (MPa) and nu, or model = one of {', '.join(MODELS)} and its constants",
+                         source=source, field=f"{prefix}.{missing}")
+    return material_from_table(sec, source=source, prefix=prefix)
 
 
 def _mesh(sec: Mapping, source) -> MeshOptions:

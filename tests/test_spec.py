@@ -72,7 +72,7 @@ BAD_INPUTS = [
     ("nu-minus-one", _edit(TUBE, "nu = 0.33", "nu = -1.0"), "material.nu", ["-1.0", "(-1, 0.5)"]),
     ("nu-missing", _edit(TUBE, "nu = 0.33\n", ""), "material.nu", ["missing", "steel"]),
     ("unknown-material", _edit(BOX, 'name = "steel"', 'name = "unobtainium"'), "material.name",
-     ["'unobtainium'", "aluminium, steel, titanium"]),
+     ["'unobtainium'", "aluminium, aluminium_7075, cfrp_ud, cfrp_wound_tube, steel, titanium"]),
     ("name-and-E", _edit(BOX, 'name = "steel"', 'name = "steel"\nE = 1.0'), "material", ["either"]),
     ("mesh-size-zero", _edit(BOX, "size = 3.0", "size = 0.0"), "mesh.size", ["0.0", "> 0"]),
     ("mesh-size-negative", _edit(BOX, "size = 3.0", "size = -1.5"), "mesh.size", ["-1.5", "> 0"]),
@@ -116,7 +116,8 @@ def test_bad_input_one_line_names_file_field_value(tmp_path, case_id, text, fiel
 
 def test_box_file_parsed(tmp_path):
     s = load_link(_write(tmp_path, BOX))
-    assert s.family == "box" and dict(s.params) == {"length": 300.0, "width": 20.0, "height": 10.0}
+    assert s.family == "box" and dict(s.params) == {"length": 300.0, "width": 20.0, "height": 10.0,
+                                                    "insert_length": 0.0}
     assert (s.material.E, s.material.nu, s.material.name) == (210000.0, 0.3, "steel")
     assert (s.mesh.size, s.mesh.order) == (3.0, 2)
     assert s.reference.model == "block" and s.reference.stiffness_ratio == DEFAULT_STIFFNESS_RATIO

@@ -19,7 +19,9 @@ family module provides
     touching the link on the reference surfaces.  It does not fragment,
     synchronise-and-mesh or add physical groups: :mod:`linkfea.mesh` does.
 
-Optional hooks of a family module: ``default_block_thickness(params) -> float``
+Optional hooks of a family module: ``regions(params) -> tuple[str, ...]`` (the names of the
+material regions the family builds, see :func:`region_names`; ``build`` then fills
+:attr:`ShapeBuild.regions`), ``default_block_thickness(params) -> float``
 (mm, read by :mod:`linkfea.spec`) and ``normalise(params, *, source) -> dict``
 (called by :func:`check_params` after the per-field checks, e.g. to record a
 file's checksum in the parameters so that it enters the cache key).
@@ -119,6 +121,9 @@ class ShapeBuild:
     volume
         Volume of the link alone (without block), mm³: the closed form where the
         family has one, else the CAD volume (``gmsh.model.occ.getMass``), or ``None``.
+    regions
+        Material regions: name -> OCC volume tags (a partition of ``link``; see
+        :func:`region_names`).  Empty: every link volume is in the family's first region.
     extra
         Family-specific facts; bundled families set ``volume_source``
         (``"analytic"`` or ``"cad"``) and ``reference_point`` (the origin, mm).
@@ -131,6 +136,18 @@ class ShapeBuild:
     block: tuple[int, ...] = ()
     volume: float | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
+    regions: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
+
+
+#: The material region of a family without regions.
+DEFAULT_REGION = "link"
+
+
+def region_names(fam: ModuleType, params: Mapping[str, Any]) -> tuple[str, ...]:
+    """The material regions a family builds with ``params`` (its optional ``regions(params)`` hook,
+    else ``("link",)``); ``[material.REGION]`` tables of a link file name them."""
+    hook = getattr(fam, "regions", None)
+    return tuple(hook(params)) if hook is not None else (DEFAULT_REGION,)
 
 
 def family(name: str, *, source: str | None = None) -> ModuleType:

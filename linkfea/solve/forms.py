@@ -22,8 +22,7 @@ Units: mm, MPa; the matrix is N/mm.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,7 +31,7 @@ from skfem.io.meshio import from_meshio
 from skfem.helpers import sym_grad
 
 from ..errors import InputError, SolverError
-from ..materials import Material, rotate_stiffness
+from ..materials import AXES, RegionLaw, axes_matrix, rotate_stiffness  # noqa: F401  (re-exported)
 from .elasticity import affine_elements, assemble_upper
 
 #: Quadrature degree of the scikit-fem basis: 2 is exact for P2 (and P1) stiffness on straight-sided
@@ -41,72 +40,6 @@ INTORDER_AFFINE = 2
 INTORDER_CURVED = 5
 #: Elements per chunk of :func:`assemble_elasticity` (bounds its temporary arrays to ~100 MB).
 CHUNK = 2048
-#: Material-axes choices of :class:`RegionLaw` besides an explicit pair of directions.
-AXES = ("link", "cylindrical")
-
-
-@dataclass(frozen=True)
-class RegionLaw:
-    """The material of one region of a link and its axes.
-
-    Attributes
-    ----------
-    material
-        The material (:class:`linkfea.materials.Material`).
-    axes
-        ``"link"`` (material axes 1, 2, 3 = link x, y, z), ``"cylindrical"`` (about the link x
-        axis: 1 = axial x, 2 = hoop, 3 = radial, per quadrature point), or a 3×3 tuple whose
-        rows are the directions of material axes 1, 2, 3 in the link frame (orthonormal).
-    form
-        A user's scikit-fem ``BilinearForm`` over the vector basis (N/mm), assembled by
-        ``skfem.asm`` instead of the material (its ``material`` then only names the region's
-        material for reports); ``form_kwargs`` are passed to ``asm``.
-    """
-
-    material: Material
-    axes: Any = "link"
-    form: Any = None
-    form_kwargs: Mapping[str, Any] | None = None
-
-    @property
-    def isotropic(self) -> bool:
-        return self.form is None and self.material.isotropic
-
-
-def axes_matrix(axes, *, source: str | None = None, field: str = "material.axes") -> np.ndarray | str:
-    """``"link"``/``"cylindrical"``, or a (3, 3) rotation whose columns are the material axes in the
-    link frame, from ``axes`` (a name, or the directions of axes 1 and 2, or of 1, 2 and 3).
-
-    Raises
-    ------
-    InputError
-        Not a choice, not two or three 3-vectors, zero, or not perpendicular (|cos| > 1e-6).
-    """
-    if isinstance(axes, str):
-        if axes not in AXES:
-            raise InputError(f"{axes!r}: must be one of {', '.join(AXES)} or [[a1], [a2]] (the directions "
-                             "of material axes 1 and 2 in the link frame)", source=source, field=field)
-        return axes
-    try:
-        A = np.array(axes, dtype=float)
-    except (TypeError, ValueError):
-        A = np.zeros(0)
-    if A.ndim != 2 or A.shape[1] != 3 or A.shape[0] not in (2, 3) or not np.all(np.isfinite(A)):
-        raise InputError(f"{axes!r}: must be [[a1], [a2]]: the directions of material axes 1 and 2 in the "
-                         f"link frame (or one of {', '.join(AXES)})", source=source, field=field)
-    n = np.linalg.norm(A, axis=1)
-    if np.any(n == 0):
-        raise InputError(f"{axes!r}: the axis directions must be non-zero", source=source, field=field)
-    A = A / n[:, None]
-    if abs(A[0] @ A[1]) > 1e-6:
-        raise InputError(f"{axes!r}: axes 1 and 2 must be perpendicular (cos = {A[0] @ A[1]:.3g})",
-                         source=source, field=field)
-    a3 = np.cross(A[0], A[1])
-    if A.shape[0] == 3 and np.linalg.norm(A[2] - a3) > 1e-6:
-        raise InputError(f"{axes!r}: axis 3 must be axis 1 × axis 2 (right-handed)", source=source, field=field)
-    return np.column_stack([A[0], A[1], a3])
-
-
 # --- mesh and basis ---------------------------------------------------------------------------
 
 def skfem_mesh(nodes, elements):
