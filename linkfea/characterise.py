@@ -263,7 +263,8 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
                          solver=solver)
     # linkfea.solve reports ``progress(stage)``; our contract is ``progress(stage, fraction)``.
     cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, sopts,
-                             progress=lambda stage, fraction=None: note(stage, fraction))
+                             progress=lambda stage, fraction=None: note(stage, fraction),
+                             laws=spec.region_laws() if spec.regions else None)
     note("fit", None)
     t = time.perf_counter()
     comp = compliance_from_cases(mesh, cases)

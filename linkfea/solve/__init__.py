@@ -29,6 +29,10 @@ conjugate gradients preconditioned by a P1 coarse level and Chebyshev smoothing)
 factorisation: 1 M DOF in a fraction of PARDISO's time and memory.  ``SolveOptions(solver="auto")``
 takes ``"pmg"`` from :data:`PMG_AUTO_DOFS` free DOFs on (when numba imports), else the first
 available direct backend; ``LoadCases.solver`` says which ran.
+
+General materials (``laws``: anisotropic, several per link, or a user's scikit-fem form) are
+assembled by :func:`linkfea.solve.forms.assemble_regions` (isotropic regions still by the fast
+kernel) and solved by the direct backends (``pmg`` assembles its own isotropic levels: not yet).
 """
 
 from __future__ import annotations
@@ -125,15 +129,16 @@ class LoadCases:
 
 # --- the stage -------------------------------------------------------------------------------
 
-def _check(mesh, E, nu, options: SolveOptions) -> None:
+def _check(mesh, E, nu, options: SolveOptions, general: bool = False) -> None:
     check_model(options.reference)
-    check_material(E, nu)
+    if not general:
+        check_material(E, nu)
     check_stiffness_ratio(options.stiffness_ratio)
     check_mesh(mesh, options.reference)
 
 
 def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOptions(), *,
-                     progress: Callable[[str], None] | None = None) -> LoadCases:
+                     progress: Callable[[str], None] | None = None, laws=None) -> LoadCases:
     """Displacements of the clamped link under the six unit loads on its reference body.
 
     Parameters
@@ -146,6 +151,12 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     progress
         Called with the name of each stage as it starts (``"assemble"``, ``"constrain"``,
         ``"factorise"``, ``"solve"``).
+    laws
+        Optional material of each region: a mapping ``mesh.region_names`` → :class:`linkfea.materials.RegionLaw`
+        (or a sequence in that order).  Unless it is one isotropic material (then the same as ``E``,
+        ``nu``), the matrix comes from :func:`linkfea.solve.forms.assemble_regions` and ``E``, ``nu``
+        are ignored; a ``block`` reference body is isotropic with ``stiffness_ratio`` × the largest
+        Young's modulus of the laws.
 
     Returns
     -------
@@ -158,8 +169,12 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     SolverError
         The factorisation failed (e.g. the matrix is not positive definite).
     """
-    _check(mesh, E, nu, options)
-    solver = _choose_solver(mesh, options)
+    laws = _region_laws(mesh, laws)
+    if laws is not None and len({(lw.material.E, lw.material.nu) for lw in laws}) == 1 and all(
+            lw.isotropic for lw in laws):
+        E, nu, laws = laws[0].material.E, laws[0].material.nu, None  # one isotropic material: the fast path
+    _check(mesh, E, nu, options, laws is not None)
+    solver = _choose_solver(mesh, options, general=laws is not None)
     say = progress or (lambda stage: None)
     timings: dict[str, float] = {}
     X = np.asarray(mesh.nodes, float)
@@ -177,8 +192,11 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
 
     say("assemble")
     t = time.perf_counter()
-    els, Ee = element_moduli(mesh, E, ref, options.stiffness_ratio)
-    U = assemble_upper(X, els, Ee, nu)
+    if laws is None:
+        els, Ee = element_moduli(mesh, E, ref, options.stiffness_ratio)
+        U = assemble_upper(X, els, Ee, nu)
+    else:
+        U = _assemble_general(mesh, laws, ref, options.stiffness_ratio)
     timings["assemble"] = time.perf_counter() - t
 
     say("constrain")
@@ -247,11 +265,52 @@ def _free_dofs(mesh) -> int:
     return 3 * (len(mesh.nodes) - len(np.unique(mesh.clamp_nodes)))
 
 
-def _choose_solver(mesh, options: SolveOptions) -> str:
+def _region_laws(mesh, laws):
+    """``laws`` as a list in ``mesh.region_names`` order (``None`` stays ``None``)."""
+    if laws is None:
+        return None
+    names = tuple(getattr(mesh, "region_names", ("link",)))
+    if isinstance(laws, dict) or hasattr(laws, "keys"):
+        unknown = sorted(set(laws) - set(names))
+        if unknown:
+            raise InputError(f"unknown region {unknown[0]!r}; valid regions of this mesh: {', '.join(names)}",
+                             field=f"material.{unknown[0]}")
+        missing = [n for n in names if n not in laws]
+        if missing:
+            raise InputError(f"missing; region {missing[0]!r} has no material", field=f"material.{missing[0]}")
+        return [laws[n] for n in names]
+    laws = list(laws)
+    if len(laws) != len(names):
+        raise InputError(f"{len(laws)} laws for the {len(names)} regions {', '.join(names)}", field="material")
+    return laws
+
+
+def _assemble_general(mesh, laws, ref: str, ratio: float):
+    """Upper triangle of K for per-region laws (:mod:`linkfea.solve.forms`) and the block, if any."""
+    from ..materials import Material, RegionLaw
+    from . import forms  # lazy: imports scikit-fem and meshio
+
+    which = np.array(mesh.element_regions(), dtype=np.int64)
+    laws = list(laws)
+    if ref == "block" and np.any(np.asarray(mesh.region) == 1):
+        e_max = max(max(lw.material.engineering()[k] for k in ("E1", "E2", "E3")) for lw in laws)
+        nu_b = next((lw.material.nu for lw in laws if lw.isotropic), 0.3)
+        which[np.asarray(mesh.region) == 1] = len(laws)
+        laws.append(RegionLaw(Material(e_max * ratio, nu_b, "block")))
+    return forms.assemble_regions(mesh.nodes, mesh.elements, which, laws)
+
+
+def _choose_solver(mesh, options: SolveOptions, general: bool = False) -> str:
     """The backend that runs: ``options.solver``, with ``"auto"`` resolved (module docstring)."""
     from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
     check_solver(options.solver, field="solve.solver")
+    if general:
+        if options.solver == "pmg":
+            raise InputError("'pmg' solves links of one isotropic material; use a direct solver "
+                             f"({', '.join(DIRECT_SOLVERS[1:])}) with anisotropic or several materials",
+                             field="solve.solver")
+        return pick_solver(options.solver)
     if options.solver != "pmg":
         solver = pick_solver(options.solver)
         if options.solver != "auto" or not multigrid.AVAILABLE or options.reference == "rigid":
