@@ -20,6 +20,13 @@ def print_summary(console, res) -> None:
     params = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in spec.params.items())
     mat = spec.material
     mat_s = f"{mat.name} (E = {mat.E:g} MPa, nu = {mat.nu:g})" if mat.name else f"E = {mat.E:g} MPa, nu = {mat.nu:g}"
+    if spec.regions:
+        def one(law):
+            m = law.material
+            what = (f"E = {m.E:g} MPa, nu = {m.nu:g}" if m.isotropic else
+                    f"orthotropic E1 = {m.E:g} MPa, G12 = {m.engineering()['G12']:g} MPa, axes {law.axes if isinstance(law.axes, str) else 'given'}")
+            return f"{m.name + ' ' if m.name else ''}({what})"
+        mat_s = "; ".join(f"[{k}] {one(v)}" for k, v in spec.regions.items())
     ref = spec.reference.model
     if ref == "block":
         ref += f" (stiffness ratio {spec.reference.stiffness_ratio:g}, thickness {spec.reference.block_thickness:g} mm)"

@@ -106,7 +106,7 @@ def voigt_strain(u) -> list:
 def anisotropic_elasticity(u, v, w):
     """``ε(v) : C : ε(u)`` with ``w.C`` the (6, 6, elements, points) elasticity matrix in the global
     frame (Voigt, engineering shear strains), MPa."""
-    C = w.C.value
+    C = np.asarray(w.C)
     eu, ev = voigt_strain(u), voigt_strain(v)
     out = 0.0
     for I in range(6):
@@ -141,33 +141,47 @@ def stiffness_field(b: Basis, law: RegionLaw) -> np.ndarray:
 
 
 def _strain_matrices(b: Basis, sl: slice) -> np.ndarray:
-    """Voigt strains of the local basis functions: (elements, points, 6, local DOFs)."""
-    B = np.stack([np.stack([c[sl] for c in voigt_strain(phi[0])]) for phi in b.basis])  # (n, 6, e, q)
+    """Voigt strains of the local basis functions on the elements ``sl``: (elements, points, 6, local DOFs)."""
+    n = len(b.basis)
+    B = np.empty((n, 6) + b.dx[sl].shape)
+    for k, phi in enumerate(b.basis):
+        g = phi[0].grad[:, :, sl]  # (3, 3, e, q): ∂u_i/∂x_j
+        B[k, 0], B[k, 1], B[k, 2] = g[0, 0], g[1, 1], g[2, 2]
+        B[k, 3] = g[1, 2] + g[2, 1]
+        B[k, 4] = g[0, 2] + g[2, 0]
+        B[k, 5] = g[0, 1] + g[1, 0]
     return B.transpose(2, 3, 1, 0)
 
 
-def assemble_elasticity(b: Basis, C: np.ndarray, *, chunk: int = CHUNK) -> sp.coo_matrix:
+def assemble_elasticity(b: Basis, C: np.ndarray, *, chunk: int = CHUNK) -> sp.csr_matrix:
     """``asm(anisotropic_elasticity, b, C=C)`` evaluated for all local DOF pairs at once (chunks of
-    elements, batched ``Bᵀ C B`` per quadrature point): the same matrix, in scikit-fem's numbering."""
+    elements; per quadrature point ``Bᵀ C B`` by batched matrix products): the same matrix, in
+    scikit-fem's numbering (tests check it against ``asm``)."""
     nel, nq = b.nelems, b.X.shape[1]
+    n = len(b.basis)
     rows, cols, vals = [], [], []
     for s in range(0, nel, chunk):
         sl = slice(s, min(s + chunk, nel))
         B = _strain_matrices(b, sl)  # (e, q, 6, n)
+        e = B.shape[0]
         Cs = C[:, :, sl] if C.shape[2] > 1 else C
-        Cq = np.broadcast_to(np.moveaxis(Cs, (0, 1), (-2, -1)), B.shape[:2] + (6, 6))
+        Cq = np.broadcast_to(np.moveaxis(Cs, (0, 1), (-2, -1)), (e, nq, 6, 6))
         CB = np.matmul(Cq, B) * b.dx[sl][:, :, None, None]
-        Ke = np.einsum("eqIi,eqIj->eij", B, CB, optimize=True)
-        ed = b.element_dofs[:, sl]
-        rows.append(np.broadcast_to(ed[:, None, :], (ed.shape[0],) * 2 + (ed.shape[1],)).transpose(2, 0, 1).ravel())
-        cols.append(np.broadcast_to(ed[None, :, :], (ed.shape[0],) * 2 + (ed.shape[1],)).transpose(2, 0, 1).ravel())
+        Ke = np.matmul(B.reshape(e, nq * 6, n).transpose(0, 2, 1), CB.reshape(e, nq * 6, n))
+        ed = b.element_dofs[:, sl].T  # (e, n)
+        rows.append(np.repeat(ed, n, axis=1).ravel())
+        cols.append(np.tile(ed, (1, n)).ravel())
         vals.append(Ke.ravel())
-    return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(b.N, b.N))
+    K = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(b.N, b.N))
+    return K.tocsr()
 
 
 def _to_linkfea_upper(K, dof, n_dofs: int) -> sp.csr_matrix:
-    K = sp.coo_matrix(K)
-    r, c = dof[K.row], dof[K.col]
+    """Upper triangle of ``K`` (scikit-fem numbering, CSR) in linkfea's numbering (``n_dofs`` rows)."""
+    K = sp.csr_matrix(K)
+    K.sum_duplicates()
+    r = np.repeat(dof, np.diff(K.indptr))
+    c = dof[K.indices]
     keep = r <= c
     return sp.csr_matrix((K.data[keep], (r[keep], c[keep])), shape=(n_dofs, n_dofs))
 
