@@ -307,8 +307,9 @@ def test_two_material_bar_vs_series_of_two_cantilevers():
     # G_steel/G_alu = 3 between the segments; the bonded joint forces one warping on both faces and
     # restrains it (measured 2.3 % stiffer at 4 mm), on top of the tip block's 1.4 % (test_fea_validation.py)
     assert C[3, 3] == pytest.approx(ref[3, 3], rel=0.04)
-    # and not the one-material answer: the series differs from all-aluminium by far more than the tolerance
-    assert abs(C[1, 1] / seg(ALU, L)[1, 1] - 1) > 0.2
+    # and not a one-material answer: all-aluminium is 8.3 % softer in dy/Fy (the tip half carries 1/8 of
+    # ∫x²/EI: 1/8 × (1 − E_alu/E_steel)), all-steel far stiffer; both well outside the 1 %
+    assert C[1, 1] / seg(ALU, L)[1, 1] < 0.95 and C[1, 1] / seg(STEEL, L)[1, 1] > 2.0
 
 
 def test_tube_with_end_fittings_has_named_regions():
