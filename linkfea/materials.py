@@ -421,6 +421,36 @@ def axes_matrix(axes, *, source: str | None = None, field: str = "material.axes"
 
 
 
+def beam_moduli(laws: Mapping[str, "RegionLaw"]) -> tuple[float, float, float, str | None]:
+    """``(E, G, nu, note)`` the beam models use for a link of these region laws (MPa, MPa, -).
+
+    Along the link x axis: ``E = 1/S'11`` and ``G = 1/S'66`` (x–y shear) of the compliance in the
+    link frame; with axes ``link`` or ``cylindrical`` (axis 1 = x) that is E1 and G12 — exact for
+    the axial and bending terms, and for a thin tube with cylindrical axes the wall's in-plane G12
+    governs both torsion and transverse shear.  ``nu`` (for the sections' shear coefficients) is
+    the material's for an isotropic one, 0 for an anisotropic one (the isotropic shear-coefficient
+    formulas do not hold for it; Cowper's k at ν = 0).  Limits (``note``): the x–z shear modulus
+    (G13 with axes ``link``) is taken equal to G12; with several regions the beam models use the
+    first region's material (the family's main member) and ignore inserts and fittings.
+    """
+    items = list(laws.items())
+    name, law = items[0]
+    m = law.material
+    notes = []
+    if len(items) > 1 and len({lw.canonical().__repr__() for _, lw in items}) > 1:
+        notes.append(f"beam models use region {name!r}'s material; regions {', '.join(k for k, _ in items[1:])} "
+                     "are not represented")
+    if m.isotropic:
+        return m.E, m.E / (2 * (1 + m.nu)), m.nu, "; ".join(notes) or None
+    S = m.compliance()
+    if not isinstance(law.axes, str):
+        M = bond_matrix(np.asarray(law.axes, float))
+        S = np.linalg.inv(M @ np.linalg.inv(S) @ M.T)
+    notes.append("anisotropic: E = 1/S11, G = 1/S66 in the link frame (x–z shear taken equal), "
+                 "shear coefficients at nu = 0")
+    return 1.0 / S[0, 0], 1.0 / S[5, 5], 0.0, "; ".join(notes)
+
+
 # --- the table ------------------------------------------------------------------------------------
 
 def load_materials(path: str | Path | None = None) -> dict[str, Material]:

@@ -419,3 +419,27 @@ def test_pmg_refuses_general_materials(bar_p2):
     with pytest.raises(InputError, match="'pmg' solves links of one isotropic material"):
         solve_unit_loads(bar_p2, 0, 0, SolveOptions(solver="pmg", reference="distributing"),
                          laws={"body": RegionLaw(ORTHO)})
+
+
+# --- beam models ------------------------------------------------------------------------------
+
+def test_beam_models_take_the_axial_and_shear_moduli():
+    """An orthotropic tube: single beam with (E1, G12) is the closed-form cantilever (Timoshenko,
+    thin tube k from sectionproperties at ν = 0; 1 % for the section's polygon and k)."""
+    from linkfea import models
+    from linkfea.materials import beam_moduli
+
+    L, D, d = 300.0, 20.0, 18.0
+    E, G, nu, note = beam_moduli({"tube": RegionLaw(ORTHO, axes="cylindrical")})
+    c = ORTHO.engineering()
+    assert (E, G, nu) == pytest.approx((c["E1"], c["G12"], 0.0), rel=1e-12) and "anisotropic" in note
+    bm = models.single_beam(TUBE, {"length": L, "outer_diameter": D, "inner_diameter": d}, E, nu, G=G)
+    s = cf.tube(D, d, nu=0.0)
+    ref = cf.cantilever_compliance(L, c["E1"], c["G12"], s.A, s.Iy, s.Iz, s.J, ky=s.ky, kz=s.kz)
+    for name, (i, j) in {**TERMS, "rx/Mx": (3, 3)}.items():
+        assert bm.matrix[i, j] == pytest.approx(ref[i, j], rel=0.01), name
+    # axes rotated so that material 2 lies along x: the beam sees E2 and G12
+    E2, G2, _, _ = beam_moduli({"tube": RegionLaw(ORTHO, axes=((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)))})
+    assert E2 == pytest.approx(c["E2"], rel=1e-12) and G2 == pytest.approx(c["G12"], rel=1e-12)
+    _, _, _, note = beam_moduli({"tube": RegionLaw(ORTHO), "fittings": RegionLaw(STEEL)})
+    assert "not represented" in note

@@ -85,14 +85,17 @@ class BeamModel:
         return np.linalg.inv(self.matrix)
 
 
-def section_compliance(section: SectionProperties, E: float, nu: float, *, theory: str = "timoshenko") -> np.ndarray:
+def section_compliance(section: SectionProperties, E: float, nu: float, *, theory: str = "timoshenko",
+                       G: float | None = None) -> np.ndarray:
     """Compliance per unit length ``c`` (6×6) of a section, resultants taken at its centroid.
 
     See the module docstring for the derivation.  Units: the diagonal is
     ``1/(EA)`` (1/N), ``1/(kGA)`` (1/N), ``1/(GJ)``, ``1/(EI)`` (1/(N·mm²)).
+    ``G`` (MPa) defaults to the isotropic ``E / 2(1 + nu)``; an orthotropic beam along its material
+    axis 1 passes ``E = E1`` and ``G = G12`` (:meth:`linkfea.materials.Material.beam_moduli`).
     """
     _check_theory(theory)
-    G = E / (2.0 * (1.0 + nu))
+    G = E / (2.0 * (1.0 + nu)) if G is None else float(G)
     A = section.area
     ey = section.shear_centre[0] - section.centroid[0]
     ez = section.shear_centre[1] - section.centroid[1]
@@ -109,7 +112,7 @@ def section_compliance(section: SectionProperties, E: float, nu: float, *, theor
 
 
 def segment_compliance(x0: float, x1: float, section: SectionProperties, E: float, nu: float, *,
-                       theory: str = "timoshenko") -> np.ndarray:
+                       theory: str = "timoshenko", G: float | None = None) -> np.ndarray:
     """Compliance of a prismatic segment from ``x0`` to ``x1`` on its centroidal line, about the origin.
 
     Parameters
@@ -126,7 +129,7 @@ def segment_compliance(x0: float, x1: float, section: SectionProperties, E: floa
     if not x1 > x0:
         raise InputError(f"segment from x = {x0:g} to {x1:g} mm: the end must lie beyond the start")
     l = float(x1 - x0)
-    c = section_compliance(section, E, nu, theory=theory)
+    c = section_compliance(section, E, nu, theory=theory, G=G)
     a, b, d = c[:3, :3], c[:3, 3:], c[3:, 3:]
     X = skew([1.0, 0.0, 0.0])
     Cp = np.empty((6, 6))
@@ -139,7 +142,7 @@ def segment_compliance(x0: float, x1: float, section: SectionProperties, E: floa
 
 
 def beam_compliance(length: float, section: SectionProperties, E: float, nu: float, *,
-                    theory: str = "timoshenko") -> np.ndarray:
+                    theory: str = "timoshenko", G: float | None = None) -> np.ndarray:
     """Eq. 13: a prismatic cantilever of ``length`` (clamp at ``x = −length``) in the link frame.
 
     The beam axis is the section's centroidal line ``(y, z) = centroid``; the result is
@@ -150,7 +153,7 @@ def beam_compliance(length: float, section: SectionProperties, E: float, nu: flo
     >>> bool(np.isclose(C[1, 5], 300.0**2 / (2 * 2.1e5 * s.iz)))
     True
     """
-    return segment_compliance(-float(length), 0.0, section, E, nu, theory=theory)
+    return segment_compliance(-float(length), 0.0, section, E, nu, theory=theory, G=G)
 
 
 def resolve_family(fam, params):

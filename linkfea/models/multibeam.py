@@ -129,7 +129,7 @@ PLACEMENTS = ("features", "uniform")
 
 
 def chain_compliance(breaks: Sequence[float], sections: Sequence, E: float, nu: float, *,
-                     theory: str = "timoshenko") -> np.ndarray:
+                     theory: str = "timoshenko", G: float | None = None) -> np.ndarray:
     """``J_b K_b⁻¹ J_bᵀ`` for segments ``[breaks[i], breaks[i+1]]`` with the given sections."""
     _check_theory(theory)
     b = np.asarray(breaks, dtype=float)
@@ -137,14 +137,15 @@ def chain_compliance(breaks: Sequence[float], sections: Sequence, E: float, nu: 
         raise InputError(f"{len(b)} breaks need {len(b) - 1} sections, got {len(sections)}")
     C = np.zeros((6, 6))
     for x0, x1, s in zip(b[:-1], b[1:], sections):
-        C += segment_compliance(x0, x1, s, E, nu, theory=theory)
+        C += segment_compliance(x0, x1, s, E, nu, theory=theory, G=G)
     return 0.5 * (C + C.T)
 
 
 def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
               n: int = 4, breaks: Sequence[float] | None = None, stations: Sequence[float] | None = None,
               theory: str = "timoshenko", segments: int = 128, elements: int = 300,
-              cuts: int = 3, openings: bool = True, placement: str = "features") -> BeamModel:
+              cuts: int = 3, openings: bool = True, placement: str = "features",
+              G: float | None = None) -> BeamModel:
     """The link ``fam(params)`` as a serial chain of beam segments with sections cut from its geometry.
 
     Parameters
@@ -215,7 +216,7 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
         if isinstance(cuts, bool) or int(cuts) != cuts or cuts < 1:
             raise InputError(f"cuts = {cuts!r}: must be a whole number >= 1", field="model.cuts")
         return _effective(fam, params, b, E, nu, theory=theory, segments=segments, elements=elements,
-                          cuts=int(cuts), openings=openings, auto=auto)
+                          cuts=int(cuts), openings=openings, auto=auto, G=G)
     st = np.asarray(stations, dtype=float)
     if st.shape != (len(b) - 1,) or np.any(st <= b[:-1]) or np.any(st >= b[1:]):
         raise InputError(f"stations = {list(map(float, np.atleast_1d(st)))}: need one inside each "
@@ -226,7 +227,7 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
             logger.info("%s: the cut at x = %g mm has %d disconnected parts; their torsion constants "
                         "and shear areas are added", fam.NAME, x, len(q.geoms))
     secs = tuple(section_properties(p, nu=nu, elements=elements) for p in polys)
-    C = chain_compliance(b, secs, E, nu, theory=theory)
+    C = chain_compliance(b, secs, E, nu, theory=theory, G=G)
     logger.info("%s multi-beam, %d segment(s), %s", fam.NAME, len(secs), theory)
     return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)), stations=tuple(map(float, st)),
                      sections=secs)
@@ -252,7 +253,7 @@ def _pieces(b: np.ndarray, features) -> tuple[list, list]:
     return pieces(ins), pieces(left) + pieces(right)
 
 
-def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings, auto=None) -> BeamModel:
+def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings, auto=None, G=None) -> BeamModel:
     feats = link_features(fam, params)
     inside, outside = _pieces(b, feats)
     g, gw = np.polynomial.legendre.leggauss(cuts)
@@ -263,7 +264,7 @@ def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openi
     n_in = len(inside) * cuts
     cut_polys = [polys[k * cuts:(k + 1) * cuts] for k in range(len(inside))]
     mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[n_in:]))
-    extra = _opening_torsion(fam.NAME, sorted(inside + outside), mid_poly, feats, E, nu, elements) \
+    extra = _opening_torsion(fam.NAME, sorted(inside + outside), mid_poly, feats, E, nu, elements, G) \
         if openings else {}
     if auto is not None:
         props = [[section_properties(q, nu=nu, elements=elements) for q in cp] for cp in cut_polys]
@@ -278,7 +279,7 @@ def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openi
                 weights += list(ws[k])
                 add += [extra.get((p0, p1), 0.0)] * cuts
         secs.append(mean_compliance_section(group, weights, extra_j=add))
-    C = chain_compliance(b, secs, E, nu, theory=theory)
+    C = chain_compliance(b, secs, E, nu, theory=theory, G=G)
     logger.info("%s multi-beam, %d segment(s) of effective sections from %d cuts, %s", fam.NAME,
                 len(secs), n_in, theory)
     return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)),
@@ -375,7 +376,7 @@ def mean_compliance_section(sections: Sequence[SectionProperties], weights: Sequ
                              elements=sum(s.elements for s in sections))
 
 
-def frame_torsion(parts: Sequence[SectionProperties], centre, length: float, E: float, nu: float) -> float:
+def frame_torsion(parts: Sequence[SectionProperties], centre, length: float, E: float, nu: float, *, G=None) -> float:
     """``ℓ k_f / G``: the torsion constant (mm⁴) that the frame action of an opening adds.
 
     ``parts`` are the disconnected parts of a cut through the opening, ``centre`` the
@@ -387,7 +388,7 @@ def frame_torsion(parts: Sequence[SectionProperties], centre, length: float, E: 
     >>> bool(np.isclose(frame_torsion([p], (0.0, 0.0), l, E, 0.0), l * 100 / (8 / 12e3 + 2 / 50) / 0.5))
     True
     """
-    G = E / (2.0 * (1.0 + nu))
+    G = E / (2.0 * (1.0 + nu)) if G is None else float(G)
     k = 0.0
     for s in parts:
         dy, dz = s.centroid[0] - centre[0], s.centroid[1] - centre[1]
@@ -397,7 +398,7 @@ def frame_torsion(parts: Sequence[SectionProperties], centre, length: float, E: 
     return length * k / G
 
 
-def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements) -> dict:
+def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements, G=None) -> dict:
     """Extra J (mm⁴) per piece lying in an opening whose parts are joined at both ends."""
     multi = [mid_poly[pc].geom_type == "MultiPolygon" for pc in pieces]
     out = {}
@@ -421,7 +422,7 @@ def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements) -> dict:
             poly = mid_poly[pc]
             parts = [section_properties(q, nu=nu, elements=elements) for q in poly.geoms]
             whole = section_properties(poly, nu=nu, elements=elements)
-            dj = frame_torsion(parts, whole.shear_centre, x1 - x0, E, nu)
+            dj = frame_torsion(parts, whole.shear_centre, x1 - x0, E, nu, G=G)
             logger.info("%s: opening x = %g … %g mm, %d parts: J %.4g + frame %.4g mm^4", name, x0, x1,
                         len(parts), whole.j, dj)
             for p in run:
@@ -432,7 +433,7 @@ def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements) -> dict:
 
 def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
                 theory: str = "timoshenko", at: str | float = "mid", segments: int = 128,
-                elements: int = 300) -> BeamModel:
+                elements: int = 300, G: float | None = None) -> BeamModel:
     """The link ``fam(params)`` as one beam (eq. 13) with the section cut from its own geometry.
 
     This is the paper's single beam: ONE cut, at ``at``, over the whole length ``[−L, 0]``.
@@ -464,4 +465,4 @@ def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: 
     else:
         raise InputError(f"at = {at!r}: must be 'mid' or a position x in (-{L:g}, 0) mm", field="model.at")
     return multibeam(fam, params, E, nu, breaks=(-L, 0.0), stations=(x,), theory=theory,
-                     segments=segments, elements=elements)
+                     segments=segments, elements=elements, G=G)

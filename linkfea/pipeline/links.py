@@ -11,6 +11,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ..materials import beam_moduli
 from .results import LinkModelResult
 from .studyfile import LinkEntry, Study
 
@@ -97,7 +98,7 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
 
     spec = _link_spec(entry)
     t0 = time.perf_counter()
-    E, nu = spec.material.E, spec.material.nu
+    E, G, nu, note = beam_moduli(spec.region_laws())
     if model == "multibeam":
         settings = {"segments": entry.multibeam_segments, "theory": "timoshenko", "placement": "features",
                     "cuts": 3, "openings": True}
@@ -111,17 +112,17 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
 
         fam = family(spec.family)
         if model == "multibeam":
-            bm = models.multibeam(fam, dict(spec.params), E, nu, n=settings["segments"], theory=settings["theory"],
+            bm = models.multibeam(fam, dict(spec.params), E, nu, G=G, n=settings["segments"], theory=settings["theory"],
                                   placement=settings["placement"], cuts=settings["cuts"],
                                   openings=settings["openings"])
         else:
-            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
+            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"], G=G)
         return {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
                 "spec": spec.to_dict(), "model": model, "settings": settings}
 
     payload, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
     prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
-            "nu": nu, "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
+            "nu": nu, "G": G, **({"material_note": note} if note else {}), "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
     return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))
 
 
