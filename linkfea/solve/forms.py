@@ -153,13 +153,11 @@ def _strain_matrices(b: Basis, sl: slice) -> np.ndarray:
     return B.transpose(2, 3, 1, 0)
 
 
-def assemble_elasticity(b: Basis, C: np.ndarray, *, chunk: int = CHUNK) -> sp.csr_matrix:
-    """``asm(anisotropic_elasticity, b, C=C)`` evaluated for all local DOF pairs at once (chunks of
-    elements; per quadrature point ``Bᵀ C B`` by batched matrix products): the same matrix, in
-    scikit-fem's numbering (tests check it against ``asm``)."""
+def element_matrices(b: Basis, C: np.ndarray, *, chunk: int = CHUNK):
+    """Yield ``(elements slice, Ke (e, n, n))``: the form's element matrices, chunk by chunk
+    (per quadrature point ``Bᵀ C B`` by batched matrix products), N/mm."""
     nel, nq = b.nelems, b.X.shape[1]
     n = len(b.basis)
-    rows, cols, vals = [], [], []
     for s in range(0, nel, chunk):
         sl = slice(s, min(s + chunk, nel))
         B = _strain_matrices(b, sl)  # (e, q, 6, n)
@@ -167,7 +165,15 @@ def assemble_elasticity(b: Basis, C: np.ndarray, *, chunk: int = CHUNK) -> sp.cs
         Cs = C[:, :, sl] if C.shape[2] > 1 else C
         Cq = np.broadcast_to(np.moveaxis(Cs, (0, 1), (-2, -1)), (e, nq, 6, 6))
         CB = np.matmul(Cq, B) * b.dx[sl][:, :, None, None]
-        Ke = np.matmul(B.reshape(e, nq * 6, n).transpose(0, 2, 1), CB.reshape(e, nq * 6, n))
+        yield sl, np.matmul(B.reshape(e, nq * 6, n).transpose(0, 2, 1), CB.reshape(e, nq * 6, n))
+
+
+def assemble_elasticity(b: Basis, C: np.ndarray, *, chunk: int = CHUNK) -> sp.csr_matrix:
+    """``asm(anisotropic_elasticity, b, C=C)`` by :func:`element_matrices`: the same matrix, in
+    scikit-fem's numbering (tests check it against ``asm``)."""
+    n = len(b.basis)
+    rows, cols, vals = [], [], []
+    for sl, Ke in element_matrices(b, C, chunk=chunk):
         ed = b.element_dofs[:, sl].T  # (e, n)
         rows.append(np.repeat(ed, n, axis=1).ravel())
         cols.append(np.tile(ed, (1, n)).ravel())
@@ -176,8 +182,28 @@ def assemble_elasticity(b: Basis, C: np.ndarray, *, chunk: int = CHUNK) -> sp.cs
     return K.tocsr()
 
 
+def upper_in_linkfea_numbering(b: Basis, C: np.ndarray, dof: np.ndarray, n_dofs: int, *,
+                               chunk: int = CHUNK) -> sp.csr_matrix:
+    """Upper triangle (CSR) of the form's matrix directly in linkfea's numbering: each element's
+    pairs with ``dof[row] <= dof[col]`` only, one COO → CSR (duplicates summed)."""
+    n = len(b.basis)
+    idx = np.int32 if n_dofs < 2**31 - 1 else np.int64
+    rows, cols, vals = [], [], []
+    for sl, Ke in element_matrices(b, C, chunk=chunk):
+        ed = dof[b.element_dofs[:, sl].T].astype(idx)  # (e, n) linkfea DOFs
+        r = np.broadcast_to(ed[:, :, None], Ke.shape)
+        c = np.broadcast_to(ed[:, None, :], Ke.shape)
+        keep = r <= c
+        rows.append(r[keep])
+        cols.append(c[keep])
+        vals.append(Ke[keep])
+    K = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n_dofs, n_dofs))
+    return K.tocsr()
+
+
 def _to_linkfea_upper(K, dof, n_dofs: int) -> sp.csr_matrix:
-    """Upper triangle of ``K`` (scikit-fem numbering, CSR) in linkfea's numbering (``n_dofs`` rows)."""
+    """Upper triangle of ``K`` (scikit-fem numbering) in linkfea's numbering (``n_dofs`` rows)."""
     K = sp.csr_matrix(K)
     K.sum_duplicates()
     r = np.repeat(dof, np.diff(K.indptr))
@@ -192,7 +218,7 @@ def region_matrix(nodes, elements, law: RegionLaw, *, mesh_and_order=None, subse
     n = 3 * len(nodes)
     if law.form is not None:
         return _to_linkfea_upper(asm(law.form, b, **dict(law.form_kwargs or {})), dof, n)
-    return _to_linkfea_upper(assemble_elasticity(b, stiffness_field(b, law)), dof, n)
+    return upper_in_linkfea_numbering(b, stiffness_field(b, law), dof, n)
 
 
 def assemble_regions(nodes, elements, element_law: np.ndarray, laws: Sequence[RegionLaw]) -> sp.csr_matrix:
