@@ -443,3 +443,16 @@ def test_beam_models_take_the_axial_and_shear_moduli():
     assert E2 == pytest.approx(c["E2"], rel=1e-12) and G2 == pytest.approx(c["G12"], rel=1e-12)
     _, _, _, note = beam_moduli({"tube": RegionLaw(ORTHO), "fittings": RegionLaw(STEEL)})
     assert "not represented" in note
+
+
+def test_bundled_cfrp_forearm_and_study_load():
+    from linkfea.paths import repo_root
+    from linkfea.pipeline.studyfile import load_study
+    from linkfea.spec import load_link
+
+    s = load_link(repo_root() / "geometry" / "delta_forearm_cfrp.toml")
+    assert s.regions["tube"].material.name == "cfrp_wound_tube" and s.regions["tube"].axes == "cylindrical"
+    assert s.regions["fittings"].material.name == "aluminium_7075"
+    st = load_study(repo_root() / "pipelines" / "delta_cfrp.toml")
+    assert {"delta_aluminium", "delta_cfrp"} <= set(st.manipulators)
+    assert st.manipulators["delta_cfrp"].links["leg"] == "forearm_cfrp"
