@@ -261,7 +261,7 @@ def material_from_table(entry: Mapping[str, Any], *, name: str | None = None, so
                              field=f"{prefix}.winding_angle")
         c = wound_layer(table[ply], theta)
     check_constants(c, source=source, prefix=prefix)
-    return Material(E=c["E1"], nu=c["nu12"], name=name, density=density, model="orthotropic",
+    return Material(E=float(c["E1"]), nu=float(c["nu12"]), name=name, density=density, model="orthotropic",
                     constants=tuple(float(c[k]) for k in ORTHOTROPIC_KEYS))
 
 
@@ -372,16 +372,16 @@ class RegionLaw:
 
     def to_dict(self) -> dict[str, Any]:
         """:meth:`canonical` plus the material's name (for reports and cache payloads)."""
-        return {**self.canonical(), "name": self.material.name}
+        return {**self.canonical(), "name": self.material.name, "density": self.material.density}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "RegionLaw":
         """The law recorded by :meth:`to_dict` (not re-validated)."""
         if d.get("model", "isotropic") == "isotropic":
-            mat = Material(d["E"], d["nu"], d.get("name"))
+            mat = Material(d["E"], d["nu"], d.get("name"), d.get("density"))
         else:
             c = tuple(float(d[k]) for k in ORTHOTROPIC_KEYS)
-            mat = Material(c[0], c[3], d.get("name"), model="orthotropic", constants=c)
+            mat = Material(c[0], c[3], d.get("name"), d.get("density"), model="orthotropic", constants=c)
         axes = d.get("axes", "link")
         return cls(mat, axes if isinstance(axes, str) else tuple(tuple(r) for r in axes))
 

@@ -185,7 +185,7 @@ class LinkSpec:
         d = self.canonical()
         d["params"] = {k: self.params[k] for k in sorted(self.params)}  # as given (paths absolute)
         if self.regions:
-            d["material"] = {"regions": {k: v.to_dict() for k, v in sorted(self.regions.items())}}
+            d["material"] = {"regions": {k: v.to_dict() for k, v in self.regions.items()}}  # family order
         else:
             d["material"]["name"] = self.material.name
         d["mesh"]["max_dofs"] = self.mesh.max_dofs
