@@ -29,7 +29,7 @@ import numpy as np
 
 
 def _load() -> str:
-    return "load %.1f/%.1f/%.1f" % os.getloadavg()
+    return "load {:.1f}/{:.1f}/{:.1f}".format(*os.getloadavg())
 
 
 def _best(fn, repeat: int):

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -310,7 +310,6 @@ def wound_layer(ply: Material, theta: float) -> dict[str, float]:
     pattern's crossovers and the lower fibre fraction of wet winding are not represented, and
     the out-of-plane constants are an upper (Voigt) estimate.
     """
-    S = ply.compliance()
     ip = [0, 1, 5]  # 11, 22, 12 (plane stress)
     A = np.zeros((3, 3))
     Cavg = np.zeros((6, 6))
@@ -323,7 +322,6 @@ def wound_layer(ply: Material, theta: float) -> dict[str, float]:
         A += 0.5 * np.linalg.inv(Sr[np.ix_(ip, ip)])  # Q̄ = (in-plane compliance)⁻¹ under σ33 = τ13 = τ23 = 0
     a = np.linalg.inv(A)
     Sav = np.linalg.inv(Cavg)
-    del S
     return {"E1": 1 / a[0, 0], "E2": 1 / a[1, 1], "E3": 1 / Sav[2, 2],
             "nu12": -a[0, 1] / a[0, 0], "nu13": -Sav[0, 2] / Sav[0, 0], "nu23": -Sav[1, 2] / Sav[1, 1],
             "G12": 1 / a[2, 2], "G13": 1 / Sav[4, 4], "G23": 1 / Sav[3, 3]}

@@ -43,7 +43,7 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 from .errors import InputError, check_number
-from .materials import (MODELS, Material, RegionLaw, axes_matrix, check_material, load_materials,
+from .materials import (MODELS, Material, RegionLaw, axes_matrix, load_materials,
                         material_by_name, material_from_table)
 from .reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, FALLBACK_BLOCK_THICKNESS,
                         check_block_thickness, check_model, check_stiffness_ratio, default_block_thickness)

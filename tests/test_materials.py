@@ -34,7 +34,6 @@ import math
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 from skfem import asm
 
 import closed_form as cf

@@ -31,7 +31,7 @@ from skfem.io.meshio import from_meshio
 from skfem.helpers import sym_grad
 
 from ..errors import InputError, SolverError
-from ..materials import AXES, RegionLaw, axes_matrix, rotate_stiffness  # noqa: F401  (re-exported)
+from ..materials import RegionLaw, rotate_stiffness
 from .elasticity import affine_elements, assemble_upper
 
 #: Quadrature degree of the scikit-fem basis: 2 is exact for P2 (and P1) stiffness on straight-sided
@@ -186,7 +186,6 @@ def upper_in_linkfea_numbering(b: Basis, C: np.ndarray, dof: np.ndarray, n_dofs:
                                chunk: int = CHUNK) -> sp.csr_matrix:
     """Upper triangle (CSR) of the form's matrix directly in linkfea's numbering: each element's
     pairs with ``dof[row] <= dof[col]`` only, one COO → CSR (duplicates summed)."""
-    n = len(b.basis)
     idx = np.int32 if n_dofs < 2**31 - 1 else np.int64
     rows, cols, vals = [], [], []
     for sl, Ke in element_matrices(b, C, chunk=chunk):
