@@ -42,7 +42,8 @@ def test_every_path_in_the_table_exists():
 
 def test_a_package_that_lists_its_modules_lists_them_all():
     named = _table_paths()
-    listing = {p.rsplit("/", 2)[0] + "/" for p in named if p.count("/") >= 2}   # packages with a bracket list
+    parents = {p.rstrip("/").rsplit("/", 1)[0] + "/" for p in named}
+    listing = parents - {"linkfea/"}   # packages whose modules the table lists in brackets
     missing = []
     for pkg in sorted(listing):
         for f in sorted((ROOT / pkg).iterdir()):

@@ -17,6 +17,7 @@ from ..cache import Cache, default_cache, key_of, source_fingerprint
 from ..characterise import characterise
 from ..compare import compare_link
 from ..convergence import converge, fea_error_record
+from ..materials import beam_moduli
 from ..shapes import family
 from ..spec import load_link, with_overrides
 from .results import LinkModelResult
@@ -104,7 +105,7 @@ def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
 def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     spec = _link_spec(entry)
     t0 = time.perf_counter()
-    E, nu = spec.material.E, spec.material.nu
+    E, G, nu, note = beam_moduli(spec.region_laws())
     if model == "multibeam":
         settings = {"segments": entry.multibeam_segments, "theory": "timoshenko", "placement": "features",
                     "cuts": 3, "openings": True}
@@ -116,17 +117,17 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     def compute() -> dict[str, Any]:
         fam = family(spec.family)
         if model == "multibeam":
-            bm = models.multibeam(fam, dict(spec.params), E, nu, n=settings["segments"], theory=settings["theory"],
+            bm = models.multibeam(fam, dict(spec.params), E, nu, G=G, n=settings["segments"], theory=settings["theory"],
                                   placement=settings["placement"], cuts=settings["cuts"],
                                   openings=settings["openings"])
         else:
-            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
+            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"], G=G)
         return {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
                 "spec": spec.to_dict(), "model": model, "settings": settings}
 
     payload, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
     prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
-            "nu": nu, "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
+            "nu": nu, "G": G, **({"material_note": note} if note else {}), "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
     return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))
 
 
