@@ -15,7 +15,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import InputError
+from .bounds import E_MAX, E_MIN
+from .errors import InputError, value_repr
 from .paths import materials_file
 from .tomlio import read_toml
 
@@ -55,17 +56,19 @@ def check_material(E, nu, *, name: str | None = None, source: str | None = None,
         ``E`` not a finite number > 0, or ``nu`` not a number in (-1, 0.5).
     """
     for key, v in (("E", E), ("nu", nu)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InputError(f"{v!r}: must be a finite number", source=source, field=f"{prefix}.{key}")
-    if E <= 0:
-        raise InputError(f"{E!r}: must be > 0 (Young's modulus, MPa)", source=source, field=f"{prefix}.E")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or abs(v) > E_MAX or not math.isfinite(v):
+            raise InputError(f"{value_repr(v)}: must be a finite number", source=source, field=f"{prefix}.{key}")
+    if not E_MIN <= E <= E_MAX:  # linkfea.bounds: 1/E and E*I stay finite
+        raise InputError(f"{value_repr(E)}: must be in [{E_MIN:g}, {E_MAX:g}] (Young's modulus, MPa)",
+                         source=source, field=f"{prefix}.E")
     if not -1.0 < nu < 0.5:
         raise InputError(f"{nu!r}: must be in (-1, 0.5) (Poisson's ratio)", source=source,
                          field=f"{prefix}.nu")
     if density is not None:
-        if (isinstance(density, bool) or not isinstance(density, (int, float)) or not math.isfinite(density)
+        if (isinstance(density, bool) or not isinstance(density, (int, float)) or abs(density) > 1
+                or not math.isfinite(density)
                 or not 0 < density < 1e-6):
-            raise InputError(f"{density!r}: must be a number in (0, 1e-6) (density, t/mm³; steel 7.85e-9)",
+            raise InputError(f"{value_repr(density)}: must be a number in (0, 1e-6) (density, t/mm³; steel 7.85e-9)",
                              source=source, field=f"{prefix}.density")
         density = float(density)
     return Material(E=float(E), nu=float(nu), name=name, density=density)

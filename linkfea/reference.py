@@ -33,6 +33,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .conventions import skew
+from .bounds import LENGTH_MAX, LENGTH_MIN, RATIO_MAX, RATIO_MIN
 from .errors import GeometryError, InputError, check_number
 
 #: Reference-body models.
@@ -68,14 +69,18 @@ def check_model(model: Any, *, source: str | None = None, field: str = "referenc
 
 def check_stiffness_ratio(ratio: Any, *, source: str | None = None,
                           field: str = "reference.stiffness_ratio") -> float:
-    """The block modulus / link modulus as a float > 0, else :class:`InputError`."""
-    return check_number(ratio, source=source, field=field, unit=" (block modulus / link modulus)")
+    """The block modulus / link modulus as a float in [``RATIO_MIN``, ``RATIO_MAX``] (the block is
+    stiffer than the link; a larger ratio makes the stiffness matrix singular to rounding), else
+    :class:`InputError`."""
+    return check_number(ratio, source=source, field=field, unit=" (block modulus / link modulus)",
+                        minimum=RATIO_MIN, exclusive=False, maximum=RATIO_MAX)
 
 
 def check_block_thickness(thickness: Any, *, source: str | None = None,
                           field: str = "reference.block_thickness") -> float:
-    """The block thickness (mm) as a float > 0, else :class:`InputError`."""
-    return check_number(thickness, source=source, field=field, unit=" (mm)")
+    """The block thickness (mm) as a float in (``LENGTH_MIN``, ``LENGTH_MAX``], else :class:`InputError`."""
+    return check_number(thickness, source=source, field=field, unit=" (mm)", minimum=LENGTH_MIN,
+                        maximum=LENGTH_MAX)
 
 
 def default_block_thickness(fam, params: Mapping[str, Any]) -> float:

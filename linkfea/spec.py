@@ -41,6 +41,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from .bounds import LENGTH_MAX, LENGTH_MIN, MAX_DOFS_LIMIT
 from .errors import InputError, check_number
 from .materials import Material, check_material, load_materials, material_by_name
 from .reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, FALLBACK_BLOCK_THICKNESS,
@@ -326,8 +327,12 @@ def _mesh(sec: Mapping, source) -> MeshOptions:
 
 
 def check_size(v, *, source: str | None = None, field: str = "mesh.size") -> float:
-    """The target element size (mm) as a float > 0, else :class:`InputError`."""
-    return check_number(v, source=source, field=field, unit=" (mm)")
+    """The target element size (mm) as a float in [``LENGTH_MIN``, ``LENGTH_MAX``], else :class:`InputError`.
+
+    The bound keeps the DOF estimate finite (:func:`linkfea.mesh.estimate_dofs`, ``V / size³``); the
+    estimate then refuses a mesh above ``max_dofs`` before gmsh meshes."""
+    return check_number(v, source=source, field=field, unit=" (mm)", minimum=LENGTH_MIN, exclusive=False,
+                        maximum=LENGTH_MAX)
 
 
 def check_order(v, *, source: str | None = None, field: str = "mesh.order") -> int:
@@ -338,8 +343,8 @@ def check_order(v, *, source: str | None = None, field: str = "mesh.order") -> i
 
 
 def check_max_dofs(v, *, source: str | None = None, field: str = "mesh.max_dofs") -> int:
-    """The DOF limit as a whole number > 0, else :class:`InputError`."""
-    return check_number(v, source=source, field=field, integer=True)
+    """The DOF limit as a whole number in 1 .. ``MAX_DOFS_LIMIT``, else :class:`InputError`."""
+    return check_number(v, source=source, field=field, integer=True, maximum=MAX_DOFS_LIMIT)
 
 
 def check_algorithm(v, *, source: str | None = None, field: str = "mesh.algorithm") -> str:
@@ -368,7 +373,7 @@ def check_tolerance(value: Any, *, source: str | None = None, field: str = "mesh
     if isinstance(value, bool):
         raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field)
     if isinstance(value, str):
-        text = value.strip()
+        text = value.strip()[:64]
         pct = text.endswith("%")
         try:
             value = float(text[:-1] if pct else text)
@@ -376,7 +381,8 @@ def check_tolerance(value: Any, *, source: str | None = None, field: str = "mesh
             raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field) from None
         if pct:
             value = value / 100.0
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or not 0.0 < value < 1.0:
+    if (not isinstance(value, (int, float)) or isinstance(value, int) and abs(value) > 1
+            or not math.isfinite(value) or not 0.0 < value < 1.0):
         raise InputError(f"{raw!r}: must be {allowed}", source=source, field=field)
     return float(value)
 

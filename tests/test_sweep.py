@@ -92,7 +92,7 @@ def _strip(rows):
     ('"lnk.width" = [1.0]', None, "unknown path (no table 'lnk'); valid paths: link."),
     ('"link.width" = []', None, "empty list of values"),
     ('"link.width" = { low = 12.0, high = 8.0, points = 3 }', None, "empty range"),
-    ('"link.width" = { low = 8.0, high = 12.0, points = 0 }', None, "points must be a whole number >= 1"),
+    ('"link.width" = { low = 8.0, high = 12.0, points = 0 }', None, "must be a whole number >= 1"),
     ('"link.width" = [1.0]', 'link = "box.toml"\nmethod = "random"', "unknown method; valid methods: grid, zip, sobol, lhs"),
     ('"link.width" = [16.0, -2.0]', None, "design 1 (link.width = -2.0)"),
     ('"material.name" = ["steel", "unobtainium"]', None, "unknown material 'unobtainium'; valid materials:"),

@@ -12,7 +12,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, check_number
 from .chain import JOINT_KINDS, Chain, Fixed, Joint, Spring, rotation, translation, universal
 from .parallelogram import DEFAULT_ELEMENT_MODEL, parallelogram_elements
 
@@ -108,6 +108,7 @@ def chain_from_dict(d: Mapping, source: str | None = None) -> Chain:
         if extra:
             raise InputError(f"unknown key(s) {sorted(extra)} for a {typ}: allowed {sorted(_KEYS[typ])}",
                              source=source, field=fld)
+        _check_leaves(e, source, fld)
         ename = str(e.get("name", f"{typ}{i}"))
         try:
             if typ == "fixed":
@@ -133,6 +134,20 @@ def chain_from_dict(d: Mapping, source: str | None = None) -> Chain:
             if err.source is None and err.field is None:
                 raise InputError(err.detail, source=source, field=fld) from None
             raise
-        except (TypeError, ValueError) as err:
+        except (TypeError, ValueError, OverflowError) as err:
             raise InputError(f"invalid {typ}: {err}", source=source, field=fld) from None
     return Chain(tuple(out), name=name)
+
+
+def _check_leaves(e: Mapping, source, fld: str) -> None:
+    """Every number of an element table through :func:`linkfea.errors.check_number` (finite,
+    |x| <= 1e15, no booleans: an element has no true/false field), before any arithmetic."""
+    stack = [(f"{fld}.{k}", v) for k, v in e.items()]
+    while stack:
+        f, v = stack.pop()
+        if isinstance(v, Mapping):
+            stack.extend((f"{f}.{k}", x) for k, x in v.items())
+        elif isinstance(v, (list, tuple)):
+            stack.extend((f"{f}[{j}]", x) for j, x in enumerate(v))
+        elif isinstance(v, (bool, int, float)) and not isinstance(v, np.ndarray):
+            check_number(v, source=source, field=f, minimum=None)

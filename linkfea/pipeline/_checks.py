@@ -3,13 +3,12 @@ the file, the field, the bad value and what is allowed."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, check_array, check_number
 from ..paths import repo_root
 
 
@@ -32,20 +31,17 @@ def _resolve_path(value, base: Path, src, fld) -> Path:
     raise _err(f"{value!r}: file not found (looked in {', '.join(str(c.parent) for c in cands)})", src, fld)
 
 
-def _number(v, src, fld, *, minimum=None, exclusive=True, integer=False, unit=""):
-    ok = isinstance(v, (int, float)) and not isinstance(v, bool)
-    if ok and integer and not float(v).is_integer():
-        ok = False
-    if ok and not math.isfinite(float(v)):
-        ok = False
-    if ok and minimum is not None:
-        ok = v > minimum if exclusive else v >= minimum
-    if not ok:
-        what = "an integer" if integer else "a number"
-        if minimum is not None:
-            what += f" {'>' if exclusive else '>='} {minimum:g}"
-        raise _err(f"{v!r}: must be {what}{' (' + unit + ')' if unit else ''}", src, fld)
-    return int(v) if integer else float(v)
+def _number(v, src, fld, *, minimum=None, exclusive=True, integer=False, unit="", maximum=None):
+    """:func:`linkfea.errors.check_number` with the study-file message (``minimum`` ``None``: no
+    lower bound but -1e15)."""
+    return check_number(v, source=str(src), field=fld, minimum=minimum, exclusive=exclusive, integer=integer,
+                        maximum=maximum, unit=f" ({unit})" if unit else "")
+
+
+def _vector(v, src, fld, n, what, unit, *, bound):
+    """A list of ``n`` numbers, each within +-``bound`` (:func:`linkfea.errors.check_array`)."""
+    return check_array(v, (n,), source=str(src), field=fld, what=what, unit=f" ({unit})" if unit else "",
+                       minimum=-bound, maximum=bound)
 
 
 def _table(v, src, fld) -> Mapping[str, Any]:
@@ -61,14 +57,7 @@ def _keys(table, allowed, src, prefix):
 
 
 def _matrix6(v, src, fld) -> np.ndarray:
-    try:
-        M = np.array(v, dtype=float)
-    except (TypeError, ValueError):
-        raise _err("must be a 6x6 array of numbers", src, fld) from None
-    if M.shape != (6, 6):
-        raise _err(f"must be a 6x6 array of numbers, got shape {M.shape}", src, fld)
-    if not np.all(np.isfinite(M)):
-        raise _err("has non-finite entries", src, fld)
+    M = check_array(v, (6, 6), source=str(src), field=fld, what="a 6x6 array of numbers")
     asym = np.linalg.norm(M - M.T) / max(np.linalg.norm(M), 1e-300)
     if asym > 1e-6:
         raise _err(f"is not symmetric (||M - M^T||/||M|| = {asym:.2e} > 1e-6)", src, fld)

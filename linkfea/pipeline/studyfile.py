@@ -43,7 +43,8 @@ from ..assemble.parallelogram import MODELS
 from ..reference import check_model, check_stiffness_ratio
 from ..spec import check_max_dofs, check_order, check_size, check_tolerance
 from ..tomlio import read_toml
-from ._checks import _choices, _err, _keys, _matrix6, _number, _resolve_path, _table
+from ..bounds import ACTUATOR_MAX, COORD_MAX, MAX_MAP_POINTS, MAX_POSTURES, MAX_SEGMENTS, WRENCH_MAX
+from ._checks import _choices, _err, _keys, _matrix6, _number, _resolve_path, _table, _vector
 from .chains import CHAINS_KEYS, DEFAULT_POSTURE_NAME, check_chains
 
 #: Link model names (STUDY-SCHEMA.md).
@@ -228,7 +229,7 @@ def _link_entry(name, t, src, base) -> LinkEntry:
             what = "unknown link model" if m not in LINK_MODELS else f"not a model of a link given by {given[0]}"
             raise _err(f"{m!r}: {what}; valid here: {_choices(allowed)}", src, f"{fld}.models")
     seg = _number(t.get("multibeam_segments", DEFAULT_SEGMENTS), src, f"{fld}.multibeam_segments",
-                  minimum=1, exclusive=False, integer=True)
+                  minimum=1, exclusive=False, integer=True, maximum=MAX_SEGMENTS)
     return LinkEntry(name, tuple(dict.fromkeys(models)), geom, explicit, seg)
 
 
@@ -252,7 +253,7 @@ def _manip_entry(name, t, src, links: Mapping[str, LinkEntry], types, postures) 
             raise _err(f"{ln!r}: unknown link; valid links: {_choices(links)}", src, f"{fld}.{role}")
         roles[role] = ln
     if "actuator_stiffness" in t:
-        _number(t["actuator_stiffness"], src, f"{fld}.actuator_stiffness", minimum=0,
+        _number(t["actuator_stiffness"], src, f"{fld}.actuator_stiffness", minimum=0, maximum=ACTUATOR_MAX,
                 unit="N/mm or N*mm/rad")
     if "parallelogram" in t:
         if mtype == "puu":
@@ -324,30 +325,29 @@ def _load(raw, src) -> np.ndarray | None:
     _keys(ld, ("wrench",), src, "load")
     if "wrench" not in ld:
         return None
-    w = ld["wrench"]
-    ok = isinstance(w, list) and len(w) == 6 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                       for v in w)
-    a = np.array(w, dtype=float) if ok else None
-    if a is None or not np.all(np.isfinite(a)):
-        raise _err(f"{w!r}: must be [Fx, Fy, Fz, Mx, My, Mz], six finite numbers (N, N*mm; world frame, "
-                   f"about the platform point)", src, "load.wrench")
-    return a
+    return _vector(ld["wrench"], src, "load.wrench", 6, "[Fx, Fy, Fz, Mx, My, Mz], six numbers", "N, N*mm; "
+                   "world frame, about the platform point", bound=WRENCH_MAX)
 
 
 def _postures(raw, src, required: bool = True) -> dict[str, np.ndarray]:
     p = _table(raw.get("postures", {}), src, "postures")
     if not p and required:
         raise _err("at least one posture NAME = [x, y, z] (mm) is needed", src, "postures")
-    out = {}
-    for k, v in p.items():
-        try:
-            a = np.array(v, dtype=float)
-        except (TypeError, ValueError):
-            a = np.array([])
-        if a.shape != (3,) or not np.all(np.isfinite(a)):
-            raise _err(f"{v!r}: must be [x, y, z], three finite numbers (mm)", src, f"postures.{k}")
-        out[k] = a
-    return out
+    if len(p) > MAX_POSTURES:
+        raise _err(f"{len(p)} postures: more than the limit of {MAX_POSTURES}; use [workspace] maps for many points",
+                   src, "postures")
+    return {k: _vector(v, src, f"postures.{k}", 3, "[x, y, z], three numbers", "mm", bound=COORD_MAX)
+            for k, v in p.items()}
+
+
+def _map_points(v, src, fld, dims: int) -> int:
+    """Points per side of a map (>= 2); the map's ``points**dims`` must stay within :data:`MAX_MAP_POINTS`."""
+    n = _number(v, src, fld, minimum=2, exclusive=False, integer=True)
+    if n ** dims > MAX_MAP_POINTS:
+        total = f"{n}" if dims == 1 else f"{n}^{dims} = {n ** dims}"
+        raise _err(f"{total} map points: more than the limit of {MAX_MAP_POINTS} (about 2 kB per point at peak: "
+                   f"~{n ** dims * 2e-6:.3g} GB)", src, fld)
+    return n
 
 
 def _workspace(raw, src) -> dict[str, Any]:
@@ -357,11 +357,13 @@ def _workspace(raw, src) -> dict[str, Any]:
     if "diagonal" in w:
         d = _table(w["diagonal"], src, "workspace.diagonal")
         _keys(d, ("start", "stop", "points"), src, "workspace.diagonal")
-        s = _number(d.get("start"), src, "workspace.diagonal.start", unit="mm")
-        e = _number(d.get("stop"), src, "workspace.diagonal.stop", unit="mm")
+        s = _number(d.get("start"), src, "workspace.diagonal.start", unit="mm", minimum=-COORD_MAX,
+                    exclusive=False, maximum=COORD_MAX)
+        e = _number(d.get("stop"), src, "workspace.diagonal.stop", unit="mm", minimum=-COORD_MAX,
+                    exclusive=False, maximum=COORD_MAX)
         if e <= s:
             raise _err(f"stop = {e:g} must be > start = {s:g}", src, "workspace.diagonal.stop")
-        n = _number(d.get("points", 41), src, "workspace.diagonal.points", minimum=2, exclusive=False, integer=True)
+        n = _map_points(d.get("points", 41), src, "workspace.diagonal.points", 1)
         out["diagonal"] = {"start": s, "stop": e, "points": n}
     if "slice" in w:
         d = _table(w["slice"], src, "workspace.slice")
@@ -369,15 +371,13 @@ def _workspace(raw, src) -> dict[str, Any]:
         ax = d.get("axis", "z")
         if ax not in ("x", "y", "z"):
             raise _err(f"{ax!r}: must be one of x, y, z", src, "workspace.slice.axis")
-        val = _number(d.get("value", 0.0), src, "workspace.slice.value", unit="mm")
+        val = _number(d.get("value", 0.0), src, "workspace.slice.value", unit="mm", minimum=-COORD_MAX,
+                      exclusive=False, maximum=COORD_MAX)
         rg = d.get("range")
-        if not (isinstance(rg, list) and len(rg) == 2):
-            raise _err(f"{rg!r}: must be [min, max] (mm)", src, "workspace.slice.range")
-        lo = _number(rg[0], src, "workspace.slice.range", unit="mm")
-        hi = _number(rg[1], src, "workspace.slice.range", unit="mm")
+        lo, hi = _vector(rg, src, "workspace.slice.range", 2, "[min, max]", "mm", bound=COORD_MAX)
         if hi <= lo:
             raise _err(f"{rg!r}: max must be > min", src, "workspace.slice.range")
-        n = _number(d.get("points", 21), src, "workspace.slice.points", minimum=2, exclusive=False, integer=True)
+        n = _map_points(d.get("points", 21), src, "workspace.slice.points", 2)
         out["slice"] = {"axis": ax, "value": val, "range": [lo, hi], "points": n}
     return out
 

@@ -45,7 +45,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, Mapping
 
-from ..errors import InputError
+from ..bounds import COORD_MAX, LENGTH_MAX, LENGTH_MIN
+from ..errors import InputError, check_number, value_repr
 from ..reference import BlockOptions  # noqa: F401  (the families' build API; defined with the reference body)
 from .selector_spec import parse_selector
 from .selectors import Box, Cylinder, Plane, Selector  # noqa: F401  (re-export)
@@ -212,29 +213,29 @@ def _check_value(p: Param, v: Any, where: str, source: str | None) -> Any:
         return _check_path(p, v, where, source)
     if p.kind == "vector":
         if not isinstance(v, (list, tuple)) or len(v) != 3:
-            raise InputError(f"{v!r}: must be a list of three numbers; {p.doc}", source=source, field=where)
-        return [_finite(x, p, where, source) for x in v]
+            raise InputError(f"{value_repr(v)}: must be a list of three numbers; {p.doc}", source=source, field=where)
+        return [_finite(x, p, where, source, minimum=-COORD_MAX, maximum=COORD_MAX) for x in v]
     if p.kind == "selector":
         return parse_selector(v, field=where, source=source)
     if p.kind == "table":
         if not isinstance(v, Mapping):
-            raise InputError(f"{v!r}: must be a table; {p.doc}", source=source, field=where)
+            raise InputError(f"{value_repr(v)}: must be a table; {p.doc}", source=source, field=where)
         return dict(v)
-    v = _finite(v, p, where, source)
-    if p.kind == "int" and int(v) != v:
-        raise InputError(f"{v!r}: must be a whole number; {p.doc}", source=source, field=where)
-    if p.minimum is not None and (v <= p.minimum if p.exclusive else v < p.minimum):
-        rel = ">" if p.exclusive else ">="
-        raise InputError(f"{v!r}: must be {rel} {p.minimum:g}; {p.doc}", source=source, field=where)
+    lo = p.minimum
+    if lo == 0.0 and p.exclusive and p.kind == "float":
+        lo = LENGTH_MIN  # a dimension: (1e-3, 1e5] mm (linkfea.bounds)
+    v = _finite(v, p, where, source, minimum=lo, exclusive=p.exclusive, maximum=LENGTH_MAX,
+                integer=p.kind == "int")
     return int(v) if p.kind == "int" else float(v)
 
 
-def _finite(v: Any, p: Param, where: str, source: str | None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(f"{v!r}: must be a number; {p.doc}", source=source, field=where)
-    if not math.isfinite(v):
-        raise InputError(f"{v!r}: must be a finite number; {p.doc}", source=source, field=where)
-    return v
+def _finite(v: Any, p: Param, where: str, source: str | None, *, minimum=None, exclusive=False,
+            maximum=None, integer=False) -> float:
+    """:func:`linkfea.errors.check_number` with the parameter's documentation in the message."""
+    try:
+        return check_number(v, minimum=minimum, exclusive=exclusive, maximum=maximum, integer=integer)
+    except InputError as e:
+        raise InputError(f"{e.detail}; {p.doc}", source=source, field=where) from None
 
 
 def _check_path(p: Param, v: Any, where: str, source: str | None) -> str:

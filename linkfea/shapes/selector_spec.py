@@ -24,7 +24,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import InputError
+from ..bounds import COORD_MAX
+from ..errors import InputError, check_array
 from .selectors import Box, Cylinder, Plane
 
 #: Keys of each selector kind: (required, optional).
@@ -106,12 +107,10 @@ def parse_selector(v: Any, *, field: str, source: str | None = None) -> dict[str
 
 
 def _vector(x: Any, n: int, field: str, source: str | None) -> list[float]:
-    ok = isinstance(x, (list, tuple)) and len(x) == n and all(
-        not isinstance(c, bool) and isinstance(c, (int, float)) and math.isfinite(c) for c in x)
-    if not ok:
-        what = "a number" if n == 1 else f"a list of {n} numbers"
-        raise InputError(f"{x!r}: must be {what}", source=source, field=field)
-    return [float(c) for c in x]
+    """``n`` numbers within +-``COORD_MAX`` mm, each through :func:`linkfea.errors.check_array`."""
+    what = "a number" if n == 1 else f"a list of {n} numbers"
+    return check_array(x, (n,), source=source, field=field, what=what, minimum=-COORD_MAX,
+                       maximum=COORD_MAX).tolist()
 
 
 def make_selector(d: Mapping[str, Any]):

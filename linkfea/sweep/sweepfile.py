@@ -36,7 +36,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..dotted import check_path
-from ..errors import InputError
+from ..errors import InputError, check_number
 from ..paths import repo_root
 from ..pipeline import load_study
 from ..tomlio import read_toml
@@ -132,9 +132,9 @@ def base_document(kind: str, base: Path) -> dict[str, Any]:
 
 
 def _number(v, src, field: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _err(f"{v!r}: must be a finite number", src, field)
-    return v
+    """:func:`linkfea.errors.check_number` (finite, |v| <= 1e15, no booleans); the design point's own
+    field check (link/study file) bounds it further when the point is built."""
+    return check_number(v, source=str(src), field=field, minimum=None)
 
 
 def _parameter(path: str, spec, doc, src, method: str) -> Parameter:
@@ -143,6 +143,11 @@ def _parameter(path: str, spec, doc, src, method: str) -> Parameter:
     if isinstance(spec, list):
         if not spec:
             raise _err("[]: empty list of values; give at least one value", src, field)
+        if len(spec) > MAX_POINTS:
+            raise _err(f"{len(spec)} values: more than the limit of {MAX_POINTS}", src, field)
+        for j, v in enumerate(spec):  # numbers as every number; strings/tables go to the base file's check
+            if isinstance(v, (bool, int, float)) and not isinstance(v, bool):
+                _number(v, src, f"{field}[{j}]")
         return Parameter(path, values=tuple(spec))
     if isinstance(spec, Mapping):
         unknown = sorted(set(spec) - set(_RANGE_KEYS))
@@ -158,8 +163,9 @@ def _parameter(path: str, spec, doc, src, method: str) -> Parameter:
         if method in ("grid", "zip"):
             if pts is None:
                 raise _err(f"missing 'points': a {method} range needs points = N (>= 1)", src, field)
-        if pts is not None and (isinstance(pts, bool) or not isinstance(pts, int) or pts < 1):
-            raise _err(f"{pts!r}: points must be a whole number >= 1", src, f"{field}.points")
+        if pts is not None:
+            pts = check_number(pts, source=str(src), field=f"{field}.points", minimum=1, exclusive=False,
+                               integer=True, maximum=MAX_POINTS)
         if pts is not None and pts > 1 and hi == lo:
             raise _err(f"{{low = {lo!r}, high = {hi!r}}}: empty range for {pts} points; high must be > low",
                        src, field)
@@ -182,8 +188,8 @@ def sample(parameters: tuple[Parameter, ...], method: str, *, samples: int | Non
         lists = [_values(p) for p in parameters]
         n = math.prod(len(v) for v in lists)
         if n > MAX_POINTS:
-            raise _err(f"{n} design points: more than {MAX_POINTS}; use sobol or lhs with samples", src,
-                       "sweep.parameters")
+            raise _err(f"{n} design points: more than the limit of {MAX_POINTS}; use sobol or lhs with samples",
+                       src, "sweep.parameters")
         return [dict(zip((p.path for p in parameters), combo)) for combo in itertools.product(*lists)]
     if method == "zip":
         lists = [_values(p) for p in parameters]
@@ -264,13 +270,13 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     if method in ("sobol", "lhs"):
         if samples is None:
             raise _err(f"missing: {method} needs samples = N (>= 1)", src, "sweep.samples")
-        if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= MAX_POINTS:
-            raise _err(f"{samples!r}: must be a whole number in 1..{MAX_POINTS}", src, "sweep.samples")
+        samples = check_number(samples, source=str(src), field="sweep.samples", minimum=1, exclusive=False,
+                               integer=True, maximum=MAX_POINTS)
     elif samples is not None:
         raise _err(f"{samples!r}: samples is for sobol and lhs only (method is {method!r})", src, "sweep.samples")
     seed = sw.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise _err(f"{seed!r}: must be a whole number >= 0", src, "sweep.seed")
+    seed = check_number(seed, source=str(src), field="sweep.seed", minimum=0, exclusive=False, integer=True,
+                        maximum=2**63 - 1)
     objective = sw.get("objective", "translational")
     if objective not in OBJECTIVES:
         raise _err(f"{objective!r}: valid objectives: {', '.join(OBJECTIVES)}", src, "sweep.objective")

@@ -23,7 +23,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ...errors import InputError
+from ...bounds import COORD_MAX
+from ...errors import InputError, check_array, check_number
 from ._common import InverseKinematics  # noqa: F401  (re-export)
 from .delta import Delta
 from .orthoglide import Orthoglide
@@ -51,6 +52,12 @@ def geometry_parameters(kind: str) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(cls) if f.name not in _NON_GEOMETRY)
 
 
+#: Array-valued geometry parameters: shape and description.
+_ARRAYS = {"placement": ((4, 4), "a 4x4 homogeneous matrix"),
+           "foot_frame": ((3, 3), "a 3x3 rotation matrix [[...], [...], [...]] (columns: the foot's axes)"),
+           "foot_offset": ((3,), "[x, y, z] (mm)"), "tool_offset": ((3,), "[x, y, z] (mm)")}
+
+
 def build(kind: str, *, foot_compliance, leg_compliance, actuator_stiffness: float | None = None,
           parallelogram: str | None = None, geometry: Mapping[str, Any] | None = None,
           source: str | None = None, field: str | None = None):
@@ -67,8 +74,14 @@ def build(kind: str, *, foot_compliance, leg_compliance, actuator_stiffness: flo
         if key not in allowed:
             raise InputError(f"unknown geometry parameter {key!r} for {kind}: must be one of {sorted(allowed)}",
                              source=source, field=f"{field}.geometry.{key}" if field else f"geometry.{key}")
-        if key in ("placement", "foot_frame", "foot_offset", "tool_offset"):
-            val = np.asarray(val, dtype=float)
+        if key in _ARRAYS:  # nested lists of numbers, each through errors.check_number
+            fld = f"{field}.geometry.{key}" if field else f"geometry.{key}"
+            shape, what = _ARRAYS[key]
+            val = check_array(val, shape, source=source, field=fld, what=what, minimum=-COORD_MAX,
+                              maximum=COORD_MAX)
+        elif isinstance(val, bool) or isinstance(val, (int, float)):
+            fld = f"{field}.geometry.{key}" if field else f"geometry.{key}"
+            val = check_number(val, source=source, field=fld, minimum=None)
         kw[key] = val
     if actuator_stiffness is not None:
         kw["actuator_stiffness"] = actuator_stiffness

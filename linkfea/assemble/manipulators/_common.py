@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import InputError, KinematicsError
+from ...bounds import ACTUATOR_MAX, COORD_MAX
+from ...errors import InputError, KinematicsError, check_array, check_number
 
 def homogeneous(R=None, p=None, *, batch: tuple = ()) -> np.ndarray:
     """Homogeneous matrix from a rotation ``R`` (``(..., 3, 3)``) and a translation ``p`` (``(..., 3)``), mm."""
@@ -81,34 +82,31 @@ def check_compliance(C, field: str, source: str | None = None) -> np.ndarray:
 
 
 def check_positive(value, field: str, unit: str, source: str | None = None) -> float:
-    """A finite number > 0 (else :class:`InputError`)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{value!r} is not a number; must be > 0 ({unit})", source=source, field=field) from None
-    if not np.isfinite(v) or v <= 0:
-        raise InputError(f"{v!r}: must be a finite number > 0 ({unit})", source=source, field=field)
-    return v
+    """A finite number > 0 within the bounds of :mod:`linkfea.bounds` (else :class:`InputError`)."""
+    return check_number(value, source=source, field=field, minimum=0.0, maximum=ACTUATOR_MAX, unit=f" ({unit})")
 
 
 def check_vector(value, field: str, source: str | None = None) -> np.ndarray:
-    v = np.asarray(value, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError(f"must be 3 finite numbers (mm), got {value!r}", source=source, field=field)
-    return v
+    """Three numbers within +-``COORD_MAX`` mm (else :class:`InputError`)."""
+    return check_array(value, (3,), source=source, field=field, what="3 numbers", unit=" (mm)",
+                       minimum=-COORD_MAX, maximum=COORD_MAX)
 
 
 def check_rotation(value, field: str, source: str | None = None) -> np.ndarray:
-    R = np.asarray(value, dtype=float)
-    if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+    """A 3x3 proper rotation matrix (a nested list of numbers; else :class:`InputError`)."""
+    R = check_array(value, (3, 3), source=source, field=field,
+                    what="a 3x3 proper rotation matrix [[...], [...], [...]] (orthonormal columns, det +1)")
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
         raise InputError("must be a 3x3 proper rotation matrix (orthonormal columns, det +1)",
                          source=source, field=field)
     return R
 
 
 def check_placement(value, field: str, source: str | None = None) -> np.ndarray:
-    T = np.asarray(value, dtype=float)
-    if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]):
+    """A 4x4 homogeneous matrix: proper rotation, translation within +-``COORD_MAX`` mm."""
+    T = check_array(value, (4, 4), source=source, field=field, what="a 4x4 homogeneous matrix",
+                    minimum=-COORD_MAX, maximum=COORD_MAX)
+    if not np.allclose(T[3], [0, 0, 0, 1]):
         raise InputError("placement must be a 4x4 homogeneous matrix", source=source, field=field)
     check_rotation(T[:3, :3], field, source)
     return T
