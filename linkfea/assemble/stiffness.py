@@ -46,6 +46,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..conventions import PrincipalCompliances, principal_compliances
 from ..errors import InputError, KinematicsError, SingularityWarning, SolverError
 from .chain import trace_ratio_length
 from .jacobian import CHUNK, ChainJacobian
@@ -521,3 +522,48 @@ def manipulator_stiffness_eq12(jacobians: Sequence[ChainJacobian], *, cond_max: 
     G = np.linalg.solve(A, B)[:, :6, :]
     Cm = _sym(G @ Ct @ _T(G))
     return _sym(np.linalg.inv(Cm))
+
+
+#: A null twist of K_m (unit in the length-scaled metric) whose translational (rotational) part is
+#: longer than this makes the translational (rotational) compliance unbounded along that part.
+UNBOUNDED_RTOL = 1e-6
+
+
+def principal_of(ms: ManipulatorStiffness) -> PrincipalCompliances:
+    """Principal compliances of ``ms.C``, honest at singular postures: +inf along unresisted directions.
+
+    At a rank-deficient K_m, ``C_m`` is the pseudo-inverse: finite, and ZERO along the null twists of
+    K_m, i.e. "infinitely stiff" exactly where the machine does not resist at all.  The true compliance
+    near the singularity is ``C_m + n nᵀ / λ`` with ``λ → 0`` for each null twist ``n``: within a 3×3
+    block (translational or rotational) with ``B = Σ n_b n_bᵀ`` (the block's parts of the null twists)
+    the eigenvalues along range(B) go to +inf, and the others tend to those of the block compressed to
+    null(B) (``Qᵀ C_bb Q``, Q an orthonormal basis of null(B); standard perturbation of ``A + B/λ``).
+    Those are returned: ascending, so the +inf values are last (``largest_translational`` is inf),
+    their directions the orthonormal basis of range(B).  Regular postures: :func:`principal_compliances`.
+    """
+    pc = principal_compliances(ms.C)
+    idx = np.flatnonzero(np.asarray(ms.singular, bool))
+    if idx.size == 0:
+        return pc
+    vals = [pc.translational.copy(), pc.rotational.copy()]
+    dirs = [pc.translational_directions.copy(), pc.rotational_directions.copy()]
+    D = _scale_vec(np.asarray(ms.length_scale, dtype=float))
+    for p in idx:
+        N = ms.eigenvectors[p][:, ms.null_mask[p]] / D[p][:, None]  # scaled metric
+        N = N / np.linalg.norm(N, axis=0, keepdims=True)
+        C = _sym(ms.C[p])
+        for b, sl in enumerate((slice(0, 3), slice(3, 6))):
+            U, s, _ = np.linalg.svd(N[sl], full_matrices=True)
+            m = int((s > UNBOUNDED_RTOL).sum())
+            if m == 0:
+                continue
+            Q = U[:, m:]
+            lam, W = np.linalg.eigh(Q.T @ C[sl, sl] @ Q) if m < 3 else (np.empty(0), np.empty((0, 0)))
+            vals[b][p] = np.r_[lam, np.full(m, np.inf)]
+            dirs[b][p] = np.column_stack([Q @ W, U[:, :m]]) if m < 3 else U[:, :m]
+    return PrincipalCompliances(vals[0], vals[1], dirs[0], dirs[1])
+
+
+def unbounded(values) -> np.ndarray:
+    """Mask of principal values that are unbounded (+inf): the flag every output carries with them."""
+    return np.isposinf(np.asarray(values, dtype=float))

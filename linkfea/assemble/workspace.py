@@ -43,7 +43,7 @@ from . import _engines
 from .jacobian import chain_jacobian
 from .parallelogram import realise
 from .stiffness import (COND_WARN, RANK_RTOL, ManipulatorStiffness, chain_response, chain_stiffness, deflection,
-                        manipulator_stiffness)
+                        manipulator_stiffness, principal_of)
 
 logger = logging.getLogger(__name__)
 
@@ -134,7 +134,7 @@ def evaluate(machine, points, *, wrench=None, rank_rtol: float = RANK_RTOL,
     jacs = [chain_jacobian(c) for c in chains]
     css = [chain_stiffness(j, rtol=rank_rtol) for j in jacs]
     ms = manipulator_stiffness(css, rank_rtol=rank_rtol, cond_warn=cond_warn)
-    pc = principal_compliances(ms.C)
+    pc = principal_of(ms)  # +inf along unresisted directions at singular postures
     details, dfl = (), None
     if w is not None:
         dfl = deflection(ms.C, w)
@@ -223,6 +223,10 @@ def evaluate_fast(machine, points, *, directions: bool = False, rank_rtol: float
     if directions:
         pc = principal_compliances(res.C)
         tr, ro, trd, rod = pc.translational, pc.rotational, pc.translational_directions, pc.rotational_directions
+        if np.any(bad):  # the rank-aware path's values (+inf along unresisted directions) and directions
+            tr, ro = tr.copy(), ro.copy()
+            tr[bad], ro[bad] = rob.principal.translational, rob.principal.rotational
+            trd[bad], rod[bad] = rob.principal.translational_directions, rob.principal.rotational_directions
     return FastResults(points=pts, K=res.K, C=res.C, condition=res.condition, rank=res.rank, robust=bad,
                        translational=tr, rotational=ro, translational_directions=trd, rotational_directions=rod)
 
@@ -286,6 +290,35 @@ class WorkspaceMap:
     compliance: np.ndarray | None = None
 
     @property
+    def unbounded(self) -> np.ndarray:
+        """(n,) bool: reachable points with an unbounded (+inf) principal compliance (a singular posture)."""
+        with np.errstate(invalid="ignore"):
+            return (np.asarray(self.valid, bool) & (np.isposinf(self.translational).any(axis=1)
+                                                    | np.isposinf(self.rotational).any(axis=1)))
+
+    @property
+    def masked(self) -> np.ndarray:
+        """(n,) bool: reachable points at or near a singularity: rank < 6, scaled condition number above
+        :data:`~linkfea.assemble.stiffness.COND_WARN`, or an unbounded principal compliance.  Plots draw
+        them blank (the figure there is infinite or dominated by the nearness of the singularity) and the
+        report's summary counts them."""
+        m = self.unbounded.copy()
+        ok = np.asarray(self.valid, bool)
+        if self.rank is not None:
+            m |= ok & (np.asarray(self.rank) >= 0) & (np.asarray(self.rank) < 6)
+        if self.condition is not None:
+            with np.errstate(invalid="ignore"):
+                m |= ok & ~(np.asarray(self.condition, float) <= COND_WARN)
+        return m
+
+    def plotted(self, attr: str) -> np.ndarray:
+        """(n,) the largest ``attr`` (``"translational"``/``"rotational"``) compliance as plotted: NaN outside
+        the workspace and at :attr:`masked` points."""
+        v = np.asarray(getattr(self, attr), float)[:, -1].copy()
+        v[~np.asarray(self.valid, bool) | self.masked] = np.nan
+        return v
+
+    @property
     def axes(self) -> tuple:
         """Names of the map's coordinates: ``("t",)`` or the slice's two in-plane axes."""
         return ("t",) if self.kind == "diagonal" else _IN_PLANE[self.axis]
@@ -302,7 +335,8 @@ class WorkspaceMap:
         d = {"kind": self.kind, "axes": list(self.axes), "points": clean(self.points),
              "valid": np.asarray(self.valid, bool).tolist(), "translational": clean(self.translational),
              "rotational": clean(self.rotational), "condition": clean(self.condition),
-             "rank": None if self.rank is None else np.asarray(self.rank).tolist()}
+             "rank": None if self.rank is None else np.asarray(self.rank).tolist(),
+             "unbounded": self.unbounded.tolist(), "masked": self.masked.tolist()}
         if self.kind == "diagonal":
             d["coordinate"] = clean(self.coordinate)
         else:

@@ -13,7 +13,7 @@ import numpy as np
 from ..assemble.manipulators import build
 from ..assemble.workspace import WorkspaceMap, diagonal_map, evaluate, slice_map
 from ..compare import against_reference
-from ..conventions import principal_compliances
+from ..conventions import PrincipalCompliances
 from ..errors import KinematicsError, SingularityWarning, SolverError
 from .chains import DescribedMachine, build_chains
 from .links import Progress, _tick
@@ -46,6 +46,12 @@ def build_machine(study: Study, entry: ManipulatorEntry, links: Mapping[str, Map
     return build(entry.type, foot_compliance=comp["foot"], leg_compliance=comp["leg"],
                  actuator_stiffness=t.get("actuator_stiffness"), parallelogram=t.get("parallelogram"),
                  geometry=t.get("geometry"), source=str(study.source), field=f"manipulators.{entry.name}")
+
+
+def _principal_at(pc: PrincipalCompliances, j: int) -> PrincipalCompliances:
+    """Posture ``j`` of batched principal compliances."""
+    return PrincipalCompliances(pc.translational[j], pc.rotational[j], pc.translational_directions[j],
+                                pc.rotational_directions[j])
 
 
 def workspace_maps(machine, ws: Mapping[str, Any]) -> dict[str, WorkspaceMap]:
@@ -95,11 +101,12 @@ def assemble_study(study: Study, links: Mapping[str, Mapping[str, LinkModelResul
             raise type(exc)(f"{study.source}: manipulators.{e.name} (postures {', '.join(e.postures)}): "
                             f"{_one_line(exc)}") from None
         ms = res.stiffness
+        pc = res.principal  # linkfea.assemble.stiffness.principal_of: +inf along unresisted directions
         per = {}
         for j, pn in enumerate(e.postures):
             C = np.asarray(ms.C[j], float)
             dfl = None if res.deflection is None else np.asarray(res.deflection[j], float)
-            pr = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, principal_compliances(C),
+            pr = PostureResult(pn, pts[j], np.asarray(ms.K[j], float), C, _principal_at(pc, j),
                                int(ms.rank[j]), float(ms.cond[j]), bool(ms.singular[j]),
                                np.asarray(ms.soft_direction[j], float), study.wrench, dfl,
                                tuple(c.at(j) for c in res.chains))

@@ -42,10 +42,13 @@ class Image:
 
 
 def fmt(x, digits: int = 3) -> str:
-    """A number in engineering-friendly form: ``2.78e-04``; ``—`` for missing/NaN."""
+    """A number in engineering-friendly form: ``2.78e-04``; ``∞`` for +inf (an unbounded compliance at a
+    singular posture); ``—`` for missing/NaN."""
     if x is None:
         return "—"
     x = float(x)
+    if x == np.inf:
+        return "∞"
     if not np.isfinite(x):
         return "—"
     return f"{x:.{digits - 1}e}"

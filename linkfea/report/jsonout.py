@@ -98,11 +98,15 @@ def plain(x: Any) -> Any:
 
 
 def _principal(p, with_directions: bool) -> dict:
+    """Values ascending; an unbounded value (a singular posture: +inf along an unresisted direction) is
+    ``null`` with ``unbounded`` true at its index."""
     if not with_directions:
         return {"translational": p.translational, "rotational": p.rotational}
     return {
-        "translational": {"values": p.translational, "directions": p.translational_directions.T},
-        "rotational": {"values": p.rotational, "directions": p.rotational_directions.T},
+        "translational": {"values": p.translational, "directions": p.translational_directions.T,
+                          "unbounded": np.isposinf(p.translational)},
+        "rotational": {"values": p.rotational, "directions": p.rotational_directions.T,
+                       "unbounded": np.isposinf(p.rotational)},
     }
 
 
@@ -152,6 +156,7 @@ def posture_record(pr) -> dict:
         "rank": pr.rank,
         "condition_number": pr.condition,
         "singular": pr.singular,
+        "unbounded": bool(np.isposinf(pr.principal.translational).any() or np.isposinf(pr.principal.rotational).any()),
         "soft_direction": pr.soft_direction,
     }
     if pr.deflection is not None:
@@ -201,7 +206,9 @@ def assembly_document(study, assembly) -> dict:
 
 
 def _map(wm) -> dict:
-    d = {"points": wm.points, "translational": wm.translational, "rotational": wm.rotational, "valid": wm.valid}
+    d = {"points": wm.points, "translational": wm.translational, "rotational": wm.rotational, "valid": wm.valid,
+         "unbounded": wm.unbounded, "masked": wm.masked,
+         "rank": None if wm.rank is None else np.asarray(wm.rank)}
     if wm.kind == "diagonal":
         d["coordinate"] = wm.coordinate
     else:

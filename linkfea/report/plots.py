@@ -73,6 +73,15 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _masked_note(fig, maps: Mapping) -> None:
+    """One line under the figure counting the points drawn blank at or near a singularity, per link model."""
+    parts = [f"{m}: {int(np.count_nonzero(wm.masked))} of {len(wm.masked)}" for m, wm in maps.items()
+             if np.any(wm.masked)]
+    if parts:
+        fig.text(0.01, 0.005, "points at or near a singularity (unbounded or ill-conditioned compliance) drawn "
+                 "blank — " + "; ".join(parts), fontsize=6, color="0.3")
+
+
 def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapping | None = None,
                   reference: Mapping | None = None) -> Path:
     """Largest principal compliances along the workspace diagonal, one line per link model.
@@ -92,8 +101,9 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.85, wspace=0.38)
     for model, wm in maps.items():
         s = wm.coordinate
-        ax_t.plot(s, wm.translational[:, -1], label=model)
-        ax_r.plot(s, wm.rotational[:, -1], label=model)
+        ax_t.plot(s, wm.plotted("translational"), label=model)  # blank at (near-)singular points
+        ax_r.plot(s, wm.plotted("rotational"), label=model)
+    _masked_note(fig, maps)
     for name, p in (postures or {}).items():
         p = np.asarray(p, float)
         ref = (reference or {}).get(name)
@@ -136,7 +146,7 @@ def slice_plot(manipulator: str, maps: Mapping, path: Path) -> Path:
         Zs = []
         for m in models:
             wm = maps[m]
-            vals = np.where(wm.valid, getattr(wm, attr)[:, -1], np.nan)
+            vals = wm.plotted(attr)  # NaN outside the workspace and at (near-)singular points
             with np.errstate(invalid="ignore", divide="ignore"):
                 Zs.append(np.log10(vals).reshape(wm.shape))
         finite = np.concatenate([z[np.isfinite(z)] for z in Zs] + [np.array([])])
@@ -158,6 +168,7 @@ def slice_plot(manipulator: str, maps: Mapping, path: Path) -> Path:
         if cs is not None:
             cax = fig.add_axes([0.89, 0.55 - 0.47 * row, 0.02, 0.33])
             fig.colorbar(cs, cax=cax).set_label(label, fontsize=7)
+    _masked_note(fig, maps)
     fig.suptitle(f"{manipulator}: workspace slice {first.axis} = {first.value:g} mm", fontsize=10)
     return _save(fig, path)
 

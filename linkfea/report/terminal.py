@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Mapping
 
+from .blocks import fmt
+
 
 def assembly_rows(assembly: Mapping, *, loaded: bool) -> list[tuple[str, ...]]:
     """Header and one row per manipulator, link model and posture: principal compliances (ascending),
@@ -24,8 +26,8 @@ def assembly_rows(assembly: Mapping, *, loaded: bool) -> list[tuple[str, ...]]:
             for posture, r in by_posture.items():
                 p = r.principal
                 dfl = (" ".join(f"{v:+.3e}" for v in r.deflection[:3]),) if loaded else ()
-                rows.append((man, model, posture, " ".join(f"{v:.3e}" for v in p.translational),
-                             " ".join(f"{v:.3e}" for v in p.rotational), *dfl, "singular" if r.singular else ""))
+                rows.append((man, model, posture, " ".join(fmt(v, 4) for v in p.translational),
+                             " ".join(fmt(v, 4) for v in p.rotational), *dfl, "singular" if r.singular else ""))
     return rows
 
 
