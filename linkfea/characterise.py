@@ -29,7 +29,7 @@ import numpy as np
 from .cache import (SCHEMA_VERSION, Cache, cache_key, default_cache, is_key_prefix, key_material, key_of,
                     library_versions, solver_backend)
 from .conventions import TWIST, UNITS, WRENCH
-from .errors import CacheError, InputError
+from .errors import CacheError, InputError, SolverError, nonfinite
 from .linksurface import LinkSurface, link_surface
 from .reference import block_options
 from .shapes import family
@@ -215,6 +215,10 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
 
     def compute() -> dict[str, Any]:
         res = _compute(spec, key=key, force=force, solver=solver, progress=progress)
+        bad = nonfinite({"compliance": res.compliance, "stiffness": res.stiffness, "quality": dict(res.quality)})
+        if bad:  # never cached: raised before the cache writes (the bounds of linkfea.bounds make it unexpected)
+            raise SolverError(f"{spec.source or spec.family}: the FEA gave a non-finite {bad}; not cached "
+                              "(check the material, mesh and reference settings)")
         computed.append(dataclasses.replace(res, provenance={**res.provenance, "key_material": material}))
         return computed[0].to_dict()
 
@@ -222,6 +226,10 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
         compute()
     else:
         payload, hit = store.get_or_compute(key, compute, refresh=keep_fields, artifacts=lambda: _artifacts(computed[0]))
+        if hit and nonfinite({k: payload.get(k) for k in ("compliance", "stiffness", "quality")}):
+            raise CacheError(f"{spec.source or spec.family}: cache entry {key[:12]} holds a non-finite "
+                             f"{nonfinite({k: payload.get(k) for k in ('compliance', 'stiffness', 'quality')})}: "
+                             "corrupt; `linkfea cache verify` names it, `linkfea cache clear` removes it")
         if hit:
             logger.info("%s: served from the cache (%s)", spec.name, key[:12])
             elapsed = time.perf_counter() - t0

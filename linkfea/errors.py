@@ -160,3 +160,28 @@ def check_array(v, shape: tuple[int, ...], *, source: str | None = None, field: 
     if isinstance(v, np.ndarray):
         v = v.tolist()
     return np.array(walk(v, tuple(shape), 0), dtype=float).reshape(shape)
+
+
+def nonfinite(obj, where: str = "") -> str | None:
+    """The dotted name of the first non-finite float in ``obj`` (nested dicts/lists/arrays), else ``None``.
+
+    The check every result passes before it is cached or served (FEA payloads, beam-model entries):
+    a NaN or inf figure means the computation went outside the bounds it is valid in.
+    """
+    import numpy as np  # lazy, as in check_array
+
+    stack = [(where, obj)]
+    while stack:
+        w, x = stack.pop()
+        if isinstance(x, dict):
+            stack.extend((f"{w}.{k}" if w else str(k), v) for k, v in x.items())
+        elif isinstance(x, (list, tuple)):
+            stack.extend((f"{w}[{i}]", v) for i, v in enumerate(x))
+        elif isinstance(x, np.ndarray):
+            if x.dtype.kind in "fc" and not np.all(np.isfinite(x)):
+                return w
+            if x.dtype == object:
+                stack.extend((f"{w}[{i}]", v) for i, v in enumerate(x.ravel().tolist()))
+        elif isinstance(x, float) and not math.isfinite(x):
+            return w
+    return None

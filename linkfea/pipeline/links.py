@@ -17,6 +17,7 @@ from ..cache import Cache, default_cache, key_of, source_fingerprint
 from ..characterise import characterise
 from ..compare import compare_link
 from ..convergence import converge, fea_error_record
+from ..errors import CacheError, SolverError, nonfinite
 from ..shapes import family
 from ..spec import load_link, with_overrides
 from .results import LinkModelResult
@@ -121,10 +122,15 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
                                   openings=settings["openings"])
         else:
             bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
-        return {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
+        C = np.asarray(bm.matrix, float)
+        if not np.all(np.isfinite(C)):  # never stored (linkfea.bounds keeps it from happening)
+            raise SolverError(f"{entry.geometry}: the {model} model gave a non-finite compliance; not cached")
+        return {"compliance": C.tolist(), "stations": list(bm.stations),
                 "spec": spec.to_dict(), "model": model, "settings": settings}
 
     payload, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
+    if nonfinite(payload.get("compliance")) is not None or np.shape(payload.get("compliance")) != (6, 6):
+        raise CacheError(f"{entry.geometry}: beam-model entry {key[:12]} holds no finite 6x6 compliance: corrupt")
     prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
             "nu": nu, "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
     return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))

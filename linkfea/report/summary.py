@@ -48,6 +48,7 @@ class MapExtreme:
     range_factor: float           # max / min of the largest translational compliance over reachable points
     unreachable: int
     points: int
+    masked: int = 0               # reachable points at or near a singularity (drawn blank, not in the extremes)
 
 
 @dataclass(frozen=True)
@@ -109,8 +110,11 @@ def compute(result) -> StudySummary:
         rp = max(pp, key=lambda p: pp[p].principal.rotational[-1])
         maps = []
         for kind, wm in (result.workspace.get(mn, {}).get(lm, {}) or {}).items():
-            ok = np.asarray(wm.valid, bool) & np.isfinite(wm.translational[:, -1])
+            masked = np.asarray(wm.masked, bool)
+            ok = np.asarray(wm.valid, bool) & ~masked & np.isfinite(wm.translational[:, -1])
             if not ok.any():
+                if masked.any():
+                    flags.append(_masked_flag(mn, kind, int(masked.sum()), int(len(masked))))
                 continue
             t = np.where(ok, wm.translational[:, -1], -np.inf)
             r = np.where(ok, wm.rotational[:, -1], -np.inf)
@@ -118,7 +122,7 @@ def compute(result) -> StudySummary:
             tmin = float(np.min(wm.translational[ok, -1]))
             maps.append(MapExtreme(kind, float(t[it]), tuple(map(float, wm.points[it])), float(r[ir]),
                                    tuple(map(float, wm.points[ir])), float(t[it] / tmin) if tmin > 0 else np.inf,
-                                   int((~ok).sum()), int(len(ok))))
+                                   int((~np.asarray(wm.valid, bool)).sum()), int(len(ok)), int(masked.sum())))
         dfl = [(float(np.linalg.norm(np.asarray(pr.deflection)[:3])), pn) for pn, pr in pp.items()
                if pr.deflection is not None]
         d, dp = max(dfl) if dfl else (None, None)
@@ -127,15 +131,19 @@ def compute(result) -> StudySummary:
         # flags of this machine
         for lmx, per_p in per.items():
             for pn, pr in per_p.items():
-                if pr.singular or pr.rank < 6 or (np.isfinite(pr.condition) and pr.condition > CONDITION_FLAG):
+                inf = bool(np.isposinf(pr.principal.translational).any() or np.isposinf(pr.principal.rotational).any())
+                if inf or pr.singular or pr.rank < 6 or (np.isfinite(pr.condition) and pr.condition > CONDITION_FLAG):
+                    what = ("a singular posture: the compliance is unbounded (∞) along an unresisted direction"
+                            if inf or pr.rank < 6 else "a near-singular posture")
                     flags.append(f"**{mn}** with {lmx} links at {pn}: stiffness rank {pr.rank}, condition "
-                                 f"{_fmt(pr.condition)} — a (near-)singular posture "
-                                 f"([table](#{anchor_manipulator(mn)})).")
+                                 f"{_fmt(pr.condition)} — {what} ([table](#{anchor_manipulator(mn)})).")
         for m in maps:
             if m.range_factor > MAP_RANGE_FLAG:
                 flags.append(f"**{mn}**: over the {m.kind} map the largest translational compliance varies "
                              f"×{m.range_factor:.0f}, rising to [{_fmt(m.translational)}](#{ANCHOR_WORKSPACE}) mm/N at "
                              f"{_pt(m.translational_at)} — a sign of a nearby singularity.")
+            if m.masked:
+                flags.append(_masked_flag(mn, m.kind, m.masked, m.points))
             if m.unreachable:
                 flags.append(f"**{mn}**: {m.unreachable} of {m.points} points of the {m.kind} map are outside "
                              f"the workspace ([table](#{ANCHOR_WORKSPACE})).")
@@ -159,6 +167,12 @@ def compute(result) -> StudySummary:
     if warned:
         flags.append(f"{len(warned)} warning(s) met while computing: see [Warnings](#{ANCHOR_WARNINGS}).")
     return StudySummary(tuple(machines), tuple(links), tuple(dict.fromkeys(flags)))
+
+
+def _masked_flag(mn: str, kind: str, n: int, points: int) -> str:
+    return (f"**{mn}**: {n} of {points} points of the {kind} map are at or near a singularity (unbounded or "
+            f"ill-conditioned compliance): drawn blank in the plots and left out of the extremes "
+            f"([table](#{ANCHOR_WORKSPACE})).")
 
 
 def _model_name(m: str) -> str:
@@ -229,11 +243,12 @@ def workspace_table(s: StudySummary) -> list:
         for m in mf.maps:
             rows.append((mf.manipulator, mf.link_model, m.kind, _fmt(m.translational), _pt(m.translational_at),
                          _fmt(m.rotational), _pt(m.rotational_at), f"×{m.range_factor:.1f}",
-                         f"{m.points - m.unreachable} / {m.points}"))
+                         f"{m.points - m.unreachable} / {m.points}", str(m.masked)))
     if not rows:
         return []
     return [Paragraph("Worst (largest) principal compliances over each map for the summary's link model, where "
                       "they occur, how much the largest translational compliance varies over the map "
-                      "(max/min), and how many points are inside the workspace."),
+                      "(max/min), how many points are inside the workspace, and how many of them are at or near a singularity "
+                      "(masked: drawn blank, left out of the extremes)."),
             Table(("machine", "link model", "map", "worst translational mm/N", "at", "worst rotational rad/(N·mm)",
-                   "at", "variation", "reachable"), tuple(rows), "Workspace extremes", anchor=ANCHOR_WORKSPACE)]
+                   "at", "variation", "reachable", "near a singularity"), tuple(rows), "Workspace extremes", anchor=ANCHOR_WORKSPACE)]

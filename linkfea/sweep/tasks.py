@@ -105,8 +105,10 @@ def link_row(payload: Mapping[str, Any], density: float | None, prefix: str = ""
 
 
 def _max(a) -> float | None:
+    """The largest value (``inf`` when one is unbounded: nulled with the row's ``unbounded`` flag), NaN
+    (outside the workspace) left out."""
     a = np.asarray(a, float)
-    a = a[np.isfinite(a)]
+    a = a[~np.isnan(a)]
     return float(a.max()) if a.size else None
 
 
@@ -158,7 +160,9 @@ def design_task(document: Mapping[str, Any], base: str, fea: Mapping[str, Mappin
         for lm, per_p in per_lm.items():
             pre = f"{mn}.{lm}"
             tr, rot = [], []
+            unb = False  # a singular posture or map point: compliance unbounded (inf), written null + flag
             for pn, pr in per_p.items():
+                unb |= bool(np.isposinf(pr.principal.translational).any() or np.isposinf(pr.principal.rotational).any())
                 t, r = float(pr.principal.translational[-1]), float(pr.principal.rotational[-1])
                 row[f"{pre}.{pn}.trans"], row[f"{pre}.{pn}.rot"] = t, r
                 tr.append(t)
@@ -167,12 +171,14 @@ def design_task(document: Mapping[str, Any], base: str, fea: Mapping[str, Mappin
                     row[f"{pre}.{pn}.deflection_mm"] = float(np.linalg.norm(pr.deflection[:3]))
                     row[f"{pre}.{pn}.deflection_rad"] = float(np.linalg.norm(pr.deflection[3:]))
             for kind, wm in workspace.get(mn, {}).get(lm, {}).items():
+                unb |= bool(np.any(wm.unbounded))
                 wt, wr = _max(wm.translational[:, -1]), _max(wm.rotational[:, -1])
                 row[f"{pre}.{kind}.worst_trans"], row[f"{pre}.{kind}.worst_rot"] = wt, wr
                 tr += [wt] if wt is not None else []
                 rot += [wr] if wr is not None else []
             row[f"{pre}.trans_max"] = max(tr) if tr else None
             row[f"{pre}.rot_max"] = max(rot) if rot else None
+            row[f"{pre}.unbounded"] = unb
     row = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
     return {"ok": True, "row": _plain(row), "seconds": time.perf_counter() - t0,
             "warnings": sorted({_one_line(w.message) for w in caught})}
