@@ -70,7 +70,7 @@ def test_bad_input_exit_2_one_line_nothing_cached(tmp_path, case_id, text, field
         (["--size", "-1"], "mesh.size", "-1.0"),
         (["--order", "3"], "mesh.order", "1 or 2"),
         (["--reference", "glue"], "reference.model", "block, rigid, distributing"),
-        (["--stiffness-ratio", "0"], "reference.stiffness_ratio", "> 0"),
+        (["--stiffness-ratio", "0"], "reference.stiffness_ratio", ">= 1 and <= 1e+08"),
     ],
     ids=["size", "order", "reference", "ratio"],
 )

@@ -341,7 +341,8 @@ def _edit(doc, path, value):
     (("mesh", "max_dofs"), 2.5, "whole number"),
     (("link", "length"), float("nan"), "finite"),
     (("link", "length"), "300", "must be a number"),
-])
+], ids=["int400", "size1e-300", "size1e300", "E1e-300", "ratio1e-300", "bool-height", "bool-order", "float-dofs",
+        "nan", "string"])
 def test_issue_link_values_one_line(tmp_path, capsys, stubs, path, value, fragment):
     f = tmp_path / "bad.toml"
     f.write_text(_toml(_edit(LINK, path, value)))
@@ -361,12 +362,13 @@ def test_issue_deep_array_and_long_int_one_line(tmp_path, capsys, stubs):
 @pytest.mark.parametrize("path, value, fragment", [
     (("manipulators", "puu", "geometry", "foot_frame"), "identity", "3x3 rotation matrix"),
     (("manipulators", "puu", "geometry", "foot_frame"), [[True, 0, 0], [0, 0, -1], [0, 1, 0]], "3x3 rotation"),
-    (("postures", "Q0"), [True, 0.0, 0.0], "three numbers"),
-    (("postures", "Q0"), [10 ** 400, 0.0, 0.0], "three numbers"),
-    (("load", "wrench"), [1e300] * 6, "six numbers"),
+    (("postures", "Q0"), [True, 0.0, 0.0], "three finite numbers"),
+    (("postures", "Q0"), [10 ** 400, 0.0, 0.0], "three finite numbers"),
+    (("load", "wrench"), [1e300] * 6, "six finite numbers"),
     (("links", "foot", "compliance"), [[1e-5] * 6] * 5 + [[True] * 6], "6x6"),
     (("manipulators", "puu", "actuator_stiffness"), 10 ** 400, "integer of 401 digits"),
-])
+], ids=["foot_frame-identity", "foot_frame-bool", "posture-bool", "posture-int400", "wrench-1e300",
+        "compliance-bool", "actuator-int400"])
 def test_issue_study_values_one_line(tmp_path, capsys, path, value, fragment):
     f = tmp_path / "bad.toml"
     f.write_text(_toml(_edit(STUDY, path, value)))

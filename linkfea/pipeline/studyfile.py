@@ -325,7 +325,7 @@ def _load(raw, src) -> np.ndarray | None:
     _keys(ld, ("wrench",), src, "load")
     if "wrench" not in ld:
         return None
-    return _vector(ld["wrench"], src, "load.wrench", 6, "[Fx, Fy, Fz, Mx, My, Mz], six numbers", "N, N*mm; "
+    return _vector(ld["wrench"], src, "load.wrench", 6, "[Fx, Fy, Fz, Mx, My, Mz], six finite numbers", "N, N*mm; "
                    "world frame, about the platform point", bound=WRENCH_MAX)
 
 
@@ -336,7 +336,7 @@ def _postures(raw, src, required: bool = True) -> dict[str, np.ndarray]:
     if len(p) > MAX_POSTURES:
         raise _err(f"{len(p)} postures: more than the limit of {MAX_POSTURES}; use [workspace] maps for many points",
                    src, "postures")
-    return {k: _vector(v, src, f"postures.{k}", 3, "[x, y, z], three numbers", "mm", bound=COORD_MAX)
+    return {k: _vector(v, src, f"postures.{k}", 3, "[x, y, z], three finite numbers", "mm", bound=COORD_MAX)
             for k, v in p.items()}
 
 
