@@ -61,3 +61,7 @@ MAX_MAP_POINTS = 1_000_000
 #: 1000 segments are a relative change below 1e-6 against 4; each segment costs a section
 #: integration and a 6×6 product, so 1000 are well under a second.
 MAX_SEGMENTS = 1000
+#: Dask worker processes of ``linkfea sweep --workers`` on the local machine: a typo guard (10**9
+#: workers would fork until the machine stops), far above the cores of one machine; the memory of each
+#: worker's FEA is bounded by ``mesh.max_dofs``, not by this; a cluster is given by ``--scheduler``.
+MAX_WORKERS = 64

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from ..cache import library_versions
-from ..errors import InputError
+from ..bounds import MAX_WORKERS
+from ..errors import InputError, check_number
 from . import report
 from .execute import Reporter, SweepRun, default_workers, run_plan
 from .plan import Design, FeaTask, Plan, make_plan
@@ -74,9 +75,9 @@ def run_sweep(path: str | os.PathLike, out_dir: str | os.PathLike | None = None,
     sweep = load_sweep(path)
     out = Path(out_dir) if out_dir is not None else default_out_dir(sweep)
     check_out_dir(out)
-    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
-
-        raise InputError(f"{workers!r}: must be a whole number >= 1", field="--workers")
+    if workers is not None:  # a Dask worker process each (~0.3-2 GB with its FEA): linkfea.bounds.MAX_WORKERS
+        workers = check_number(workers, field="--workers", minimum=1, exclusive=False, integer=True,
+                               maximum=MAX_WORKERS)
     plan = make_plan(sweep)
     run = run_plan(plan, cache=cache, workers=workers, scheduler=scheduler, reporter=reporter,
                    dashboard=dashboard, on_design=on_design)
