@@ -426,9 +426,11 @@ def study_from_dict(raw: Mapping[str, Any], src: str | os.PathLike) -> Study:
         ref_path = _resolve_path(ref["table"], base, src, "reference.table")
         table = read_toml(ref_path)
         # a posture compared with the table must be the table's posture (same name, same point)
-        for pn, pt in table.get("postures", {}).items():
-            if pn in postures and not np.allclose(postures[pn], np.asarray(pt, float), rtol=0, atol=1e-6):
-                raise _err(f"{postures[pn].tolist()} differs from {pn} = {list(pt)} of the reference table "
+        tp = table.get("postures", {})
+        for pn, pt in (tp.items() if isinstance(tp, Mapping) else ()):
+            pt = _vector(pt, ref_path, f"postures.{pn}", 3, "[x, y, z], three finite numbers", "mm", bound=COORD_MAX)
+            if pn in postures and not np.allclose(postures[pn], pt, rtol=0, atol=1e-6):
+                raise _err(f"{postures[pn].tolist()} differs from {pn} = {pt.tolist()} of the reference table "
                            f"{ref_path.name}; rename the posture or use the table's point", src, f"postures.{pn}")
     outs = _table(raw.get("outputs", {}), src, "outputs")
     _keys(outs, ("plots",), src, "outputs")

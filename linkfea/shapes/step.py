@@ -47,7 +47,8 @@ import math
 
 import numpy as np
 
-from ..errors import GeometryError, InputError
+from ..bounds import COORD_MAX
+from ..errors import GeometryError, InputError, check_array
 from . import BlockOptions, Param, ShapeBuild
 from .selector_spec import make_selector, transform_selector
 from .selectors import Cylinder, Plane, select_surfaces, surface_samples
@@ -113,10 +114,8 @@ def _check_placement(pl: dict, source) -> dict:
                 continue
             raise InputError("missing", source=source, field=f)
         v = pl[k]
-        if not (isinstance(v, (list, tuple)) and len(v) == 3 and all(
-                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in v)):
-            raise InputError(f"{v!r}: must be a list of three numbers", source=source, field=f)
-        out[k] = [float(c) for c in v]
+        out[k] = check_array(v, (3,), source=source, field=f, what="a list of three numbers", unit=" (mm)",
+                             minimum=-COORD_MAX, maximum=COORD_MAX).tolist()
         if k != "origin" and math.hypot(*out[k]) == 0.0:
             raise InputError(f"{v!r}: must not be the zero vector", source=source, field=f)
     try:
