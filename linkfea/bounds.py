@@ -52,10 +52,11 @@ ACTUATOR_MAX = 1e12
 #: stiffnesses, ~50 kB of arrays and report rows per posture and link model): 10 000 postures are
 #: ~0.5 GB per link model, and a table no one reads; use a workspace map for more.
 MAX_POSTURES = 10_000
-#: Points of one workspace map (diagonal ``points``, slice ``points``²).  A map point holds
-#: ~65 float64 (C_m 36, eigenvectors 18, principal values 6, point, condition, rank: ~0.5 kB) and
-#: its share of the JSON lists and plot arrays (~1.5 kB of Python objects): ~2 kB at peak, so the
-#: default 1 000 000 points are ~2 GB per map and link model, safe on 24 GiB with the other maps.
+#: Points of one workspace map (diagonal ``points``, slice ``points``²).  Measured with tracemalloc
+#: (100 000 points of the 3-PUU diagonal, numpy engine): 1.84 kB per point at the peak of the evaluation
+#: (C_m, eigenvectors, principal values and the engine's temporaries), then 1.13 kB per point of JSON
+#: lists and 0.27 kB of JSON text: ~3 kB per point in all, so the 1 000 000-point limit is ~3 GB per
+#: map and link model, safe on 24 GiB with the other maps (issue #12's 10 000 000 points: MemoryError).
 MAX_MAP_POINTS = 1_000_000
 #: Multi-beam segments.  The multi-beam model converges as O(1/N²) (``tests/test_multibeam.py``):
 #: 1000 segments are a relative change below 1e-6 against 4; each segment costs a section

@@ -345,8 +345,8 @@ def _map_points(v, src, fld, dims: int) -> int:
     n = _number(v, src, fld, minimum=2, exclusive=False, integer=True)
     if n ** dims > MAX_MAP_POINTS:
         total = f"{n}" if dims == 1 else f"{n}^{dims} = {n ** dims}"
-        raise _err(f"{total} map points: more than the limit of {MAX_MAP_POINTS} (about 2 kB per point at peak: "
-                   f"~{n ** dims * 2e-6:.3g} GB)", src, fld)
+        raise _err(f"{total} map points: more than the limit of {MAX_MAP_POINTS} (about 3 kB per point at peak: "
+                   f"~{n ** dims * 3e-6:.3g} GB)", src, fld)
     return n
 
 
