@@ -538,3 +538,33 @@ def test_singular_posture_terminal_and_assembly_json(tmp_path, capsys):
     a = json.loads((tmp_path / "a.json").read_text())
     rec = a["manipulators"]["puu"]["results"]["explicit"]["SING"]
     assert rec["principal_compliances"]["translational"]["values"][-1] is None and rec["unbounded"] is True
+
+
+# -- nothing non-finite is cached ---------------------------------------------------------------------
+
+def test_nonfinite_fea_result_not_cached(tmp_path, monkeypatch):
+    """A (simulated) FEA result with a NaN quality figure -- what E = 1e-300 produced before the bounds --
+    is refused before the cache write: SolverError, no entry."""
+    import dataclasses
+    import importlib
+
+    ch = importlib.import_module("linkfea.characterise")  # the module (linkfea.characterise is also a function)
+    from linkfea.cache import Cache
+    from linkfea.errors import SolverError
+
+    f = tmp_path / "box.toml"
+    f.write_text(_toml(LINK))
+    spec = load_link(f)
+    C = np.diag([1e-5, 1e-4, 1e-4, 1e-7, 1e-7, 1e-7])
+
+    def fake(spec, *, key, **kw):
+        fields = {fl.name: None for fl in dataclasses.fields(ch.LinkResult)}
+        fields.update(spec=spec, compliance=C, stiffness=np.linalg.inv(C), raw=C, quality={"fit_residual": float("nan")},
+                      mesh={}, timings={}, key=key, cached=False, provenance={}, frame={})
+        return ch.LinkResult(**fields)
+
+    monkeypatch.setattr(ch, "_compute", fake)
+    cache = Cache(tmp_path / "c")
+    with pytest.raises(SolverError, match="non-finite quality.fit_residual; not cached"):
+        ch.characterise(spec, cache=cache)
+    assert cache.list() == []
