@@ -168,7 +168,7 @@ def nonfinite(obj, where: str = "") -> str | None:
     The check every result passes before it is cached or served (FEA payloads, beam-model entries):
     a NaN or inf figure means the computation went outside the bounds it is valid in.
     """
-    import numpy as np  # lazy, as in check_array
+    import numpy as np  # lazy: as in check_array
 
     stack = [(where, obj)]
     while stack:
