@@ -568,3 +568,38 @@ def test_nonfinite_fea_result_not_cached(tmp_path, monkeypatch):
     with pytest.raises(SolverError, match="non-finite quality.fit_residual; not cached"):
         ch.characterise(spec, cache=cache)
     assert cache.list() == []
+
+
+def test_principal_of_is_the_limit_of_the_regularised_inverse():
+    """Reference: K_eps = K + eps n n' (n the null twist of K) inverted directly; as eps -> 0 the principal
+    values of each 3x3 block of inv(K_eps) with a component along n go to +inf (one per block here) and
+    the others converge to principal_of's finite values.  eps = 1e-9 of K's scale: the finite values
+    agree to ~1e-6 relative (the limit is approached as O(eps))."""
+    import warnings
+
+    from linkfea.assemble.stiffness import principal_of, stiffness_report
+    from linkfea.errors import SingularityWarning
+
+    rng = np.random.default_rng(5)
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    lam = np.r_[0.0, rng.uniform(1.0, 10.0, 5)]
+    K = (V * lam) @ V.T
+    with pytest.warns(SingularityWarning, match="rank 5"):
+        ms = stiffness_report(K, length_scale=1.0)
+    pc = principal_of(ms)
+    assert np.isposinf(pc.translational[0, -1]) and np.isposinf(pc.rotational[0, -1])
+    assert np.all(np.isfinite(pc.translational[0, :2])) and np.all(np.isfinite(pc.rotational[0, :2]))
+    n = V[:, 0]
+    Ce = np.linalg.inv(K + 1e-9 * np.outer(n, n))
+    for blk, got, d in ((slice(0, 3), pc.translational[0], pc.translational_directions[0]),
+                        (slice(3, 6), pc.rotational[0], pc.rotational_directions[0])):
+        ref = np.linalg.eigvalsh(Ce[blk, blk])
+        assert ref[-1] > 1e7                                    # the unbounded one, ~1/eps
+        np.testing.assert_allclose(got[:2], ref[:2], rtol=1e-6)
+        u = n[blk] / np.linalg.norm(n[blk])                      # its direction: n's part in the block
+        assert abs(abs(d[:, -1] @ u) - 1) < 1e-9
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        reg = stiffness_report(K + np.outer(n, n), length_scale=1.0)
+    from linkfea.conventions import principal_compliances
+    np.testing.assert_array_equal(principal_of(reg).translational, principal_compliances(reg.C).translational)
