@@ -10,6 +10,16 @@ value and what is allowed, e.g.::
 from __future__ import annotations
 
 import math
+import re
+
+#: A "word" of an error message longer than this (a hostile value quoted in it: a 5000-character string,
+#: a 400-digit number) is cut, so that the message stays one readable line.
+_WORD_MAX = 200
+_LONG_WORD = re.compile(r"\S{%d,}" % (_WORD_MAX + 1))
+
+
+def _cut_long_words(text: str) -> str:
+    return _LONG_WORD.sub(lambda m: m.group(0)[:60] + f"...({len(m.group(0))} chars)", text)
 
 
 class LinkfeaError(Exception):
@@ -32,9 +42,9 @@ class InputError(LinkfeaError, ValueError):
     def __init__(self, message: str, *, source: str | None = None, field: str | None = None):
         self.source = source
         self.field = field
-        self.detail = message
+        self.detail = message = _cut_long_words(" ".join(str(message).split()))
         head = f"{source}: " if source else ""
-        head += f"{field}: " if field else ""
+        head += f"{_cut_long_words(field)}: " if field else ""
         super().__init__(head + message)
 
 

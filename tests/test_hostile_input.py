@@ -603,3 +603,24 @@ def test_principal_of_is_the_limit_of_the_regularised_inverse():
         reg = stiffness_report(K + np.outer(n, n), length_scale=1.0)
     from linkfea.conventions import principal_compliances
     np.testing.assert_array_equal(principal_of(reg).translational, principal_compliances(reg.C).translational)
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--size", "nan"], "mesh.size"), (["--size", "1e400"], "mesh.size"), (["--size", "1e-300"], "mesh.size"),
+    (["--max-dofs", "1" + "0" * 400], "mesh.max_dofs"), (["--stiffness-ratio", "1e-300"], "reference.stiffness_ratio"),
+    (["--order", "1" + "0" * 400], "mesh.order"), (["--tolerance", "1" + "0" * 5000], "--tolerance"),
+], ids=["size-nan", "size-inf", "size-tiny", "dofs-int400", "ratio-tiny", "order-int400", "tolerance-long"])
+def test_cli_numeric_options_one_line(tmp_path, capsys, stubs, args, field):
+    f = tmp_path / "box.toml"
+    f.write_text(_toml(LINK))
+    rc, err = _run(["link", f, "-q", *args], capsys)
+    assert rc == 2 and len(err) == 1 and err[0].startswith("error: ") and field in err[0] and len(err[0]) < 300, err
+    assert "link" not in stubs
+
+
+def test_sweep_workers_bounded(tmp_path, capsys):
+    (tmp_path / "box.toml").write_text(_toml(LINK))
+    f = tmp_path / "s.toml"
+    f.write_text(_toml(SWEEP))
+    rc, err = _run(["sweep", f, "--out", tmp_path / "o", "-q", "--workers", "1" + "0" * 400], capsys)
+    assert rc == 2 and len(err) == 1 and "--workers" in err[0] and str(bounds.MAX_WORKERS) in err[0], err
