@@ -35,7 +35,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import InputError
+from .bounds import E_MAX, E_MIN
+from .errors import InputError, check_number
 from .paths import materials_file
 from .tomlio import read_toml
 
@@ -126,9 +127,8 @@ class Material:
 
 
 def _number(v, *, source, field) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise InputError(f"{v!r}: must be a finite number", source=source, field=field)
-    return float(v)
+    """A finite number (no booleans; |v| within :data:`linkfea.errors.NUMBER_LIMIT`)."""
+    return check_number(v, source=source, field=field, minimum=None)
 
 
 def check_material(E, nu, *, name: str | None = None, source: str | None = None,
@@ -140,24 +140,22 @@ def check_material(E, nu, *, name: str | None = None, source: str | None = None,
     InputError
         ``E`` not a finite number > 0, or ``nu`` not a number in (-1, 0.5).
     """
-    for key, v in (("E", E), ("nu", nu)):
-        _number(v, source=source, field=f"{prefix}.{key}")
-    if E <= 0:
-        raise InputError(f"{E!r}: must be > 0 (Young's modulus, MPa)", source=source, field=f"{prefix}.E")
+    E = _number(E, source=source, field=f"{prefix}.E")
+    if not E_MIN <= E <= E_MAX:  # linkfea.bounds: 1/E and E*I stay finite
+        raise InputError(f"{E!r}: must be in [{E_MIN:g}, {E_MAX:g}] (Young's modulus, MPa)",
+                         source=source, field=f"{prefix}.E")
+    nu = _number(nu, source=source, field=f"{prefix}.nu")
     if not -1.0 < nu < 0.5:
         raise InputError(f"{nu!r}: must be in (-1, 0.5) (Poisson's ratio)", source=source,
                          field=f"{prefix}.nu")
-    return Material(E=float(E), nu=float(nu), name=name, density=_density(density, source, prefix))
+    return Material(E=E, nu=nu, name=name, density=_density(density, source, prefix))
 
 
 def _density(v, source, prefix) -> float | None:
     if v is None:
         return None
-    v = _number(v, source=source, field=f"{prefix}.density")
-    if v <= 0:
-        raise InputError(f"{v!r}: must be > 0 (t/mm³, e.g. steel 7.85e-9)", source=source,
-                         field=f"{prefix}.density")
-    return v
+    return check_number(v, source=source, field=f"{prefix}.density", minimum=0.0, maximum=1e-6,
+                        unit=" (t/mm³; steel 7.85e-9)")
 
 
 def check_constants(c: Mapping[str, float], *, source: str | None = None, prefix: str = "material") -> None:
