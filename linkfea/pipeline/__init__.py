@@ -36,7 +36,6 @@ import logging
 import os
 import platform
 import shutil
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass
@@ -45,6 +44,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..outputs import MARKER, OutputFolder
 from ..paths import repo_root
 from ..report import build_document, html, jsonout, markdown, plots
 from .links import Progress, _tick, compare_links, resolve_links
@@ -79,20 +79,20 @@ def _versions() -> dict[str, str | None]:
     return out
 
 
-def write_outputs(result: StudyResult, out_dir: str | os.PathLike) -> list[Path]:
-    """Write the reports into ``out_dir`` atomically.
+def write_outputs(result: StudyResult, out_dir: "str | os.PathLike | OutputFolder") -> list[Path]:
+    """Write the reports into ``out_dir`` atomically (:mod:`linkfea.outputs`).
 
-    Everything is written into a fresh temporary folder next to ``out_dir`` and only then
-    moved into place (an existing ``out_dir`` is replaced); on any error the temporary folder is
-    removed and ``out_dir`` is left as it was.
+    Everything is written into a fresh temporary folder next to ``out_dir``, marked as a linkfea
+    study report, and only then swapped into place (an existing linkfea report is replaced in one
+    atomic step; a file or a stranger's non-empty folder is refused with an
+    :class:`~linkfea.errors.InputError`); on any error the temporary folder is removed and
+    ``out_dir`` is left as it was.  ``out_dir`` may be an :class:`~linkfea.outputs.OutputFolder`
+    already entered (checked and locked before the computation, as :func:`run` does).
 
     Returns the paths of the files written (inside ``out_dir``).
     """
-    out = Path(out_dir).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    old = None
-    try:
+
+    def build(tmp: Path) -> None:
         figs = plots.draw_all(result, tmp) if result.study.plots else []
         blocks = build_document(result, figs)
         markdown.write(blocks, tmp / "report.md")
@@ -101,18 +101,13 @@ def write_outputs(result: StudyResult, out_dir: str | os.PathLike) -> list[Path]
         (tmp / "provenance.json").write_text(json.dumps(jsonout.plain(dict(result.provenance)), indent=1,
                                                         allow_nan=False) + "\n", encoding="utf-8")
         shutil.copy2(result.study.source, tmp / "study.toml")
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{os.getpid()}-{time.time_ns()}"
-            os.replace(out, old)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None and not out.exists():
-            os.replace(old, out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-    return sorted(out.iterdir())
+
+    if isinstance(out_dir, OutputFolder):
+        out = out_dir.publish(build)
+    else:
+        with OutputFolder(out_dir, "study") as folder:
+            out = folder.publish(build)
+    return sorted(p for p in out.iterdir() if p.name != MARKER)
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,7 +146,9 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
     Raises
     ------
     InputError, KinematicsError, GeometryError, SolverError
-        Nothing is written then.
+        Nothing is written then.  An ``out_dir`` that is a file, a non-empty folder that is not a
+        linkfea study report, or one another run is writing, is an InputError before any
+        computation (:mod:`linkfea.outputs`).
     """
     t0 = time.perf_counter()
     timings = {}
@@ -161,6 +158,13 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         fea_overrides = check_fea({"fea": {k: v for k, v in fea_overrides.items() if v is not None}},
                                   "command line")
     timings["load"] = time.perf_counter() - t0
+    out = Path(out_dir) if out_dir is not None else default_out_dir(study)
+    with OutputFolder(out, "study") as folder:  # checked and locked before any computation
+        return _run(study, folder, t0, timings, progress=progress, fea_overrides=fea_overrides, cache=cache)
+
+
+def _run(study: Study, folder: OutputFolder, t0: float, timings: dict, *, progress, fea_overrides,
+         cache) -> RunOutput:
     with warnings.catch_warnings(record=True) as caught:  # recorded for the report, re-emitted below
         warnings.simplefilter("always")
         t = time.perf_counter()
@@ -192,11 +196,9 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
     }
     result = StudyResult(study, links, comparisons, assembly, workspace, reference_rows(study, assembly),
                          rotational_ratios(study, assembly), prov, fea_uncertainty)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(study)
-    t = time.perf_counter()
     _tick(progress, "reports", None)
     timings["total_before_reports"] = time.perf_counter() - t0
     prov["timings"] = timings
-    files = write_outputs(result, out)
-    logger.info("study %s written to %s in %.1f s", study.name, out, time.perf_counter() - t0)
-    return RunOutput(result, out.resolve(), tuple(files))
+    files = write_outputs(result, folder)
+    logger.info("study %s written to %s in %.1f s", study.name, folder.path, time.perf_counter() - t0)
+    return RunOutput(result, folder.path, tuple(files))

@@ -38,6 +38,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..outputs import NAME_RE
 from ..assemble.manipulators import MANIPULATORS
 from ..assemble.parallelogram import MODELS
 from ..reference import check_model, check_stiffness_ratio
@@ -64,7 +65,7 @@ _FEA_CHECKS = {"size": check_size, "order": check_order, "reference": check_mode
 _LINK_KEYS = ("geometry", "models", "multibeam_segments", "compliance", "stiffness")
 _MANIP_KEYS = ("type", "foot", "leg", "actuator_stiffness", "parallelogram", "geometry", "link_models", "postures")
 _WORKSPACE_KEYS = ("diagonal", "slice")
-_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+_NAME = NAME_RE  # a file name, never a path (linkfea.outputs)
 
 
 # ----------------------------------------------------------------------------- study spec
@@ -171,7 +172,8 @@ def _study_section(raw, src):
     _keys(st, ("name", "title", "notes"), src, "study")
     name = st.get("name", src.stem)
     if not isinstance(name, str) or not _NAME.match(name):
-        raise _err(f"{name!r}: must be a name of letters, digits, '_', '.', '-'", src, "study.name")
+        raise _err(f"{name!r}: must be a file name (1 to 128 letters, digits, '_', '.', '-', not starting "
+                   "with '.'; never a path)", src, "study.name")
     title = st.get("title", name)
     if not isinstance(title, str):
         raise _err(f"{title!r}: must be a string", src, "study.title")

@@ -16,6 +16,7 @@ from typing import Any
 
 from ..cache import library_versions
 from ..errors import InputError
+from ..outputs import OutputFolder
 from . import report
 from .execute import Reporter, SweepRun, default_workers, run_plan
 from .plan import Design, FeaTask, Plan, make_plan
@@ -73,12 +74,13 @@ def run_sweep(path: str | os.PathLike, out_dir: str | os.PathLike | None = None,
 
     sweep = load_sweep(path)
     out = Path(out_dir) if out_dir is not None else default_out_dir(sweep)
-    check_out_dir(out)
+    check_out_dir(out)  # refused before the sweep runs; checked again under the lock below
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
 
         raise InputError(f"{workers!r}: must be a whole number >= 1", field="--workers")
     plan = make_plan(sweep)
-    run = run_plan(plan, cache=cache, workers=workers, scheduler=scheduler, reporter=reporter,
-                   dashboard=dashboard, on_design=on_design)
-    files = write_sweep_outputs(sweep, run, out, plots=plots)
-    return SweepOutput(sweep, run, out.resolve(), tuple(files))
+    with OutputFolder(out, "sweep") as folder:  # a second sweep into the same folder fails at once
+        run = run_plan(plan, cache=cache, workers=workers, scheduler=scheduler, reporter=reporter,
+                       dashboard=dashboard, on_design=on_design)
+        files = write_sweep_outputs(sweep, run, folder, plots=plots)
+    return SweepOutput(sweep, run, folder.path, tuple(files))

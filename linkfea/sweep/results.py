@@ -17,15 +17,12 @@ import hashlib
 import json
 import os
 import platform
-import shutil
-import tempfile
-import time
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ..characterise import _jsonable
-from ..errors import InputError
+from ..outputs import MARKER, OutputFolder, check_output
 
 #: Leading columns, in this order.
 LEAD = ("design",)
@@ -66,18 +63,17 @@ def table(rows: Sequence[Mapping[str, Any]], parameters: Sequence[str]):
     return pa.table(arrays)
 
 
-def write_outputs(out_dir: str | os.PathLike, files: Mapping[str, Any]) -> list[Path]:
-    """Write ``files`` (name → str/bytes, or a callable ``fn(path)``) into ``out_dir``.
+def write_outputs(out_dir, files: Mapping[str, Any]) -> list[Path]:
+    """Write ``files`` (name → str/bytes, or a callable ``fn(path)``) as the sweep's output folder.
 
-    Everything is written into a temporary folder beside ``out_dir`` first; then, when it is all
-    written, each file is moved into ``out_dir`` with ``os.replace`` (a folder such as ``plots/``
-    replaces the sweep's previous one).  Files in ``out_dir`` that the sweep does not write are left
-    alone.
+    The rule of every linkfea output (:mod:`linkfea.outputs`): everything is written into a
+    temporary folder beside ``out_dir``, marked as a sweep output, and then swapped into place as a
+    whole (the previous sweep output is replaced in one atomic step, and removed only then); a file
+    or a non-empty folder that is not a linkfea sweep output is refused.  ``out_dir`` may be an
+    :class:`~linkfea.outputs.OutputFolder` already entered (checked and locked before the sweep ran).
     """
-    out = Path(out_dir).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
+
+    def build(tmp: Path) -> None:
         for name, content in files.items():
             p = tmp / name
             p.parent.mkdir(parents=True, exist_ok=True)
@@ -87,37 +83,20 @@ def write_outputs(out_dir: str | os.PathLike, files: Mapping[str, Any]) -> list[
                 p.write_bytes(content)
             else:
                 p.write_text(content, encoding="utf-8")
-        if not out.exists():
-            os.replace(tmp, out)
-            return sorted(out.rglob("*"))
-        written = []
-        for entry in sorted(tmp.iterdir()):
-            dest = out / entry.name
-            if entry.is_dir():
-                old = None
-                if dest.exists():
-                    old = out / f".{entry.name}.old-{os.getpid()}-{time.time_ns()}"
-                    os.replace(dest, old)
-                os.replace(entry, dest)
-                if old is not None:
-                    shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(entry, dest)
-            written.append(dest)
-        return written
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+
+    if isinstance(out_dir, OutputFolder):
+        out = out_dir.publish(build)
+    else:
+        with OutputFolder(out_dir, "sweep") as folder:
+            out = folder.publish(build)
+    return sorted(p for p in out.rglob("*") if p.name != MARKER)
 
 
-def check_out_dir(out_dir: str | os.PathLike) -> None:
-    """Refuse (before anything runs) an existing non-empty ``--out`` folder that is not a sweep's output."""
+def check_out_dir(out_dir: str | os.PathLike) -> Path:
+    """Refuse (before anything runs) a file or a non-empty ``--out`` folder that is not a linkfea sweep
+    output (:func:`linkfea.outputs.check_output`); return the absolute folder."""
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{str(out)!r}: exists and is not a folder", field="--out")
-    if out.is_dir() and any(out.iterdir()) and not (out / "sweep.json").is_file():
-        raise InputError(f"{str(out)!r}: a non-empty folder without sweep.json (not a sweep's output); "
-                         "choose another folder", field="--out")
+    return check_output(out_dir, "sweep")
 
 
 def sweep_document(sweep, run, *, versions: Mapping[str, Any]) -> dict[str, Any]:

@@ -35,6 +35,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..outputs import NAME_RE
 from ..dotted import check_path
 from ..errors import InputError
 from ..paths import repo_root
@@ -47,7 +48,7 @@ _SWEEP_KEYS = ("name", "link", "study", "method", "samples", "seed", "objective"
 _RANGE_KEYS = ("low", "high", "points")
 #: Link-file sections inlined under ``links.NAME`` of a study base.
 LINK_SECTIONS = ("link", "material", "mesh", "reference")
-_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+_NAME = NAME_RE  # a file name, never a path (linkfea.outputs)
 #: A grid larger than this is refused (a typo in ``points`` should not start 10⁶ FEA runs).
 MAX_POINTS = 10000
 
@@ -250,7 +251,8 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         raise _err(f"unknown key {unknown[0]!r}; valid keys: {', '.join(_SWEEP_KEYS)}", src, f"sweep.{unknown[0]}")
     name = sw.get("name", src.stem)
     if not isinstance(name, str) or not _NAME.match(name):
-        raise _err(f"{name!r}: must be a name of letters, digits, '_', '.', '-'", src, "sweep.name")
+        raise _err(f"{name!r}: must be a file name (1 to 128 letters, digits, '_', '.', '-', not starting "
+                   "with '.'; never a path)", src, "sweep.name")
     given = [k for k in ("link", "study") if k in sw]
     if len(given) != 1:
         raise _err("give exactly one base: link = \"geometry/....toml\" or study = \"pipelines/....toml\"", src,
