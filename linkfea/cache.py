@@ -32,6 +32,8 @@ The hit path imports neither gmsh nor scikit-fem nor the solver.
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import functools
 import hashlib
 import json
@@ -48,6 +50,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .errors import CacheError, InputError, LinkfeaWarning
+from .outputs import umask
 from .paths import bundled_compliance_dir, cache_dir
 from .spec import DIRECT_BACKENDS, SOLVER_DISTRIBUTIONS, canonical_json
 
@@ -61,12 +64,42 @@ KEY_LIBRARIES = ("linkfea", "gmsh", "scikit-fem", "numpy", "scipy")
 _PAYLOAD = "payload.json"
 _DIGEST = "payload.sha256"
 _TMP_PREFIX = ".tmp-"
-#: Temporary directories older than this (s) are a killed writer's leftovers.
-STALE_SECONDS = 3600.0
+_TRASH_PREFIX = ".trash-"
+#: A temporary directory is a killed writer's leftover when no writer holds its lock (``flock`` on the
+#: directory, held from creation to installation) and it is older than this (s): the grace covers the
+#: instant between ``mkdtemp`` and taking the lock.
+STALE_SECONDS = 60.0
+#: Sub-stores of a cache root, each a store of the same layout: beam-model results
+#: (:mod:`linkfea.pipeline.links`) and sweep design rows (:mod:`linkfea.sweep.execute`).
+SUBSTORES = ("models", "sweep-designs")
+#: Checks on reading a payload that carries a compliance (scale-free: on ``Cn = D^-1/2 C D^-1/2`` with
+#: ``D = diag(C)``, which has a unit diagonal whatever the units of the rows): largest
+#: ``|Cn - Cn^T|`` (a stored C is symmetrised exactly and JSON round-trips floats exactly, so any
+#: asymmetry is an edit), and the largest entry of ``|Kn Cn - I|`` with ``Kn = D^1/2 K D^1/2`` (K is
+#: ``inv(C)`` in double precision: residuals ~1e-15 times the condition number of Cn, below 1e4 for
+#: the links we characterise; an edit of C or K by 1e-6 relative shows).
+SYMMETRY_TOL = 1e-9
+INVERSE_TOL = 1e-6
+
+#: Test hook: ``LINKFEA_TEST_CACHE_PAUSE=<step>:<seconds>`` sleeps at that step of :meth:`Cache.put`
+#: (``tmp``, ``files``, ``installed``) so that a test can kill the writer or race it.
+_PAUSE_ENV = "LINKFEA_TEST_CACHE_PAUSE"
+
+
+def _pause(step: str) -> None:
+    spec = os.environ.get(_PAUSE_ENV)
+    if spec and spec.split(":")[0] == step:
+        print(f"linkfea-test-step {step}", flush=True)
+        time.sleep(float(spec.split(":")[1]))
 
 
 class CacheWarning(LinkfeaWarning):
     """A cache entry was corrupt (removed and recomputed) or could not be written."""
+
+
+class UnreadableEntry(CacheError):
+    """An entry this process may not read (another user's, made with a restrictive umask): skipped,
+    never removed."""
 
 
 def _version(dist: str) -> str | None:
@@ -191,15 +224,34 @@ class EntryInfo:
 
 @dataclass(frozen=True)
 class VerifyReport:
-    """What :meth:`Cache.verify` found: good keys, corrupt keys (removed if writable), stale temp dirs."""
+    """What :meth:`Cache.verify` found: good keys, corrupt keys (removed if writable), stale temp dirs
+    removed, temp dirs being written (left alone), and entries it could not remove (name, reason)."""
 
     ok: tuple[tuple[str, str], ...]
     corrupt: tuple[tuple[str, str, str], ...]
     removed_temp: tuple[str, ...]
+    in_progress: tuple[str, ...] = ()
+    not_removed: tuple[tuple[str, str], ...] = ()
 
     @property
     def clean(self) -> bool:
         return not self.corrupt
+
+
+@dataclass(frozen=True)
+class ClearReport:
+    """What :meth:`Cache.clear` did: entries removed per store label (``user``, ``models``,
+    ``sweep-designs``), stale temp dirs removed, temp dirs being written (left alone), and what it could
+    not remove (name, reason)."""
+
+    removed: Mapping[str, int]
+    removed_temp: tuple[str, ...]
+    in_progress: tuple[str, ...]
+    not_removed: tuple[tuple[str, str], ...]
+
+    @property
+    def total(self) -> int:
+        return sum(self.removed.values())
 
 
 def _encode(payload: Mapping[str, Any]) -> bytes:
@@ -221,6 +273,94 @@ def _fsync_dir(path: Path) -> None:
 
 def _is_key(name: str) -> bool:
     return len(name) == 64 and all(c in "0123456789abcdef" for c in name)
+
+
+def check_matrices(payload: Mapping[str, Any]) -> None:
+    """Raise :class:`CacheError` unless the payload's ``compliance`` (if any) is a finite, symmetric
+    (:data:`SYMMETRY_TOL`), positive definite 6×6 matrix and its ``stiffness`` (if any) its inverse
+    (:data:`INVERSE_TOL`); ``compliance_raw`` (if any) must be finite."""
+    import numpy as np  # numpy is light next to the FEA stack; the hit path already needs it
+
+    if "compliance" not in payload:
+        return
+    try:
+        C = np.asarray(payload["compliance"], dtype=float)
+        K = np.asarray(payload["stiffness"], dtype=float) if "stiffness" in payload else None
+        raw = np.asarray(payload["compliance_raw"], dtype=float) if "compliance_raw" in payload else None
+    except (TypeError, ValueError) as exc:
+        raise CacheError(f"the matrices are not numbers ({exc})") from None
+    for name, M in (("compliance", C), ("stiffness", K), ("compliance_raw", raw)):
+        if M is None:
+            continue
+        if M.shape != (6, 6):
+            raise CacheError(f"{name} is not 6x6 (shape {M.shape})")
+        if not np.all(np.isfinite(M)):
+            raise CacheError(f"{name} has non-finite entries")
+    d = np.diag(C)
+    if np.any(d <= 0):
+        raise CacheError(f"compliance is not positive definite (diagonal entry {d.min():.3g})")
+    s = 1.0 / np.sqrt(d)
+    Cn = C * np.outer(s, s)
+    asym = float(np.max(np.abs(Cn - Cn.T)))
+    if asym > SYMMETRY_TOL:
+        raise CacheError(f"compliance is not symmetric (scaled asymmetry {asym:.3g} > {SYMMETRY_TOL:g})")
+    try:
+        np.linalg.cholesky(Cn)
+    except np.linalg.LinAlgError:
+        raise CacheError("compliance is not positive definite") from None
+    if K is not None:
+        Kn = K / np.outer(s, s)
+        res = float(np.max(np.abs(Kn @ Cn - np.eye(6))))
+        if not res <= INVERSE_TOL:
+            raise CacheError(f"stiffness is not the inverse of the compliance (max |K C - I| scaled {res:.3g} > "
+                             f"{INVERSE_TOL:g})")
+
+
+def recorded_key_material(payload: Mapping[str, Any]) -> Any:
+    """The inputs an entry records as its key's material (``key_material``, or
+    ``provenance.key_material`` for link compliances), or ``None``."""
+    if not isinstance(payload, Mapping):
+        return None
+    if "key_material" in payload:
+        return payload["key_material"]
+    prov = payload.get("provenance")
+    return prov.get("key_material") if isinstance(prov, Mapping) else None
+
+
+def _dir_lock(path: Path, *, blocking: bool = False) -> int | None:
+    """An fd holding ``flock(LOCK_EX)`` on the directory ``path``, or ``None`` if another holds it."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    except OSError:
+        os.close(fd)
+        raise
+    return fd
+
+
+def _shared_mode(path: Path) -> None:
+    """``path`` (made by ``mkdtemp``: 0700) to the mode a plain ``mkdir`` gives: 0777 & ~umask."""
+    os.chmod(path, 0o777 & ~umask())
+
+
+def _remove(path: Path) -> str | None:
+    """Remove the directory ``path``: renamed to a ``.trash-*`` sibling first (one atomic step, so no
+    reader ever sees a half-removed entry), then deleted.  ``None`` if it is gone, else the reason."""
+    trash = path.parent / f"{_TRASH_PREFIX}{path.name}-{os.getpid()}-{time.time_ns()}"
+    try:
+        os.rename(path, trash)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    errors = []
+    shutil.rmtree(trash, onerror=lambda fn, p, info: errors.append(info[1]))  # (onexc only from 3.12)
+    if trash.exists():  # out of sight (never listed or served); the next verify/clear retries
+        return f"moved to {trash.name} but not deleted ({getattr(errors[0], 'strerror', errors[0])})"
+    return None
 
 
 class Cache:
@@ -251,6 +391,9 @@ class Cache:
         try:
             data = (entry / _PAYLOAD).read_bytes()
             digest = (entry / _DIGEST).read_text().strip()
+        except PermissionError as exc:
+            raise UnreadableEntry(f"{entry}: unreadable ({exc.strerror or exc}; written by another user "
+                                  "with a restrictive umask?)") from None
         except OSError as exc:
             raise CacheError(f"{entry}: incomplete entry ({exc.strerror or exc})") from None
         if hashlib.sha256(data).hexdigest() != digest:
@@ -259,18 +402,29 @@ class Cache:
             payload = json.loads(data)
         except ValueError as exc:
             raise CacheError(f"{entry}: unreadable payload ({exc})") from None
-        if payload.get("key") != entry.name:
-            raise CacheError(f"{entry}: payload is for key {payload.get('key')!r}")
-        km = payload.get("provenance", {}).get("key_material") if isinstance(payload, dict) else None
-        if km is not None and key_of(km) != entry.name:
+        if not isinstance(payload, dict) or payload.get("key") != entry.name:
+            raise CacheError(f"{entry}: payload is for key {payload.get('key') if isinstance(payload, dict) else None!r}")
+        km = recorded_key_material(payload)
+        if km is None:
+            raise CacheError(f"{entry}: the entry records no key inputs (key_material)")
+        try:
+            ok = key_of(km) == entry.name
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
             raise CacheError(f"{entry}: the key does not match the inputs recorded in the entry")
+        try:
+            check_matrices(payload)
+        except CacheError as exc:
+            raise CacheError(f"{entry}: {exc}") from None
         return payload
 
     def get(self, key: str) -> dict[str, Any] | None:
         """The payload stored under ``key`` or ``None``.
 
-        A corrupt entry in the user store is logged as a warning and removed;
-        one in a bundled store is skipped with a warning.
+        A corrupt entry in the user store is a warning and removed (if it can be); one in a bundled
+        store is skipped with a warning; one this process may not read (another user's) is skipped
+        with a warning and left alone.
         """
         for store, writable in [(self.root, True)] + [(b, False) for b in self.bundled]:
             entry = store / key
@@ -278,12 +432,13 @@ class Cache:
                 continue
             try:
                 payload = self._read(entry)
+            except UnreadableEntry as exc:
+                _warn(f"cache entry {key[:12]} skipped ({exc})")
+                continue
             except CacheError as exc:
-                msg = f"corrupt cache entry {key[:12]} ignored ({exc})"
-                logger.warning(msg)
-                warnings.warn(msg, CacheWarning, stacklevel=2)
+                _warn(f"corrupt cache entry {key[:12]} ignored ({exc})")
                 if writable:
-                    shutil.rmtree(entry, ignore_errors=True)
+                    _remove(entry)
                 continue
             logger.debug("cache hit %s in %s", key[:12], store)
             return payload
@@ -324,40 +479,65 @@ class Cache:
                                     for n, b in sorted(artifacts.items())}
         data = _encode(payload)
         try:
-            self.root.mkdir(parents=True, exist_ok=True)
-            tmp = Path(tempfile.mkdtemp(prefix=_TMP_PREFIX, dir=self.root))
-        except OSError as exc:
+            return self._put(key, data, artifacts)
+        except OSError as exc:  # disk full, read-only, the cache removed meanwhile, permissions
             raise CacheError(f"{self.root}: cannot write the cache ({exc.strerror or exc})") from None
+
+    def _put(self, key: str, data: bytes, artifacts: Mapping[str, bytes]) -> Path:
+        self.root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=_TMP_PREFIX, dir=self.root))
+        lock = None
         try:
+            lock = _dir_lock(tmp, blocking=True)  # "being written": verify/clear leave it alone
+            _shared_mode(tmp)  # mkdtemp makes 0700; other users of a shared cache must read it
+            _pause("tmp")
             for name, blob in (*artifacts.items(), (_PAYLOAD, data), (_DIGEST, hashlib.sha256(data).hexdigest().encode())):
-                with open(tmp / name, "wb") as fh:
+                with open(tmp / name, "wb") as fh:  # 0666 & ~umask
                     fh.write(blob)
                     fh.flush()
                     os.fsync(fh.fileno())
             _fsync_dir(tmp)
+            _pause("files")
             final = self.root / key
             self._install(tmp, final)
+            _pause("installed")
             _fsync_dir(self.root)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        finally:
+            if lock is not None:
+                os.close(lock)
         logger.debug("cache put %s", key[:12])
         return final
 
     def _install(self, tmp: Path, final: Path) -> None:
         try:
-            os.replace(tmp, final)
-        except OSError:
-            if not final.exists():
+            os.rename(tmp, final)  # atomic; fails (ENOTEMPTY/EEXIST) if an entry is there already
+            return
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST) and not final.exists():
                 raise
-            # Another writer got there first, or a corrupt entry sits there.
-            try:
+        # Another writer (maybe another user) stored it first, or a corrupt entry sits there.
+        try:
+            self._read(final)
+            shutil.rmtree(tmp, ignore_errors=True)  # theirs is valid: use it
+            return
+        except UnreadableEntry:
+            raise CacheError(f"{final}: an entry of another user is there and cannot be read") from None
+        except CacheError:
+            pass
+        why = _remove(final)
+        if why is not None:
+            raise CacheError(f"{final}: a corrupt entry is there and cannot be removed ({why})")
+        try:
+            os.rename(tmp, final)
+        except OSError as exc:
+            if exc.errno in (errno.ENOTEMPTY, errno.EEXIST):  # a third writer in the meantime
                 self._read(final)
                 shutil.rmtree(tmp, ignore_errors=True)
                 return
-            except CacheError:
-                shutil.rmtree(final, ignore_errors=True)
-                os.replace(tmp, final)
+            raise
 
     def artifact(self, key: str, name: str) -> bytes | None:
         """The bytes of artifact ``name`` of entry ``key`` (see :meth:`put`), or ``None`` if it has none.
@@ -380,12 +560,12 @@ class Cache:
                 if hashlib.sha256(blob).hexdigest() != rec.get("sha256"):
                     raise CacheError(f"{entry}: artifact {name}: checksum mismatch")
                 return blob
+            except UnreadableEntry as exc:
+                _warn(f"cache entry {key[:12]} skipped ({exc})")
             except CacheError as exc:
-                msg = f"corrupt cache entry {key[:12]} ignored ({exc})"
-                logger.warning(msg)
-                warnings.warn(msg, CacheWarning, stacklevel=2)
+                _warn(f"corrupt cache entry {key[:12]} ignored ({exc})")
                 if writable:
-                    shutil.rmtree(entry, ignore_errors=True)
+                    _remove(entry)
         return None
 
     def get_or_compute(self, key: str, fn: Callable[[], Mapping[str, Any]], *, refresh: bool = False,
@@ -403,12 +583,19 @@ class Cache:
             return got, True
         payload = dict(fn())
         payload["key"] = key
-        try:
-            self.put(key, payload, artifacts=artifacts() if artifacts is not None else None)
-        except CacheError as exc:
-            logger.warning("result not cached: %s", exc)
-            warnings.warn(f"result not cached: {exc}", CacheWarning, stacklevel=2)
+        self.store(key, payload, artifacts=artifacts() if artifacts is not None else None)
         return payload, False
+
+    def store(self, key: str, payload: Mapping[str, Any], *, artifacts: Mapping[str, bytes] | None = None) -> bool:
+        """:meth:`put`, but a failed write (disk full, read-only, the cache cleared meanwhile) is a
+        :class:`CacheWarning` (``warning: result not cached: ...``) and ``False``: a computed result
+        is never lost because it could not be stored."""
+        try:
+            self.put(key, payload, artifacts=artifacts)
+            return True
+        except CacheError as exc:
+            _warn(f"result not cached: {exc}")
+            return False
 
     # -- maintenance ------------------------------------------------------------------------------
     def _stores(self):
@@ -416,17 +603,22 @@ class Cache:
         for b in self.bundled:
             yield b, False
 
+    def substores(self) -> list[tuple[str, "Cache"]]:
+        """``[(label, store)]``: the user store (``user``) and its :data:`SUBSTORES` (beam models,
+        sweep design rows), each a :class:`Cache` without bundled stores."""
+        return [("user", Cache(self.root, bundled=()))] + [(n, Cache(self.root / n, bundled=())) for n in SUBSTORES]
+
     def list(self) -> list[EntryInfo]:
-        """Entries of every store (unreadable ones show as ``<corrupt>``), user store first."""
+        """Link compliance entries of every store (unreadable ones show as ``<corrupt>`` or
+        ``<unreadable>``), user store first."""
         out = []
         for store, writable in self._stores():
-            if not store.is_dir():
-                continue
-            for entry in sorted(store.iterdir()):
-                if not (entry.is_dir() and _is_key(entry.name)):
-                    continue
-                label = "user" if writable else f"bundled:{store}"
-                size = sum(f.stat().st_size for f in entry.iterdir() if f.is_file())
+            label = "user" if writable else f"bundled:{store}"
+            for entry in _entries(store):
+                try:
+                    size = sum(f.stat().st_size for f in entry.iterdir() if f.is_file())
+                except OSError:
+                    size = 0
                 try:
                     p = self._read(entry)
                     spec = p.get("spec", {})
@@ -436,52 +628,99 @@ class Cache:
                     out.append(EntryInfo(entry.name, label, Path(src).stem if src else spec.get("family", "?"),
                                          spec.get("family", "?"), spec.get("reference", {}).get("model", "?"),
                                          p.get("provenance", {}).get("date", "?"), size, mesh))
+                except UnreadableEntry:
+                    out.append(EntryInfo(entry.name, label, "<unreadable>", "?", "?", "?", size))
                 except CacheError:
                     out.append(EntryInfo(entry.name, label, "<corrupt>", "?", "?", "?", size))
         return out
 
-    def _remove_temps(self, older_than: float) -> list[str]:
-        gone = []
-        if not self.root.is_dir():
-            return gone
+    def _sweep_temps(self, older_than: float) -> tuple[list[str], list[str], list[tuple[str, str]]]:
+        """Remove the store's temp dirs no writer holds (older than ``older_than`` s) and leftover trash;
+        return (removed, in progress, not removed)."""
+        gone, busy, failed = [], [], []
+        try:
+            names = sorted(os.listdir(self.root))
+        except OSError:
+            return gone, busy, failed
         now = time.time()
-        for entry in self.root.iterdir():
-            if entry.name.startswith(_TMP_PREFIX) and now - entry.stat().st_mtime >= older_than:
-                shutil.rmtree(entry, ignore_errors=True)
-                gone.append(entry.name)
-        return gone
+        for name in names:
+            path = self.root / name
+            if name.startswith(_TRASH_PREFIX):
+                shutil.rmtree(path, ignore_errors=True)
+                continue
+            if not name.startswith(_TMP_PREFIX):
+                continue
+            try:
+                young = now - path.stat().st_mtime < older_than
+                fd = None if young else _dir_lock(path)
+            except OSError:  # gone meanwhile (installed), or not ours to lock
+                continue
+            if fd is None:
+                busy.append(name)
+                continue
+            try:
+                why = _remove(path)
+            finally:
+                os.close(fd)
+            (gone.append(name) if why is None else failed.append((name, why)))
+        return gone, busy, failed
 
     def verify(self, *, stale_seconds: float = STALE_SECONDS) -> VerifyReport:
-        """Check every entry's checksum in every store; remove corrupt user entries and stale temp dirs."""
-        ok, bad = [], []
-        for store, writable in self._stores():
-            if not store.is_dir():
-                continue
-            label = "user" if writable else f"bundled:{store}"
-            for entry in sorted(store.iterdir()):
-                if not (entry.is_dir() and _is_key(entry.name)):
-                    continue
+        """Check every entry of every store (the user store, its beam-model and sweep-design sub-stores,
+        bundled stores): checksum, key against recorded inputs, matrices (:func:`check_matrices`),
+        artifacts.  Remove corrupt user entries and killed writers' temp dirs; never a temp dir a
+        writer holds (or younger than ``stale_seconds``)."""
+        ok, bad, removed, busy, failed = [], [], [], [], []
+        stores = [(label, c.root, True) for label, c in self.substores()] + \
+                 [(f"bundled:{b}", b, False) for b in self.bundled]
+        for label, root, writable in stores:
+            reader = Cache(root, bundled=())
+            for entry in _entries(root):
                 try:
-                    for name in self._read(entry).get("artifacts") or {}:
-                        if self.artifact(entry.name, name) is None:  # pragma: no cover - artifact() removed it
-                            raise CacheError(f"{entry}: artifact {name} corrupt")
+                    payload = reader._read(entry)
+                    for name, rec in (payload.get("artifacts") or {}).items():
+                        try:
+                            blob = (entry / name).read_bytes()
+                        except OSError as exc:
+                            raise CacheError(f"{entry}: artifact {name} missing ({exc.strerror or exc})") from None
+                        if hashlib.sha256(blob).hexdigest() != (rec or {}).get("sha256"):
+                            raise CacheError(f"{entry}: artifact {name}: checksum mismatch")
                     ok.append((entry.name, label))
+                except UnreadableEntry as exc:
+                    bad.append((entry.name, label, str(exc)))
                 except CacheError as exc:
                     bad.append((entry.name, label, str(exc)))
                     if writable:
-                        shutil.rmtree(entry, ignore_errors=True)
-        return VerifyReport(tuple(ok), tuple(bad), tuple(self._remove_temps(stale_seconds)))
+                        why = _remove(entry)
+                        if why is not None:
+                            failed.append((f"{label}/{entry.name}", why))
+            if writable:
+                g, b_, f = reader._sweep_temps(stale_seconds)
+                removed += [f"{label}/{n}" for n in g]
+                busy += [f"{label}/{n}" for n in b_]
+                failed += [(f"{label}/{n}", w) for n, w in f]
+        return VerifyReport(tuple(ok), tuple(bad), tuple(removed), tuple(busy), tuple(failed))
 
-    def clear(self) -> int:
-        """Remove every entry (and temp dir) of the user store; return the number of entries removed."""
-        n = 0
-        if not self.root.is_dir():
-            return 0
-        for entry in self.root.iterdir():
-            if entry.is_dir() and (_is_key(entry.name) or entry.name.startswith(_TMP_PREFIX)):
-                n += _is_key(entry.name)
-                shutil.rmtree(entry, ignore_errors=True)
-        return n
+    def clear(self, *, stale_seconds: float = STALE_SECONDS) -> ClearReport:
+        """Remove every entry of the user store and of its sub-stores (beam models, sweep design rows),
+        and killed writers' temp dirs; never a temp dir a writer holds.  Bundled stores are never
+        touched.  The report says what was removed and what could not be (e.g. a read-only cache)."""
+        removed: dict[str, int] = {}
+        temps, busy, failed = [], [], []
+        for label, c in self.substores():
+            n = 0
+            for entry in _entries(c.root):
+                why = _remove(entry)
+                if why is None:
+                    n += 1
+                else:
+                    failed.append((f"{label}/{entry.name}", why))
+            removed[label] = n
+            g, b_, f = c._sweep_temps(stale_seconds)
+            temps += [f"{label}/{x}" for x in g]
+            busy += [f"{label}/{x}" for x in b_]
+            failed += [(f"{label}/{x}", w) for x, w in f]
+        return ClearReport(removed, tuple(temps), tuple(busy), tuple(failed))
 
     def export(self, key: str, dest: str | os.PathLike) -> Path:
         """Copy the (verified) entry ``key`` into the store at ``dest``, e.g. the bundled
@@ -491,6 +730,22 @@ class Cache:
             raise CacheError(f"no valid cache entry {key[:12]} in {self.root} to export")
         arts = {n: self.artifact(key, n) for n in payload.pop("artifacts", None) or {}}
         return Cache(dest, bundled=()).put(key, payload, artifacts={n: b for n, b in arts.items() if b is not None})
+
+
+def _entries(store: Path) -> list[Path]:
+    """The entry folders (64-hex-digit names) of ``store``, sorted; none if it is missing or unreadable."""
+    try:
+        names = sorted(os.listdir(store))
+    except OSError:
+        return []
+    return [store / n for n in names if _is_key(n) and (store / n).is_dir()]
+
+
+def _warn(msg: str) -> None:
+    """A :class:`CacheWarning` (the CLI prints it as one ``warning:`` line); the log gets it at debug
+    level only, so that the user never sees it twice or in the logging format."""
+    logger.debug(msg)
+    warnings.warn(msg, CacheWarning, stacklevel=3)
 
 
 def default_cache(root: str | os.PathLike | None = None) -> Cache:

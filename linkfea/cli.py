@@ -74,6 +74,20 @@ class _StderrHandler(logging.StreamHandler):
         pass
 
 
+class _LineFormatter(logging.Formatter):
+    """Warnings and errors logged by a library as the documented one-line ``warning: <message>`` /
+    ``error: <message>``; debug and info (``-v``, ``-vv``) with their level and logger name."""
+
+    def __init__(self):
+        super().__init__("%(levelname)s: %(name)s: %(message)s")
+
+    def format(self, record: logging.LogRecord) -> str:
+        if record.levelno >= logging.WARNING:
+            tag = "error" if record.levelno >= logging.ERROR else "warning"
+            return f"{tag}: {_one_line(record.getMessage())}"
+        return super().format(record)
+
+
 def _setup_logging(verbose: int, quiet: int) -> None:
     level = logging.WARNING - 10 * verbose + 10 * quiet
     level = min(max(level, logging.DEBUG), logging.CRITICAL)
@@ -81,7 +95,7 @@ def _setup_logging(verbose: int, quiet: int) -> None:
     log.setLevel(level)
     if not any(isinstance(h, _StderrHandler) for h in log.handlers):
         h = _StderrHandler()
-        h.setFormatter(logging.Formatter("%(levelname)s: %(name)s: %(message)s"))
+        h.setFormatter(_LineFormatter())
         log.addHandler(h)
         log.propagate = False
 
@@ -285,20 +299,28 @@ def cache_show(key: str = typer.Argument(..., help="A key or a unique prefix (>=
 @cache_app.command("verify")
 @_errors
 def cache_verify(cache_dir: Optional[Path] = _CACHE_DIR):
-    """Check every entry's checksum (user cache and bundled); remove corrupt user entries."""
+    """Check every entry (link compliances, beam models, sweep design rows, artifacts; user cache and
+    bundled): checksum, key against its recorded inputs, matrices.  Remove corrupt user entries and
+    killed writers' leftovers; entries being written are left alone."""
     cache = default_cache(cache_dir)
     rep = cache.verify()
     con = _console()
+    failed = dict(rep.not_removed)
     for key, store in rep.ok:
         con.print(f"ok       {key[:12]}  {store}")
     for key, store, why in rep.corrupt:
-        con.print(f"corrupt  {key[:12]}  {store}  {why}" + ("  (removed)" if store == "user" else ""))
+        gone = not store.startswith("bundled:") and f"{store}/{key}" not in failed
+        con.print(f"corrupt  {key[:12]}  {store}  {why}" + ("  (removed)" if gone else ""))
     for name in rep.removed_temp:
         con.print(f"removed leftover temporary folder {name}")
+    for name in rep.in_progress:
+        con.print(f"left alone: {name} (being written)")
+    for name, why in rep.not_removed:
+        con.print(f"could not remove {name} ({why})")
     con.print(f"{len(rep.ok)} ok, {len(rep.corrupt)} corrupt")
     if not rep.clean:
-        raise CacheError(f"{len(rep.corrupt)} corrupt cache entries (user entries removed; they are "
-                         "recomputed on the next run)")
+        raise CacheError(f"{len(rep.corrupt)} corrupt cache entries ({len(rep.corrupt) - len(failed)} removed; "
+                         "they are recomputed on the next run)")
 
 
 @cache_app.command("clear")
@@ -312,8 +334,15 @@ def cache_clear(cache_dir: Optional[Path] = _CACHE_DIR,
             raise InputError("not a terminal: add --yes to clear the cache without asking", field="--yes")
         if not typer.confirm(f"remove every entry in {cache.root}?"):
             raise typer.Exit(1)
-    n = cache.clear()
-    _console().print(f"removed {n} entries from {cache.root}")
+    rep = cache.clear()
+    kinds = ", ".join(f"{n} {label}" for label, n in rep.removed.items() if n and label != "user")
+    _console().print(f"removed {rep.removed.get('user', 0)} entries" + (f" (and {kinds})" if kinds else "")
+                     + f" from {cache.root}"
+                     + (f"; left {len(rep.in_progress)} being written" if rep.in_progress else ""))
+    if rep.not_removed:
+        name, why = rep.not_removed[0]
+        raise CacheError(f"could not remove {len(rep.not_removed)} cache entries from {cache.root} "
+                         f"(first: {name}: {why})")
 
 
 @cache_app.command("export")

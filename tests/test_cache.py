@@ -36,10 +36,16 @@ def _spec(**changes):
     return spec_from_dict(data, source="box.toml")
 
 
-def _payload(i: float = 1.0):
+def _km(tag: str) -> dict:
+    """Recorded key inputs of a test entry (an entry must record what its key hashes)."""
+    return {"test-entry": tag}
+
+
+def _payload(i: float = 1.0, tag: str = "a"):
     # 0.1 is not exactly representable: checks round-trip precision of the stored floats.
     return {"compliance": [[0.1 * i * (r == c) for c in range(6)] for r in range(6)],
-            "spec": {"family": "box", "reference": {"model": "rigid"}}, "provenance": {"date": "now"}}
+            "spec": {"family": "box", "reference": {"model": "rigid"}},
+            "provenance": {"date": "now", "key_material": _km(tag)}}
 
 
 @pytest.fixture()
@@ -47,7 +53,9 @@ def store(tmp_path):
     return Cache(tmp_path / "c", bundled=())
 
 
-KEY = "a" * 64
+KEY = cache_mod.key_of(_km("a"))
+KEY_C = cache_mod.key_of(_km("c"))
+KEY_D = cache_mod.key_of(_km("d"))
 
 
 # -- keys -----------------------------------------------------------------------------------------
@@ -194,15 +202,15 @@ def test_corrupt_entry_never_served_and_recomputed(store, damage):
         (entry / "payload.sha256").unlink()
     elif damage == "drop_payload":
         p.unlink()
-    elif damage == "wrong_key":
-        os.rename(entry, store.root / ("b" * 64))
-        entry = store.root / ("b" * 64)
+    elif damage == "wrong_key":  # a valid entry filed under another key
+        os.rename(entry, store.root / KEY_D)
+        entry = store.root / KEY_D
     key = entry.name
     with pytest.warns(CacheWarning, match="corrupt"):
         assert store.get(key) is None
     assert not entry.exists()  # removed
     calls = []
-    fresh = _payload(2.0)
+    fresh = _payload(2.0, "d" if damage == "wrong_key" else "a")
     got, hit = store.get_or_compute(key, lambda: calls.append(1) or fresh)
     assert not hit and calls == [1]
     assert store.get(key)["compliance"] == fresh["compliance"]
@@ -210,11 +218,11 @@ def test_corrupt_entry_never_served_and_recomputed(store, damage):
 
 def test_verify_reports_and_removes_corrupt(store):
     store.put(KEY, _payload())
-    bad = store.put("c" * 64, _payload())
+    bad = store.put(KEY_C, _payload(tag="c"))
     (bad / "payload.json").write_text("{}")
     rep = store.verify()
     assert [k for k, _ in rep.ok] == [KEY]
-    assert [k for k, _, _ in rep.corrupt] == ["c" * 64]
+    assert [k for k, _, _ in rep.corrupt] == [KEY_C]
     assert not rep.clean
     assert not bad.exists()
     assert store.verify().clean
@@ -245,7 +253,7 @@ def test_interrupted_write_leaves_no_entry(store, monkeypatch):
         assert os.path.exists(os.path.join(src, "payload.json"))
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cache_mod.os, "replace", killed)
+    monkeypatch.setattr(cache_mod.os, "rename", killed)
     with pytest.raises(KeyboardInterrupt):
         store.put(KEY, _payload())
     monkeypatch.undo()
@@ -261,7 +269,7 @@ def test_killed_writer_leftovers_not_served_and_cleaned(store):
     tmp.mkdir()
     (tmp / "payload.json").write_text(json.dumps(dict(_payload(), key=KEY)))
     assert store.get(KEY) is None and store.list() == []
-    assert store.verify(stale_seconds=0).removed_temp == (".tmp-dead",)
+    assert store.verify(stale_seconds=0).removed_temp == ("user/.tmp-dead",)
     assert list(store.root.iterdir()) == []
 
 
@@ -279,22 +287,40 @@ def test_put_refuses_bad_key(store):
 
 # -- maintenance -------------------------------------------------------------------------------------
 
+def _twins() -> tuple[str, str]:
+    """Two test tags whose keys share their first 4 hex digits (a birthday search: ~300 hashes)."""
+    seen = {}
+    for i in range(100000):
+        k = cache_mod.key_of(_km(f"t{i}"))[:4]
+        if k in seen:
+            return seen[k], f"t{i}"
+        seen[k] = f"t{i}"
+    raise AssertionError("no twins")  # pragma: no cover
+
+
 def test_list_find_clear(store):
     store.put(KEY, _payload())
-    store.put("ab" + "0" * 62, _payload())
+    store.put(KEY_C, _payload(tag="c"))
     keys = [e.key for e in store.list()]
-    assert sorted(keys) == sorted([KEY, "ab" + "0" * 62])
-    assert store.find("aaaa") == KEY
+    assert sorted(keys) == sorted([KEY, KEY_C])
+    assert store.find(KEY[:4]) == KEY
     from linkfea.errors import InputError
 
     with pytest.raises(InputError, match="at least 4"):
         store.find("aa")
-    store.put("aaaa" + "1" * 60, _payload())
+    store.clear()
+    a, b = _twins()
+    store.put(cache_mod.key_of(_km(a)), _payload(tag=a))
+    store.put(cache_mod.key_of(_km(b)), _payload(tag=b))
+    store.put(KEY, _payload())
     with pytest.raises(InputError, match="ambiguous"):
-        store.find("aaaa")
+        store.find(cache_mod.key_of(_km(a))[:4])
+    keys = [e.key for e in store.list()]
+    absent = next(p for p in ("ffff", "eeee", "dddd") if not any(k.startswith(p) for k in keys))
     with pytest.raises(InputError, match="no cache entry"):
-        store.find("ffff")
-    assert store.clear() == 3
+        store.find(absent)
+    rep = store.clear()
+    assert rep.total == 3 and rep.removed["user"] == 3 and rep.not_removed == ()
     assert store.list() == []
 
 
@@ -314,7 +340,8 @@ def test_load_compliance_by_key_and_spec(tmp_path):
     store = Cache(tmp_path / "c", bundled=())
     s = _spec()
     key = cache_key(s)
-    payload = dict(_payload(), frame={"origin": [0, 0, 0]}, mesh={"nodes": 1}, quality={})
+    payload = dict(_payload(), frame={"origin": [0, 0, 0]}, mesh={"nodes": 1}, quality={},
+                   provenance={"key_material": cache_mod.key_material(s)})
     store.put(key, payload)
     C, frame, prov = load_compliance(key[:10], cache=store)
     assert np.allclose(C, 0.1 * np.eye(6)) and prov["key"] == key
@@ -422,7 +449,7 @@ def test_sigkill_during_write_leaves_no_entry(tmp_path):
         "from linkfea import cache as cm\n"
         "def stall(src, dst):\n"
         "    print('written', flush=True); time.sleep(60)\n"
-        "cm.os.replace = stall\n"
+        "cm.os.rename = stall\n"
         f"cm.Cache({str(root)!r}, bundled=()).put({KEY!r}, {{'compliance': [[1.0]]}})\n"
     )
     child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
@@ -448,7 +475,7 @@ def test_get_or_compute_refresh_recomputes_and_stores(store):
     got, hit = store.get_or_compute(KEY, lambda: calls.append(1) or _payload(6.0), refresh=True)
     assert not hit and calls == [1] and got["compliance"] == _payload(6.0)["compliance"]
     assert store.get(KEY) is not None
-    other = "d" * 64
-    got, hit = store.get_or_compute(other, lambda: calls.append(2) or _payload(7.0), refresh=True)
+    other = KEY_D
+    got, hit = store.get_or_compute(other, lambda: calls.append(2) or _payload(7.0, "d"), refresh=True)
     assert not hit and calls == [1, 2]
     assert store.get(other)["compliance"] == _payload(7.0)["compliance"]

@@ -88,6 +88,11 @@ def _beam_store(cache):
 
 
 def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
+    return key_of(_beam_material(spec, model, settings))
+
+
+def _beam_material(spec, model: str, settings: Mapping[str, Any]) -> dict[str, Any]:
+    """What a beam-model entry's key hashes (recorded in the entry and checked on reading)."""
     vers = {}
     for d in BEAM_KEY_LIBRARIES:
         try:
@@ -96,9 +101,9 @@ def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
             vers[d] = None
     vers["linkfea-source"] = source_fingerprint()  # an edited model never serves old numbers
     c = spec.canonical()
-    return key_of({"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
-                   "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
-                   "versions": vers})
+    return {"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
+            "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
+            "versions": vers}
 
 
 def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
@@ -111,7 +116,8 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     else:
         settings = {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
     store = _beam_store(cache)
-    key = _beam_key(spec, model, settings)
+    material = _beam_material(spec, model, settings)
+    key = key_of(material)
 
     def compute() -> dict[str, Any]:
         fam = family(spec.family)
@@ -122,7 +128,7 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
         else:
             bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"])
         return {"compliance": np.asarray(bm.matrix, float).tolist(), "stations": list(bm.stations),
-                "spec": spec.to_dict(), "model": model, "settings": settings}
+                "spec": spec.to_dict(), "model": model, "settings": settings, "key_material": material}
 
     payload, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
     prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,

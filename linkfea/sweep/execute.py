@@ -25,12 +25,13 @@ from __future__ import annotations
 import logging
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from ..cache import Cache, default_cache
-from ..errors import InputError
+from ..cache import Cache, CacheWarning, default_cache
+from ..errors import CacheError, InputError
 from .plan import Design, Plan
 from .tasks import design_task, fea_task, link_row
 
@@ -161,9 +162,9 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
         rows[d.index] = row
         if row.get("status") == "ok":
             try:
-                dstore.put(d.key, {"row": row})
-            except Exception as exc:  # pragma: no cover - disk trouble: recomputed next time
-                logger.warning("design %d not stored: %s", d.index, exc)
+                dstore.put(d.key, {"row": row, "key_material": dict(d.material)})
+            except CacheError as exc:  # disk trouble: a warning line, recomputed next time
+                warnings.warn(f"design {d.index} not cached: {exc}", CacheWarning, stacklevel=2)
         rep.design_done(row, len(designs))
         if on_design is not None:
             on_design(row)
@@ -248,7 +249,7 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
                         logger.warning("FEA task %s came back under key %s (the worker's versions differ); "
                                        "not stored in the client's cache", ident[:12], str(p.get("key"))[:12])
                     elif store.get(ident) is None:  # a cluster without the shared folder
-                        store.put(ident, p)
+                        store.store(ident, p)
                 else:
                     fea_errors[ident] = res["error"]
                 fea_seconds[ident] = float(res.get("seconds", 0.0))

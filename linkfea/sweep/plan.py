@@ -52,6 +52,7 @@ class Design:
     document: Mapping[str, Any]    # the base document with the values applied
     fea: Mapping[str, str]         # link name -> FeaTask key
     key: str                       # content address of the row (resume)
+    material: Mapping[str, Any] = field(default_factory=dict, compare=False)  # what ``key`` hashes
 
     def label(self) -> str:
         return ", ".join(f"{k} = {v!r}" for k, v in self.values.items())
@@ -96,7 +97,13 @@ def link_spec(doc: Mapping[str, Any], source: str):
 
 
 def design_key(sweep: Sweep, doc: Mapping[str, Any], fea: Mapping[str, str], densities: Mapping[str, Any]) -> str:
-    return key_of({"kind": "sweep-design", "schema": ROW_SCHEMA, "base": sweep.kind, "source": str(sweep.base),
+    return key_of(design_material(sweep, doc, fea, densities))
+
+
+def design_material(sweep: Sweep, doc: Mapping[str, Any], fea: Mapping[str, str],
+                    densities: Mapping[str, Any]) -> dict[str, Any]:
+    """What a design row's key hashes (recorded in its cache entry and checked on reading)."""
+    return dict({"kind": "sweep-design", "schema": ROW_SCHEMA, "base": sweep.kind, "source": str(sweep.base),
                    "objective": sweep.objective, "document": doc, "fea": dict(sorted(fea.items())),
                    "densities": dict(sorted(densities.items())),
                    "code": source_fingerprint(exclude=PRESENTATION)})  # every module but presentation
@@ -142,5 +149,6 @@ def make_plan(sweep: Sweep) -> Plan:
                                        spec.material.density, i)
         except InputError as exc:
             raise InputError(f"design {i} ({label}): {' '.join(str(exc).split())}", source=str(sweep.source)) from None
-        designs.append(Design(i, dict(values), doc, keys, design_key(sweep, doc, keys, dens)))
+        material = design_material(sweep, doc, keys, dens)
+        designs.append(Design(i, dict(values), doc, keys, key_of(material), material))
     return Plan(sweep, tuple(designs), tasks)

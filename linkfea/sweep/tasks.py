@@ -129,7 +129,7 @@ def design_task(document: Mapping[str, Any], base: str, fea: Mapping[str, Mappin
                 cache = Cache(tempfile.mkdtemp(prefix="linkfea-sweep-"), bundled=())
             for p in fea.values():
                 if cache.get(p["key"]) is None:
-                    cache.put(p["key"], p)
+                    cache.store(p["key"], p)  # a failed write: a warning, the payload still used below
             study, _ = build_study(document, base)
             links = resolve_links(study, cache=cache)
             assembly, workspace = assemble_study(study, links)
