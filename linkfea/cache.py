@@ -49,6 +49,8 @@ from importlib.util import find_spec
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+import numpy as np
+
 from .errors import CacheError, InputError, LinkfeaWarning
 from .outputs import umask
 from .paths import bundled_compliance_dir, cache_dir
@@ -279,8 +281,6 @@ def check_matrices(payload: Mapping[str, Any]) -> None:
     """Raise :class:`CacheError` unless the payload's ``compliance`` (if any) is a finite, symmetric
     (:data:`SYMMETRY_TOL`), positive definite 6×6 matrix and its ``stiffness`` (if any) its inverse
     (:data:`INVERSE_TOL`); ``compliance_raw`` (if any) must be finite."""
-    import numpy as np  # numpy is light next to the FEA stack; the hit path already needs it
-
     if "compliance" not in payload:
         return
     try:

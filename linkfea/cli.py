@@ -35,7 +35,7 @@ from .cache import cache_key, default_cache
 from .characterise import LinkResult, _atomic_write_text, characterise
 from .convergence import converge, with_estimate
 from .convergence_summary import print_convergence
-from .errors import CacheError, InputError, LinkfeaError
+from .errors import CacheError, InputError, LinkfeaError, LinkfeaWarning
 from .paths import bundled_compliance_dir
 from .pipeline import assemble_study, load_study, resolve_links
 from .pipeline import run as run_study
@@ -119,10 +119,26 @@ def _errors(fn: Callable) -> Callable:
     return wrapper
 
 
+def _warning_line(w) -> str:
+    """One ``warning:`` line.  linkfea's own warnings carry their context in the message; another
+    library's (numpy's ``RuntimeWarning: invalid value encountered ...``) gets its category and the
+    place that raised it, so that the user can tell what it is about."""
+    text = _one_line(w.message)
+    if issubclass(w.category, LinkfeaWarning):
+        return f"warning: {text}"
+    where = Path(str(w.filename))
+    pkg = Path(__file__).resolve().parent
+    try:
+        where = Path("linkfea") / where.resolve().relative_to(pkg)
+    except (ValueError, OSError):
+        where = Path(where.name)
+    return f"warning: {w.category.__name__}: {text} (in {where.as_posix()}:{w.lineno})"
+
+
 def _print_warnings(caught: list) -> None:
     seen = set()
     for w in caught:
-        msg = f"warning: {_one_line(w.message)}"
+        msg = _warning_line(w)
         if msg not in seen and not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning)):
             seen.add(msg)
             print(msg, file=sys.stderr)
@@ -232,6 +248,12 @@ class _progress:
         self.live = enabled and console.is_terminal
         self.plain = enabled and not console.is_terminal
         self.enabled = self.live
+        if self.live and console.file is not sys.stderr:
+            # the animated status line is drawn on stderr: its refresh thread must not write to file
+            # descriptor 1 while a gmsh session points it at the log (linkfea.streams)
+            err = _console(stderr=True)
+            self.console = err
+            self.enabled = self.live = err.is_terminal
 
     def __enter__(self):
         if self.enabled:

@@ -22,6 +22,7 @@ from .errors import GeometryError, InputError, LinkfeaError
 from .shapes.selectors import select_surfaces
 from .solve.elasticity import TET10_EDGES, affine_elements, tet_gradients  # noqa: F401  (TET10_EDGES: LinkMesh's order)
 from .spec import ALGORITHMS, MeshOptions, check_mesh_options  # noqa: F401  (MeshOptions: the mesher's input)
+from .streams import c_stdout_to_log
 
 logger = logging.getLogger(__name__)
 
@@ -356,16 +357,20 @@ def gmsh_session(name: str = "link", *, verbosity: int = 0) -> Iterator[Any]:
     import gmsh  # lazy: heavy (OpenCASCADE); the cache hit path never meshes
 
     if gmsh.isInitialized():
-        gmsh.finalize()
+        with c_stdout_to_log(f"gmsh {name}"):
+            gmsh.finalize()
     # gmsh installs a SIGINT handler, which Python allows only in the main thread (a Dask worker
     # runs tasks in other threads): interruptible there only.
 
-    gmsh.initialize(["-noenv"], readConfigFiles=False,
-                    interruptible=threading.current_thread() is threading.main_thread())
-    try:
-        gmsh.option.setNumber("General.Terminal", 1 if verbosity > 0 else 0)
-        gmsh.option.setNumber("General.Verbosity", verbosity)
-        gmsh.model.add(name)
-        yield gmsh
-    finally:
-        gmsh.finalize()
+    # OpenCASCADE's STEP reader and HXT print to file descriptor 1 from C: to the log, never to
+    # stdout, which carries only the requested result (linkfea.streams).
+    with c_stdout_to_log(f"gmsh {name}"):
+        gmsh.initialize(["-noenv"], readConfigFiles=False,
+                        interruptible=threading.current_thread() is threading.main_thread())
+        try:
+            gmsh.option.setNumber("General.Terminal", 1 if verbosity > 0 else 0)
+            gmsh.option.setNumber("General.Verbosity", verbosity)
+            gmsh.model.add(name)
+            yield gmsh
+        finally:
+            gmsh.finalize()
