@@ -241,11 +241,13 @@ def test_surface_artifact_is_checksummed_with_the_entry(tmp_path):
     import hashlib
     import warnings
 
-    from linkfea.cache import Cache, CacheWarning
+    from linkfea.cache import Cache, CacheWarning, key_of
 
     c = Cache(tmp_path, bundled=())
-    key = "ab" * 32
-    c.put(key, {"compliance": [[1.0]]}, artifacts={"surface.npz": b"\x00surface"})
+    km = {"test-entry": "surface"}  # an entry records what its key hashes, and a valid C
+    key = key_of(km)
+    c.put(key, {"compliance": (0.1 * np.eye(6)).tolist(), "key_material": km},
+          artifacts={"surface.npz": b"\x00surface"})
     payload = json.loads((tmp_path / key / "payload.json").read_text())
     assert payload["artifacts"]["surface.npz"]["sha256"] == hashlib.sha256(b"\x00surface").hexdigest()
     assert c.artifact(key, "surface.npz") == b"\x00surface"
