@@ -14,18 +14,32 @@ Entry
     bytes); optional artifacts beside them (``surface.npz``: the link's surface and
     unit-load fields for the report's pictures, :mod:`linkfea.linksurface`) whose
     digests the payload records (``payload["artifacts"]``), so the one checksum covers
-    them; read by :meth:`Cache.artifact`.  A payload whose digest does not match, or whose recorded key
-    material (``provenance.key_material``) does not hash to its folder's name,
-    is never served: it is logged, removed and recomputed.
+    them; read by :meth:`Cache.artifact`.
+Reading
+    An entry is served only if its digest matches, it records the inputs its key hashes
+    (``key_material``, or ``provenance.key_material`` for link compliances; none: corrupt) and
+    they hash to its folder's name, and its matrices pass :func:`check_matrices` (C finite,
+    symmetric, positive definite; K·C ≈ I).  Otherwise it is a warning, removed (user store) and
+    recomputed.  An entry this process may not read (another user's, restrictive umask) is
+    skipped with a warning and left alone.
 Atomicity
-    :meth:`Cache.put` writes into a fresh ``<root>/.tmp-*`` directory, fsyncs
-    the files and the directory, then ``os.replace``-s it into place; an
-    exception on the way removes the temporary directory, and a killed
-    writer's leftovers (``.tmp-*``) are never listed or served and are removed
-    by :meth:`Cache.verify` and :meth:`Cache.clear`.
+    :meth:`Cache.put` writes into a fresh ``<root>/.tmp-*`` directory (locked with ``flock`` while
+    it is written), fsyncs the files and the directory, then renames it into place; if an entry
+    is already there (another writer, maybe another user: ``ENOTEMPTY``) and valid, it is used.
+    An exception on the way removes the temporary directory; any ``OSError`` (disk full,
+    read-only, the cache removed meanwhile) is a :class:`CacheError`, which
+    :meth:`Cache.get_or_compute` / :meth:`Cache.store` turn into a :class:`CacheWarning` while the
+    computed result is returned.  A killed writer's leftovers (``.tmp-*``, unlocked) are never
+    listed or served and are removed by :meth:`Cache.verify` and :meth:`Cache.clear`, which
+    never touch a locked one.
+Modes
+    Folders ``0777 & ~umask`` and files ``0666 & ~umask`` (``mkdtemp``'s 0700 is widened), so that
+    a cache shared by a group under ``umask 002`` is readable and extendable by all (README).
 Stores
     The user cache (read-write) is consulted first, then read-only bundled
-    stores (``<data>/compliance``, :func:`linkfea.paths.bundled_compliance_dir`).
+    stores (``<data>/compliance``, :func:`linkfea.paths.bundled_compliance_dir`).  Beside the
+    link compliances a root holds :data:`SUBSTORES` of the same layout (``models/``: beam-model
+    results, ``sweep-designs/``: sweep rows), covered by :meth:`Cache.verify` and :meth:`Cache.clear`.
 
 The hit path imports neither gmsh nor scikit-fem nor the solver.
 """
