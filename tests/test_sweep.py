@@ -300,7 +300,8 @@ def test_four_concurrent_sweeps_into_one_cache(tmp_path):
     outs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, outs
     rep = Cache(cache, bundled=()).verify()
-    assert rep.clean and len(rep.ok) == 3  # one valid entry per key
+    # one valid entry per key: 3 link compliances, and (verify covers every kind) 3 design rows
+    assert rep.clean and sorted(lbl for _, lbl in rep.ok) == ["sweep-designs"] * 3 + ["user"] * 3
     assert not [p for p in cache.iterdir() if p.name.startswith(".tmp-")]
     import pyarrow.parquet as pq
 
