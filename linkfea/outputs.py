@@ -131,8 +131,9 @@ def check_output(path: str | os.PathLike, kind: str, *, field: str = "--out") ->
         if names:
             m = marker_of(out)
             if m is None:
-                raise InputError(f"{str(p)!r}: a non-empty folder that is not a linkfea report (no {MARKER}); "
-                                 "give a new folder or an earlier linkfea report", field=field)
+                raise InputError(f"{str(p)!r}: a non-empty folder that is not a linkfea report (no {MARKER} "
+                                 "marker; reports of linkfea before the marker have none either): give a new "
+                                 "folder, or remove this one yourself", field=field)
             if m.get("kind") != kind:
                 raise InputError(f"{str(p)!r}: a linkfea {m.get('kind')} output, not a {kind} report; "
                                  "give another folder", field=field)
