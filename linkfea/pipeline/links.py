@@ -90,6 +90,11 @@ def _beam_store(cache):
 
 
 def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
+    return key_of(_beam_material(spec, model, settings))
+
+
+def _beam_material(spec, model: str, settings: Mapping[str, Any]) -> dict[str, Any]:
+    """What a beam-model entry's key hashes (recorded in the entry and checked on reading)."""
     vers = {}
     for d in BEAM_KEY_LIBRARIES:
         try:
@@ -98,9 +103,9 @@ def _beam_key(spec, model: str, settings: Mapping[str, Any]) -> str:
             vers[d] = None
     vers["linkfea-source"] = source_fingerprint()  # an edited model never serves old numbers
     c = spec.canonical()
-    return key_of({"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
-                   "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
-                   "versions": vers})
+    return {"kind": "beam-model", "schema": BEAM_CACHE_SCHEMA, "model": model, "settings": dict(settings),
+            "family": c.get("family"), "params": c.get("params"), "material": c.get("material"),
+            "versions": vers}
 
 
 def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
@@ -113,7 +118,8 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     else:
         settings = {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
     store = _beam_store(cache)
-    key = _beam_key(spec, model, settings)
+    material = _beam_material(spec, model, settings)
+    key = key_of(material)
 
     def compute() -> dict[str, Any]:
         fam = family(spec.family)
@@ -127,7 +133,7 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
         if not np.all(np.isfinite(C)):  # never stored (linkfea.bounds keeps it from happening)
             raise SolverError(f"{entry.geometry}: the {model} model gave a non-finite compliance; not cached")
         return {"compliance": C.tolist(), "stations": list(bm.stations),
-                "spec": spec.to_dict(), "model": model, "settings": settings}
+                "spec": spec.to_dict(), "model": model, "settings": settings, "key_material": material}
 
     payload, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
     if nonfinite(payload.get("compliance")) is not None or np.shape(payload.get("compliance")) != (6, 6):
