@@ -58,7 +58,8 @@ import tempfile
 import time
 import warnings
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version as _dist_version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _dist_version
 from importlib.util import find_spec
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -66,7 +67,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .errors import CacheError, InputError, LinkfeaWarning
-from .outputs import umask
+from .outputs import pause_for_test, umask
 from .paths import bundled_compliance_dir, cache_dir
 from .spec import DIRECT_BACKENDS, SOLVER_DISTRIBUTIONS, canonical_json
 
@@ -103,10 +104,7 @@ _PAUSE_ENV = "LINKFEA_TEST_CACHE_PAUSE"
 
 
 def _pause(step: str) -> None:
-    spec = os.environ.get(_PAUSE_ENV)
-    if spec and spec.split(":")[0] == step:
-        print(f"linkfea-test-step {step}", flush=True)
-        time.sleep(float(spec.split(":")[1]))
+    pause_for_test(_PAUSE_ENV, step)
 
 
 class CacheWarning(LinkfeaWarning):

@@ -64,11 +64,17 @@ NAME_RE = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}$")
 _PAUSE_ENV = "LINKFEA_TEST_SWAP_PAUSE"
 
 
-def _pause(step: str) -> None:
-    spec = os.environ.get(_PAUSE_ENV)
+def pause_for_test(env: str, step: str) -> None:
+    """The test hook of a multi-step write: with ``$env = "<step>:<seconds>"`` print that the writer has
+    reached ``step`` and sleep there, so that a test can kill or race it (unset: nothing)."""
+    spec = os.environ.get(env)
     if spec and spec.split(":")[0] == step:
         print(f"linkfea-test-step {step}", flush=True)
         time.sleep(float(spec.split(":")[1]))
+
+
+def _pause(step: str) -> None:
+    pause_for_test(_PAUSE_ENV, step)
 
 
 def check_file_name(name, *, source=None, field: str = "name") -> str:
