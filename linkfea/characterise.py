@@ -32,7 +32,7 @@ from .conventions import TWIST, UNITS, WRENCH
 from .errors import CacheError, InputError
 from .reference import block_options
 from .shapes import family
-from .spec import LinkSpec, check_solver, load_link, with_overrides
+from .spec import ITERATIVE_SOLVERS, LinkSpec, check_solver, load_link, with_overrides
 
 logger = logging.getLogger(__name__)
 
@@ -271,7 +271,7 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     note("fit", 1.0)
 
     predicted = solver_backend(solver)
-    if getattr(cases, "solver", predicted) not in (predicted, "pmg"):
+    if getattr(cases, "solver", predicted) not in (predicted, *ITERATIVE_SOLVERS):
         logger.warning("solver %s ran, the cache key assumed %s", cases.solver, predicted)
     timings = {"mesh": float(mesh.stats.get("seconds", t_mesh))}
     timings.update({k: float(v) for k, v in dict(cases.timings).items()})
@@ -283,6 +283,8 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     stats["free_dofs"] = int(cases.dofs)
     prov = _provenance(solver, getattr(cases, "solver", predicted), timings)
     prov["iterations"] = int(getattr(cases, "iterations", 0))
+    if getattr(cases, "choice", None):
+        prov["solver_choice"] = _jsonable(dict(cases.choice))
     residual = float(getattr(cases, "residual", float("nan")))
     if np.isfinite(residual):
         prov["solve_residual"] = residual

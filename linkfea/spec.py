@@ -60,10 +60,13 @@ DEFAULT_ALGORITHM = "hxt"
 #: the cache can check and key a solver without importing the solve stage.
 DIRECT_BACKENDS = (("pardiso", "pypardiso", "pypardiso"), ("cholmod", "sksparse", "scikit-sparse"),
                    ("scipy", "scipy", "scipy"))
-#: Solver choices: ``"auto"``, the direct backends, and ``"pmg"`` (multigrid CG, :mod:`linkfea.solve`).
-SOLVERS = ("auto",) + tuple(name for name, _, _ in DIRECT_BACKENDS) + ("pmg",)
+#: Iterative solvers (block CG, :mod:`linkfea.solve.multigrid`): ``"pmg"`` (P1 coarse level) and
+#: ``"amg"`` (smoothed-aggregation coarse level with the rigid-body modes, pyamg).
+ITERATIVE_SOLVERS = ("pmg", "amg")
+#: Solver choices: ``"auto"``, the direct backends, and the iterative solvers.
+SOLVERS = ("auto",) + tuple(name for name, _, _ in DIRECT_BACKENDS) + ITERATIVE_SOLVERS
 #: The distribution behind each solver (its version enters the cache key).
-SOLVER_DISTRIBUTIONS = {name: dist for name, _, dist in DIRECT_BACKENDS} | {"pmg": "numba"}
+SOLVER_DISTRIBUTIONS = {name: dist for name, _, dist in DIRECT_BACKENDS} | {"pmg": "numba", "amg": "pyamg"}
 
 _SECTIONS = ("link", "material", "mesh", "reference")
 _MATERIAL_KEYS = ("name", "E", "nu")

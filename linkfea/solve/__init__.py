@@ -46,16 +46,21 @@ from ..errors import InputError, LinkfeaWarning, SolverError
 from ..materials import check_material
 from ..reference import (DEFAULT_REFERENCE, DEFAULT_STIFFNESS_RATIO, check_mesh, check_model,
                          check_stiffness_ratio, element_moduli, rigid_tie, unit_wrench_loads)
-from ..spec import check_solver
+from ..spec import ITERATIVE_SOLVERS, check_solver
 from .direct import SOLVERS as DIRECT_SOLVERS, factorise, pick_solver
 from .elasticity import assemble_upper, full_from_upper
 
 
-#: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2).  The
+#: ``"auto"`` takes an iterative solver from this many free DOFs on (block/distributing, P2).  The
 #: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.5–1.9× faster at 187 k),
 #: ~190 k on the thin-walled tube 300×20×16 (equal at 187 k); below ~100 k a direct solve wins on
 #: every bundled link (benchmarks/bench_link.py prints both).
 PMG_AUTO_DOFS = 150_000
+#: ``"auto"`` takes ``"amg"`` rather than ``"pmg"`` when the part is fewer than this many elements
+#: thick (:func:`elements_across`): there the P1 coarse level of ``pmg`` locks in bending.  Measured
+#: (CG iterations, pmg → amg): 300×20×10 bar at 3 mm, 2.2 elements across: 12 → 28 (pmg better);
+#: tube 300×20×16 at 2 mm, 1.0 across: 41 → 34; Delta forearm at 4 mm, 1.25 across: 106 → 24.
+AMG_AUTO_ACROSS = 1.7
 
 logger = logging.getLogger(__name__)
 
@@ -100,7 +105,7 @@ class LoadCases:
     dofs : int
         Free unknowns solved.
     solver : str
-        Backend that ran: ``"pardiso"``, ``"cholmod"``, ``"scipy"`` or ``"pmg"``.
+        Backend that ran: ``"pardiso"``, ``"cholmod"``, ``"scipy"``, ``"pmg"`` or ``"amg"``.
     timings : dict
         Seconds of ``assemble``, ``constrain``, ``factorise``, ``solve``.
     residual : float
@@ -110,7 +115,10 @@ class LoadCases:
         (block → rigid test).  ``pmg`` stops on the CG recurrence residual
         (:data:`linkfea.solve.multigrid.DEFAULT_RTOL`); this recomputed one has the same round-off floor.
     iterations : int
-        CG iterations of ``pmg``; 0 for a direct solve.
+        CG iterations of ``pmg``/``amg``; 0 for a direct solve.
+    choice : dict
+        Why this solver ran: ``requested``, ``rule`` (one line), and the figures it used
+        (``free_dofs``, ``elements_across``, ``memory_estimate_gib``, ``memory_available_gib``).
     """
 
     displacements: np.ndarray
@@ -121,6 +129,7 @@ class LoadCases:
     timings: dict = field(default_factory=dict)
     residual: float = float("nan")
     iterations: int = 0
+    choice: dict = field(default_factory=dict)
 
 
 # --- the stage -------------------------------------------------------------------------------
@@ -159,20 +168,21 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
         The factorisation failed (e.g. the matrix is not positive definite).
     """
     _check(mesh, E, nu, options)
-    solver = _choose_solver(mesh, options)
+    solver, choice = choose_solver(mesh, options)
     say = progress or (lambda stage: None)
     timings: dict[str, float] = {}
     X = np.asarray(mesh.nodes, float)
     nn = len(X)
     ref = options.reference
 
-    if solver == "pmg":
+    if solver in ITERATIVE_SOLVERS:
         try:
-            return _solve_pmg(mesh, E, nu, options, say)
+            return _solve_iterative(mesh, E, nu, options, say, solver, choice)
         except SolverError as exc:
-            if options.solver == "pmg":
+            if options.solver == solver:
                 raise
             solver = pick_solver("auto")
+            choice = dict(choice, fallback=f"{exc}; solved directly with {solver}")
             warnings.warn(f"{exc}; solving directly with {solver} instead", SolverWarning, stacklevel=2)
 
     say("assemble")
@@ -239,7 +249,8 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
         u[:, free] = Xs.T
     logger.info("solved %d DOFs with %s (%s)", len(rhs), solver,
                 ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
-    return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res)
+    return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res,
+                     choice=choice)
 
 
 def _free_dofs(mesh) -> int:
@@ -247,31 +258,99 @@ def _free_dofs(mesh) -> int:
     return 3 * (len(mesh.nodes) - len(np.unique(mesh.clamp_nodes)))
 
 
-def _choose_solver(mesh, options: SolveOptions) -> str:
-    """The backend that runs: ``options.solver``, with ``"auto"`` resolved (module docstring)."""
-    from . import multigrid  # lazy: imports numba (and compiles its kernels)
+def elements_across(mesh) -> float:
+    """How many elements thick the link is: ``2 V / (A h)``.
+
+    ``2 V / A`` (volume, boundary area of the link's tetrahedra) is the thickness of a plate or a
+    tube wall and half the side of a square bar; ``h`` is the mean edge length of a regular
+    tetrahedron of the mean element volume.  300×20×10 bar at 3 mm: 2.2; tube 300×20×16 at 2 mm: 1.0.
+    """
+    X = np.asarray(mesh.nodes, float)
+    el = np.asarray(mesh.elements)[:, :4]
+    v = X[el[:, 1:]] - X[el[:, :1]]
+    vol = np.abs(np.einsum("ij,ij->i", np.cross(v[:, 0], v[:, 1]), v[:, 2])) / 6.0
+    faces = np.sort(el[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]].reshape(-1, 3), axis=1)
+    uniq, count = np.unique(faces, axis=0, return_counts=True)
+    bnd = uniq[count == 1]
+    area = 0.5 * np.linalg.norm(np.cross(X[bnd[:, 1]] - X[bnd[:, 0]], X[bnd[:, 2]] - X[bnd[:, 0]]),
+                                axis=1).sum()
+    h = (6.0 * np.sqrt(2.0) * vol.mean()) ** (1.0 / 3.0)
+    return float(2.0 * vol.sum() / (area * h))
+
+
+def choose_solver(mesh, options: SolveOptions) -> tuple[str, dict]:
+    """The backend that runs and why: ``options.solver``, with ``"auto"`` resolved.
+
+    ``"auto"``: a direct backend (the first available) below :data:`PMG_AUTO_DOFS` free DOFs, for
+    ``rigid`` links and P1 meshes; else ``"amg"`` if the part is fewer than
+    :data:`AMG_AUTO_ACROSS` elements thick (:func:`elements_across`), else ``"pmg"``.  A direct
+    solve whose memory estimate (:mod:`linkfea.solve.memory`) exceeds the memory available
+    switches to the iterative solver; one that does not fit either raises :class:`InputError`.
+    """
+    from . import memory
 
     check_solver(options.solver, field="solve.solver")
-    if options.solver != "pmg":
+    free = _free_dofs(mesh) if options.reference != "rigid" else 3 * len(mesh.nodes)
+    choice: dict = {"requested": options.solver, "free_dofs": int(free)}
+    if options.solver in ITERATIVE_SOLVERS:
+        _check_iterative(mesh, options)
+        solver = options.solver
+        choice["rule"] = "requested"
+    else:
         solver = pick_solver(options.solver)
-        if options.solver != "auto" or not multigrid.AVAILABLE or options.reference == "rigid":
-            return solver
-        if mesh.order == 2 and _free_dofs(mesh) >= PMG_AUTO_DOFS:
-            return "pmg"
-        return solver
+        iterative_ok = (options.solver == "auto" and _iterative_available()
+                        and options.reference != "rigid" and mesh.order == 2)
+        if not iterative_ok:
+            choice["rule"] = ("requested" if options.solver != "auto" else
+                              "direct: rigid tie or P1 mesh (the iterative solvers need block/"
+                              "distributing and P2)")
+        else:
+            across = elements_across(mesh)
+            choice["elements_across"] = round(across, 3)
+            if free < PMG_AUTO_DOFS:
+                choice["rule"] = f"direct: {free} free DOFs < {PMG_AUTO_DOFS}"
+            else:
+                solver = "amg" if across < AMG_AUTO_ACROSS else "pmg"
+                choice["rule"] = (f"{solver}: {free} free DOFs >= {PMG_AUTO_DOFS}, {across:.2f} elements "
+                                  f"across {'<' if solver == 'amg' else '>='} {AMG_AUTO_ACROSS}")
+    est = memory.estimate_gib(free, solver)
+    avail = memory.available_gib()
+    choice["memory_estimate_gib"] = round(est, 3)
+    choice["memory_available_gib"] = round(avail, 3)
+    if est > avail:
+        alt = "pmg" if solver not in ITERATIVE_SOLVERS else None
+        if alt and options.solver == "auto" and options.reference != "rigid" and mesh.order == 2 \
+                and _iterative_available() and memory.estimate_gib(free, alt) <= avail:
+            choice["rule"] = (f"{alt}: the direct solve needs ~{est:.1f} GiB, {avail:.1f} GiB available")
+            solver = alt
+            choice["memory_estimate_gib"] = round(memory.estimate_gib(free, alt), 3)
+        else:
+            raise InputError(memory.refusal(free, solver, est, avail, options.reference, mesh.order),
+                             field="solve.solver")
+    choice["solver"] = solver
+    return solver, choice
+
+
+def _iterative_available() -> bool:
+    from . import multigrid  # lazy: imports numba (and compiles its kernels)
+
+    return multigrid.AVAILABLE
+
+
+def _check_iterative(mesh, options: SolveOptions) -> None:
+    name = options.solver
     if options.reference == "rigid":
-        raise InputError("'pmg' solves 'block' and 'distributing' links; use a direct solver "
+        raise InputError(f"{name!r} solves 'block' and 'distributing' links; use a direct solver "
                          f"({', '.join(DIRECT_SOLVERS[1:])}) with 'rigid'", field="solve.solver")
     if mesh.order != 2:
-        raise InputError("'pmg' needs second-order elements (mesh.order = 2); use a direct solver "
+        raise InputError(f"{name!r} needs second-order elements (mesh.order = 2); use a direct solver "
                          f"({', '.join(DIRECT_SOLVERS[1:])}) with order 1", field="solve.solver")
-    if not multigrid.AVAILABLE:
-        raise InputError("'pmg' needs numba, which does not import here (pip install numba)",
+    if not _iterative_available():
+        raise InputError(f"{name!r} needs numba, which does not import here (pip install numba)",
                          field="solve.solver")
-    return "pmg"
 
 
-def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
+def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choice: dict) -> LoadCases:
     """:func:`solve_unit_loads` by :mod:`linkfea.solve.multigrid` (``block`` or ``distributing``)."""
     from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
@@ -280,11 +359,12 @@ def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
     u, info = multigrid.solve(np.asarray(mesh.nodes, float), els, Ee, nu, mesh.clamp_nodes,
                               unit_wrench_loads(mesh, options.reference),
                               coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
-                              progress=say)
-    logger.info("solved with pmg in %d iterations (%s)", info.iterations,
+                              coarse="sa" if solver == "amg" else "p1", progress=say)
+    logger.info("solved with %s in %d iterations (%s)", solver, info.iterations,
                 ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
-    return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), "pmg",
-                     dict(info.timings), info.residual, info.iterations)
+    return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), solver,
+                     dict(info.timings), info.residual, info.iterations,
+                     choice=dict(choice, coarse_dofs=info.coarse_dofs))
 
 
 def _residual(U, X, B) -> float:

@@ -54,7 +54,7 @@ _PARDISO = None
 _PARDISO_IPARM = {1: 1, 2: 2, 24: 1, 37: -80}
 
 
-def _pardiso_solver():
+def _pardiso_solver(node_blocks: bool = True):
     """A reset :class:`pypardiso.PyPardisoSolver` (SPD, hash instead of a copy of A).
 
     One instance per process: its constructor searches the whole environment for ``mkl_rt``
@@ -72,7 +72,8 @@ def _pardiso_solver():
     ps.size_limit_storage = 0
     ps.remove_stored_factorization()
     for k, v in _PARDISO_IPARM.items():
-        ps.set_iparm(k, v)
+        if k != 37 or node_blocks:
+            ps.set_iparm(k, v)
     return ps
 
 
@@ -96,8 +97,13 @@ def _import_pypardiso():
     return _with_mkl_hint(lambda: importlib.import_module("pypardiso"))
 
 
-def factorise(U: sp.csr_matrix, solver: str):
-    """Factorise the SPD matrix with upper triangle ``U``; return ``solve(B) -> X``."""
+def factorise(U: sp.csr_matrix, solver: str, *, node_blocks: bool = True):
+    """Factorise the SPD matrix with upper triangle ``U``; return ``solve(B) -> X``.
+
+    ``node_blocks=False`` for a matrix that is not made of 3×3 node blocks (the smoothed-aggregation
+    coarse level, six unknowns per aggregate): PARDISO's block detection (iparm 37) then stays off —
+    with it, MKL aborted the process ("stack smashing detected") on such a matrix.
+    """
     if solver == "pardiso":
         pypardiso = _import_pypardiso()
 
@@ -105,7 +111,7 @@ def factorise(U: sp.csr_matrix, solver: str):
         # 1.8× leaner than the default unsymmetric mode, measurements.md).  size_limit_storage=0
         # keeps a hash rather than a copy of A; the solves then call phase 33 directly, so the
         # wrapper neither copies nor re-hashes the matrix.
-        ps = _pardiso_solver()
+        ps = _pardiso_solver(node_blocks)
         A = U.astype(np.float64)
         A.sort_indices()
         err = pypardiso.pardiso_wrapper.PyPardisoError

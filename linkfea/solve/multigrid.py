@@ -63,6 +63,10 @@ DEFAULT_MAXITER = 200
 CHEB_DEGREE = 4
 CHEB_INTERVAL = (0.1, 1.1)
 POWER_ITERATIONS = 10
+#: Strength-of-connection threshold of the smoothed-aggregation coarse level (``solver="amg"``).
+#: Measured on the Delta forearm (36 k DOF): 0 → 37 CG iterations (coarse 2.2 k DOF), 0.02 → 24
+#: (coarse 3.6 k DOF); 0.08 left rank-deficient aggregates (singular coarse matrix).
+SA_THETA = 0.02
 #: Columns handled by the compiled kernel at once (the six unit loads).
 WIDTH = 6
 
@@ -323,7 +327,56 @@ def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None):
                       "(--solver pardiso, cholmod or scipy)")
 
 
-def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str,
+def rigid_modes(points) -> np.ndarray:
+    """(3n, 6) rigid-body displacements of ``points`` (n, 3) about their centroid: three
+    translations, then rotations about x, y, z (DOF ``3 p + i``), scaled to unit RMS."""
+    Y = np.asarray(points, float)
+    Y = Y - Y.mean(axis=0)
+    scale = float(np.sqrt((Y**2).sum(axis=1).mean())) or 1.0
+    Y = Y / scale
+    R = np.zeros((len(Y), 3, 6))
+    for i in range(3):
+        R[:, i, i] = 1.0
+    R[:, 1, 3], R[:, 2, 3] = -Y[:, 2], Y[:, 1]
+    R[:, 0, 4], R[:, 2, 4] = Y[:, 2], -Y[:, 0]
+    R[:, 0, 5], R[:, 1, 5] = -Y[:, 1], Y[:, 0]
+    return R.reshape(-1, 6)
+
+
+def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
+    """Smoothed-aggregation coarse level of ``K`` with the rigid-body modes as near-null space.
+
+    pyamg (``smoothed_aggregation_solver``, one coarsening: symmetric strength of connection with
+    threshold ``theta``, standard aggregation, the six rigid-body modes of each aggregate's nodes
+    fitted as its coarse basis, one damped-Jacobi smoothing step of the prolongator).  Coarse
+    unknowns whose column came out empty (an aggregate with fewer independent DOFs than six) are
+    dropped so that the Galerkin matrix stays positive definite.
+
+    Returns
+    -------
+    P : (n, nc) CSR
+        Prolongation.
+    Ac : (nc, nc) CSR
+        Galerkin coarse matrix ``Pᵀ K P``.
+    """
+    import pyamg  # lazy: only this solver needs it
+
+    ml = pyamg.smoothed_aggregation_solver(
+        K, B=rigid_modes(points), strength=("symmetric", {"theta": theta}), aggregate="standard",
+        smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}), improve_candidates=None,
+        max_levels=2, max_coarse=1, keep=False, coarse_solver=None)
+    if len(ml.levels) < 2:
+        raise SolverError("smoothed aggregation found no coarse level (mesh too small)")
+    P = ml.levels[0].P.tocsr()
+    Ac = ml.levels[1].A.tocsr()
+    d = Ac.diagonal()
+    keep = d > 1e-12 * d.max()
+    if not keep.all():
+        P, Ac = P[:, keep].tocsr(), Ac[keep][:, keep].tocsr()
+    return P, Ac
+
+
+def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coarse: str = "p1",
           rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None):
     """Displacements of a P2 mesh with clamped nodes under up to six load columns.
 
@@ -342,6 +395,9 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str,
         Nodal forces, N (DOF ``3 p + i``).
     coarse_solver
         Direct backend of the coarse level (:data:`linkfea.solve.direct.SOLVERS`, not ``"auto"``).
+    coarse
+        ``"p1"``: the P1 problem on the vertices (``solver="pmg"``); ``"sa"``: smoothed
+        aggregation with the rigid-body modes (:func:`sa_coarse`, ``solver="amg"``).
     rtol, maxiter
         Stopping rule of :func:`pcg`.
     progress
@@ -377,28 +433,36 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str,
     timings["constrain"] = time.perf_counter() - t
     t = time.perf_counter()
     K = assemble_blocks(X, el, E, nu, numbering=fine)
-    vert = np.unique(el[:, :4])
-    vmap = np.full(nn, -1, np.int64)
-    vmap[vert] = np.arange(len(vert))
-    Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
+    if coarse == "p1":
+        vert = np.unique(el[:, :4])
+        vmap = np.full(nn, -1, np.int64)
+        vmap[vert] = np.arange(len(vert))
+        Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
     timings["assemble"] = time.perf_counter() - t
-
-    say("constrain")
-    t = time.perf_counter()
-    vfree = vert[free[vert]]
-    coarse = np.full(nn, -1, np.int64)
-    coarse[vfree] = np.arange(len(vfree))
-    P = prolongation(el, fine, coarse)
-    cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
-    Uc = Uc[cd][:, cd].tocsr()
-    Uc.sort_indices()
-    timings["constrain"] += time.perf_counter() - t
     if np.any(np.diff(K.indptr) == 0):
         raise SolverError("the stiffness matrix has empty rows (nodes attached to no element)")
 
+    say("constrain")
+    t = time.perf_counter()
+    if coarse == "p1":
+        vfree = vert[free[vert]]
+        cnum = np.full(nn, -1, np.int64)
+        cnum[vfree] = np.arange(len(vfree))
+        P = prolongation(el, fine, cnum)
+        cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
+        Uc = Uc[cd][:, cd].tocsr()
+    elif coarse == "sa":
+        P, Ac = sa_coarse(K, X[order])
+        Uc = sp.triu(Ac, format="csr")
+        del Ac
+    else:
+        raise ValueError(f"coarse={coarse!r}: must be 'p1' or 'sa'")
+    Uc.sort_indices()
+    timings["constrain"] += time.perf_counter() - t
+
     say("factorise")
     t = time.perf_counter()
-    coarse_solve = factorise(Uc, coarse_solver)
+    coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse == "p1")
     try:
         M = _Preconditioner(K, P, coarse_solve)
         timings["factorise"] = time.perf_counter() - t
