@@ -164,8 +164,9 @@ def test_auto_takes_pmg_above_the_threshold(boxb, monkeypatch):
 
     assert solve_unit_loads(boxb, E, NU, SolveOptions()).solver != "pmg"  # small: direct
     monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
+    monkeypatch.setattr(solve, "AMG_AUTO_ACROSS", 0.0)  # never "too thin": pmg
     assert solve_unit_loads(boxb, E, NU, SolveOptions()).solver == "pmg"
-    assert solve_unit_loads(boxb, E, NU, SolveOptions(reference="rigid")).solver != "pmg"
+    assert solve_unit_loads(boxb, E, NU, SolveOptions(reference="rigid")).solver not in ("pmg", "amg")
 
 
 def test_auto_falls_back_to_direct_when_cg_stalls(boxb, monkeypatch):
@@ -175,6 +176,7 @@ def test_auto_falls_back_to_direct_when_cg_stalls(boxb, monkeypatch):
     from linkfea.solve import SolverWarning
 
     monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
+    monkeypatch.setattr(solve, "AMG_AUTO_ACROSS", 0.0)
     monkeypatch.setattr(multigrid, "DEFAULT_MAXITER", 2)
     with pytest.warns(SolverWarning, match=r"did not converge: relative residual .* solving directly"):
         cases = solve_unit_loads(boxb, E, NU, SolveOptions())

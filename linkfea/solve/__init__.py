@@ -188,13 +188,18 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
     say("assemble")
     t = time.perf_counter()
     els, Ee = element_moduli(mesh, E, ref, options.stiffness_ratio)
-    U = assemble_upper(X, els, Ee, nu)
+    fixed = np.zeros(3 * nn, bool)
+    fixed[(3 * np.asarray(mesh.clamp_nodes)[:, None] + np.arange(3)).ravel()] = True
+    if ref == "rigid":
+        U = assemble_upper(X, els, Ee, nu)
+    else:  # the clamped nodes dropped while assembling (all three of their DOFs are fixed)
+        keep = ~fixed[::3]
+        numbering = np.where(keep, np.cumsum(keep) - 1, -1)
+        Kr = assemble_upper(X, els, Ee, nu, numbering=numbering)
     timings["assemble"] = time.perf_counter() - t
 
     say("constrain")
     t = time.perf_counter()
-    fixed = np.zeros(3 * nn, bool)
-    fixed[(3 * np.asarray(mesh.clamp_nodes)[:, None] + np.arange(3)).ravel()] = True
     direct = None
     if ref == "rigid":
         sdofs, Amat = rigid_tie(mesh)  # u_s = Amat u_r
@@ -208,16 +213,15 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
         KfsA = sp.csr_matrix(Kfs @ Amat)
         Krr = Amat.T @ (Kss @ Amat)
         Kr = sp.bmat([[Uff, KfsA], [None, sp.csr_matrix(np.triu(Krr))]], format="csr")
+        del U
         rhs = np.zeros((len(free) + 6, 6))
         rhs[-6:] = np.eye(6)
     else:
         free = np.flatnonzero(~fixed)
         F = unit_wrench_loads(mesh, ref)
-        Kr = U[free][:, free]
         rhs = F[free]
     Kr = Kr.tocsr()
     Kr.sort_indices()
-    del U
     timings["constrain"] = time.perf_counter() - t
     if np.any(np.diff(Kr.indptr) == 0):
         raise SolverError("the stiffness matrix has empty rows (nodes attached to no element)")

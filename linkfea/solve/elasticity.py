@@ -209,12 +209,48 @@ def _index_dtype(n: int):
     return np.int32 if n < 2**31 - 1 else np.int64
 
 
-def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matrix:
+def _compiled():
+    """:mod:`linkfea.solve.assembly` if numba imports, else ``None``."""
+    try:
+        from . import assembly  # lazy: imports numba (kernels cached on disk)
+    except Exception:  # noqa: BLE001 - numba missing or broken: the numpy path below
+        return None
+    return assembly
+
+
+def assemble_upper(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.csr_matrix:
     """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm.
 
     ``E`` is a scalar or an (M,) array of element moduli (MPa).  DOF ``3 p + i`` is
-    component ``i`` of node ``p``.  Assembled by 3×3 node blocks: the element blocks of
-    the node pairs ``p <= q`` are summed by one sort of their keys and converted to CSR.
+    component ``i`` of node ``p``; ``numbering`` as in :func:`assemble_blocks`.  The compiled
+    pattern-and-gather assembly (:mod:`linkfea.solve.assembly`, both cores) when numba imports,
+    else :func:`assemble_upper_numpy`.
+    """
+    jit = _compiled()
+    if jit is not None:
+        return jit.upper_csr(jit.assemble_bsr(nodes, elements, E, nu, numbering=numbering))
+    if numbering is not None:
+        return sp.triu(assemble_blocks_numpy(nodes, elements, E, nu, numbering=numbering, chunk=chunk),
+                       format="csr")
+    return assemble_upper_numpy(nodes, elements, E, nu, chunk=chunk)
+
+
+def assemble_blocks(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.bsr_matrix:
+    """The full symmetric stiffness matrix as 3×3 node blocks (BSR, sorted indices), N/mm.
+
+    As :func:`assemble_blocks_numpy`, by the compiled assembly when numba imports.
+    """
+    jit = _compiled()
+    if jit is not None:
+        return jit.assemble_bsr(nodes, elements, E, nu, numbering=numbering)
+    return assemble_blocks_numpy(nodes, elements, E, nu, numbering=numbering, chunk=chunk)
+
+
+def assemble_upper_numpy(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matrix:
+    """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm (numpy).
+
+    Assembled by 3×3 node blocks: the element blocks of the node pairs ``p <= q`` are summed
+    by one sort of their keys and converted to CSR.
     """
     nn = len(nodes)
     rows, cols, data = _pair_blocks(nodes, elements, E, nu, chunk)
@@ -228,8 +264,8 @@ def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matr
     return K
 
 
-def assemble_blocks(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.bsr_matrix:
-    """The full symmetric stiffness matrix as 3×3 node blocks (BSR, sorted indices), N/mm.
+def assemble_blocks_numpy(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.bsr_matrix:
+    """The full symmetric stiffness matrix as 3×3 node blocks (BSR, sorted indices), N/mm (numpy).
 
     Parameters
     ----------

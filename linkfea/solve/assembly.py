@@ -1,0 +1,299 @@
+"""Compiled assembly: element blocks in parallel, scattered into a precomputed node-block pattern.
+
+Three numba kernels, each parallel over elements or nodes (both cores), none sorting globally:
+
+``pattern``
+    the node graph of the mesh as a block CSR (rows sorted): node → element incidence by counting,
+    then each row's neighbours collected from its elements and sorted (a few dozen each).
+``element_blocks``
+    the 3×3 blocks ``K[a·, b·]``, ``a <= b``, of every P1/P2 tetrahedron at the quadrature points:
+    the 4-point rule on straight-sided elements (exact: the integrand is of degree 2), the 14-point
+    rule on curved P2 ones (as :mod:`linkfea.solve.elasticity`), so a curved element costs the
+    rule's 3.5× more flops of a kernel that is not the bottleneck.
+``gather``
+    each node row sums the blocks of its incident elements into its slots (binary search in the
+    row): rows are independent, so the threads never write the same entry.
+
+:func:`assemble_bsr` returns the full symmetric matrix (BSR 3×3, sorted), :func:`upper_csr` its
+upper triangle as scalar CSR.  ``tests/test_assembly.py`` checks both against the numpy
+assembly of :mod:`linkfea.solve.elasticity` (1e-12 relative).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from numba import njit, prange
+
+from .elasticity import _TET_Q4, _TET_Q14, _shape_derivatives, affine_elements, lame
+
+_DN2_Q4, _W_Q4 = _shape_derivatives(2, _TET_Q4)
+_DN2_Q14, _W_Q14 = _shape_derivatives(2, _TET_Q14)
+_DN1, _W1 = _shape_derivatives(1, (np.array([[0.25, 0.25, 0.25]]), np.array([1.0 / 6.0])))
+
+
+@njit(cache=True)
+def _incidence(el, nn):  # pragma: no cover - compiled
+    """Node → (element, local index) incidence as CSR (ptr, elem, local)."""
+    M, n = el.shape
+    cnt = np.zeros(nn + 1, np.int64)
+    for e in range(M):
+        for a in range(n):
+            cnt[el[e, a] + 1] += 1
+    for i in range(nn):
+        cnt[i + 1] += cnt[i]
+    ptr = cnt.copy()
+    elem = np.empty(ptr[-1], np.int64)
+    loc = np.empty(ptr[-1], np.int64)
+    fill = ptr[:-1].copy()
+    for e in range(M):
+        for a in range(n):
+            p = el[e, a]
+            elem[fill[p]] = e
+            loc[fill[p]] = a
+            fill[p] += 1
+    return ptr, elem, loc
+
+
+@njit(parallel=True, cache=True)
+def _row_counts(el, iptr, ielem, nn, nkeep):  # pragma: no cover - compiled
+    n = el.shape[1]
+    cnt = np.zeros(nn, np.int64)
+    for p in prange(nkeep):
+        buf = np.empty((iptr[p + 1] - iptr[p]) * n, np.int64)
+        k = 0
+        for j in range(iptr[p], iptr[p + 1]):
+            e = ielem[j]
+            for b in range(n):
+                q = el[e, b]
+                if q < nkeep:
+                    buf[k] = q
+                    k += 1
+        s = np.sort(buf[:k])
+        u = 0
+        for i in range(k):
+            if i == 0 or s[i] != s[i - 1]:
+                u += 1
+        cnt[p] = u
+    return cnt
+
+
+@njit(parallel=True, cache=True)
+def _row_fill(el, iptr, ielem, nkeep, indptr, indices):  # pragma: no cover - compiled
+    n = el.shape[1]
+    for p in prange(nkeep):
+        buf = np.empty((iptr[p + 1] - iptr[p]) * n, np.int64)
+        k = 0
+        for j in range(iptr[p], iptr[p + 1]):
+            e = ielem[j]
+            for b in range(n):
+                q = el[e, b]
+                if q < nkeep:
+                    buf[k] = q
+                    k += 1
+        s = np.sort(buf[:k])
+        o = indptr[p]
+        for i in range(k):
+            if i == 0 or s[i] != s[i - 1]:
+                indices[o] = s[i]
+                o += 1
+
+
+@njit(parallel=True, fastmath=False, cache=True)
+def _blocks(X, el, lam, mu, curved, dnA, wA, dnB, wB, out):  # pragma: no cover - compiled
+    """Upper node-pair blocks out[e, pair(a<=b), i, j] (pairs in row-major triu order)."""
+    M, n = el.shape
+    for e in prange(M):
+        if curved[e]:
+            dn, w = dnB, wB
+        else:
+            dn, w = dnA, wA
+        G = np.empty((n, 3))
+        for t in range(out.shape[1]):
+            for i in range(3):
+                for j in range(3):
+                    out[e, t, i, j] = 0.0
+        for q in range(len(w)):
+            J00 = J01 = J02 = J10 = J11 = J12 = J20 = J21 = J22 = 0.0
+            for a in range(n):
+                x0 = X[el[e, a], 0]
+                x1 = X[el[e, a], 1]
+                x2 = X[el[e, a], 2]
+                d0 = dn[q, a, 0]
+                d1 = dn[q, a, 1]
+                d2 = dn[q, a, 2]
+                J00 += x0 * d0; J01 += x0 * d1; J02 += x0 * d2  # noqa: E702
+                J10 += x1 * d0; J11 += x1 * d1; J12 += x1 * d2  # noqa: E702
+                J20 += x2 * d0; J21 += x2 * d1; J22 += x2 * d2  # noqa: E702
+            c00 = J11 * J22 - J12 * J21
+            c01 = J02 * J21 - J01 * J22
+            c02 = J01 * J12 - J02 * J11
+            c10 = J12 * J20 - J10 * J22
+            c11 = J00 * J22 - J02 * J20
+            c12 = J02 * J10 - J00 * J12
+            c20 = J10 * J21 - J11 * J20
+            c21 = J01 * J20 - J00 * J21
+            c22 = J00 * J11 - J01 * J10
+            det = J00 * c00 + J01 * c10 + J02 * c20
+            idet = 1.0 / det
+            for a in range(n):  # G[a, i] = sum_k dn[q, a, k] Jinv[k, i]
+                d0 = dn[q, a, 0]
+                d1 = dn[q, a, 1]
+                d2 = dn[q, a, 2]
+                G[a, 0] = (d0 * c00 + d1 * c10 + d2 * c20) * idet
+                G[a, 1] = (d0 * c01 + d1 * c11 + d2 * c21) * idet
+                G[a, 2] = (d0 * c02 + d1 * c12 + d2 * c22) * idet
+            wd = w[q] * abs(det)
+            la = lam[e] * wd
+            m_ = mu[e] * wd
+            t = 0
+            for a in range(n):
+                for b in range(a, n):
+                    dot = G[a, 0] * G[b, 0] + G[a, 1] * G[b, 1] + G[a, 2] * G[b, 2]
+                    for i in range(3):
+                        for j in range(3):
+                            v = la * G[a, i] * G[b, j] + m_ * G[a, j] * G[b, i]
+                            if i == j:
+                                v += m_ * dot
+                            out[e, t, i, j] += v
+                    t += 1
+
+
+@njit(cache=True)
+def _find(indices, lo, hi, q):  # pragma: no cover - compiled
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if indices[mid] < q:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(parallel=True, cache=True)
+def _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data):  # pragma: no cover
+    n = el.shape[1]
+    for p in prange(nkeep):
+        for s in range(indptr[p], indptr[p + 1]):
+            for i in range(3):
+                for j in range(3):
+                    data[s, i, j] = 0.0
+        for k in range(iptr[p], iptr[p + 1]):
+            e = ielem[k]
+            a = iloc[k]
+            for b in range(n):
+                q = el[e, b]
+                if q >= nkeep:
+                    continue
+                s = _find(indices, indptr[p], indptr[p + 1], q)
+                if a <= b:
+                    t = a * n - a * (a - 1) // 2 + (b - a)
+                    for i in range(3):
+                        for j in range(3):
+                            data[s, i, j] += blocks[e, t, i, j]
+                else:
+                    t = b * n - b * (b - 1) // 2 + (a - b)
+                    for i in range(3):
+                        for j in range(3):
+                            data[s, i, j] += blocks[e, t, j, i]
+
+
+@njit(parallel=True, cache=True)
+def _upper_counts(indptr, indices, nkeep, cnt):  # pragma: no cover - compiled
+    for p in prange(nkeep):
+        nup = 0
+        diag = 0
+        for s in range(indptr[p], indptr[p + 1]):
+            if indices[s] > p:
+                nup += 1
+            elif indices[s] == p:
+                diag = 1
+        for i in range(3):
+            cnt[3 * p + i] = 3 * nup + diag * (3 - i)
+
+
+@njit(parallel=True, cache=True)
+def _upper_fill(indptr, indices, data, nkeep, uptr, uind, udat):  # pragma: no cover - compiled
+    for p in prange(nkeep):
+        for i in range(3):
+            o = uptr[3 * p + i]
+            for s in range(indptr[p], indptr[p + 1]):
+                q = indices[s]
+                if q < p:
+                    continue
+                j0 = i if q == p else 0
+                for j in range(j0, 3):
+                    uind[o] = 3 * q + j
+                    udat[o] = data[s, i, j]
+                    o += 1
+
+
+def _prepare(nodes, elements, numbering):
+    X = np.ascontiguousarray(nodes, dtype=np.float64)
+    el = np.ascontiguousarray(elements, dtype=np.int64)
+    nn = len(X)
+    if numbering is None:
+        return X, el, nn, nn
+    numbering = np.asarray(numbering, np.int64)
+    drop = numbering < 0
+    new = numbering.copy()
+    nkeep = int(nn - drop.sum())
+    new[drop] = nkeep + np.arange(int(drop.sum()))
+    Xn = np.empty_like(X)
+    Xn[new] = X
+    return Xn, np.ascontiguousarray(new[el]), nn, nkeep
+
+
+def element_blocks_jit(X, el, E, nu) -> np.ndarray:
+    """Upper node-pair blocks (M, n(n+1)/2, 3, 3) of every element (compiled, both cores)."""
+    M, n = el.shape
+    lam, mu = lame(np.broadcast_to(np.asarray(E, float), (M,)).astype(np.float64), nu)
+    lam, mu = np.ascontiguousarray(lam), np.ascontiguousarray(mu)
+    out = np.empty((M, n * (n + 1) // 2, 3, 3))
+    if n == 10:
+        curved = ~affine_elements(X, el)
+        _blocks(X, el, lam, mu, curved, _DN2_Q4, _W_Q4, _DN2_Q14, _W_Q14, out)
+    else:
+        curved = np.zeros(M, np.bool_)
+        _blocks(X, el, lam, mu, curved, _DN1, _W1, _DN1, _W1, out)
+    return out
+
+
+def assemble_bsr(nodes, elements, E, nu, *, numbering=None) -> sp.bsr_matrix:
+    """The full symmetric stiffness matrix (BSR 3×3, sorted indices), N/mm.
+
+    Same arguments and result as :func:`linkfea.solve.elasticity.assemble_blocks`.
+    """
+    X, el, nn, nkeep = _prepare(nodes, elements, numbering)
+    iptr, ielem, iloc = _incidence(el, nn)
+    cnt = _row_counts(el, iptr, ielem, nn, nkeep)
+    indptr = np.zeros(nkeep + 1, np.int64)
+    np.cumsum(cnt[:nkeep], out=indptr[1:])
+    indices = np.empty(indptr[-1], np.int64)
+    _row_fill(el, iptr, ielem, nkeep, indptr, indices)
+    blocks = element_blocks_jit(X, el, E, nu)
+    data = np.empty((indptr[-1], 3, 3))
+    _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data)
+    del blocks
+    idx = np.int32 if max(3 * nkeep, int(indptr[-1])) < 2**31 - 1 else np.int64
+    K = sp.bsr_matrix((data, indices.astype(idx), indptr.astype(idx)), shape=(3 * nkeep, 3 * nkeep))
+    K.has_sorted_indices = True
+    return K
+
+
+def upper_csr(K: sp.bsr_matrix) -> sp.csr_matrix:
+    """Upper triangle (diagonal included) of a symmetric BSR 3×3 matrix as scalar CSR (sorted)."""
+    nb = K.shape[0] // 3
+    indptr = np.asarray(K.indptr, np.int64)
+    indices = np.asarray(K.indices, np.int64)
+    cnt = np.empty(3 * nb, np.int64)
+    _upper_counts(indptr, indices, nb, cnt)
+    uptr = np.zeros(3 * nb + 1, np.int64)
+    np.cumsum(cnt, out=uptr[1:])
+    uind = np.empty(uptr[-1], np.int64)
+    udat = np.empty(uptr[-1])
+    _upper_fill(indptr, indices, K.data, nb, uptr, uind, udat)
+    idx = np.int32 if max(3 * nb, int(uptr[-1])) < 2**31 - 1 else np.int64
+    U = sp.csr_matrix((udat, uind.astype(idx), uptr.astype(idx)), shape=K.shape)
+    U.has_sorted_indices = True
+    return U
