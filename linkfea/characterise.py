@@ -245,7 +245,7 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     # lazy: the FEA stages (gmsh, scipy.sparse, the solver backends); a cache hit imports none of them
     from .fit import compliance_from_cases
     from .mesh import generate
-    from .solve import SolveOptions, solve_unit_loads
+    from .solve import SolveOptions, check_memory, solve_unit_loads
 
     note = progress or (lambda stage, fraction: None)
     fam = family(spec.family, source=spec.source)
@@ -253,14 +253,15 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     opts = dataclasses.replace(spec.mesh, force=force)
     note("mesh", None)
     t = time.perf_counter()
-    mesh = generate(fam, dict(spec.params), opts, block=block, source=spec.source)
+    sopts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
+                         solver=solver)
+    mesh = generate(fam, dict(spec.params), opts, block=block, source=spec.source,
+                    check_estimate=lambda dofs: check_memory(dofs, sopts, spec.mesh.order, source=spec.source))
     t_mesh = time.perf_counter() - t
     note("mesh", 1.0)
     logger.info("%s: %d nodes, %d elements, %d DOFs", spec.name, mesh.stats.get("nodes", len(mesh.nodes)),
                 mesh.stats.get("elements", len(mesh.elements)), mesh.dofs)
 
-    sopts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
-                         solver=solver)
     # linkfea.solve reports ``progress(stage)``; our contract is ``progress(stage, fraction)``.
     cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, sopts,
                              progress=lambda stage, fraction=None: note(stage, fraction))

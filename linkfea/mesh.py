@@ -103,7 +103,7 @@ def estimate_dofs(volume: float, area: float, size: float, order: int) -> int:
 
 
 def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, block=None,
-             source: str | None = None) -> LinkMesh:
+             source: str | None = None, check_estimate=None) -> LinkMesh:
     """Mesh one link (and its pseudo-rigid block) with gmsh.
 
     Parameters
@@ -118,6 +118,9 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         :class:`~linkfea.shapes.BlockOptions` to add the pseudo-rigid block, or ``None``.
     source
         File the spec came from, for error messages.
+    check_estimate
+        Called with the estimated DOF count before meshing (e.g. the memory guard,
+        :func:`linkfea.solve.check_memory`); may raise.
 
     Returns
     -------
@@ -149,6 +152,8 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         area = sum(occ.getMass(2, abs(t)) for _, t in skin)
         est = estimate_dofs(vol_all, area, float(options.size), options.order)
         _check_limit(est, options, source, "estimated")
+        if check_estimate is not None:
+            check_estimate(est)
         clamp_s, ref_s = _select(gmsh, build, link_vols, source)
         _groups(gmsh, link_vols, block_vols, clamp_s, ref_s)
         _mesh(gmsh, options, source)

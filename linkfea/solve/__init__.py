@@ -335,6 +335,30 @@ def choose_solver(mesh, options: SolveOptions) -> tuple[str, dict]:
     return solver, choice
 
 
+def check_memory(dofs: int, options: SolveOptions, order: int, *, source: str | None = None) -> None:
+    """Before meshing: refuse (:class:`InputError`, one line) a mesh of ``dofs`` estimated DOFs that
+    no solver ``options.solver`` may run would fit in memory (:mod:`linkfea.solve.memory`).
+
+    ``"auto"`` may switch to the iterative solver (block/distributing, P2), so it is refused only
+    when that does not fit either.
+    """
+    from . import memory
+
+    avail = memory.available_gib()
+    iterative = options.reference != "rigid" and order == 2 and _iterative_available()
+    if options.solver == "auto":
+        names = [pick_solver("auto")] + (["pmg"] if iterative else [])
+    elif options.solver in ITERATIVE_SOLVERS:
+        names = [options.solver]
+    else:
+        names = [pick_solver(options.solver)]
+    best = min(names, key=lambda n: memory.estimate_gib(dofs, n))
+    est = memory.estimate_gib(dofs, best)
+    if est > avail:
+        raise InputError(memory.refusal(dofs, best, est, avail, options.reference, order),
+                         source=source, field="mesh.size")
+
+
 def _iterative_available() -> bool:
     from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
