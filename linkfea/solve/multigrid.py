@@ -67,6 +67,9 @@ POWER_ITERATIONS = 10
 #: Measured on the Delta forearm (36 k DOF): 0 → 37 CG iterations (coarse 2.2 k DOF), 0.02 → 24
 #: (coarse 3.6 k DOF); 0.08 left rank-deficient aggregates (singular coarse matrix).
 SA_THETA = 0.02
+#: Jacobi weighting of the prolongator smoothing: "local" (Gershgorin row weights) spares pyamg's
+#: spectral-radius estimate of D⁻¹K (7 of the 8.4 s set-up of a 20 k DOF tube here).
+SA_WEIGHTING = "local"
 #: Columns handled by the compiled kernel at once (the six unit loads).
 WIDTH = 6
 
@@ -363,7 +366,7 @@ def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
 
     ml = pyamg.smoothed_aggregation_solver(
         K, B=rigid_modes(points), strength=("symmetric", {"theta": theta}), aggregate="standard",
-        smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1}), improve_candidates=None,
+        smooth=("jacobi", {"omega": 4.0 / 3.0, "degree": 1, "weighting": SA_WEIGHTING}), improve_candidates=None,
         max_levels=2, max_coarse=1, keep=False, coarse_solver=None)
     if len(ml.levels) < 2:
         raise SolverError("smoothed aggregation found no coarse level (mesh too small)")
