@@ -13,6 +13,11 @@ Usage::
     python benchmarks/bench_link.py --ccx-max-dofs 0     # no CalculiX
     python benchmarks/bench_link.py --solver pardiso     # the direct solver all the way
 
+Per bundled link (``--links geometry/tube_300x20x16.toml ... --dofs 190000 1000000 --solvers pardiso
+pmg amg``): each link at the mesh size whose estimated DOF count is each target, solved by each solver in
+its own subprocess: seconds per stage, CG iterations, peak memory, the solver ``auto`` would take and
+why, and the compliance difference to the direct solve (max over terms of |dC| / sqrt(C_ii C_jj)).
+
 Where ``solver="auto"`` runs the multigrid CG (``pmg``, from ``linkfea.solve.PMG_AUTO_DOFS`` free
 DOFs), the same mesh is also solved by PARDISO (up to ``--direct-max-dofs``): time and memory
 ratios, and the compliance difference.
@@ -153,7 +158,81 @@ def run_ccx(size: float) -> dict:
             "ccx_rss_gib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20}
 
 
-def _child(kind: str, size: float, reference: str, solver: str = "auto") -> dict:
+def run_link(path: str, size: float, solver: str) -> dict:
+    """One bundled link (geometry TOML) at mesh ``size`` with ``solver``, in this process."""
+    import dataclasses
+
+    from linkfea.fit import compliance_from_cases
+    from linkfea.mesh import generate
+    from linkfea.reference import block_options
+    from linkfea.shapes import family
+    from linkfea.solve import SolveOptions, choose_solver, solve_unit_loads
+    from linkfea.spec import load_link, with_overrides
+
+    spec = load_link(path)
+    if size > 0:
+        spec = with_overrides(spec, size=size, max_dofs=10**8)
+    fam = family(spec.family)
+    t0 = time.perf_counter()
+    block = block_options(fam, spec.params, spec.reference.model, spec.reference.block_thickness)
+    mesh = generate(fam, dict(spec.params), dataclasses.replace(spec.mesh, force=True), block=block,
+                    source=spec.source)
+    t_mesh = time.perf_counter() - t0
+    opts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
+                        solver=solver)
+    auto, why = choose_solver(mesh, dataclasses.replace(opts, solver="auto"))
+    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, opts)
+    t = time.perf_counter()
+    comp = compliance_from_cases(mesh, cases)
+    t_fit = time.perf_counter() - t
+    return {"size": spec.mesh.size, "dofs": mesh.dofs, "solver": cases.solver, "mesh": t_mesh,
+            **cases.timings, "fit": t_fit, "total": time.perf_counter() - t0,
+            "rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+            "iterations": cases.iterations, "auto": auto, "why": why.get("rule", ""),
+            "across": why.get("elements_across"), "C": comp.matrix.tolist()}
+
+
+def link_size_for(path: str, dofs: int) -> float:
+    """Mesh size (mm) of a bundled link whose estimated DOF count is ``dofs`` (scaling its own
+    default mesh by the measured DOF count at that default: DOF ∝ size⁻³)."""
+    r = _child("link", 0.0, path, "scipy", probe=True)
+    return float(r["size"]) * (r["dofs"] / dofs) ** (1.0 / 3.0)
+
+
+def links_main(a) -> None:
+    head = ("link", "size", "DOF", "solver", "mesh", "assemble", "constrain", "factorise", "solve", "total",
+            "GiB", "it", "|dC|", "auto")
+    print(f"links at the sizes of ~{a.dofs} DOF; solvers {a.solvers}; load {os.getloadavg()[0]:.1f}")
+    print(("{:<22} {:>6} {:>8} {:>8}" + " {:>9}" * 7 + " {:>4} {:>8}  {}").format(*head), flush=True)
+    for path in a.links:
+        sizes = [0.0] if not a.dofs else [link_size_for(path, d) for d in a.dofs]
+        for size in sizes:
+            ref_C = None
+            for solver in a.solvers:
+                r = _child("link", size, path, solver)
+                if "error" in r:
+                    print(f"{os.path.basename(path):<22} {size:6.3f} {solver}: failed: {r['error']}", flush=True)
+                    continue
+                C = np.array(r["C"])
+                if ref_C is None and r["iterations"] == 0:
+                    ref_C = C
+                dc = "" if ref_C is None else f"{np.abs((C - ref_C) / np.sqrt(np.outer(np.diag(ref_C), np.diag(ref_C)))).max():.1e}"
+                print(("{:<22} {:6.3f} {:8d} {:>8}" + " {:9.2f}" * 6 + " {:9.2f} {:4d} {:>8}  {}").format(
+                    os.path.basename(path), r["size"], r["dofs"], r["solver"], r["mesh"], r["assemble"],
+                    r["constrain"], r["factorise"], r["solve"], r["total"], r["rss_gib"], r["iterations"], dc,
+                    f"{r['auto']} ({r['why']})"), flush=True)
+
+
+def _child(kind: str, size: float, reference: str, solver: str = "auto", probe: bool = False) -> dict:
+    if probe:  # mesh only: size and DOF count of a link's default mesh
+        code = ("import json,sys; from linkfea.spec import load_link; from linkfea.shapes import family; "
+                "from linkfea.mesh import generate; from linkfea.reference import block_options; "
+                f"s=load_link({reference!r}); f=family(s.family); "
+                "b=block_options(f, s.params, s.reference.model, s.reference.block_thickness); "
+                "m=generate(f, dict(s.params), s.mesh, block=b); "
+                "print(json.dumps({'size': s.mesh.size, 'dofs': m.dofs}))")
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        return json.loads(proc.stdout.strip().splitlines()[-1])
     cmd = [sys.executable, __file__, "--one", kind, str(size), reference, solver]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -170,12 +249,20 @@ def main(argv=None) -> None:
                     "linkfea.solve.PMG_AUTO_DOFS free DOFs on, else the fastest direct backend)")
     ap.add_argument("--direct-max-dofs", type=int, default=1_100_000,
                     help="where the ladder ran pmg, also run PARDISO up to this many DOFs (0: never)")
+    ap.add_argument("--links", nargs="+", help="geometry TOMLs: the per-link table instead of the bar ladder")
+    ap.add_argument("--dofs", nargs="*", type=int, default=[], help="with --links: target DOF counts "
+                    "(none: each link's default mesh)")
+    ap.add_argument("--solvers", nargs="+", default=["pardiso", "pmg", "amg"], help="with --links")
     ap.add_argument("--one", nargs=4, metavar=("KIND", "SIZE", "REF", "SOLVER"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.one:
         kind, size, ref, solver = a.one
-        out = run_point(float(size), ref, solver) if kind == "point" else run_ccx(float(size))
+        out = (run_point(float(size), ref, solver) if kind == "point" else
+               run_link(ref, float(size), solver) if kind == "link" else run_ccx(float(size)))
         print(json.dumps(out))
+        return
+    if a.links:
+        links_main(a)
         return
     targets = [t for t in TARGETS if t <= a.max_dofs]
     print(f"box 300x20x10 steel, P2, reference={a.reference}; {os.cpu_count()} cores")

@@ -28,6 +28,7 @@ Results are cached by the polygon's WKB, ν and the mesh setting.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import logging
 import warnings
@@ -110,7 +111,42 @@ def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> Sect
         raise InputError(f"elements = {elements!r}: must be a whole number >= 10", field="section.elements")
     if polygon.is_empty or not polygon.is_valid or polygon.area <= 0:
         raise GeometryError(f"the section polygon is empty or invalid (area {polygon.area:g} mm²)")
-    return _cached(polygon.wkb, float(nu), int(elements))
+    key, (dy, dz) = shape_key(polygon)
+    out = _cached(key, float(nu), int(elements))
+    if dy == 0.0 and dz == 0.0:
+        return out
+    return dataclasses.replace(out, centroid=(out.centroid[0] + dy, out.centroid[1] + dz),
+                               shear_centre=(out.shear_centre[0] + dy, out.shear_centre[1] + dz))
+
+
+#: Coordinates of a normalised section are rounded to this fraction of its size (bounding-box
+#: diagonal): 1e-9 moves a vertex by far less than the section mesh resolves (its error is ~2e-4
+#: on the torsion constant at the default 300 triangles).
+KEY_ROUND = 1e-9
+
+
+def shape_key(polygon) -> tuple[bytes, tuple[float, float]]:
+    """A key equal for congruent-by-translation sections cut at different x, and the translation.
+
+    The polygon is moved so that its bounding box starts at the origin, collinear and repeated
+    vertices are removed (a slice of a triangulated prismatic surface has extra vertices where it
+    crosses the triangles' diagonals, at positions that move with x), coordinates are rounded to
+    :data:`KEY_ROUND` of its size and the rings put in shapely's canonical order; the key is the
+    WKB of that.  Section constants about the centroid do not depend on the translation; the
+    centroid and shear centre move with it (:func:`section_properties` adds it back).
+    """
+    import shapely  # lazy: only for section analysis
+    import shapely.affinity  # lazy: only for section analysis
+
+    y0, z0, y1, z1 = polygon.bounds
+    size = float(np.hypot(y1 - y0, z1 - z0)) or 1.0
+    q = shapely.affinity.translate(polygon, -y0, -z0)
+    q = q.simplify(KEY_ROUND * size * 10, preserve_topology=True)
+    q = shapely.transform(q, lambda c: np.round(c / (KEY_ROUND * size)) * (KEY_ROUND * size))
+    q = shapely.normalize(q)
+    if q.is_empty or not q.is_valid:
+        return polygon.wkb, (0.0, 0.0)
+    return q.wkb, (float(y0), float(z0))
 
 
 @functools.lru_cache(maxsize=512)
