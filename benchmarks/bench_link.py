@@ -205,10 +205,13 @@ def links_main(a) -> None:
     print(f"links at the sizes of ~{a.dofs} DOF; solvers {a.solvers}; load {os.getloadavg()[0]:.1f}")
     print(("{:<22} {:>6} {:>8} {:>8}" + " {:>9}" * 7 + " {:>4} {:>8}  {}").format(*head), flush=True)
     for path in a.links:
+        targets = a.dofs or [0]
         sizes = [0.0] if not a.dofs else [link_size_for(path, d) for d in a.dofs]
-        for size in sizes:
+        for tgt, size in zip(targets, sizes):
             ref_C = None
             for solver in a.solvers:
+                if tgt > a.direct_max_dofs and solver not in ("pmg", "amg", "auto"):
+                    continue
                 r = _child("link", size, path, solver)
                 if "error" in r:
                     print(f"{os.path.basename(path):<22} {size:6.3f} {solver}: failed: {r['error']}", flush=True)

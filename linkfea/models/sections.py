@@ -120,9 +120,9 @@ def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> Sect
 
 
 #: Coordinates of a normalised section are rounded to this fraction of its size (bounding-box
-#: diagonal): 1e-9 moves a vertex by far less than the section mesh resolves (its error is ~2e-4
-#: on the torsion constant at the default 300 triangles).
-KEY_ROUND = 1e-9
+#: diagonal), after removing vertices within 100× that of the line through their neighbours: far less
+#: than the section mesh resolves (its error is ~2e-4 on J at the default 300 triangles).
+KEY_ROUND = 1e-12
 
 
 def shape_key(polygon) -> tuple[bytes, tuple[float, float]]:
@@ -141,7 +141,7 @@ def shape_key(polygon) -> tuple[bytes, tuple[float, float]]:
     y0, z0, y1, z1 = polygon.bounds
     size = float(np.hypot(y1 - y0, z1 - z0)) or 1.0
     q = shapely.affinity.translate(polygon, -y0, -z0)
-    q = q.simplify(KEY_ROUND * size * 10, preserve_topology=True)
+    q = q.simplify(KEY_ROUND * size * 100, preserve_topology=True)
     q = shapely.transform(q, lambda c: np.round(c / (KEY_ROUND * size)) * (KEY_ROUND * size))
     q = shapely.normalize(q)
     if q.is_empty or not q.is_valid:
