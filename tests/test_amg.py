@@ -170,15 +170,15 @@ def test_memory_guard_before_factorising_refuses_or_switches(monkeypatch):
 # --- auto's choice in the provenance -----------------------------------------------------------
 
 def test_auto_choice_is_recorded_in_the_json(monkeypatch, tmp_path):
-    """Thresholds lowered so that this small tube runs iteratively: the rule, the thickness figure
-    and the memory figures reach the strict JSON of the result."""
+    """Thresholds lowered so that this small thin tube with its stiff block runs iteratively (amg by
+    the rule): the rule, the thickness figure and the memory figures reach the strict JSON."""
     from linkfea import solve
     from linkfea.characterise import characterise
     from linkfea.spec import spec_from_dict
 
     monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
     spec = spec_from_dict({"link": {"family": "tube", **PIPE}, "material": {"name": "steel"},
-                           "mesh": {"size": 2.0, "order": 2}, "reference": {"model": "distributing"}},
+                           "mesh": {"size": 2.5, "order": 2}, "reference": {"model": "block"}},
                           source="pipe.toml")
     res = characterise(spec, cache=tmp_path)
     choice = json.loads(res.to_json())["provenance"]["solver_choice"]

@@ -56,10 +56,13 @@ from .elasticity import assemble_upper, full_from_upper
 #: ~190 k on the thin-walled tube 300×20×16 (equal at 187 k); below ~100 k a direct solve wins on
 #: every bundled link (benchmarks/bench_link.py prints both).
 PMG_AUTO_DOFS = 150_000
-#: ``"auto"`` takes ``"amg"`` rather than ``"pmg"`` when the part is fewer than this many elements
-#: thick (:func:`elements_across`): there the P1 coarse level of ``pmg`` locks in bending.  Measured
-#: (CG iterations, pmg → amg): 300×20×10 bar at 3 mm, 2.2 elements across: 12 → 28 (pmg better);
-#: tube 300×20×16 at 2 mm, 1.0 across: 41 → 34; Delta forearm at 4 mm, 1.25 across: 106 → 24.
+#: ``"auto"`` takes ``"amg"`` rather than ``"pmg"`` for a ``block`` link fewer than this many elements
+#: thick (:func:`elements_across`).  Measured CG iterations, pmg / amg (benchmarks/bench_link.py,
+#: tests): with the 1e4-stiff block, 300×20×10 bar (2.6–4.3 across) 12 / 21; tube 300×20×16 at 2 mm
+#: (1.0 across, 186 k DOF) 41 / 34; tube 60×12×8 at 2 mm (0.93) 37 / 25; Delta forearm (1.25) 106 / 26.
+#: Without the block (``distributing``) pmg wins even on the thin walls: tube 60×12×8 (0.92) 13 / 21,
+#: forearm 18 / 26 — it is the stiff block seen through a wall one or two elements thick, not P1
+#: locking, that spoils pmg's coarse level.
 AMG_AUTO_ACROSS = 1.7
 
 logger = logging.getLogger(__name__)
@@ -286,7 +289,7 @@ def choose_solver(mesh, options: SolveOptions) -> tuple[str, dict]:
     """The backend that runs and why: ``options.solver``, with ``"auto"`` resolved.
 
     ``"auto"``: a direct backend (the first available) below :data:`PMG_AUTO_DOFS` free DOFs, for
-    ``rigid`` links and P1 meshes; else ``"amg"`` if the part is fewer than
+    ``rigid`` links and P1 meshes; else ``"amg"`` for a ``block`` link fewer than
     :data:`AMG_AUTO_ACROSS` elements thick (:func:`elements_across`), else ``"pmg"``.  A direct
     solve whose memory estimate (:mod:`linkfea.solve.memory`) exceeds the memory available
     switches to the iterative solver; one that does not fit either raises :class:`InputError`.
@@ -313,10 +316,15 @@ def choose_solver(mesh, options: SolveOptions) -> tuple[str, dict]:
             choice["elements_across"] = round(across, 3)
             if free < PMG_AUTO_DOFS:
                 choice["rule"] = f"direct: {free} free DOFs < {PMG_AUTO_DOFS}"
+            elif options.reference == "block" and across < AMG_AUTO_ACROSS:
+                solver = "amg"
+                choice["rule"] = (f"amg: {free} free DOFs >= {PMG_AUTO_DOFS}, stiff block and "
+                                  f"{across:.2f} elements across < {AMG_AUTO_ACROSS}")
             else:
-                solver = "amg" if across < AMG_AUTO_ACROSS else "pmg"
-                choice["rule"] = (f"{solver}: {free} free DOFs >= {PMG_AUTO_DOFS}, {across:.2f} elements "
-                                  f"across {'<' if solver == 'amg' else '>='} {AMG_AUTO_ACROSS}")
+                solver = "pmg"
+                why = ("no stiff block" if options.reference != "block" else
+                       f"{across:.2f} elements across >= {AMG_AUTO_ACROSS}")
+                choice["rule"] = f"pmg: {free} free DOFs >= {PMG_AUTO_DOFS}, {why}"
     est = memory.estimate_gib(free, solver)
     avail = memory.available_gib()
     choice["memory_estimate_gib"] = round(est, 3)
