@@ -180,7 +180,10 @@ def run_link(path: str, size: float, solver: str) -> dict:
     t_mesh = time.perf_counter() - t0
     opts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
                         solver=solver)
-    auto, why = choose_solver(mesh, dataclasses.replace(opts, solver="auto"))
+    try:
+        auto, why = choose_solver(mesh, dataclasses.replace(opts, solver="auto"))
+    except Exception as exc:  # noqa: BLE001 - the memory guard refusing auto: say so, run the named one
+        auto, why = "refused", {"rule": str(exc)}
     cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, opts)
     t = time.perf_counter()
     comp = compliance_from_cases(mesh, cases)
