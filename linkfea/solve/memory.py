@@ -10,8 +10,8 @@ solver     a       p      measured (DOF: GiB)
 pardiso    11.1    1.09   100 k: 1.0, 181 k: 1.5, 592 k: 6.1, 954 k: 11.2
 cholmod    9.3     0.89   181 k: 2.1, 592 k: 5.1, 954 k: 9.8
 scipy      36.8    1.20   100 k: 2.3, 181 k: 4.7 (SuperLU, MMD on AᵀA + A)
-pmg        2.4     1.0    1 M: 2.4
-amg        3.0     1.0    see :data:`MODEL` (tube 300×20×16, 186 k)
+pmg        2.4     1.0    1 M: 2.4; 161 k: 0.46, 699 k: 1.44; tube 189 k: 0.50
+amg        3.0     1.0    161 k: 0.66, 699 k: 2.40; tube 189 k: 0.62
 =========  ======  =====  ==========================================================
 
 Direct factors fill more on compact parts than on the slender bar, so the guard keeps
