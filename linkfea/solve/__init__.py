@@ -59,7 +59,8 @@ PMG_AUTO_DOFS = 150_000
 #: ``"auto"`` takes ``"amg"`` rather than ``"pmg"`` for a ``block`` link fewer than this many elements
 #: thick (:func:`elements_across`).  Measured CG iterations, pmg / amg (benchmarks/bench_link.py,
 #: tests): with the 1e4-stiff block, 300×20×10 bar (2.6–4.3 across) 12 / 21; tube 300×20×16 at 2 mm
-#: (1.0 across, 186 k DOF) 41 / 34; tube 60×12×8 at 2 mm (0.93) 37 / 25; Delta forearm (1.25) 106 / 26.
+#: (0.94 across, 189 k DOF) 49 / 28, at 1.06 M DOF (1.74 across) 33 / 26 but slower (set-up);
+#: tube 60×12×8 at 2 mm (0.93) 37 / 25; Delta forearm (1.25) 106 / 26.
 #: Without the block (``distributing``) pmg wins even on the thin walls: tube 60×12×8 (0.92) 13 / 21,
 #: forearm 18 / 26 — it is the stiff block seen through a wall one or two elements thick, not P1
 #: locking, that spoils pmg's coarse level.

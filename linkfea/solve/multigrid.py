@@ -20,9 +20,10 @@ smoother
 
 Convergence depends on how well P1 on the same tetrahedra represents the part's bending: on the
 300×20×10 mm bar with its 1e4-stiffer block (benchmarks/bench_link.py) the residual reaches 1e-6 in
-12–17 iterations at every size from 30 k to 1 M DOF; thin walls or slender sections only two or
-three elements across (tubes, the Delta forearm at its default mesh) take 40–100, because P1
-locks in bending there.  The compliance settles long before the default tolerance
+12–17 iterations at every size from 30 k to 1 M DOF; with the stiff block seen through walls one
+or two elements thick (tubes, the Delta forearm at its default mesh) P1 takes 30–100 (without the
+block 13–18).  ``coarse="sa"`` (``solver="amg"``, :func:`sa_coarse`) replaces the P1 level by
+smoothed aggregation with the rigid-body modes: 19–28 iterations on every bundled link.  The compliance settles long before the default tolerance
 (tests/test_multigrid.py).
 
 The kernels compile on their first call on a machine (~5 s) and are cached on disk by numba.
