@@ -33,7 +33,7 @@ from .errors import CacheError, InputError, SolverError, nonfinite
 from .linksurface import LinkSurface, link_surface
 from .reference import block_options
 from .shapes import family
-from .spec import LinkSpec, check_solver, load_link, with_overrides
+from .spec import ITERATIVE_SOLVERS, LinkSpec, check_solver, load_link, with_overrides
 
 logger = logging.getLogger(__name__)
 
@@ -282,7 +282,7 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     # lazy: the FEA stages (gmsh, scipy.sparse, the solver backends); a cache hit imports none of them
     from .fit import compliance_from_cases
     from .mesh import generate
-    from .solve import SolveOptions, solve_unit_loads
+    from .solve import SolveOptions, check_memory, solve_unit_loads
 
     note = progress or (lambda stage, fraction: None)
     fam = family(spec.family, source=spec.source)
@@ -290,14 +290,15 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     opts = dataclasses.replace(spec.mesh, force=force)
     note("mesh", None)
     t = time.perf_counter()
-    mesh = generate(fam, dict(spec.params), opts, block=block, source=spec.source)
+    sopts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
+                         solver=solver)
+    mesh = generate(fam, dict(spec.params), opts, block=block, source=spec.source,
+                    check_estimate=lambda dofs: check_memory(dofs, sopts, spec.mesh.order, source=spec.source))
     t_mesh = time.perf_counter() - t
     note("mesh", 1.0)
     logger.info("%s: %d nodes, %d elements, %d DOFs", spec.name, mesh.stats.get("nodes", len(mesh.nodes)),
                 mesh.stats.get("elements", len(mesh.elements)), mesh.dofs)
 
-    sopts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
-                         solver=solver)
     # linkfea.solve reports ``progress(stage)``; our contract is ``progress(stage, fraction)``.
     cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, sopts,
                              progress=lambda stage, fraction=None: note(stage, fraction),
@@ -309,7 +310,7 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     note("fit", 1.0)
 
     predicted = solver_backend(solver)
-    if getattr(cases, "solver", predicted) not in (predicted, "pmg"):
+    if getattr(cases, "solver", predicted) not in (predicted, *ITERATIVE_SOLVERS):
         logger.warning("solver %s ran, the cache key assumed %s", cases.solver, predicted)
     timings = {"mesh": float(mesh.stats.get("seconds", t_mesh))}
     timings.update({k: float(v) for k, v in dict(cases.timings).items()})
@@ -321,6 +322,8 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     stats["free_dofs"] = int(cases.dofs)
     prov = _provenance(solver, getattr(cases, "solver", predicted), timings)
     prov["iterations"] = int(getattr(cases, "iterations", 0))
+    if getattr(cases, "choice", None):
+        prov["solver_choice"] = _jsonable(dict(cases.choice))
     residual = float(getattr(cases, "residual", float("nan")))
     if np.isfinite(residual):
         prov["solve_residual"] = residual

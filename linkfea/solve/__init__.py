@@ -58,16 +58,26 @@ from ..reference import (
     rigid_tie,
     unit_wrench_loads,
 )
-from ..spec import check_solver
+from ..spec import ITERATIVE_SOLVERS, check_solver
+from . import memory
 from .direct import SOLVERS as DIRECT_SOLVERS
 from .direct import factorise, pick_solver
 from .elasticity import assemble_upper, full_from_upper
 
-#: ``"auto"`` takes the multigrid solver from this many free DOFs on (block/distributing, P2).  The
+#: ``"auto"`` takes an iterative solver from this many free DOFs on (block/distributing, P2).  The
 #: crossover with PARDISO measured here: ~70 k DOF on the 300×20×10 bar (pmg 1.5–1.9× faster at 187 k),
 #: ~190 k on the thin-walled tube 300×20×16 (equal at 187 k); below ~100 k a direct solve wins on
 #: every bundled link (benchmarks/bench_link.py prints both).
 PMG_AUTO_DOFS = 150_000
+#: ``"auto"`` takes ``"amg"`` rather than ``"pmg"`` for a ``block`` link fewer than this many elements
+#: thick (:func:`elements_across`).  Measured CG iterations, pmg / amg (benchmarks/bench_link.py,
+#: tests): with the 1e4-stiff block, 300×20×10 bar (2.6–4.3 across) 12 / 21; tube 300×20×16 at 2 mm
+#: (0.94 across, 189 k DOF) 49 / 28, at 1.06 M DOF (1.74 across) 33 / 26 but slower (set-up);
+#: tube 60×12×8 at 2 mm (0.93) 37 / 25; Delta forearm (1.25) 106 / 26.
+#: Without the block (``distributing``) pmg wins even on the thin walls: tube 60×12×8 (0.92) 13 / 21,
+#: forearm 18 / 26 — it is the stiff block seen through a wall one or two elements thick, not P1
+#: locking, that spoils pmg's coarse level.
+AMG_AUTO_ACROSS = 1.7
 
 logger = logging.getLogger(__name__)
 
@@ -112,7 +122,7 @@ class LoadCases:
     dofs : int
         Free unknowns solved.
     solver : str
-        Backend that ran: ``"pardiso"``, ``"cholmod"``, ``"scipy"`` or ``"pmg"``.
+        Backend that ran: ``"pardiso"``, ``"cholmod"``, ``"scipy"``, ``"pmg"`` or ``"amg"``.
     timings : dict
         Seconds of ``assemble``, ``constrain``, ``factorise``, ``solve``.
     residual : float
@@ -122,7 +132,10 @@ class LoadCases:
         (block → rigid test).  ``pmg`` stops on the CG recurrence residual
         (:data:`linkfea.solve.multigrid.DEFAULT_RTOL`); this recomputed one has the same round-off floor.
     iterations : int
-        CG iterations of ``pmg``; 0 for a direct solve.
+        CG iterations of ``pmg``/``amg``; 0 for a direct solve.
+    choice : dict
+        Why this solver ran: ``requested``, ``rule`` (one line), and the figures it used
+        (``free_dofs``, ``elements_across``, ``memory_estimate_gib``, ``memory_available_gib``).
     """
 
     displacements: np.ndarray
@@ -133,6 +146,7 @@ class LoadCases:
     timings: dict = field(default_factory=dict)
     residual: float = float("nan")
     iterations: int = 0
+    choice: dict = field(default_factory=dict)
 
 
 # --- the stage -------------------------------------------------------------------------------
@@ -182,35 +196,43 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
             lw.isotropic for lw in laws):
         E, nu, laws = laws[0].material.E, laws[0].material.nu, None  # one isotropic material: the fast path
     _check(mesh, E, nu, options, laws is not None)
-    solver = _choose_solver(mesh, options, general=laws is not None)
+    solver, choice = choose_solver(mesh, options, general=laws is not None)
     say = progress or (lambda stage: None)
     timings: dict[str, float] = {}
     X = np.asarray(mesh.nodes, float)
     nn = len(X)
     ref = options.reference
 
-    if solver == "pmg":
+    if solver in ITERATIVE_SOLVERS:
         try:
-            return _solve_pmg(mesh, E, nu, options, say)
+            return _solve_iterative(mesh, E, nu, options, say, solver, choice)
         except SolverError as exc:
-            if options.solver == "pmg":
+            if options.solver == solver:
                 raise
             solver = pick_solver("auto")
+            choice = dict(choice, fallback=f"{exc}; solved directly with {solver}")
             warnings.warn(f"{exc}; solving directly with {solver} instead", SolverWarning, stacklevel=2)
 
     say("assemble")
     t = time.perf_counter()
-    if laws is None:
-        els, Ee = element_moduli(mesh, E, ref, options.stiffness_ratio)
-        U = assemble_upper(X, els, Ee, nu)
-    else:
+    els, Ee = element_moduli(mesh, E, ref, options.stiffness_ratio)
+    fixed = np.zeros(3 * nn, bool)
+    fixed[(3 * np.asarray(mesh.clamp_nodes)[:, None] + np.arange(3)).ravel()] = True
+    if laws is not None:  # per-region laws through scikit-fem forms (:mod:`linkfea.solve.forms`)
         U = _assemble_general(mesh, laws, ref, options.stiffness_ratio)
+        if ref != "rigid":
+            kept = np.flatnonzero(~fixed)
+            Kr = U.tocsr()[kept][:, kept]
+    elif ref == "rigid":
+        U = assemble_upper(X, els, Ee, nu)
+    else:  # the clamped nodes dropped while assembling (all three of their DOFs are fixed)
+        keep = ~fixed[::3]
+        numbering = np.where(keep, np.cumsum(keep) - 1, -1)
+        Kr = assemble_upper(X, els, Ee, nu, numbering=numbering)
     timings["assemble"] = time.perf_counter() - t
 
     say("constrain")
     t = time.perf_counter()
-    fixed = np.zeros(3 * nn, bool)
-    fixed[(3 * np.asarray(mesh.clamp_nodes)[:, None] + np.arange(3)).ravel()] = True
     direct = None
     if ref == "rigid":
         sdofs, Amat = rigid_tie(mesh)  # u_s = Amat u_r
@@ -224,16 +246,15 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
         KfsA = sp.csr_matrix(Kfs @ Amat)
         Krr = Amat.T @ (Kss @ Amat)
         Kr = sp.bmat([[Uff, KfsA], [None, sp.csr_matrix(np.triu(Krr))]], format="csr")
+        del U
         rhs = np.zeros((len(free) + 6, 6))
         rhs[-6:] = np.eye(6)
     else:
         free = np.flatnonzero(~fixed)
         F = unit_wrench_loads(mesh, ref)
-        Kr = U[free][:, free]
         rhs = F[free]
     Kr = Kr.tocsr()
     Kr.sort_indices()
-    del U
     timings["constrain"] = time.perf_counter() - t
     if np.any(np.diff(Kr.indptr) == 0):
         raise SolverError("the stiffness matrix has empty rows (nodes attached to no element)")
@@ -265,7 +286,8 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
         u[:, free] = Xs.T
     logger.info("solved %d DOFs with %s (%s)", len(rhs), solver,
                 ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
-    return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res)
+    return LoadCases(u.reshape(6, nn, 3), direct, options, int(len(rhs)), solver, timings, res,
+                     choice=choice)
 
 
 def _free_dofs(mesh) -> int:
@@ -307,37 +329,131 @@ def _assemble_general(mesh, laws, ref: str, ratio: float):
     return forms.assemble_regions(mesh.nodes, mesh.elements, which, laws)
 
 
-def _choose_solver(mesh, options: SolveOptions, general: bool = False) -> str:
-    """The backend that runs: ``options.solver``, with ``"auto"`` resolved (module docstring)."""
+def elements_across(mesh) -> float:
+    """How many elements thick the link is: ``2 V / (A h)``.
+
+    ``2 V / A`` (volume, boundary area of the link's tetrahedra) is the thickness of a plate or a
+    tube wall and half the side of a square bar; ``h`` is the mean edge length of a regular
+    tetrahedron of the mean element volume.  300×20×10 bar at 3 mm: 2.2; tube 300×20×16 at 2 mm: 1.0.
+    """
+    X = np.asarray(mesh.nodes, float)
+    el = np.asarray(mesh.elements)[:, :4]
+    v = X[el[:, 1:]] - X[el[:, :1]]
+    vol = np.abs(np.einsum("ij,ij->i", np.cross(v[:, 0], v[:, 1]), v[:, 2])) / 6.0
+    faces = np.sort(el[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]].reshape(-1, 3), axis=1)
+    uniq, count = np.unique(faces, axis=0, return_counts=True)
+    bnd = uniq[count == 1]
+    area = 0.5 * np.linalg.norm(np.cross(X[bnd[:, 1]] - X[bnd[:, 0]], X[bnd[:, 2]] - X[bnd[:, 0]]),
+                                axis=1).sum()
+    h = (6.0 * np.sqrt(2.0) * vol.mean()) ** (1.0 / 3.0)
+    return float(2.0 * vol.sum() / (area * h))
+
+
+def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[str, dict]:
+    """The backend that runs and why: ``options.solver``, with ``"auto"`` resolved.
+
+    ``"auto"``: a direct backend (the first available) below :data:`PMG_AUTO_DOFS` free DOFs, for
+    ``rigid`` links and P1 meshes; else ``"amg"`` for a ``block`` link fewer than
+    :data:`AMG_AUTO_ACROSS` elements thick (:func:`elements_across`), else ``"pmg"``.  A direct
+    solve whose memory estimate (:mod:`linkfea.solve.memory`) exceeds the memory available
+    switches to the iterative solver; one that does not fit either raises :class:`InputError`.
+    ``general``: anisotropic or several materials (:mod:`linkfea.solve.forms`), which only the
+    direct solvers take.
+    """
+    check_solver(options.solver, field="solve.solver")
+    if general and options.solver in ITERATIVE_SOLVERS:
+        raise InputError(f"{options.solver!r} solves links of one isotropic material; use a direct solver "
+                         f"({', '.join(DIRECT_SOLVERS[1:])}) with anisotropic or several materials",
+                         field="solve.solver")
+    free = _free_dofs(mesh) if options.reference != "rigid" else 3 * len(mesh.nodes)
+    choice: dict = {"requested": options.solver, "free_dofs": int(free)}
+    if options.solver in ITERATIVE_SOLVERS:
+        _check_iterative(mesh, options)
+        solver = options.solver
+        choice["rule"] = "requested"
+    else:
+        solver = pick_solver(options.solver)
+        iterative_ok = (not general and options.solver == "auto" and _iterative_available()
+                        and options.reference != "rigid" and mesh.order == 2)
+        if not iterative_ok:
+            choice["rule"] = ("requested" if options.solver != "auto" else
+                              "direct: anisotropic or several materials" if general else
+                              "direct: rigid tie or P1 mesh (the iterative solvers need block/"
+                              "distributing and P2)")
+        else:
+            across = elements_across(mesh)
+            choice["elements_across"] = round(across, 3)
+            if free < PMG_AUTO_DOFS:
+                choice["rule"] = f"direct: {free} free DOFs < {PMG_AUTO_DOFS}"
+            elif options.reference == "block" and across < AMG_AUTO_ACROSS:
+                solver = "amg"
+                choice["rule"] = (f"amg: {free} free DOFs >= {PMG_AUTO_DOFS}, stiff block and "
+                                  f"{across:.2f} elements across < {AMG_AUTO_ACROSS}")
+            else:
+                solver = "pmg"
+                why = ("no stiff block" if options.reference != "block" else
+                       f"{across:.2f} elements across >= {AMG_AUTO_ACROSS}")
+                choice["rule"] = f"pmg: {free} free DOFs >= {PMG_AUTO_DOFS}, {why}"
+    est = memory.estimate_gib(free, solver)
+    avail = memory.available_gib()
+    choice["memory_estimate_gib"] = round(est, 3)
+    choice["memory_available_gib"] = round(avail, 3)
+    if est > avail:
+        alt = "pmg" if solver not in ITERATIVE_SOLVERS else None
+        if alt and not general and options.solver == "auto" and options.reference != "rigid" and mesh.order == 2 \
+                and _iterative_available() and memory.estimate_gib(free, alt) <= avail:
+            choice["rule"] = (f"{alt}: the direct solve needs ~{est:.1f} GiB, {avail:.1f} GiB available")
+            solver = alt
+            choice["memory_estimate_gib"] = round(memory.estimate_gib(free, alt), 3)
+        else:
+            raise InputError(memory.refusal(free, solver, est, avail, options.reference, mesh.order),
+                             field="solve.solver")
+    choice["solver"] = solver
+    return solver, choice
+
+
+def check_memory(dofs: int, options: SolveOptions, order: int, *, source: str | None = None) -> None:
+    """Before meshing: refuse (:class:`InputError`, one line) a mesh of ``dofs`` estimated DOFs that
+    no solver ``options.solver`` may run would fit in memory (:mod:`linkfea.solve.memory`).
+
+    ``"auto"`` may switch to the iterative solver (block/distributing, P2), so it is refused only
+    when that does not fit either.
+    """
+    avail = memory.available_gib()
+    iterative = options.reference != "rigid" and order == 2 and _iterative_available()
+    if options.solver == "auto":
+        names = [pick_solver("auto")] + (["pmg"] if iterative else [])
+    elif options.solver in ITERATIVE_SOLVERS:
+        names = [options.solver]
+    else:
+        names = [pick_solver(options.solver)]
+    best = min(names, key=lambda n: memory.estimate_gib(dofs, n))
+    est = memory.estimate_gib(dofs, best)
+    if est > avail:
+        raise InputError(memory.refusal(dofs, best, est, avail, options.reference, order),
+                         source=source, field="mesh.size")
+
+
+def _iterative_available() -> bool:
     from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
-    check_solver(options.solver, field="solve.solver")
-    if general:
-        if options.solver == "pmg":
-            raise InputError("'pmg' solves links of one isotropic material; use a direct solver "
-                             f"({', '.join(DIRECT_SOLVERS[1:])}) with anisotropic or several materials",
-                             field="solve.solver")
-        return pick_solver(options.solver)
-    if options.solver != "pmg":
-        solver = pick_solver(options.solver)
-        if options.solver != "auto" or not multigrid.AVAILABLE or options.reference == "rigid":
-            return solver
-        if mesh.order == 2 and _free_dofs(mesh) >= PMG_AUTO_DOFS:
-            return "pmg"
-        return solver
+    return multigrid.AVAILABLE
+
+
+def _check_iterative(mesh, options: SolveOptions) -> None:
+    name = options.solver
     if options.reference == "rigid":
-        raise InputError("'pmg' solves 'block' and 'distributing' links; use a direct solver "
+        raise InputError(f"{name!r} solves 'block' and 'distributing' links; use a direct solver "
                          f"({', '.join(DIRECT_SOLVERS[1:])}) with 'rigid'", field="solve.solver")
     if mesh.order != 2:
-        raise InputError("'pmg' needs second-order elements (mesh.order = 2); use a direct solver "
+        raise InputError(f"{name!r} needs second-order elements (mesh.order = 2); use a direct solver "
                          f"({', '.join(DIRECT_SOLVERS[1:])}) with order 1", field="solve.solver")
-    if not multigrid.AVAILABLE:
-        raise InputError("'pmg' needs numba, which does not import here (pip install numba)",
+    if not _iterative_available():
+        raise InputError(f"{name!r} needs numba, which does not import here (pip install numba)",
                          field="solve.solver")
-    return "pmg"
 
 
-def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
+def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choice: dict) -> LoadCases:
     """:func:`solve_unit_loads` by :mod:`linkfea.solve.multigrid` (``block`` or ``distributing``)."""
     from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
@@ -346,11 +462,12 @@ def _solve_pmg(mesh, E, nu, options: SolveOptions, say) -> LoadCases:
     u, info = multigrid.solve(np.asarray(mesh.nodes, float), els, Ee, nu, mesh.clamp_nodes,
                               unit_wrench_loads(mesh, options.reference),
                               coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
-                              progress=say)
-    logger.info("solved with pmg in %d iterations (%s)", info.iterations,
+                              coarse="sa" if solver == "amg" else "p1", progress=say)
+    logger.info("solved with %s in %d iterations (%s)", solver, info.iterations,
                 ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
-    return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), "pmg",
-                     dict(info.timings), info.residual, info.iterations)
+    return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), solver,
+                     dict(info.timings), info.residual, info.iterations,
+                     choice=dict(choice, coarse_dofs=info.coarse_dofs))
 
 
 def _residual(U, X, B) -> float:

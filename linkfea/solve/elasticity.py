@@ -14,54 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SolverError
-
-# --- element kernel ---------------------------------------------------------------------------
-
-_A, _B = 0.5854101966249685, 0.1381966011250105
-#: 4-point degree-2 tetrahedron rule (exact for the P2 stiffness of straight-sided elements).
-_TET_Q4 = (np.array([[_B, _B, _B], [_A, _B, _B], [_B, _A, _B], [_B, _B, _A]]), np.full(4, 1.0 / 24.0))
-_TET_Q1 = (np.array([[0.25, 0.25, 0.25]]), np.array([1.0 / 6.0]))
-
-
-def _tet_q14():
-    """14-point degree-5 rule with positive weights (Walkington), for curved P2 elements: it
-    integrates ∫∇N dV exactly on them (integrand degree 3), so the patch test holds."""
-    pts, wts = [], []
-    for a, w in ((0.0927352503108912, 0.01224884051939366), (0.3108859192633006, 0.01878132095300264)):
-        for k in range(4):
-            bary = np.full(4, a)
-            bary[k] = 1.0 - 3.0 * a
-            pts.append(bary[1:])
-            wts.append(w)
-    b = 0.0455037041256496
-    for i, j in ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)):
-        bary = np.full(4, 0.5 - b)
-        bary[[i, j]] = b
-        pts.append(bary[1:])
-        wts.append(0.007091003462846911)
-    return np.array(pts), np.array(wts)
-
-
-_TET_Q14 = _tet_q14()
-#: Node order of second-order tetrahedra (gmsh's ``tetra10``, tested): vertices 0-3, then mid-edge
-#: nodes of edges (0,1), (1,2), (0,2), (0,3), (2,3), (1,3).  meshio and VTK swap the last two
-#: (:data:`linkfea.mesh.GMSH_TO_VTK_TET10`).
-TET10_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (2, 3), (1, 3))
-
-
-def _shape_derivatives(order: int, rule):
-    """Reference gradients (Q, n, 3) of the tet shape functions at the points of ``rule``."""
-    pts, w = rule
-    L = np.column_stack([1.0 - pts.sum(1), pts])  # (Q, 4)
-    dL = np.array([[-1.0, -1, -1], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
-    if order == 1:
-        return np.broadcast_to(dL, (len(w), 4, 3)).copy(), w
-    d = np.empty((len(w), 10, 3))
-    for a in range(4):
-        d[:, a] = (4.0 * L[:, a] - 1.0)[:, None] * dL[a]
-    for k, (a, b) in enumerate(TET10_EDGES):
-        d[:, 4 + k] = 4.0 * (L[:, b][:, None] * dL[a] + L[:, a][:, None] * dL[b])
-    return d, w
+from .tet import _TET_Q1, _TET_Q4, _TET_Q14, TET10_EDGES, _shape_derivatives, affine_elements, lame  # noqa: F401  (re-export)
 
 
 def tet_gradients(nodes, elements, *, rule=None) -> tuple[np.ndarray, np.ndarray]:
@@ -87,19 +40,6 @@ def tet_gradients(nodes, elements, *, rule=None) -> tuple[np.ndarray, np.ndarray
         raise SolverError("degenerate tetrahedron (zero Jacobian) in the mesh")
     grad = np.matmul(dN[None], np.linalg.inv(J))  # ∂N/∂x_i = Σ_j ∂N/∂ξ_j ∂ξ_j/∂x_i
     return grad, np.abs(det) * w
-
-
-def affine_elements(nodes, elements, *, rtol: float = 1e-9) -> np.ndarray:
-    """(M,) bool: straight-sided elements (tet4, or tet10 with every mid-edge node at its midpoint)."""
-    E = np.asarray(elements)
-    if E.shape[1] == 4:
-        return np.ones(len(E), bool)
-    X = np.asarray(nodes, float)
-    a, b = np.array(TET10_EDGES).T
-    mid = 0.5 * (X[E[:, a]] + X[E[:, b]])
-    dev = np.abs(X[E[:, 4:]] - mid).max(axis=(1, 2))
-    h = np.abs(X[E[:, 1:4]] - X[E[:, :1]]).max(axis=(1, 2))
-    return dev <= rtol * h
 
 
 def _reference_products(order: int, pairs) -> np.ndarray:
@@ -162,11 +102,6 @@ def element_stiffness(nodes, elements, lam, mu) -> np.ndarray:
     return B.transpose(0, 1, 3, 2, 4).reshape(-1, 3 * n, 3 * n)
 
 
-def lame(E, nu: float):
-    """Lamé constants ``(λ, μ)`` (MPa) of Young's modulus ``E`` (MPa) and Poisson's ratio ``nu``."""
-    return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
-
-
 def _pair_blocks(nodes, elements, E, nu, chunk: int):
     """Summed 3×3 blocks of the distinct node pairs ``p <= q`` (rows, cols, blocks (B, 3, 3)),
     ordered by ``(p, q)``; diagonal blocks are full (symmetric)."""
@@ -209,12 +144,48 @@ def _index_dtype(n: int):
     return np.int32 if n < 2**31 - 1 else np.int64
 
 
-def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matrix:
+def _compiled():
+    """:mod:`linkfea.solve.assembly` if numba imports, else ``None``."""
+    try:
+        from . import assembly  # lazy: imports numba (kernels cached on disk)
+    except Exception:  # noqa: BLE001 - numba missing or broken: the numpy path below
+        return None
+    return assembly
+
+
+def assemble_upper(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.csr_matrix:
     """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm.
 
     ``E`` is a scalar or an (M,) array of element moduli (MPa).  DOF ``3 p + i`` is
-    component ``i`` of node ``p``.  Assembled by 3×3 node blocks: the element blocks of
-    the node pairs ``p <= q`` are summed by one sort of their keys and converted to CSR.
+    component ``i`` of node ``p``; ``numbering`` as in :func:`assemble_blocks`.  The compiled
+    pattern-and-gather assembly (:mod:`linkfea.solve.assembly`, both cores) when numba imports,
+    else :func:`assemble_upper_numpy`.
+    """
+    jit = _compiled()
+    if jit is not None:
+        return jit.upper_csr(jit.assemble_bsr(nodes, elements, E, nu, numbering=numbering))
+    if numbering is not None:
+        return sp.triu(assemble_blocks_numpy(nodes, elements, E, nu, numbering=numbering, chunk=chunk),
+                       format="csr")
+    return assemble_upper_numpy(nodes, elements, E, nu, chunk=chunk)
+
+
+def assemble_blocks(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.bsr_matrix:
+    """The full symmetric stiffness matrix as 3×3 node blocks (BSR, sorted indices), N/mm.
+
+    As :func:`assemble_blocks_numpy`, by the compiled assembly when numba imports.
+    """
+    jit = _compiled()
+    if jit is not None:
+        return jit.assemble_bsr(nodes, elements, E, nu, numbering=numbering)
+    return assemble_blocks_numpy(nodes, elements, E, nu, numbering=numbering, chunk=chunk)
+
+
+def assemble_upper_numpy(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matrix:
+    """Upper triangle (CSR, diagonal included) of the global stiffness matrix, N/mm (numpy).
+
+    Assembled by 3×3 node blocks: the element blocks of the node pairs ``p <= q`` are summed
+    by one sort of their keys and converted to CSR.
     """
     nn = len(nodes)
     rows, cols, data = _pair_blocks(nodes, elements, E, nu, chunk)
@@ -228,8 +199,8 @@ def assemble_upper(nodes, elements, E, nu, *, chunk: int = 16384) -> sp.csr_matr
     return K
 
 
-def assemble_blocks(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.bsr_matrix:
-    """The full symmetric stiffness matrix as 3×3 node blocks (BSR, sorted indices), N/mm.
+def assemble_blocks_numpy(nodes, elements, E, nu, *, numbering=None, chunk: int = 16384) -> sp.bsr_matrix:
+    """The full symmetric stiffness matrix as 3×3 node blocks (BSR, sorted indices), N/mm (numpy).
 
     Parameters
     ----------

@@ -27,8 +27,8 @@ from typing import Sequence
 import numpy as np
 import scipy.sparse as sp
 from skfem import Basis, BilinearForm, ElementTetP1, ElementTetP2, ElementVector, MeshTet2, asm
-from skfem.io.meshio import from_meshio
 from skfem.helpers import sym_grad
+from skfem.io.meshio import from_meshio
 
 from ..errors import InputError, SolverError
 from ..materials import RegionLaw, rotate_stiffness
@@ -49,6 +49,7 @@ def skfem_mesh(nodes, elements):
     vertices (P2 DOFs on its edges).
     """
     import meshio  # lazy: only on the scikit-fem path
+
     from ..mesh import GMSH_TO_VTK_TET10  # lazy: linkfea.mesh imports this package
 
     X = np.asarray(nodes, float)
