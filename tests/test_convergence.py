@@ -284,7 +284,8 @@ def test_cli_estimate_json_and_extrapolate(tmp_path):
     doc = json.loads(out.read_text())
     conv = doc["convergence"]
     assert [lv["size"] for lv in conv["levels"]] == [10.6667, 8.0, 6.0]
-    assert all(set(lv) >= {"size", "dofs", "seconds", "cached"} for lv in conv["levels"])
+    level_keys = {"size", "dofs", "seconds", "cached"}  # the record's fields (no timing is asserted)
+    assert all(set(lv) >= level_keys for lv in conv["levels"])
     est = conv["estimate"]
     assert len(est["error"]) == 6 and len(est["flags"][0]) == 6 and est["rules"]["safety"] == SAFETY
     plain = characterise(BOX, size=6.0, cache=store)
