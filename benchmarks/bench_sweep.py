@@ -124,6 +124,12 @@ def main() -> None:
         print(f"  2 local workers: {t2:6.1f} s  {3600 * n / t2:7.0f} designs/h  scaling t1/t2 = {t1 / t2:.2f}  "
               f"(FEA task wall time sum {sum(fea2):.1f} s: {sum(fea2) / sum(fea):.2f}x the 1-worker sum; >1 = the "
               f"workers compete for cores)")
+        s1, s2 = o1.run.summary, o2.run.summary
+        print(f"  of which: cluster start {s1['cluster_start_seconds']:.1f} / {s2['cluster_start_seconds']:.1f} s; "
+              f"task phase (first submit to last result) {s1['tasks_seconds']:.1f} / {s2['tasks_seconds']:.1f} s: "
+              f"scaling {s1['tasks_seconds'] / s2['tasks_seconds']:.2f}; the rest (plan, outputs, shut-down "
+              f"overlapped with the outputs) {t1 - s1['cluster_start_seconds'] - s1['tasks_seconds']:.1f} / "
+              f"{t2 - s2['cluster_start_seconds'] - s2['tasks_seconds']:.1f} s")
         try:
             print(f"  load average during the runs: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         except OSError:  # pragma: no cover
@@ -132,7 +138,9 @@ def main() -> None:
         try:
             ts, os_ = _run(sw, tmp / "c3", scheduler=str(sched))
             assert strip(os_.run.rows) == strip(o1.run.rows)
-            print(f"  scheduler + 2 workers (loopback): {ts:6.1f} s  {3600 * n / ts:7.0f} designs/h  t1/t = {t1 / ts:.2f}")
+            print(f"  scheduler + 2 workers (loopback): {ts:6.1f} s  {3600 * n / ts:7.0f} designs/h  t1/t = {t1 / ts:.2f}; "
+                  f"task phase {os_.run.summary['tasks_seconds']:.1f} s: "
+                  f"scaling {o1.run.summary['tasks_seconds'] / os_.run.summary['tasks_seconds']:.2f}")
         finally:
             for p in procs:
                 p.terminate()

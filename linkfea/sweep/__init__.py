@@ -80,8 +80,13 @@ def run_sweep(path: str | os.PathLike, out_dir: str | os.PathLike | None = None,
         workers = check_number(workers, field="--workers", minimum=1, exclusive=False, integer=True,
                                maximum=MAX_WORKERS)
     plan = make_plan(sweep)
-    with OutputFolder(out, "sweep") as folder:  # a second sweep into the same folder fails at once
-        run = run_plan(plan, cache=cache, workers=workers, scheduler=scheduler, reporter=reporter,
-                       dashboard=dashboard, on_design=on_design)
-        files = write_sweep_outputs(sweep, run, folder, plots=plots)
+    closing: list = []  # the local cluster shuts down while the outputs are written
+    try:
+        with OutputFolder(out, "sweep") as folder:  # a second sweep into the same folder fails at once
+            run = run_plan(plan, cache=cache, workers=workers, scheduler=scheduler, reporter=reporter,
+                           dashboard=dashboard, on_design=on_design, closing=closing)
+            files = write_sweep_outputs(sweep, run, folder, plots=plots)
+    finally:
+        for thread in closing:
+            thread.join()
     return SweepOutput(sweep, run, folder.path, tuple(files))

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -65,7 +66,9 @@ class SweepRun:
 
     ``summary``: ``designs``, ``ok``, ``failed``, ``resumed`` (rows taken from the store),
     ``fea_tasks`` (distinct FEA tasks the remaining designs need), ``fea_computed`` (FEA actually
-    run, not served from a cache), ``fea_cached``, ``design_tasks``, ``seconds``.
+    run, not served from a cache), ``fea_cached``, ``design_tasks``, ``seconds`` (the whole run),
+    ``cluster_start_seconds`` (starting or reaching the cluster) and ``tasks_seconds`` (first task
+    submitted to last result: the part that scales with the workers).
     """
 
     rows: tuple[dict, ...]
@@ -117,7 +120,8 @@ def _base_row(d: Design) -> dict[str, Any]:
 
 def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: str | None = None,
              reporter: Reporter | None = None, dashboard: bool = True,
-             on_design: Callable[[Mapping[str, Any]], None] | None = None) -> SweepRun:
+             on_design: Callable[[Mapping[str, Any]], None] | None = None,
+             closing: list | None = None) -> SweepRun:
     """Run ``plan`` (see the module docstring) and return every design's row.
 
     Parameters
@@ -132,6 +136,10 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
         Progress hooks.
     on_design
         Called with each finished row (after it is stored).
+    closing
+        A list: the local cluster is then shut down in a background thread appended to it (its
+        worker processes take 1-4 s to exit), so the caller can write its outputs meanwhile and
+        ``join`` the thread afterwards. ``None``: shut down before returning.
     """
 
     t0 = time.perf_counter()
@@ -190,6 +198,7 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
         return None
 
     executor: dict[str, Any] = {"kind": "none", "workers": 0}
+    timing: dict[str, float] = {}
     waiting = [d for d in todo]
     # everything local first: rows whose FEA is all cached (link sweeps), then the cluster
     need_cluster = bool(to_run) or plan.sweep.kind == "study" and bool(todo)
@@ -198,7 +207,9 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
     try:
         if need_cluster:
             n = workers or default_workers(plan, store)
+            t_start = time.perf_counter()
             client, cluster, executor = _client(n, scheduler, dashboard)
+            timing["start_seconds"] = time.perf_counter() - t_start
         rep.start(fea_tasks=len(to_run), designs=len(designs), resumed=resumed, executor=executor)
         for d in list(waiting):
             if all(k in payloads for k in d.fea.values()):
@@ -207,10 +218,11 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
                     waiting.remove(d)
                     finish(d, row)
         if client is None:
-            return _result(plan, rows, resumed, fea_cached, counts, executor, t0, needed)
+            return _result(plan, rows, resumed, fea_cached, counts, executor, t0, needed, timing)
         from distributed import as_completed  # lazy: dask distributed starts only for a sweep that runs
 
         root = str(store.root)
+        t_tasks = time.perf_counter()
         meta: dict[str, tuple[str, Any]] = {}
         futs = []
         for t in to_run:
@@ -270,7 +282,8 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
                     finish(d, {**base, "status": "ok", "error": None, **res["row"]})
                 else:
                     finish(d, {**base, "status": "failed", "error": res["error"]})
-        return _result(plan, rows, resumed, fea_cached, counts, executor, t0, needed)
+        timing["tasks_seconds"] = time.perf_counter() - t_tasks
+        return _result(plan, rows, resumed, fea_cached, counts, executor, t0, needed, timing)
     finally:
         if client is not None:
             try:
@@ -280,7 +293,12 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
                 client.close()
             finally:
                 if cluster is not None:
-                    cluster.close()
+                    if closing is None:
+                        cluster.close()
+                    else:
+                        closer = threading.Thread(target=cluster.close, name="linkfea-cluster-close", daemon=True)
+                        closer.start()
+                        closing.append(closer)
 
 
 def _outcome(fut) -> dict[str, Any]:
@@ -304,11 +322,13 @@ def _design_entry(*args):
     return design_task(*args)
 
 
-def _result(plan, rows, resumed, fea_cached, counts, executor, t0, needed) -> SweepRun:
+def _result(plan, rows, resumed, fea_cached, counts, executor, t0, needed, timing) -> SweepRun:
     ordered = tuple(rows[d.index] for d in plan.designs if d.index in rows)
     failed = sum(r.get("status") != "ok" for r in ordered)
     summary = {"designs": len(plan.designs), "finished": len(ordered), "ok": len(ordered) - failed,
                "failed": failed, "resumed": resumed, "fea_tasks": len(needed),
                "fea_computed": counts["fea_computed"], "fea_cached": fea_cached + counts["fea_worker_hits"],
-               "design_tasks": counts["design_tasks"], "seconds": time.perf_counter() - t0}
+               "design_tasks": counts["design_tasks"], "seconds": time.perf_counter() - t0,
+               "cluster_start_seconds": timing.get("start_seconds", 0.0),
+               "tasks_seconds": timing.get("tasks_seconds", 0.0)}
     return SweepRun(ordered, summary, dict(executor))
