@@ -491,6 +491,12 @@ def test_singular_posture_unbounded_everywhere(tmp_path, capsys, monkeypatch):
         return orig(fig, path)
 
     monkeypatch.setattr(plots, "_save", save)
+    from linkfea.report import pictures
+
+    machine_drawings = []
+    orig_machine = pictures.machine_picture
+    monkeypatch.setattr(pictures, "machine_picture",
+                        lambda *a, **k: machine_drawings.append(orig_machine(*a, **k)) or machine_drawings[-1])
     out = tmp_path / "out"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -517,6 +523,15 @@ def test_singular_posture_unbounded_everywhere(tmp_path, capsys, monkeypatch):
     # plots: drawn blank there, with a note
     assert np.isnan(drawn["y"][centre]) and np.all(np.isfinite(np.delete(drawn["y"], centre)))
     assert "singularity" in drawn["note"] and "1 of 5" in drawn["note"]
+    # the machine picture: at SING no ellipsoid axis along n (the pseudo-inverse's zero is not drawn as
+    # stiff), n drawn as the unresisted direction; at Q0 the full ellipsoid, nothing unresisted
+    (md,) = [d for d in machine_drawings if "SING" in d.postures]
+    j = md.postures.index("SING")
+    n = np.ones(3) / np.sqrt(3)
+    assert md.unresisted[j].shape == (3, 1) and abs(abs(md.unresisted[j][:, 0] @ n) - 1) < 1e-8
+    assert np.linalg.norm(n @ md.ellipsoid_axes[j]) < 1e-12 * np.abs(md.ellipsoid_axes[j]).max()
+    q0 = md.postures.index("Q0")
+    assert md.unresisted[q0].shape == (3, 0) and np.linalg.matrix_rank(md.ellipsoid_axes[q0]) == 3
     # tables and the summary
     md = next(out.glob("*.md")).read_text()
     assert "∞" in md

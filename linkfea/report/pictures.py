@@ -220,8 +220,9 @@ class MachineDrawing:
     postures: tuple            # names
     points: np.ndarray         # (P, 3)
     chains: tuple              # per posture a tuple of ChainDrawing
-    ellipsoid_axes: np.ndarray  # (P, 3, 3) drawn semi-axes (columns), mm
+    ellipsoid_axes: np.ndarray  # (P, 3, 3) drawn semi-axes (columns), mm; zero along an unresisted direction
     ellipsoid_scale: float     # mm drawn per mm of deflection under 1 N
+    unresisted: tuple = ()     # per posture (3, k) unit directions of unbounded compliance (k = 0: none)
 
 
 def _frames(chain, j: int):
@@ -289,7 +290,7 @@ def _ellipsoid(ax, centre, A, colour):
 
 
 def machine_picture(name: str, machine, postures, compliances, path: Path, *, scale: float,
-                    title: str = "") -> MachineDrawing:
+                    title: str = "", principal=None) -> MachineDrawing:
     """Draw ``machine`` at each posture with the translational compliance ellipsoid.
 
     Parameters
@@ -304,6 +305,12 @@ def machine_picture(name: str, machine, postures, compliances, path: Path, *, sc
     scale
         Drawn mm per mm of deflection under 1 N (the ellipsoid's semi-axes are the principal
         translational compliances × 1 N × ``scale``).
+    principal
+        Optional ``name -> PrincipalCompliances`` of each posture (:func:`linkfea.assemble.stiffness.principal_of`).
+        At a singular posture ``C`` is a pseudo-inverse, zero along the unresisted directions; the
+        principal values there are +inf.  Given, they are drawn: the ellipsoid of the finite
+        principal compliances, and each unresisted direction as a dashed red line across the panel
+        with "∞" in the title, never a pseudo-inverse's flat ellipsoid passed off as stiff.
     """
     names = tuple(postures)
     pts = np.array([postures[n] for n in names], float)
@@ -312,7 +319,7 @@ def machine_picture(name: str, machine, postures, compliances, path: Path, *, sc
     n = len(names)
     width_in = max(4.3 * n, 6.5)
     fig = new_figure(width_in, 4.9)
-    drawn, axes_all = [], []
+    drawn, axes_all, free = [], [], []
     allp = []
     per = [tuple(chain_drawing(ch, j, parallelogram_width=width) for ch in chains) for j in range(n)]
     for cds in per:
@@ -351,11 +358,19 @@ def machine_picture(name: str, machine, postures, compliances, path: Path, *, sc
             ax.plot(*np.vstack([bases, bases[:1]]).T, color="0.3", lw=1.2, ls="--")
         p = pts[j]
         ax.scatter(*p, color="k", marker="*", s=60, depthshade=False)
-        C = np.asarray(compliances[pn], float)[:3, :3]
-        lam, V = np.linalg.eigh(0.5 * (C + C.T))
-        A = V * (np.maximum(lam, 0) * scale)
+        if principal is not None and pn in principal:
+            lam = np.asarray(principal[pn].translational, float)
+            V = np.asarray(principal[pn].translational_directions, float)
+        else:
+            C = np.asarray(compliances[pn], float)[:3, :3]
+            lam, V = np.linalg.eigh(0.5 * (C + C.T))
+        inf = np.isposinf(lam)
+        A = V * (np.where(inf, 0.0, np.maximum(lam, 0)) * scale)
         _ellipsoid(ax, p, A, "#9467bd")
         drawn.append(A)
+        free.append(V[:, inf])
+        for u in V[:, inf].T:           # the platform point moves freely along u: a line, not a flat ellipsoid
+            ax.plot(*np.stack([p - half * u, p + half * u]).T, color="#d62728", lw=2.0, ls=(0, (6, 3)), zorder=20)
         ax.set_xlim(mid[0] - half, mid[0] + half)
         ax.set_ylim(mid[1] - half, mid[1] + half)
         ax.set_zlim(mid[2] - half, mid[2] + half)
@@ -365,19 +380,25 @@ def machine_picture(name: str, machine, postures, compliances, path: Path, *, sc
         ax.set_ylabel("y, mm", fontsize=7)
         ax.set_zlabel("z, mm", fontsize=7)
         ax.tick_params(labelsize=6)
-        ax.set_title(f"{pn} = ({', '.join(f'{v:g}' for v in p)}) mm\nlargest compliance {lam[-1]:.2e} mm/N",
-                     fontsize=8)
+        if inf.any():
+            u = V[:, inf][:, 0]
+            head = f"largest compliance ∞: singular, unresisted along ({', '.join(f'{v:.2f}' for v in u)})"
+        else:
+            head = f"largest compliance {lam[-1]:.2e} mm/N"
+        ax.set_title(f"{pn} = ({', '.join(f'{v:g}' for v in p)}) mm\n{head}", fontsize=8)
         axes_all.append(ax)
 
     legend = textwrap.fill(f"{title or name}: grey bars = actuator axes, squares = actuated joints, thick = feet/arms, "
                            f"coloured = legs (one colour per chain), black = platform, star = platform point; violet "
-                           f"ellipsoid = deflection of the platform point under 1 N in every direction, drawn ×{scale:.0e}",
+                           f"ellipsoid = deflection of the platform point under 1 N in every direction, drawn ×{scale:.0e}"
+                           + ("; red dashes = a direction the machine does not resist (singular posture)" if any(
+                               f.shape[1] for f in free) else ""),
                            width=int(15 * width_in))
     fig.suptitle(legend, fontsize=8)
     lines = legend.count("\n") + 1
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.9 - 0.03 * lines, wspace=0.02)
     _save(fig, path)
-    return MachineDrawing(Path(path), names, pts, tuple(per), np.array(drawn), float(scale))
+    return MachineDrawing(Path(path), names, pts, tuple(per), np.array(drawn), float(scale), tuple(free))
 
 
 def _extent(machine, points) -> float:
@@ -417,16 +438,19 @@ def draw_pictures(result, out_dir: Path) -> tuple[list, dict]:
         lm = representative_model(per)
         machine = build_machine(st, st.manipulators[mn], result.links, lm)
         pp = {pn: pr.point for pn, pr in per[lm].items()}
-        jobs.append((mn, lm, machine, pp, {pn: pr.C for pn, pr in per[lm].items()}))
+        jobs.append((mn, lm, machine, pp, {pn: pr.C for pn, pr in per[lm].items()},
+                     {pn: pr.principal for pn, pr in per[lm].items()}))
     if not jobs:
         return figs, drawings
-    for mn, lm, machine, pp, comp in jobs:
-        # one magnification per machine (its postures compare; stated in the figure)
-        lmax = max(float(np.linalg.eigvalsh(0.5 * (C[:3, :3] + C[:3, :3].T))[-1]) for C in comp.values())
+    for mn, lm, machine, pp, comp, princ in jobs:
+        # one magnification per machine (its postures compare; stated in the figure), from the finite values
+        finite = [v for pc in princ.values() for v in np.asarray(pc.translational, float) if np.isfinite(v)]
+        lmax = max(finite, default=0.0)
         scale = ellipsoid_scale(lmax, _extent(machine, np.array(list(pp.values()))))
         entry = st.manipulators[mn]
         f = f"{mn}_machine.png"
-        drawings[f] = machine_picture(mn, machine, pp, comp, out_dir / f, scale=scale, title=f"{mn} ({entry.type})")
+        drawings[f] = machine_picture(mn, machine, pp, comp, out_dir / f, scale=scale, title=f"{mn} ({entry.type})",
+                                      principal=princ)
         figs.append(Figure(f, f"{mn}: the machine at the study's postures",
                            f"Drawn from the chains the stiffness model uses ({lm} links for the ellipsoid): "
                            f"actuator axes, actuated joints, legs, platform; the ellipsoid is the platform point's "
