@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import math
 import platform
 import time
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from .cache import (SCHEMA_VERSION, Cache, cache_key, default_cache, is_key_pref
                     library_versions, solver_backend)
 from .conventions import TWIST, UNITS, WRENCH
 from .errors import CacheError, InputError, SolverError, nonfinite
+from .jsonio import jsonable, write_text_atomic
 from .linksurface import LinkSurface, link_surface
 from .reference import block_options
 from .shapes import family
@@ -119,7 +119,7 @@ class LinkResult:
     def to_dict(self) -> dict[str, Any]:
         """JSON-able result: ``compliance``, ``stiffness`` (6×6 lists), ``frame``, ``quality``, ``mesh``,
         ``timings``, ``spec``, ``provenance``, ``key``, ``cache``, ``schema``, ``units``."""
-        return _jsonable({
+        return jsonable({
             "schema": SCHEMA_VERSION,
             "key": self.key,
             "cache": {"key": self.key, "hit": self.cached},
@@ -140,7 +140,7 @@ class LinkResult:
 
     def write_json(self, path: str | Path) -> None:
         """Write :meth:`to_json` to ``path`` (``"-"`` is not handled here: the CLI prints)."""
-        _atomic_write_text(Path(path), self.to_json() + "\n")
+        write_text_atomic(Path(path), self.to_json() + "\n")
 
     def write_vtu(self, path: str | Path) -> None:
         """Write the mesh and the six unit-load displacement fields (``u_Fx`` ... ``u_Mz``, mm) for ParaView.
@@ -323,15 +323,15 @@ def _compute(spec: LinkSpec, *, key: str, force: bool, solver: str, progress: Pr
     prov = _provenance(solver, getattr(cases, "solver", predicted), timings)
     prov["iterations"] = int(getattr(cases, "iterations", 0))
     if getattr(cases, "choice", None):
-        prov["solver_choice"] = _jsonable(dict(cases.choice))
+        prov["solver_choice"] = jsonable(dict(cases.choice))
     residual = float(getattr(cases, "residual", float("nan")))
     if np.isfinite(residual):
         prov["solve_residual"] = residual
     C = np.asarray(comp.matrix, dtype=float)
     surface = link_surface(mesh, cases.displacements)
     return LinkResult(surface=surface, spec=spec, compliance=C, stiffness=np.asarray(comp.stiffness, dtype=float),
-                      raw=np.asarray(comp.raw, dtype=float), quality=_jsonable(dict(comp.quality)),
-                      mesh=_jsonable(stats), timings=timings, key=key, cached=False, provenance=prov,
+                      raw=np.asarray(comp.raw, dtype=float), quality=jsonable(dict(comp.quality)),
+                      mesh=jsonable(stats), timings=timings, key=key, cached=False, provenance=prov,
                       frame=_frame(spec), fields=FeaFields(mesh=mesh, cases=cases, fit=comp))
 
 
@@ -386,30 +386,3 @@ def load_compliance(key_or_spec, *, cache: Cache | None = None, compute: bool = 
     prov = dict(payload.get("provenance", {}))
     prov.update(key=payload["key"], mesh=payload.get("mesh"), quality=payload.get("quality"))
     return np.asarray(payload["compliance"], dtype=float), dict(payload["frame"]), prov
-
-
-
-def _jsonable(obj: Any) -> Any:
-    """Plain Python types for json: numpy scalars/arrays converted, non-finite floats to ``None``."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if obj is None or isinstance(obj, str):
-        return obj
-    return str(obj)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)

@@ -33,10 +33,11 @@ from rich.console import Console
 
 from .cache import cache_key, default_cache
 from .calibrate.run import run as run_calibration
-from .characterise import LinkResult, _atomic_write_text, characterise
+from .characterise import LinkResult, characterise
 from .convergence import converge, with_estimate
 from .convergence_summary import print_convergence
 from .errors import CacheError, InputError, LinkfeaError, LinkfeaWarning
+from .jsonio import write_text_atomic
 from .paths import bundled_compliance_dir
 from .pipeline import assemble_study, load_study, resolve_links
 from .pipeline import run as run_study
@@ -212,7 +213,7 @@ def link(
         if json_out == "-":
             sys.stdout.write(text + "\n")
         elif json_out:
-            _atomic_write_text(Path(json_out), text + "\n")
+            write_text_atomic(Path(json_out), text + "\n")
     elif json_out == "-":
         sys.stdout.write(res.to_json() + "\n")
     elif json_out:

@@ -50,10 +50,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .characterise import _jsonable
 from .characterise import characterise as characterise_link
 from .compare import compare_link
 from .errors import InputError
+from .jsonio import jsonable
 from .spec import LinkSpec, check_tolerance, load_link
 
 logger = logging.getLogger(__name__)
@@ -356,7 +356,7 @@ class ErrorEstimate:
 
     def to_dict(self) -> dict[str, Any]:
 
-        return _jsonable({
+        return jsonable({
             "extrapolated": self.extrapolated,
             "error": self.error,
             "error_extrapolated": self.error_extrapolated,
@@ -480,7 +480,7 @@ class Convergence:
 
     def to_dict(self) -> dict[str, Any]:
 
-        return _jsonable({
+        return jsonable({
             "ratio": self.ratio,
             "levels": [lv.to_dict() for lv in self.levels],
             "returned": "extrapolated" if self.extrapolate else "finest",
@@ -615,7 +615,7 @@ def fea_error_record(conv: Convergence) -> dict[str, Any]:
 
     est = conv.estimate
     signed = np.array([[t.signed_error for t in row] for row in est.terms])
-    return _jsonable({
+    return jsonable({
         "headline": est.headline, "worst_diagonal": est.worst_diagonal, "error": est.error,
         "signed_error": 0.5 * (signed + signed.T), "extrapolated": est.extrapolated, "flags": est.flags,
         "asymptotic": est.asymptotic, "tolerance": conv.tolerance, "reached": conv.reached,

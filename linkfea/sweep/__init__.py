@@ -16,7 +16,7 @@ from typing import Any
 
 from ..cache import library_versions
 from ..bounds import MAX_WORKERS
-from ..errors import InputError, check_number
+from ..errors import check_number
 from ..outputs import OutputFolder
 from . import report
 from .execute import Reporter, SweepRun, default_workers, run_plan

@@ -21,7 +21,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from ..characterise import _jsonable
+from ..jsonio import jsonable
 from ..outputs import MARKER, OutputFolder, check_output
 
 #: Leading columns, in this order.
@@ -103,7 +103,7 @@ def sweep_document(sweep, run, *, versions: Mapping[str, Any]) -> dict[str, Any]
     """``sweep.json``: the sweep, the parameter samples, the summary and provenance."""
 
 
-    return _jsonable({
+    return jsonable({
         "schema": 1,
         "name": sweep.name,
         "sweep_file": str(Path(sweep.source).resolve()),

@@ -27,7 +27,6 @@ from __future__ import annotations
 import itertools
 import math
 import os
-import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path

@@ -23,7 +23,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..cache import Cache
-from ..characterise import _jsonable, characterise
+from ..characterise import characterise
+from ..jsonio import jsonable
 from ..conventions import TWIST, WRENCH, principal_compliances
 from ..errors import LinkfeaError
 from ..pipeline import assemble_study, resolve_links
@@ -62,7 +63,7 @@ def _one_line(exc: BaseException) -> str:
 def _plain(obj: Any) -> Any:
     """JSON round trip (floats keep their exact value): a row is the same fresh or read back."""
 
-    return json.loads(json.dumps(_jsonable(obj), allow_nan=False))
+    return json.loads(json.dumps(jsonable(obj), allow_nan=False))
 
 
 def fea_task(document: Mapping[str, Any], source: str, options: Mapping[str, Any], force: bool,
