@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GeometryError, InputError
+from .warping import warping_analysis
 
 logger = logging.getLogger(__name__)
 
@@ -160,37 +161,81 @@ def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
     return props[0] if len(props) == 1 else _combine(props, nu)
 
 
-def _single(poly, nu: float, max_area: float) -> SectionProperties:
-    from sectionproperties.analysis.section import Section  # lazy: heavy (sectionproperties)
-    from sectionproperties.pre.geometry import Geometry  # lazy: heavy (sectionproperties)
+def _material(nu: float):
     from sectionproperties.pre.pre import Material  # lazy: heavy (sectionproperties)
 
-    mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
-                   density=1.0, color="w")
+    return Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
+                    density=1.0, color="w")
+
+
+def _mesh(poly, nu: float, max_area: float):
+    """sectionproperties' ``Geometry`` of ``poly`` with its 6-node triangle mesh (``max_area`` mm²)."""
+    # lazy: heavy (sectionproperties)
+    from sectionproperties.pre.geometry import Geometry
+
+    geom = Geometry(poly, material=_material(nu))
+    geom.create_mesh(mesh_sizes=max_area)
+    return geom
+
+
+def _failed(poly, exc) -> GeometryError:
+    b = ", ".join(f"{v:.6g}" for v in poly.bounds)
+    return GeometryError(f"sectionproperties failed on a section part of area {poly.area:.6g} mm² "
+                         f"(bounds y, z: {b} mm): {exc}")
+
+
+def _single(poly, nu: float, max_area: float) -> SectionProperties:
+    """One connected part: sectionproperties' mesh, the vectorised warping analysis (:mod:`.warping`)."""
     try:
-        geom = Geometry(poly, material=mat)
-        geom.create_mesh(mesh_sizes=max_area)
-        sec = Section(geom)
+        geom = _mesh(poly, nu, max_area)
+        tri = np.array(geom.mesh["triangles"], dtype=int)
+        tri[:, [3, 4, 5]] = tri[:, [5, 3, 4]]   # sectionproperties' Tri6 node order (its Section does the same)
+        r = warping_analysis(np.asarray(geom.mesh["vertices"], dtype=float), tri, nu)
+    except Exception as exc:  # triangle / sectionproperties raise plain exceptions
+        raise _failed(poly, exc) from exc
+    out = SectionProperties(
+        area=r.area, iy=r.ixx, iz=r.iyy, iyz=r.ixy, j=r.j, ky=r.asx / r.area, kz=r.asy / r.area,
+        centroid=(r.cx, r.cy), shear_centre=(r.scx, r.scy), nu=nu, elements=r.elements,
+    )
+    logger.debug("section A=%.6g Iy=%.6g Iz=%.6g J=%.6g (%d elements)", out.area, out.iy, out.iz, out.j, out.elements)
+    return out
+
+
+def reference_section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> SectionProperties:
+    """The same constants by sectionproperties' own ``Section`` (the path before :mod:`.warping`).
+
+    About 50× slower (one Python call per element and Gauss point); for tests and benchmarks,
+    which check :func:`section_properties` against it.  No reuse, no cache, no key normalisation:
+    the polygon as given.
+    """
+    parts = list(getattr(polygon, "geoms", [polygon]))
+    max_area = 1.5 * polygon.area / elements
+    props = [_single_sectionproperties(p, nu, max_area) for p in parts]
+    return props[0] if len(props) == 1 else _combine(props, nu)
+
+
+def _single_sectionproperties(poly, nu: float, max_area: float) -> SectionProperties:
+    # lazy: heavy (sectionproperties)
+    from sectionproperties.analysis.section import Section
+
+    try:
+        sec = Section(_mesh(poly, nu, max_area))
         with warnings.catch_warnings(), _superlu():
             warnings.simplefilter("ignore", RuntimeWarning)
             sec.calculate_geometric_properties()
             sec.calculate_warping_properties()
     except Exception as exc:  # triangle / sectionproperties raise plain exceptions
-        b = ", ".join(f"{v:.6g}" for v in poly.bounds)
-        raise GeometryError(f"sectionproperties failed on a section part of area {poly.area:.6g} mm² "
-                            f"(bounds y, z: {b} mm): {exc}") from exc
+        raise _failed(poly, exc) from exc
     area = sec.get_ea()
     ixx, iyy, ixy = sec.get_eic()
     asx, asy = sec.get_eas()
-    out = SectionProperties(
+    return SectionProperties(
         area=float(area), iy=float(ixx), iz=float(iyy), iyz=float(ixy), j=float(sec.get_ej()),
         ky=float(asx / area), kz=float(asy / area),
         centroid=tuple(float(c) for c in sec.get_c()),
         shear_centre=tuple(float(c) for c in sec.get_sc()),
         nu=nu, elements=len(sec.elements),
     )
-    logger.debug("section A=%.6g Iy=%.6g Iz=%.6g J=%.6g (%d elements)", out.area, out.iy, out.iz, out.j, out.elements)
-    return out
 
 
 @contextlib.contextmanager
@@ -201,8 +246,9 @@ def _superlu():
     (a few thousand unknowns) PARDISO's per-call set-up dominates (measured 0.23 s vs 0.09 s
     for a 60-triangle section) and its MKL threads compete with other work.
     """
-    import sectionproperties.analysis.solver as solver  # lazy: heavy (sectionproperties)
-    from scipy.sparse.linalg import spsolve  # lazy: only with the sectionproperties patch
+    # lazy: heavy (sectionproperties); scipy's spsolve only with this patch
+    import sectionproperties.analysis.solver as solver
+    from scipy.sparse.linalg import spsolve
 
     old = solver.sp_solve
     solver.sp_solve = spsolve
