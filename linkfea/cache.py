@@ -88,7 +88,7 @@ _TRASH_PREFIX = ".trash-"
 STALE_SECONDS = 60.0
 #: Sub-stores of a cache root, each a store of the same layout: beam-model results
 #: (:mod:`linkfea.pipeline.links`) and sweep design rows (:mod:`linkfea.sweep.execute`).
-SUBSTORES = ("models", "sweep-designs")
+SUBSTORES = ("models", "sweep-designs", "sections")
 #: Checks on reading a payload that carries a compliance (scale-free: on ``Cn = D^-1/2 C D^-1/2`` with
 #: ``D = diag(C)``, which has a unit diagonal whatever the units of the rows): largest
 #: ``|Cn - Cn^T|`` (a stored C is symmetrised exactly and JSON round-trips floats exactly, so any

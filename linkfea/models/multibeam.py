@@ -120,7 +120,7 @@ import numpy as np
 from ..errors import InputError
 from .beam import BeamModel, _check_theory, _length, resolve_family, segment_compliance
 from .sections import SectionProperties, section_properties
-from .surface import link_features, link_sections
+from .surface import link_cut, link_sections
 
 logger = logging.getLogger(__name__)
 
@@ -254,13 +254,18 @@ def _pieces(b: np.ndarray, features) -> tuple[list, list]:
 
 
 def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings, auto=None, G=None) -> BeamModel:
-    feats = link_features(fam, params)
-    inside, outside = _pieces(b, feats)
     g, gw = np.polynomial.legendre.leggauss(cuts)
-    xs = [0.5 * (x0 + x1) + 0.5 * (x1 - x0) * g for x0, x1 in inside]
+    plan = {}
+
+    def cuts_at(features):   # the Gauss cuts of the feature pieces, and the mid cuts outside the span
+        plan["inside"], plan["outside"] = _pieces(b, features)
+        plan["xs"] = [0.5 * (x0 + x1) + 0.5 * (x1 - x0) * g for x0, x1 in plan["inside"]]
+        return np.concatenate(plan["xs"] + [[0.5 * (x0 + x1)] for x0, x1 in plan["outside"]])
+
+    cut = link_cut(fam, params, cuts_at, segments=segments)   # one build of the solid for both
+    feats, polys = cut.features, list(cut.polygons)
+    inside, outside, xs = plan["inside"], plan["outside"], plan["xs"]
     ws = [0.5 * (x1 - x0) * gw for x0, x1 in inside]
-    polys = link_sections(fam, params, np.concatenate(xs + [[0.5 * (x0 + x1)] for x0, x1 in outside]),
-                          segments=segments)
     n_in = len(inside) * cuts
     cut_polys = [polys[k * cuts:(k + 1) * cuts] for k in range(len(inside))]
     mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[n_in:]))

@@ -36,7 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import GeometryError, InputError
+from ..errors import CacheError, GeometryError, InputError
+from . import section_cache
 from .warping import warping_analysis
 
 logger = logging.getLogger(__name__)
@@ -113,7 +114,7 @@ def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> Sect
     if polygon.is_empty or not polygon.is_valid or polygon.area <= 0:
         raise GeometryError(f"the section polygon is empty or invalid (area {polygon.area:g} mm²)")
     key, (dy, dz) = shape_key(polygon)
-    out = _cached(key, float(nu), int(elements))
+    out = _stored(key, float(nu), int(elements))
     if dy == 0.0 and dz == 0.0:
         return out
     return dataclasses.replace(out, centroid=(out.centroid[0] + dy, out.centroid[1] + dz),
@@ -148,6 +149,28 @@ def shape_key(polygon) -> tuple[bytes, tuple[float, float]]:
     if q.is_empty or not q.is_valid:
         return polygon.wkb, (0.0, 0.0)
     return q.wkb, (float(y0), float(z0))
+
+
+@functools.lru_cache(maxsize=4096)
+def _stored(wkb: bytes, nu: float, elements: int) -> SectionProperties:
+    """Memory first, then the on-disk store of :mod:`.section_cache` (when enabled), then computed."""
+    return section_cache.get_or_compute(wkb, nu, elements, lambda: _cached(wkb, nu, elements), decode_record)
+
+
+def decode_record(d) -> SectionProperties:
+    """A :class:`SectionProperties` from its stored record; :class:`CacheError` unless valid (finite;
+    positive area, second moments, torsion constant and shear coefficients)."""
+    try:
+        s = SectionProperties(**{**d, "centroid": tuple(map(float, d["centroid"])),
+                                 "shear_centre": tuple(map(float, d["shear_centre"]))})
+    except (TypeError, KeyError, ValueError) as exc:
+        raise CacheError(f"not a section record ({exc})") from None
+    nums = [s.area, s.iy, s.iz, s.iyz, s.j, s.ky, s.kz, *s.centroid, *s.shear_centre, s.nu]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in nums):
+        raise CacheError("non-finite section constants")
+    if min(s.area, s.iy, s.iz, s.j, s.ky, s.kz) <= 0 or s.iy * s.iz - s.iyz**2 <= 0:
+        raise CacheError("section constants are not positive")
+    return s
 
 
 @functools.lru_cache(maxsize=512)
@@ -277,5 +300,6 @@ def _combine(props: list[SectionProperties], nu: float) -> SectionProperties:
 
 
 def clear_cache() -> None:
-    """Forget the cached section results (for tests and benchmarks)."""
+    """Forget the in-memory section results (for tests and benchmarks; the disk store stays)."""
+    _stored.cache_clear()
     _cached.cache_clear()

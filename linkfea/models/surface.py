@@ -175,10 +175,14 @@ def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
 def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: int = 128) -> list:
     """Cross-sections of ``fam``'s link solid by the planes ``x = xs[i]``, cut from the exact CAD shape.
 
-    Each plane is intersected with the OpenCASCADE solid (no volume mesh); the resulting
-    planar faces are triangulated by gmsh with ``segments`` elements per full circle on
-    curved edges, and the loops of boundary edges become the polygon.  Straight edges are
-    exact; circular arcs are inscribed polygons (vertices on the arc).
+    All planes are intersected with the OpenCASCADE solid in one boolean operation (no volume
+    mesh); the boundary curves of the resulting planar faces are meshed by gmsh in 1-D with
+    ``segments`` elements per full circle on curved edges, and their loops become the polygon.
+    Straight edges are exact; circular arcs are inscribed polygons (vertices on the arc).  (The
+    polygons are those of the earlier route, which meshed each cut face in 2-D after its own
+    boolean and took the triangles' boundary edges: gmsh's 2-D mesh keeps the 1-D boundary
+    nodes, tests/test_beam_speed.py compares the two on every bundled link; the one boolean and
+    the 1-D mesh cost 2-30x less.)
 
     Parameters
     ----------
@@ -199,12 +203,55 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
     GeometryError
         If gmsh fails or a plane misses the solid.
     """
-    xs = [float(x) for x in np.atleast_1d(xs)]
-    out = []
+    return link_cut(fam, params, lambda features: xs, segments=segments).polygons
+
+
+@dataclass(frozen=True, eq=False)
+class LinkCut:
+    """A link's features and its sections at the planned planes, from one build of its solid.
+
+    Attributes
+    ----------
+    features : LinkFeatures
+        See :func:`link_features`.
+    xs : tuple of float
+        The cutting planes, mm.
+    polygons : tuple
+        One shapely (Multi)Polygon per plane.
+    """
+
+    features: "LinkFeatures"
+    xs: tuple[float, ...]
+    polygons: tuple
+
+
+def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int = 128) -> LinkCut:
+    """Build ``fam``'s solid once, read its features, and cut it at ``plan(features)``.
+
+    The multi-beam model places its cuts between the features; doing both in one gmsh session
+    builds the solid (for a STEP part: reads and matches it) once instead of twice.
+
+    Parameters
+    ----------
+    fam, params
+        Family module and its validated parameters.
+    plan : callable
+        ``plan(features) -> xs``, the plane positions along x, mm.
+    segments
+        Polygon edges per full circle on curved section edges.
+
+    Raises
+    ------
+    GeometryError
+        If gmsh fails or a plane misses the solid.
+    """
     with gmsh_session("sections") as gmsh:
         occ = gmsh.model.occ
         try:
             build = fam.build(dict(params), block=None)
+            occ.synchronize()
+            feats = _features(gmsh, build.link)
+            xs = [float(x) for x in np.atleast_1d(plan(feats))]
             vols = [(3, t) for t in build.link]
             if len(vols) > 1:
                 vols, _ = occ.fuse(vols[:1], vols[1:])
@@ -212,41 +259,44 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
             xmin, ymin, zmin, xmax, ymax, zmax = gmsh.model.getBoundingBox(-1, -1)
             pad = 0.1 * max(ymax - ymin, zmax - zmin) + 1.0
             scale = max(xmax - xmin, ymax - ymin, zmax - zmin)
-            faces_at = []
+            rects = []
             for x in xs:
                 rect = occ.addRectangle(ymin - pad, zmin - pad, 0.0, ymax - ymin + 2 * pad, zmax - zmin + 2 * pad)
                 # rectangle in the xy plane → rotate to the yz plane: (u, v, 0) → (0, u, v)
                 occ.rotate([(2, rect)], 0, 0, 0, 1, 1, 1, 2 * np.pi / 3)
                 occ.translate([(2, rect)], x, 0, 0)
-                copy = occ.copy(vols)
-                cut, _ = occ.intersect(copy, [(2, rect)], removeObject=True, removeTool=True)
-                faces_at.append([t for d, t in cut if d == 2])
-            occ.remove(vols, recursive=True)
+                rects.append((2, rect))
+            if rects:
+                _, parts = occ.intersect(vols, rects, removeObject=True, removeTool=True)
+                faces_at = [[t for d, t in m if d == 2] for m in parts[len(vols):]]  # per tool, in order
+            else:
+                faces_at = []
             occ.synchronize()
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", segments)
             gmsh.option.setNumber("Mesh.MeshSizeMax", scale)
-            gmsh.model.mesh.generate(2)
+            gmsh.model.mesh.generate(1)
+            tags, coords, _ = gmsh.model.mesh.getNodes()
+            if len(tags):
+                index = np.full(int(np.max(tags)) + 1, -1)
+                index[np.asarray(tags, dtype=int)] = np.arange(len(tags))
+                yz = np.asarray(coords).reshape(-1, 3)[:, 1:]
+            out = []
             for x, faces in zip(xs, faces_at):
                 if not faces:
                     raise GeometryError(f"the plane x = {x:g} mm does not cut the {fam.NAME!r} link "
                                         f"(its x range is {xmin:g} to {xmax:g} mm)")
-                # Boundary edges of all the faces' triangles together: an edge shared by two
-                # faces of the cut (a fused multi-volume link) is interior and drops out.
-                tris = []
-                for f in faces:
-                    _, _, nodes = gmsh.model.mesh.getElements(2, f)
-                    tris.append(np.asarray(nodes[0], dtype=int).reshape(-1, 3))
-                edges = _boundary_edges(np.vstack(tris))
-                tags, coords, _ = gmsh.model.mesh.getNodes()
-                index = np.full(int(np.max(tags)) + 1, -1)
-                index[np.asarray(tags, dtype=int)] = np.arange(len(tags))
-                yz = np.asarray(coords).reshape(-1, 3)[:, 1:]
-                out.append(_polygon_from_segments(yz[index[edges]], scale, x))
+                # The combined boundary of the cut's faces: a curve shared by two faces (a fused
+                # multi-volume link) is interior and drops out.
+                edges = []
+                for _, c in gmsh.model.getBoundary([(2, f) for f in faces], combined=True, oriented=False):
+                    _, _, nodes = gmsh.model.mesh.getElements(1, abs(c))
+                    edges.append(np.asarray(nodes[0], dtype=int).reshape(-1, 2))
+                out.append(_polygon_from_segments(yz[index[np.vstack(edges)]], scale, x))
         except GeometryError:
             raise
         except Exception as exc:  # gmsh raises plain Exception
-            raise GeometryError(f"gmsh could not cut the {fam.NAME!r} link at x = {xs}: {exc}") from exc
-    return out
+            raise GeometryError(f"gmsh could not cut the {fam.NAME!r} link: {exc}") from exc
+    return LinkCut(features=feats, xs=tuple(xs), polygons=tuple(out))
 
 
 @dataclass(frozen=True)
@@ -284,12 +334,18 @@ def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
         try:
             build = fam.build(dict(params), block=None)
             gmsh.model.occ.synchronize()
-            boxes = [gmsh.model.getBoundingBox(3, t) for t in build.link]
-            xs = [v for _, t in gmsh.model.getBoundary([(3, t) for t in build.link], combined=False,
-                                                       oriented=False)
-                  for v in gmsh.model.getBoundingBox(2, abs(t))[0::3]]
+            return _features(gmsh, build.link)
+        except GeometryError:
+            raise
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not build the {fam.NAME!r} link: {exc}") from exc
+
+
+def _features(gmsh, link) -> LinkFeatures:
+    """:class:`LinkFeatures` of the volumes ``link`` of the current (synchronised) gmsh model."""
+    boxes = [gmsh.model.getBoundingBox(3, t) for t in link]
+    xs = [v for _, t in gmsh.model.getBoundary([(3, t) for t in link], combined=False, oriented=False)
+          for v in gmsh.model.getBoundingBox(2, abs(t))[0::3]]
     # OpenCASCADE pads every box by the shape tolerance (1e-7 mm here): a face ending at x
     # gives x ± pad from its two sides, so cluster the values and take each cluster's midpoint.
     lo, hi = min(b[0] for b in boxes), max(b[3] for b in boxes)

@@ -19,6 +19,7 @@ from ..compare import compare_link
 from ..convergence import converge, fea_error_record
 from ..errors import CacheError, SolverError, nonfinite
 from ..materials import beam_moduli
+from ..models.section_cache import using_store
 from ..shapes import family
 from ..spec import load_link, with_overrides
 from .results import LinkModelResult
@@ -123,6 +124,11 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
 
     def compute() -> dict[str, Any]:
         fam = family(spec.family)
+        # section constants by shape in <root>/sections (models.section_cache), beside the model store
+        with using_store(None if store is None else store.root.parent):
+            return _compute(fam)
+
+    def _compute(fam) -> dict[str, Any]:
         if model == "multibeam":
             bm = models.multibeam(fam, dict(spec.params), E, nu, G=G, n=settings["segments"], theory=settings["theory"],
                                   placement=settings["placement"], cuts=settings["cuts"],

@@ -1,0 +1,124 @@
+"""Single-beam and multi-beam models of every bundled link: cold and warm seconds per stage.
+
+Run: ``python benchmarks/bench_beam.py [geometry/x.toml ...] [--segments 4]``.
+
+For each link (default: every ``geometry/*.toml``) and model (``beam``: the mid cut; ``multibeam``:
+the default four segments of effective sections), with the in-memory section caches cleared:
+
+* ``cold``: an empty section store (a fresh temporary cache root) — every distinct section is
+  meshed and solved;
+* ``warm``: the same call again in a fresh in-memory state, the sections read from the store.
+
+Stages (wall and CPU seconds): ``cut`` (build the solid, its features and the planar cuts, gmsh),
+``sections`` (mesh + warping analysis of the distinct sections, or their store reads), ``rest``
+(keys, averaging, break placement, chain).  ``uptime``'s load is printed before and after: the
+machine is shared, read the CPU seconds when the load is high.  The beam-model store of the
+pipeline (whole models, keyed on linkfea's source) is not involved here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import tempfile
+import time
+from collections import defaultdict
+from contextlib import contextmanager
+
+
+def _load() -> str:
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+class Stages:
+    def __init__(self):
+        self.wall = defaultdict(float)
+        self.cpu = defaultdict(float)
+        self.depth = 0
+
+    @contextmanager
+    def stage(self, name):
+        if self.depth:            # nested (a section solve inside a store read): count once
+            yield
+            return
+        self.depth += 1
+        w, c = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            self.wall[name] += time.perf_counter() - w
+            self.cpu[name] += time.process_time() - c
+            self.depth -= 1
+
+    def wrap(self, module, attr, name):
+        fn = getattr(module, attr)
+
+        def timed(*a, **k):
+            with self.stage(name):
+                return fn(*a, **k)
+        setattr(module, attr, timed)
+        return fn
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("geometry", nargs="*")
+    ap.add_argument("--segments", type=int, default=4)
+    args = ap.parse_args()
+    print(f"load before: {_load()}")
+
+    w, c = time.perf_counter(), time.process_time()
+    import importlib
+
+    import gmsh  # noqa: F401
+    import sectionproperties.pre.geometry  # noqa: F401
+
+    from linkfea.materials import beam_moduli
+    from linkfea.models import multibeam, single_beam
+    from linkfea.models.section_cache import using_store
+    from linkfea.shapes import family
+    from linkfea.spec import load_link
+    print(f"imports: {time.perf_counter() - w:.2f} s wall, {time.process_time() - c:.2f} s CPU (once per process)")
+
+    mb = importlib.import_module("linkfea.models.multibeam")
+    secs = importlib.import_module("linkfea.models.sections")
+    st = Stages()
+    st.wrap(mb, "link_cut", "cut")
+    st.wrap(mb, "link_sections", "cut")
+    stored = st.wrap(secs, "_stored", "sections")   # the memoised original (clear it, count its misses)
+
+    files = args.geometry or sorted(glob.glob("geometry/*.toml"))
+    print(f"{'link':28s} {'model':9s} {'state':5s} {'total wall':>10s} {'CPU':>6s} | "
+          f"{'cut':>11s} {'sections':>11s} {'rest':>11s} (wall/CPU s)  distinct sections")
+    for path in files:
+        spec = load_link(path)
+        E, G, nu, _ = beam_moduli(spec.region_laws())
+        fam = family(spec.family)
+        params = dict(spec.params)
+        name = os.path.basename(path)[:-5]
+        for model in ("beam", "multibeam"):
+            with tempfile.TemporaryDirectory() as root:
+                for state in ("cold", "warm"):
+                    stored.cache_clear()
+                    secs._cached.cache_clear()
+                    st.wall.clear()
+                    st.cpu.clear()
+                    w, c = time.perf_counter(), time.process_time()
+                    with using_store(root):
+                        if model == "beam":
+                            single_beam(fam, params, E, nu, G=G)
+                        else:
+                            multibeam(fam, params, E, nu, G=G, n=args.segments)
+                    tw, tc = time.perf_counter() - w, time.process_time() - c
+                    n = stored.cache_info().misses
+                    rw = tw - st.wall["cut"] - st.wall["sections"]
+                    rc = tc - st.cpu["cut"] - st.cpu["sections"]
+                    print(f"{name:28s} {model:9s} {state:5s} {tw:10.2f} {tc:6.2f} | "
+                          f"{st.wall['cut']:5.2f}/{st.cpu['cut']:5.2f} {st.wall['sections']:5.2f}/"
+                          f"{st.cpu['sections']:5.2f} {rw:5.2f}/{rc:5.2f}  {n}", flush=True)
+    print(f"load after: {_load()}")
+
+
+if __name__ == "__main__":
+    main()
