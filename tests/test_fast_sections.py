@@ -32,18 +32,29 @@ import json
 import math
 import warnings
 
+import closed_form as cf
 import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-import closed_form as cf
 from linkfea.cache import CacheWarning
 from linkfea.materials import beam_moduli
 from linkfea.mesh import gmsh_session
 from linkfea.models import multibeam, section_properties, single_beam
 from linkfea.models.section_cache import SECTION_STORE, key_material, using_store
-from linkfea.models.sections import _mesh, _single_sectionproperties, clear_cache, reference_section_properties
-from linkfea.models.surface import _boundary_edges, _polygon_from_segments, link_features, link_sections
+from linkfea.models.sections import (
+    _mesh,
+    _single_sectionproperties,
+    clear_cache,
+    reference_section_properties,
+    triangle_mesh,
+)
+from linkfea.models.surface import (
+    _boundary_edges,
+    _polygon_from_segments,
+    link_features,
+    link_sections,
+)
 from linkfea.models.warping import warping_analysis
 from linkfea.shapes import family
 from linkfea.spec import load_link
@@ -133,11 +144,25 @@ def _assert_compliance_close(new, old, tol, what):
 # ------------------------------------------------------------------------ same mesh, two codes
 def _sections_for_same_mesh():
     L = Point(0, 0).buffer(10, quad_segs=32).difference(Point(2, 1).buffer(6, quad_segs=32))  # eccentric ring
+    two = box(0, 0, 40, 12).difference(Point(10, 6).buffer(3)).difference(Point(30, 6).buffer(4))  # two holes
     angle = box(0, 0, 30, 4).union(box(0, 0, 4, 20))                                          # L: Iyz != 0
     fam, params, *_ = _link("geometry/orthoglide_foot.toml")
     foot = link_sections(fam, params, [-60.0])[0]                                             # web with holes
     parts = list(getattr(foot, "geoms", [foot]))
-    return [box(-10, -5, 10, 5), L, angle] + parts
+    return [box(-10, -5, 10, 5), L, two, angle] + parts
+
+
+def test_mesh_equals_sectionproperties_geometry_mesh():
+    """triangle_mesh gives the very arrays sectionproperties' Geometry.create_mesh gives (holes,
+    several holes, an L, the foot's parts, an offset rectangle)."""
+    for poly in _sections_for_same_mesh() + [box(3.3, -1.7, 23.3, 8.3)]:
+        a = 1.5 * poly.area / 300
+        nodes, tri = triangle_mesh(poly, a)
+        geom = _mesh(poly, 0.3, a)
+        ref = np.array(geom.mesh["triangles"], dtype=int)
+        ref[:, [3, 4, 5]] = ref[:, [5, 3, 4]]
+        np.testing.assert_array_equal(nodes, np.asarray(geom.mesh["vertices"], float))
+        np.testing.assert_array_equal(tri, ref)
 
 
 def test_warping_equals_sectionproperties_on_the_same_mesh():

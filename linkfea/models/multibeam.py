@@ -103,10 +103,14 @@ with the default placement the chain has converged to beam theory by N = 4 on
 the bundled links (foot 32, 24, 26 %; Delta arm 9.5, 12.8, 13.0 %, its beam-theory
 residual, ~13 % stiffer than the FEA).
 
-Cost: one section (FE warping solution) per Gauss cut; identical cuts (prismatic
-stretches) are computed once (:func:`linkfea.models.sections.section_properties`
-caches by polygon).  Measured (loaded 2-core machine): the foot at N = 4 in ~6 s (about 60 cuts), the eye
-bars in ~1 s.
+Cost: the solid is built once for its features and all cuts (one OpenCASCADE boolean, a 1-D
+mesh of the cut faces' boundaries, :func:`linkfea.models.surface.link_cut`); one section (FE
+warping solution, :mod:`linkfea.models.warping`, ~15 ms CPU at 300 triangles) per distinct Gauss
+cut; identical cuts (prismatic stretches) are computed once
+(:func:`linkfea.models.sections.section_properties` keys by normalised polygon) and, in the
+pipeline, stored on disk by shape (:mod:`linkfea.models.section_cache`).  Measured
+(benchmarks/bench_beam.py, 2-core machine at load 7-8): the foot at N = 4 (49 distinct cuts) in
+1.1 s CPU cold and 0.4 s CPU with the sections stored; the other parametric links 0.2-0.7 s CPU.
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@ atomic writes, checksums and reading checks of :class:`linkfea.cache.Cache`.  Th
   its bounding box, collinear vertices removed, rounded to 1e-12 of its size, canonical ring
   order), so congruent-by-translation cuts of any link, family or STEP part share one entry;
 * Poisson's ratio and the section mesh setting (``elements``);
-* :data:`SECTION_SCHEMA`, the versions of the libraries that make the numbers (sectionproperties'
-  mesher, triangle, shapely, numpy, scipy) and a digest of the two modules that compute them
+* :data:`SECTION_SCHEMA`, the versions of the libraries that make the numbers (sectionproperties, its mesher
+  cytriangle, shapely, numpy, scipy) and a digest of the two modules that compute them
   (``sections.py``, ``warping.py``) — not of the whole package, so an unrelated edit elsewhere in
   linkfea keeps the entries (the beam-model store above it keys on the whole source).
 
@@ -43,7 +43,7 @@ logger = logging.getLogger(__name__)
 #: Bumped when the meaning or layout of a stored section changes.
 SECTION_SCHEMA = 1
 #: Distributions whose versions key a stored section.
-SECTION_LIBRARIES = ("sectionproperties", "triangle", "shapely", "numpy", "scipy")
+SECTION_LIBRARIES = ("sectionproperties", "cytriangle", "shapely", "numpy", "scipy")
 #: The sub-store's folder under a cache root.
 SECTION_STORE = "sections"
 #: The modules whose source keys a stored section.

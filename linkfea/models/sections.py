@@ -22,7 +22,19 @@ independent; the bending of the parts about the common axis is not torsion
 and is not included), the shear centre is taken as the area-weighted mean of
 the parts' shear centres.
 
-Results are cached by the polygon's WKB, ν and the mesh setting.
+The mesh is sectionproperties' (``Geometry.create_mesh``: Triangle, 6-node elements, largest
+area ``1.5 A / elements``; made by :func:`triangle_mesh` with the same input and switches); the analysis on it is :func:`linkfea.models.warping.warping_analysis`,
+sectionproperties' own formulation evaluated with numpy over all elements (~50× faster than its
+``Section``, which :func:`reference_section_properties` still runs for tests and benchmarks).
+
+Results are kept in memory by the normalised polygon (:func:`shape_key`), ν and the mesh setting,
+and inside :func:`linkfea.models.section_cache.using_store` also on disk, content-addressed.
+
+Section-mesh error of the default 300 triangles, measured on every distinct cut of the bundled
+links' beam models against 1200 triangles (worst case): J 5.6e-3, shear coefficients 2.6e-3,
+shear centre 1.1e-4 of the section size; A, I, Iyz and the centroid are exact integrals over the
+polygon (1e-14).  At 150 triangles the worst J error is 1.1e-2, at 80 2.4e-2: a coarser default
+would not keep this error, so 300 stays (the fast analysis makes it cheap).
 """
 
 from __future__ import annotations
@@ -193,12 +205,54 @@ def _material(nu: float):
 
 def _mesh(poly, nu: float, max_area: float):
     """sectionproperties' ``Geometry`` of ``poly`` with its 6-node triangle mesh (``max_area`` mm²)."""
-    # lazy: heavy (sectionproperties)
+    # lazy: heavy (sectionproperties.pre.geometry imports matplotlib and numba: ~3 s CPU)
     from sectionproperties.pre.geometry import Geometry
 
     geom = Geometry(poly, material=_material(nu))
     geom.create_mesh(mesh_sizes=max_area)
     return geom
+
+
+#: sectionproperties' rounding of vertex coordinates (``Geometry(tol=12)``, decimal places).
+_SP_TOL = 12
+#: sectionproperties' default minimum angle of the quality mesh (``Geometry.create_mesh(min_angle=30)``).
+_SP_MIN_ANGLE = 30.0
+
+
+def triangle_mesh(poly, max_area: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(nodes, tri6)``: the mesh sectionproperties' ``Geometry(poly).create_mesh(max_area)`` makes.
+
+    The same input to the same mesher (CyTriangle, Shewchuk's Triangle; switches ``pq30.0Aao2``):
+    vertices rounded to 12 decimals, one facet loop per ring, a hole point per interior ring, one
+    region at the polygon's representative point with the area bound — without importing
+    ``sectionproperties.pre.geometry`` (matplotlib, numba), which costs ~3 s CPU in a fresh process.
+    tests/test_fast_sections.py checks the arrays equal Geometry's.  ``tri6`` is in the ``Tri6``
+    order (mid-nodes of edges 0-1, 1-2, 2-0).
+    """
+    import cytriangle  # lazy: only for section meshes
+    from shapely.geometry import Polygon  # lazy: only for section analysis
+
+    ext = np.round(np.asarray(poly.exterior.coords), _SP_TOL)
+    ints = [np.round(np.asarray(r.coords), _SP_TOL) for r in poly.interiors]
+    g = Polygon(ext, ints)
+    points: list[tuple[float, float]] = []
+    facets: list[tuple[int, int]] = []
+    holes: list[tuple[float, float]] = []
+    for k, ring in enumerate([g.exterior] + list(g.interiors)):
+        pts = [(round(x, _SP_TOL), round(y, _SP_TOL)) for x, y in list(ring.coords)[:-1]]
+        o = len(points)
+        facets += [(o + i, o + (i + 1) % len(pts)) for i in range(len(pts))]
+        points += pts
+        if k:
+            holes += list(Polygon(ring).representative_point().coords)
+    cp = g.representative_point().coords[0]
+    tri = {"vertices": points, "segments": facets, "regions": [[cp[0], cp[1], 0, max_area]]}
+    if holes:
+        tri["holes"] = holes
+    mesh = cytriangle.triangulate(tri, f"pq{_SP_MIN_ANGLE:.1f}Aao2")
+    t6 = np.array(mesh["triangles"], dtype=int)
+    t6[:, [3, 4, 5]] = t6[:, [5, 3, 4]]     # the mesher's mid-node order -> Tri6's (as sectionproperties' Section)
+    return np.asarray(mesh["vertices"], dtype=float), t6
 
 
 def _failed(poly, exc) -> GeometryError:
@@ -210,10 +264,7 @@ def _failed(poly, exc) -> GeometryError:
 def _single(poly, nu: float, max_area: float) -> SectionProperties:
     """One connected part: sectionproperties' mesh, the vectorised warping analysis (:mod:`.warping`)."""
     try:
-        geom = _mesh(poly, nu, max_area)
-        tri = np.array(geom.mesh["triangles"], dtype=int)
-        tri[:, [3, 4, 5]] = tri[:, [5, 3, 4]]   # sectionproperties' Tri6 node order (its Section does the same)
-        r = warping_analysis(np.asarray(geom.mesh["vertices"], dtype=float), tri, nu)
+        r = warping_analysis(*triangle_mesh(poly, max_area), nu)
     except Exception as exc:  # triangle / sectionproperties raise plain exceptions
         raise _failed(poly, exc) from exc
     out = SectionProperties(

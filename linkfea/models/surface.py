@@ -181,7 +181,7 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
     Straight edges are exact; circular arcs are inscribed polygons (vertices on the arc).  (The
     polygons are those of the earlier route, which meshed each cut face in 2-D after its own
     boolean and took the triangles' boundary edges: gmsh's 2-D mesh keeps the 1-D boundary
-    nodes, tests/test_beam_speed.py compares the two on every bundled link; the one boolean and
+    nodes, tests/test_fast_sections.py compares the two on every bundled link; the one boolean and
     the 1-D mesh cost 2-30x less.)
 
     Parameters
