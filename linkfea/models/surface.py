@@ -138,8 +138,6 @@ def slice_section(surface, x: float):
         If the plane misses the solid.
     """
     import trimesh  # lazy: heavy, only for cutting sections
-    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
-    from shapely.ops import linemerge  # lazy: only for cutting sections
 
     mesh = getattr(surface, "mesh", surface)
     lines = trimesh.intersections.mesh_plane(mesh, plane_normal=[1.0, 0.0, 0.0], plane_origin=[x, 0.0, 0.0])
@@ -151,7 +149,8 @@ def slice_section(surface, x: float):
 
 def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
     """Closed loops of (n, 2, 2) segments in the plane → shapely (Multi)Polygon by the even-odd rule."""
-    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
+    # lazy: only for cutting sections
+    from shapely import MultiPolygon, Polygon, linestrings, multilinestrings
     from shapely.ops import linemerge  # lazy: only for cutting sections
 
     # The same edge cut from its two triangles gives end points equal up to rounding, so snap
@@ -159,7 +158,8 @@ def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
     # two keeps round coordinates such as 10.0 exact).
     q = 2.0 ** np.round(np.log2(1e-12 * max(scale, 1.0)))
     yz = np.round(yz / q) * q
-    merged = linemerge(MultiLineString([seg for seg in yz if np.any(seg[0] != seg[1])]))
+    keep = np.any(yz[:, 0] != yz[:, 1], axis=1)   # drop degenerate segments
+    merged = linemerge(multilinestrings(linestrings(yz[keep])))
     rings = [g for g in getattr(merged, "geoms", [merged]) if g.is_ring]
     if not rings:
         raise GeometryError(f"the section x = {x:g} mm of the link has no closed loop")
