@@ -344,13 +344,17 @@ def test_verify_and_clear_cover_every_kind_of_entry(tmp_path):
     designs = Cache(root / "sweep-designs", bundled=())
     dkm = {"kind": "sweep-design", "n": 1}
     designs.put(key_of(dkm), {"row": {"design": 1}, "key_material": dkm})
+    sections = Cache(root / "sections", bundled=())   # section constants by shape (linkfea.models.section_cache)
+    skm = {"kind": "section", "shape_sha256": "0" * 64}
+    sections.put(key_of(skm), {"section": {"area": 1.0}, "key_material": skm})
     bad = models.put(key_of({"b": 1}), {"compliance": mp["compliance"], "key_material": {"b": 2}})
     (root / key / "surface.npz").write_bytes(b"tampered")
     rep = Cache(root, bundled=()).verify()
-    assert sorted((k[:8], lbl) for k, lbl in rep.ok) == sorted([(mkey[:8], "models"), (key_of(dkm)[:8], "sweep-designs")])
+    assert sorted((k[:8], lbl) for k, lbl in rep.ok) == sorted([(mkey[:8], "models"), (key_of(dkm)[:8], "sweep-designs"),
+                                                                (key_of(skm)[:8], "sections")])
     assert sorted((k, lbl) for k, lbl, _ in rep.corrupt) == sorted([(key, "user"), (bad.name, "models")])
     assert not bad.exists() and not (root / key).exists()
     crep = Cache(root, bundled=()).clear()
-    assert dict(crep.removed) == {"user": 0, "models": 1, "sweep-designs": 1} and crep.not_removed == ()
-    assert sorted(os.listdir(root)) == ["models", "sweep-designs"]
-    assert os.listdir(root / "models") == [] and os.listdir(root / "sweep-designs") == []
+    assert dict(crep.removed) == {"user": 0, "models": 1, "sweep-designs": 1, "sections": 1} and crep.not_removed == ()
+    assert sorted(os.listdir(root)) == ["models", "sections", "sweep-designs"]
+    assert os.listdir(root / "models") == [] and os.listdir(root / "sweep-designs") == [] and os.listdir(root / "sections") == []
