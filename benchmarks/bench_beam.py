@@ -72,7 +72,6 @@ def main() -> None:
     import importlib
 
     import gmsh  # noqa: F401
-    import sectionproperties.pre.geometry  # noqa: F401
 
     from linkfea.materials import beam_moduli
     from linkfea.models import multibeam, single_beam
