@@ -1,6 +1,6 @@
 """Single-beam and multi-beam models of every bundled link: cold and warm seconds per stage.
 
-Run: ``python benchmarks/bench_beam.py [geometry/x.toml ...] [--segments 4]``.
+Run: ``python benchmarks/bench_beam.py [geometry/x.toml ...] [--segments 4] [--mesh-study]``.
 
 For each link (default: every ``geometry/*.toml``) and model (``beam``: the mid cut; ``multibeam``:
 the default four segments of effective sections), with the in-memory section caches cleared:
@@ -14,6 +14,11 @@ Stages (wall and CPU seconds): ``cut`` (build the solid, its features and the pl
 (keys, averaging, break placement, chain).  ``uptime``'s load is printed before and after: the
 machine is shared, read the CPU seconds when the load is high.  The beam-model store of the
 pipeline (whole models, keyed on linkfea's source) is not involved here.
+
+``--mesh-study``: the section-mesh error behind the default mesh instead.  Every distinct section
+the two models cut on the links (parts of disconnected cuts separately) is solved at 40 ... 600
+triangles and at 1200 (the reference); printed: the worst relative error of J, ky, kz, the worst
+shear-centre error (fraction of the section size) and the CPU ms per section at each level.
 """
 
 from __future__ import annotations
@@ -65,6 +70,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("geometry", nargs="*")
     ap.add_argument("--segments", type=int, default=4)
+    ap.add_argument("--mesh-study", action="store_true", help="section-mesh error vs triangles instead")
     args = ap.parse_args()
     print(f"load before: {_load()}")
 
@@ -88,6 +94,10 @@ def main() -> None:
     stored = st.wrap(secs, "_stored", "sections")   # the memoised original (clear it, count its misses)
 
     files = args.geometry or sorted(glob.glob("geometry/*.toml"))
+    if args.mesh_study:
+        _mesh_study(files, args.segments)
+        print(f"load after: {_load()}")
+        return
     print(f"{'link':28s} {'model':9s} {'state':5s} {'total wall':>10s} {'CPU':>6s} | "
           f"{'cut':>11s} {'sections':>11s} {'rest':>11s} (wall/CPU s)  distinct sections")
     for path in files:
@@ -117,6 +127,56 @@ def main() -> None:
                           f"{st.wall['cut']:5.2f}/{st.cpu['cut']:5.2f} {st.wall['sections']:5.2f}/"
                           f"{st.cpu['sections']:5.2f} {rw:5.2f}/{rc:5.2f}  {n}", flush=True)
     print(f"load after: {_load()}")
+
+
+def _mesh_study(files, n, levels=(40, 80, 150, 300, 600), ref=1200):
+    import importlib
+
+    import numpy as np
+
+    from linkfea.materials import beam_moduli
+    from linkfea.models import multibeam, single_beam
+    from linkfea.models.sections import _cached, shape_key
+    from linkfea.shapes import family
+    from linkfea.spec import load_link
+    from shapely import wkb
+
+    mb = importlib.import_module("linkfea.models.multibeam")
+    seen = {}
+    orig = mb.section_properties
+
+    def record(poly, **kw):
+        for part in getattr(poly, "geoms", [poly]):
+            k, _ = shape_key(part)
+            seen.setdefault(k, (path, kw.get("nu", 0.3)))
+        return orig(poly, **kw)
+    mb.section_properties = record
+    for path in files:
+        spec = load_link(path)
+        E, G, nu, _ = beam_moduli(spec.region_laws())
+        fam = family(spec.family)
+        single_beam(fam, dict(spec.params), E, nu, G=G)
+        multibeam(fam, dict(spec.params), E, nu, G=G, n=n)
+    mb.section_properties = orig
+    worst = {e: dict(j=0.0, ky=0.0, kz=0.0, sc=0.0, ms=0.0) for e in levels}
+    for k, (path, nu) in seen.items():
+        r = _cached(k, nu, ref)
+        b = wkb.loads(k).bounds
+        size = float(np.hypot(b[2] - b[0], b[3] - b[1]))
+        for e in levels:
+            c = time.process_time()
+            s = _cached(k, nu, e)
+            w = worst[e]
+            w["ms"] += (time.process_time() - c) * 1e3 / len(seen)
+            w["j"] = max(w["j"], abs(s.j / r.j - 1))
+            w["ky"] = max(w["ky"], abs(s.ky / r.ky - 1))
+            w["kz"] = max(w["kz"], abs(s.kz / r.kz - 1))
+            w["sc"] = max(w["sc"], float(np.hypot(*np.subtract(s.shear_centre, r.shear_centre))) / size)
+    print(f"{len(seen)} distinct section parts of {len(files)} links, reference {ref} triangles")
+    print(f"{'triangles':>9s} {'J':>8s} {'ky':>8s} {'kz':>8s} {'sc/size':>8s} {'CPU ms':>7s}")
+    for e in levels:
+        w = worst[e]
+        print(f"{e:9d} {w['j']:8.1e} {w['ky']:8.1e} {w['kz']:8.1e} {w['sc']:8.1e} {w['ms']:7.1f}")
 
 
 if __name__ == "__main__":

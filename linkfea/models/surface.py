@@ -203,7 +203,7 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
     GeometryError
         If gmsh fails or a plane misses the solid.
     """
-    return link_cut(fam, params, lambda features: xs, segments=segments).polygons
+    return list(link_cut(fam, params, lambda features: xs, segments=segments).polygons)
 
 
 @dataclass(frozen=True, eq=False)
