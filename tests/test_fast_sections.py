@@ -330,3 +330,33 @@ def test_store_off_outside_the_block(tmp_path, monkeypatch):
     clear_cache()
     section_properties(box(0, 0, 20, 10), nu=0.3)
     assert not list(tmp_path.iterdir())
+
+
+def test_pipeline_beam_stage_stores_sections_beside_the_models(tmp_path):
+    """The study's beam stage writes the section constants to <cache>/sections; a second link
+    with the same cut shapes (a longer box: congruent sections) reads them instead of solving."""
+    from pathlib import Path
+
+    from linkfea.cache import Cache
+    from linkfea.pipeline.links import _beam
+    from linkfea.pipeline.studyfile import LinkEntry
+
+    cache = Cache(tmp_path / "c", bundled=())
+    clear_cache()
+    r = _beam(LinkEntry("bar", ("multibeam",), geometry=Path("geometry/box_300x20x10.toml").resolve()),
+              "multibeam", cache)
+    assert not r.provenance["cached"]
+    stored = list((tmp_path / "c" / SECTION_STORE).iterdir())
+    assert len(stored) == 1 and len(list((tmp_path / "c" / "models").iterdir())) == 1
+    clear_cache()
+    before = secs._cached.cache_info().misses
+    from linkfea.spec import spec_from_dict
+    from linkfea.tomlio import read_toml
+
+    doc = read_toml("geometry/box_300x20x10.toml")
+    doc["link"]["length"] = 400.0
+    longer = spec_from_dict(doc, source="geometry/box_300x20x10.toml")
+    _beam(LinkEntry("bar2", ("multibeam",), geometry=Path("geometry/box_300x20x10.toml").resolve(), spec=longer),
+          "multibeam", cache)
+    assert secs._cached.cache_info().misses == before      # its one section shape came from the store
+    assert len(list((tmp_path / "c" / SECTION_STORE).iterdir())) == 1
