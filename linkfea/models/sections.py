@@ -25,7 +25,8 @@ the parts' shear centres.
 The mesh is sectionproperties' (``Geometry.create_mesh``: Triangle, 6-node elements, largest
 area ``1.5 A / elements``; made by :func:`triangle_mesh` with the same input and switches); the
 analysis on it is :func:`linkfea.models.warping.warping_analysis`, sectionproperties' own
-formulation evaluated with numpy over all elements (~50× faster than its ``Section``, which :func:`reference_section_properties` still runs for tests and benchmarks).
+formulation evaluated with numpy over all elements (~50× faster than its ``Section``, which
+:func:`reference_section_properties` still runs for tests and benchmarks).
 
 Results are kept in memory by the normalised polygon (:func:`shape_key`), ν and the mesh setting,
 and inside :func:`linkfea.models.section_cache.using_store` also on disk, content-addressed.
