@@ -103,10 +103,14 @@ with the default placement the chain has converged to beam theory by N = 4 on
 the bundled links (foot 32, 24, 26 %; Delta arm 9.5, 12.8, 13.0 %, its beam-theory
 residual, ~13 % stiffer than the FEA).
 
-Cost: one section (FE warping solution) per Gauss cut; identical cuts (prismatic
-stretches) are computed once (:func:`linkfea.models.sections.section_properties`
-caches by polygon).  Measured (loaded 2-core machine): the foot at N = 4 in ~6 s (about 60 cuts), the eye
-bars in ~1 s.
+Cost: the solid is built once for its features and all cuts (one OpenCASCADE boolean, a 1-D
+mesh of the cut faces' boundaries, :func:`linkfea.models.surface.link_cut`); one section (FE
+warping solution, :mod:`linkfea.models.warping`, ~15 ms CPU at 300 triangles) per distinct Gauss
+cut; identical cuts (prismatic stretches) are computed once
+(:func:`linkfea.models.sections.section_properties` keys by normalised polygon) and, in the
+pipeline, stored on disk by shape (:mod:`linkfea.models.section_cache`).  Measured
+(benchmarks/bench_beam.py, 2-core machine at load 7-8): the foot at N = 4 (49 distinct cuts) in
+1.1 s CPU cold and 0.4 s CPU with the sections stored; the other parametric links 0.2-0.7 s CPU.
 """
 
 from __future__ import annotations
@@ -120,7 +124,7 @@ import numpy as np
 from ..errors import InputError
 from .beam import BeamModel, _check_theory, _length, resolve_family, segment_compliance
 from .sections import SectionProperties, section_properties
-from .surface import link_features, link_sections
+from .surface import link_cut, link_sections
 
 logger = logging.getLogger(__name__)
 
@@ -254,13 +258,18 @@ def _pieces(b: np.ndarray, features) -> tuple[list, list]:
 
 
 def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings, auto=None, G=None) -> BeamModel:
-    feats = link_features(fam, params)
-    inside, outside = _pieces(b, feats)
     g, gw = np.polynomial.legendre.leggauss(cuts)
-    xs = [0.5 * (x0 + x1) + 0.5 * (x1 - x0) * g for x0, x1 in inside]
+    plan = {}
+
+    def cuts_at(features):   # the Gauss cuts of the feature pieces, and the mid cuts outside the span
+        plan["inside"], plan["outside"] = _pieces(b, features)
+        plan["xs"] = [0.5 * (x0 + x1) + 0.5 * (x1 - x0) * g for x0, x1 in plan["inside"]]
+        return np.concatenate(plan["xs"] + [[0.5 * (x0 + x1)] for x0, x1 in plan["outside"]])
+
+    cut = link_cut(fam, params, cuts_at, segments=segments)   # one build of the solid for both
+    feats, polys = cut.features, list(cut.polygons)
+    inside, outside, xs = plan["inside"], plan["outside"], plan["xs"]
     ws = [0.5 * (x1 - x0) * gw for x0, x1 in inside]
-    polys = link_sections(fam, params, np.concatenate(xs + [[0.5 * (x0 + x1)] for x0, x1 in outside]),
-                          segments=segments)
     n_in = len(inside) * cuts
     cut_polys = [polys[k * cuts:(k + 1) * cuts] for k in range(len(inside))]
     mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[n_in:]))

@@ -22,7 +22,20 @@ independent; the bending of the parts about the common axis is not torsion
 and is not included), the shear centre is taken as the area-weighted mean of
 the parts' shear centres.
 
-Results are cached by the polygon's WKB, ν and the mesh setting.
+The mesh is sectionproperties' (``Geometry.create_mesh``: Triangle, 6-node elements, largest
+area ``1.5 A / elements``; made by :func:`triangle_mesh` with the same input and switches); the
+analysis on it is :func:`linkfea.models.warping.warping_analysis`, sectionproperties' own
+formulation evaluated with numpy over all elements (~50× faster than its ``Section``, which
+:func:`reference_section_properties` still runs for tests and benchmarks).
+
+Results are kept in memory by the normalised polygon (:func:`shape_key`), ν and the mesh setting,
+and inside :func:`linkfea.models.section_cache.using_store` also on disk, content-addressed.
+
+Section-mesh error of the default 300 triangles, measured on every distinct cut of the bundled
+links' beam models against 1200 triangles (worst case): J 5.6e-3, shear coefficients 2.6e-3,
+shear centre 1.1e-4 of the section size; A, I, Iyz and the centroid are exact integrals over the
+polygon (1e-14).  At 150 triangles the worst J error is 1.1e-2, at 80 2.4e-2: a coarser default
+would not keep this error, so 300 stays (the fast analysis makes it cheap).
 """
 
 from __future__ import annotations
@@ -36,7 +49,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import GeometryError, InputError
+from ..errors import CacheError, GeometryError, InputError
+from . import section_cache
+from .warping import warping_analysis
 
 logger = logging.getLogger(__name__)
 
@@ -112,7 +127,7 @@ def section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> Sect
     if polygon.is_empty or not polygon.is_valid or polygon.area <= 0:
         raise GeometryError(f"the section polygon is empty or invalid (area {polygon.area:g} mm²)")
     key, (dy, dz) = shape_key(polygon)
-    out = _cached(key, float(nu), int(elements))
+    out = _stored(key, float(nu), int(elements))
     if dy == 0.0 and dz == 0.0:
         return out
     return dataclasses.replace(out, centroid=(out.centroid[0] + dy, out.centroid[1] + dz),
@@ -149,6 +164,28 @@ def shape_key(polygon) -> tuple[bytes, tuple[float, float]]:
     return q.wkb, (float(y0), float(z0))
 
 
+@functools.lru_cache(maxsize=4096)
+def _stored(wkb: bytes, nu: float, elements: int) -> SectionProperties:
+    """Memory first, then the on-disk store of :mod:`.section_cache` (when enabled), then computed."""
+    return section_cache.get_or_compute(wkb, nu, elements, lambda: _cached(wkb, nu, elements), decode_record)
+
+
+def decode_record(d) -> SectionProperties:
+    """A :class:`SectionProperties` from its stored record; :class:`CacheError` unless valid (finite;
+    positive area, second moments, torsion constant and shear coefficients)."""
+    try:
+        s = SectionProperties(**{**d, "centroid": tuple(map(float, d["centroid"])),
+                                 "shear_centre": tuple(map(float, d["shear_centre"]))})
+    except (TypeError, KeyError, ValueError) as exc:
+        raise CacheError(f"not a section record ({exc})") from None
+    nums = [s.area, s.iy, s.iz, s.iyz, s.j, s.ky, s.kz, *s.centroid, *s.shear_centre, s.nu]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in nums):
+        raise CacheError("non-finite section constants")
+    if min(s.area, s.iy, s.iz, s.j, s.ky, s.kz) <= 0 or s.iy * s.iz - s.iyz**2 <= 0:
+        raise CacheError("section constants are not positive")
+    return s
+
+
 @functools.lru_cache(maxsize=512)
 def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
     from shapely import wkb as shapely_wkb  # lazy: only for section analysis
@@ -160,37 +197,120 @@ def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
     return props[0] if len(props) == 1 else _combine(props, nu)
 
 
-def _single(poly, nu: float, max_area: float) -> SectionProperties:
-    from sectionproperties.analysis.section import Section  # lazy: heavy (sectionproperties)
-    from sectionproperties.pre.geometry import Geometry  # lazy: heavy (sectionproperties)
+def _material(nu: float):
     from sectionproperties.pre.pre import Material  # lazy: heavy (sectionproperties)
 
-    mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
-                   density=1.0, color="w")
+    return Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
+                    density=1.0, color="w")
+
+
+def _mesh(poly, nu: float, max_area: float):
+    """sectionproperties' ``Geometry`` of ``poly`` with its 6-node triangle mesh (``max_area`` mm²)."""
+    # lazy: heavy (sectionproperties.pre.geometry imports matplotlib and numba: ~3 s CPU)
+    from sectionproperties.pre.geometry import Geometry
+
+    geom = Geometry(poly, material=_material(nu))
+    geom.create_mesh(mesh_sizes=max_area)
+    return geom
+
+
+#: sectionproperties' rounding of vertex coordinates (``Geometry(tol=12)``, decimal places).
+_SP_TOL = 12
+#: sectionproperties' default minimum angle of the quality mesh (``Geometry.create_mesh(min_angle=30)``).
+_SP_MIN_ANGLE = 30.0
+
+
+def triangle_mesh(poly, max_area: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(nodes, tri6)``: the mesh sectionproperties' ``Geometry(poly).create_mesh(max_area)`` makes.
+
+    The same input to the same mesher (CyTriangle, Shewchuk's Triangle; switches ``pq30.0Aao2``):
+    vertices rounded to 12 decimals, one facet loop per ring, a hole point per interior ring, one
+    region at the polygon's representative point with the area bound — without importing
+    ``sectionproperties.pre.geometry`` (matplotlib, numba), which costs ~3 s CPU in a fresh process.
+    tests/test_fast_sections.py checks the arrays equal Geometry's.  ``tri6`` is in the ``Tri6``
+    order (mid-nodes of edges 0-1, 1-2, 2-0).
+    """
+    import cytriangle  # lazy: only for section meshes
+    from shapely.geometry import Polygon  # lazy: only for section analysis
+
+    ext = np.round(np.asarray(poly.exterior.coords), _SP_TOL)
+    ints = [np.round(np.asarray(r.coords), _SP_TOL) for r in poly.interiors]
+    g = Polygon(ext, ints)
+    points: list[tuple[float, float]] = []
+    facets: list[tuple[int, int]] = []
+    holes: list[tuple[float, float]] = []
+    for k, ring in enumerate([g.exterior] + list(g.interiors)):
+        pts = [(round(x, _SP_TOL), round(y, _SP_TOL)) for x, y in list(ring.coords)[:-1]]
+        o = len(points)
+        facets += [(o + i, o + (i + 1) % len(pts)) for i in range(len(pts))]
+        points += pts
+        if k:
+            holes += list(Polygon(ring).representative_point().coords)
+    cp = g.representative_point().coords[0]
+    tri = {"vertices": points, "segments": facets, "regions": [[cp[0], cp[1], 0, max_area]]}
+    if holes:
+        tri["holes"] = holes
+    mesh = cytriangle.triangulate(tri, f"pq{_SP_MIN_ANGLE:.1f}Aao2")
+    t6 = np.array(mesh["triangles"], dtype=int)
+    t6[:, [3, 4, 5]] = t6[:, [5, 3, 4]]     # the mesher's mid-node order -> Tri6's (as sectionproperties' Section)
+    return np.asarray(mesh["vertices"], dtype=float), t6
+
+
+def _failed(poly, exc) -> GeometryError:
+    b = ", ".join(f"{v:.6g}" for v in poly.bounds)
+    return GeometryError(f"sectionproperties failed on a section part of area {poly.area:.6g} mm² "
+                         f"(bounds y, z: {b} mm): {exc}")
+
+
+def _single(poly, nu: float, max_area: float) -> SectionProperties:
+    """One connected part: sectionproperties' mesh, the vectorised warping analysis (:mod:`.warping`)."""
     try:
-        geom = Geometry(poly, material=mat)
-        geom.create_mesh(mesh_sizes=max_area)
-        sec = Section(geom)
+        r = warping_analysis(*triangle_mesh(poly, max_area), nu)
+    except Exception as exc:  # triangle / sectionproperties raise plain exceptions
+        raise _failed(poly, exc) from exc
+    out = SectionProperties(
+        area=r.area, iy=r.ixx, iz=r.iyy, iyz=r.ixy, j=r.j, ky=r.asx / r.area, kz=r.asy / r.area,
+        centroid=(r.cx, r.cy), shear_centre=(r.scx, r.scy), nu=nu, elements=r.elements,
+    )
+    logger.debug("section A=%.6g Iy=%.6g Iz=%.6g J=%.6g (%d elements)", out.area, out.iy, out.iz, out.j, out.elements)
+    return out
+
+
+def reference_section_properties(polygon, *, nu: float = 0.3, elements: int = 300) -> SectionProperties:
+    """The same constants by sectionproperties' own ``Section`` (the path before :mod:`.warping`).
+
+    About 50× slower (one Python call per element and Gauss point); for tests and benchmarks,
+    which check :func:`section_properties` against it.  No reuse, no cache, no key normalisation:
+    the polygon as given.
+    """
+    parts = list(getattr(polygon, "geoms", [polygon]))
+    max_area = 1.5 * polygon.area / elements
+    props = [_single_sectionproperties(p, nu, max_area) for p in parts]
+    return props[0] if len(props) == 1 else _combine(props, nu)
+
+
+def _single_sectionproperties(poly, nu: float, max_area: float) -> SectionProperties:
+    # lazy: heavy (sectionproperties)
+    from sectionproperties.analysis.section import Section
+
+    try:
+        sec = Section(_mesh(poly, nu, max_area))
         with warnings.catch_warnings(), _superlu():
             warnings.simplefilter("ignore", RuntimeWarning)
             sec.calculate_geometric_properties()
             sec.calculate_warping_properties()
     except Exception as exc:  # triangle / sectionproperties raise plain exceptions
-        b = ", ".join(f"{v:.6g}" for v in poly.bounds)
-        raise GeometryError(f"sectionproperties failed on a section part of area {poly.area:.6g} mm² "
-                            f"(bounds y, z: {b} mm): {exc}") from exc
+        raise _failed(poly, exc) from exc
     area = sec.get_ea()
     ixx, iyy, ixy = sec.get_eic()
     asx, asy = sec.get_eas()
-    out = SectionProperties(
+    return SectionProperties(
         area=float(area), iy=float(ixx), iz=float(iyy), iyz=float(ixy), j=float(sec.get_ej()),
         ky=float(asx / area), kz=float(asy / area),
         centroid=tuple(float(c) for c in sec.get_c()),
         shear_centre=tuple(float(c) for c in sec.get_sc()),
         nu=nu, elements=len(sec.elements),
     )
-    logger.debug("section A=%.6g Iy=%.6g Iz=%.6g J=%.6g (%d elements)", out.area, out.iy, out.iz, out.j, out.elements)
-    return out
 
 
 @contextlib.contextmanager
@@ -201,8 +321,9 @@ def _superlu():
     (a few thousand unknowns) PARDISO's per-call set-up dominates (measured 0.23 s vs 0.09 s
     for a 60-triangle section) and its MKL threads compete with other work.
     """
-    import sectionproperties.analysis.solver as solver  # lazy: heavy (sectionproperties)
-    from scipy.sparse.linalg import spsolve  # lazy: only with the sectionproperties patch
+    # lazy: heavy (sectionproperties); scipy's spsolve only with this patch
+    import sectionproperties.analysis.solver as solver
+    from scipy.sparse.linalg import spsolve
 
     old = solver.sp_solve
     solver.sp_solve = spsolve
@@ -231,5 +352,6 @@ def _combine(props: list[SectionProperties], nu: float) -> SectionProperties:
 
 
 def clear_cache() -> None:
-    """Forget the cached section results (for tests and benchmarks)."""
+    """Forget the in-memory section results (for tests and benchmarks; the disk store stays)."""
+    _stored.cache_clear()
     _cached.cache_clear()
