@@ -34,7 +34,7 @@ from rich.console import Console
 from .cache import cache_key, default_cache
 from .calibrate.run import run as run_calibration
 from .characterise import LinkResult, _atomic_write_text, characterise
-from .convergence import converge, with_estimate
+from .convergence import converge, level_spec, with_estimate
 from .convergence_summary import print_convergence
 from .errors import CacheError, InputError, LinkfeaError, LinkfeaWarning
 from .paths import bundled_compliance_dir
@@ -168,8 +168,9 @@ def link(
     solver: str = typer.Option("auto", "--solver", help=f"Solver: {', '.join(SOLVERS)} "
                                                       "(pmg: multigrid CG, P2 block/distributing)."),
     estimate: bool = typer.Option(False, "--estimate",
-                                  help="Also solve the two coarser ladder levels (size/0.75, size/0.75^2) and "
-                                       "estimate the discretisation error of every term (docs/error-estimates.md)."),
+                                  help="Solve a nested ladder (a base mesh at 4x the size refined once and twice, "
+                                       "the finest at the size) and estimate the discretisation error of every term "
+                                       "(docs/error-estimates.md)."),
     tolerance: Optional[str] = typer.Option(None, "--tolerance",
                                             help="Refine until the estimated relative FEA error of every diagonal "
                                                  "term and of the headline is below it: 0.005 or 0.5%."),
@@ -199,8 +200,8 @@ def link(
                             cache=cache, progress=progress)
             res = with_estimate(conv.result, conv)
             if vtu is not None:
-                res = characterise(spec, size=conv.levels[-1].size, force=force, solver=solver, cache=cache,
-                                   keep_fields=True, progress=progress)
+                res = characterise(level_spec(spec, conv.base_size, conv.levels[-1].refine), force=force,
+                                   solver=solver, cache=cache, keep_fields=True, progress=progress)
         else:
             res = characterise(spec, force=force, solver=solver, cache=cache, keep_fields=vtu is not None,
                                progress=progress)

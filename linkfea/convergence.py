@@ -1,16 +1,20 @@
 """Discretisation-error estimates of an FEA compliance, and meshing to a tolerance.
 
-A link is characterised on a geometric *ladder* of mesh sizes ``h_k = h · r^k`` (``h`` the
-file's ``[mesh] size``, ``r`` = :data:`RATIO`); every level is an ordinary
-:func:`linkfea.characterise` call, hence cached on its own (the size is part of the key).
-From the last three levels, per entry ``c`` of the 6×6 compliance (and per principal
-compliance), :func:`estimate_term` gives the Richardson-extrapolated value, the observed
-order and the estimated relative error of the finest level and of the extrapolated value.
+A link is characterised on a *nested ladder*: one base mesh at ``H = 4 h`` (``h`` the file's
+``[mesh] size``, :func:`base_size`; :data:`BASE_CURVATURE` elements per circle) refined
+uniformly ``k = 0, 1, 2, ...`` times by gmsh (every tetrahedron split into 8, the new boundary
+nodes placed on the CAD surfaces), so level ``k`` has the size ``H / 2^k`` exactly and the third
+level (``k = 2``) the file's size.  Nested levels have no re-meshing scatter, and the ladder costs
+about ``1 + 1/7 + 1/49`` of its finest level.  Every level is an ordinary
+:func:`linkfea.characterise` call (:func:`level_spec`), hence cached on its own.  From the last
+three levels, per entry ``c`` of the 6×6 compliance (and per principal compliance),
+:func:`estimate_term` gives the Richardson-extrapolated value, the observed order and the
+estimated relative error of the finest level and of the extrapolated value.
 
 The rules (justified by the measurements quoted in ``docs/error-estimates.md``):
 
-* effective sizes from the DOF counts, ``h_k ∝ N_k^(-1/3)`` (gmsh's unstructured meshes do
-  not refine by exactly the nominal ratio: measured 0.77–0.82 for a nominal 0.75);
+* sizes: the nested levels' exact ``H / 2^k``; for unrelated meshes (:func:`estimate` without
+  ``sizes``) effective sizes from the DOF counts, ``h_k ∝ N_k^(-1/3)``;
 * differences ``d1 = c1 − c0``, ``d2 = c2 − c1``.  *Monotone* when ``d1 · d2 > 0``: the
   observed order ``p`` solves ``d1/d2 = (h0^p − h1^p)/(h1^p − h2^p)`` (``ln(d1/d2)/ln(1/r)``
   for a constant ratio), the extrapolated value is ``c∞ = c2 + d2 h2^p/(h1^p − h2^p)``;
@@ -25,7 +29,8 @@ The rules (justified by the measurements quoted in ``docs/error-estimates.md``):
   conservative ``FALLBACK_SAFETY · max(|d1|, |d2|) / |c2|`` (:data:`FALLBACK_SAFETY` = 3,
   Roache's factor when the order is not confirmed; it covers an error decaying as slowly as
   ``h^1`` at r = 0.75, for which the error of the finest level is ``3 |d2|``);
-* no estimate below :data:`NOISE_FLOOR` (3e-4): the scatter of non-nested re-meshing;
+* no estimate below :data:`NESTED_NOISE_FLOOR` (1e-4; :data:`NOISE_FLOOR`, 3e-4, for unrelated
+  meshes: the scatter of re-meshing);
 * *structural zero*: ``|c| < ZERO_TOL · sqrt(C_ii C_jj)`` (1e-3) on the finest level (zero by
   symmetry, up to mesh asymmetry; its relative error is meaningless and is not reported).
 
@@ -33,9 +38,10 @@ The *headline* estimate is the figure of :func:`linkfea.compare.compare_link` be
 finest level and the finest level plus the signed estimated error matrix: the largest
 estimated relative error of the compliance over all load directions.
 
-:func:`converge` drives the ladder: the three levels ``k = -2, -1, 0`` (the finest is the
-file's size: the returned compliance is the one a plain ``characterise`` gives), then
-``k = 1, 2, ...`` while a tolerance is asked and not met, within the DOF limit.
+:func:`converge` drives the ladder: the three levels ``k = 0, 1, 2``, then ``k = 3, ...`` while a
+tolerance is asked and not met, within the DOF limit.  The finest level is NOT the plain mesh at
+the file's size (a refined mesh of the same nominal size: more elements where gmsh's sizing of
+small features pinned the base mesh); its compliance is the one returned.
 """
 
 from __future__ import annotations
@@ -54,12 +60,14 @@ from .characterise import _jsonable
 from .characterise import characterise as characterise_link
 from .compare import compare_link
 from .errors import InputError
-from .spec import LinkSpec, check_tolerance, load_link
+from .spec import MAX_REFINE as SPEC_MAX_REFINE
+from .spec import LinkSpec, check_tolerance, load_link, with_overrides
 
 logger = logging.getLogger(__name__)
 
-#: Nominal ratio of successive mesh sizes of the ladder.
-RATIO = 0.75
+#: Ratio of successive mesh sizes of the nested ladder: each level splits every tetrahedron of the
+#: previous one into 8 (edges halved).
+RATIO = 0.5
 #: Roache's safety factor of the grid convergence index for three grids with a confirmed order.
 SAFETY = 1.25
 #: Safety factor on the largest of the last two differences when the order is not confirmed.
@@ -83,12 +91,19 @@ P_ESTIMATE_MAX = 2.0
 #: 2.7e-5 of that bound on the box bar and 1.4e-4 on the L-bracket (levels 1.07–4.5 mm; 6.4e-4 at
 #: 6 mm); the smallest genuine coupling there is 4.7e-3, the bar's bending couplings 0.87.
 ZERO_TOL = 1e-3
-#: Lowest ladder index: the default ladder is ``k = FIRST_LEVEL .. 0``.
+#: Lowest ladder index relative to the file's size: the base mesh is ``size / RATIO^-FIRST_LEVEL``
+#: (4x coarser) and the estimate's levels are its 0, 1 and 2 refinements.
 FIRST_LEVEL = -2
-#: Successive levels must differ by this DOF factor (else the coarser one is dropped); at most
-#: MAX_EXTRA_COARSE levels below FIRST_LEVEL are tried to find three distinct ones.
-MIN_DOF_GROWTH = 1.05
-MAX_EXTRA_COARSE = 3
+#: Elements per full circle on curved edges of the base mesh (gmsh ``MeshSizeFromCurvature``; a plain
+#: mesh has 12): the first refinement has 12, the second 24.  Measured on the Orthoglide foot, whose
+#: Ø6.6 bolt holes pin the size: the base mesh has 26 k DOF at 12 (any size ≥ 16 mm), 11 k at 6, so
+#: that its second refinement (516 k) fits a 600 k DOF limit.
+BASE_CURVATURE = 6
+#: Smallest relative error estimate of a nested ladder: no re-meshing scatter, but the iterative
+#: solvers' residual (1e-6) and the fit; 1e-4 keeps the estimate well above both.
+NESTED_NOISE_FLOOR = 1e-4
+#: Most refinements of the base mesh (linkfea.spec.MAX_REFINE).
+MAX_REFINE = SPEC_MAX_REFINE
 
 #: Flags of a term.
 ASYMPTOTIC = "asymptotic"
@@ -260,8 +275,10 @@ def fit_order(values: Sequence[float], h: Sequence[float], *, p_range: tuple[flo
 
 @dataclass(frozen=True, eq=False)
 class Level:
-    """One rung of the ladder: ladder index ``k``, nominal size (mm), DOFs, seconds, cache hit, key,
-    and the compliance (6×6, mm/N, 1/N, rad/(N·mm))."""
+    """One rung of the ladder: index ``k`` (= refinements of the base mesh), nominal size (mm: the
+    base size halved ``k`` times), DOFs, seconds (wall, this call), cache hit, key, the compliance
+    (6×6, mm/N, 1/N, rad/(N·mm)), refinements, base size (mm), and the CPU seconds of this process
+    for the level (all its threads; the machine may be shared, wall seconds then overstate the cost)."""
 
     k: int
     size: float
@@ -270,10 +287,14 @@ class Level:
     cached: bool
     key: str
     compliance: np.ndarray
+    refine: int = 0
+    base_size: float = math.nan
+    cpu_seconds: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         return {"k": self.k, "size": self.size, "dofs": self.dofs, "seconds": self.seconds,
-                "cached": self.cached, "key": self.key}
+                "cpu_seconds": self.cpu_seconds, "cached": self.cached, "key": self.key,
+                "refine": self.refine, "base_size": self.base_size}
 
 
 @dataclass(frozen=True, eq=False)
@@ -301,6 +322,8 @@ class ErrorEstimate:
     p_theory: float
     safety: float = SAFETY
     fallback_safety: float = FALLBACK_SAFETY
+    floor: float = NOISE_FLOOR
+    sizes: str = "DOFs^(-1/3)"
 
     def _grid(self, attr: str) -> np.ndarray:
         return np.array([[getattr(t, attr) for t in row] for row in self.terms], dtype=float)
@@ -367,9 +390,9 @@ class ErrorEstimate:
             "headline_extrapolated": self.headline_extrapolated,
             "worst_diagonal": self.worst_diagonal,
             "asymptotic": self.asymptotic,
-            "rules": {"noise_floor": NOISE_FLOOR, "p_estimate_max": P_ESTIMATE_MAX, "safety": self.safety, "fallback_safety": self.fallback_safety, "p_min": P_MIN,
+            "rules": {"noise_floor": self.floor, "p_estimate_max": P_ESTIMATE_MAX, "safety": self.safety, "fallback_safety": self.fallback_safety, "p_min": P_MIN,
                       "p_theory": self.p_theory, "p_max": self.p_theory + 1.0, "zero_tol": ZERO_TOL,
-                      "effective_size": "DOFs^(-1/3)"},
+                      "effective_size": self.sizes},
         })
 
 
@@ -388,15 +411,17 @@ def _headline(C: np.ndarray, signed_err: np.ndarray) -> float:
 
 
 def estimate(compliances: Sequence[np.ndarray], dofs: Sequence[int], *, order: int = 2,
-             **rules) -> ErrorEstimate:
+             sizes: Sequence[float] | None = None, **rules) -> ErrorEstimate:
     """:class:`ErrorEstimate` from the last three of ``compliances`` (coarse to fine) with their DOFs.
 
-    ``rules`` are passed to :func:`estimate_term` (``safety``, ``fallback_safety``, ``p_min``, ``zero_tol``).
+    ``sizes``: the levels' mesh sizes (nested levels: exactly halved); ``None``: effective sizes from
+    the DOFs (:func:`effective_sizes`, for unrelated meshes).  ``rules`` are passed to
+    :func:`estimate_term` (``safety``, ``fallback_safety``, ``p_min``, ``zero_tol``, ``floor``).
     """
     if len(compliances) < 3 or len(dofs) != len(compliances):
         raise InputError(f"need three levels or more with their DOFs, got {len(compliances)} and {len(dofs)}")
     Cs = [0.5 * (np.asarray(C, float) + np.asarray(C, float).T) for C in compliances[-3:]]
-    h = effective_sizes(dofs[-3:])
+    h = effective_sizes(dofs[-3:]) if sizes is None else [float(x) for x in sizes[-3:]]
     if not (h[0] > h[1] > h[2]):
         raise InputError(f"levels must have increasing DOFs, got {list(dofs[-3:])}")
     p_theory = theoretical_order(order)
@@ -418,7 +443,9 @@ def estimate(compliances: Sequence[np.ndarray], dofs: Sequence[int], *, order: i
     return ErrorEstimate(terms=terms, principal=principal, headline=_headline(C2, signed),
                          headline_extrapolated=_headline(X, signed_x), p_theory=p_theory,
                          safety=rules.get("safety", SAFETY),
-                         fallback_safety=rules.get("fallback_safety", FALLBACK_SAFETY))
+                         fallback_safety=rules.get("fallback_safety", FALLBACK_SAFETY),
+                         floor=rules.get("floor", NOISE_FLOOR),
+                         sizes="DOFs^(-1/3)" if sizes is None else "nested (halved)")
 
 
 # -- the tolerance driver ----------------------------------------------------------------------
@@ -442,6 +469,8 @@ class Convergence:
         Why the ladder stopped: ``"estimate"`` (no tolerance), ``"tolerance"`` or ``"dof limit"``.
     result
         The finest level's :class:`linkfea.characterise.LinkResult`.
+    base_size : float
+        Size (mm) of the base mesh that every level refines (:func:`base_size`).
     """
 
     levels: tuple
@@ -452,6 +481,7 @@ class Convergence:
     stopped: str
     result: Any
     ratio: float = RATIO
+    base_size: float = math.nan
 
     @property
     def compliance(self) -> np.ndarray:
@@ -467,7 +497,7 @@ class Convergence:
         """:func:`fit_order` of the six diagonal entries over every level (four or more), else ``None``."""
         if len(self.levels) < 4:
             return None
-        h = effective_sizes([lv.dofs for lv in self.levels])
+        h = [lv.size for lv in self.levels]
         return [fit_order([lv.compliance[i, i] for lv in self.levels], h)[0] for i in range(6)]
 
     @property
@@ -478,10 +508,18 @@ class Convergence:
     def cache_hits(self) -> int:
         return sum(lv.cached for lv in self.levels)
 
+    @property
+    def seconds(self) -> float:
+        """Wall seconds of the levels (cache hits count their read time)."""
+        return float(sum(lv.seconds for lv in self.levels))
+
     def to_dict(self) -> dict[str, Any]:
 
         return _jsonable({
             "ratio": self.ratio,
+            "nested": True,
+            "base_size": self.base_size,
+            "curvature": BASE_CURVATURE,
             "levels": [lv.to_dict() for lv in self.levels],
             "returned": "extrapolated" if self.extrapolate else "finest",
             "compliance": self.compliance,
@@ -494,119 +532,127 @@ class Convergence:
         })
 
 
+def base_size(size: float) -> float:
+    """Size (mm) of the base mesh of the nested ladder whose third level (two refinements) has the
+    nominal size ``size``: ``size / RATIO²`` rounded to 6 significant digits (the same level has the
+    same cache key in every call).
+
+    >>> base_size(3.0)
+    12.0
+    """
+    return float(f"{size / RATIO ** (-FIRST_LEVEL):.6g}")
+
+
 def ladder_size(size: float, k: int, ratio: float = RATIO) -> float:
-    """Nominal size of ladder level ``k``: ``size · ratio^k`` rounded to 6 significant digits (so that
-    the same level has the same cache key in every call)."""
+    """Nominal size of ladder level ``k`` (``k = 0``: the file's size): ``size · ratio^k``, 6 significant digits."""
     return float(f"{size * ratio ** k:.6g}")
 
 
-def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False, ratio: float = RATIO,
+def level_spec(spec: LinkSpec, base: float, refine: int) -> LinkSpec:
+    """The spec of one nested level: the base mesh at ``base`` mm (:data:`BASE_CURVATURE` elements per
+    circle) refined ``refine`` times."""
+    return with_overrides(spec, size=base, refine=refine, curvature=BASE_CURVATURE)
+
+
+def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
              max_dofs: int | None = None, characterise: Callable | None = None,
              progress: Callable | None = None, **kwargs) -> Convergence:
-    """Characterise ``spec`` on the ladder and estimate the discretisation error; refine to a tolerance.
+    """Characterise ``spec`` on the nested ladder and estimate the discretisation error; refine to a tolerance.
 
     Parameters
     ----------
     spec
-        A :class:`linkfea.spec.LinkSpec` or a link definition file; its ``[mesh] size`` is level 0,
-        its ``[mesh] tolerance`` (if any) is used when ``tolerance`` is ``None``.
+        A :class:`linkfea.spec.LinkSpec` or a link definition file.  Its ``[mesh] size`` is the
+        nominal size of the third level: the base mesh is made at ``base_size(size)`` (4× coarser)
+        and refined once and twice; its ``[mesh] tolerance`` (if any) is used when ``tolerance``
+        is ``None``.
     tolerance
         Relative tolerance on the estimated error of every diagonal entry and of the headline
-        measure of the returned value; ``None``: the three levels ``k = -2, -1, 0`` only.
+        measure of the returned value; ``None``: the three levels only.  Not met: a further
+        refinement (8× the elements) while it stays within the DOF limit.
     extrapolate
         Return (and check against the tolerance) the extrapolated compliance instead of the finest level's.
-    ratio
-        Ladder ratio (nominal sizes ``size · ratio^k``), in (0.5, 0.95).
     max_dofs
-        DOF limit (default: the spec's); the ladder stops before a level predicted (or meshed)
-        beyond it, with a warning giving the error reached.
+        DOF limit (default: the spec's); the ladder stops before a level predicted (from the last
+        DOF growth) or meshed beyond it, with a warning giving the error reached.
     characterise
         The level function (default :func:`linkfea.characterise`), called as
-        ``characterise(spec, size=..., **kwargs)``.
+        ``characterise(level_spec, max_dofs=..., progress=..., **kwargs)``.
     progress
         ``progress(stage, fraction)``; the stage names the level.
     kwargs
         Passed to ``characterise`` (``cache``, ``solver``, ``force`` ...).
+
+    Raises
+    ------
+    InputError
+        The third level is already beyond the DOF limit (the message gives its DOFs).
     """
     if characterise is None:
         characterise = characterise_link
     if not isinstance(spec, LinkSpec):
         spec = load_link(spec)
-    if not 0.5 < ratio < 0.95:
-        raise InputError(f"{ratio!r}: must be > 0.5 and < 0.95", field="ratio")
     if tolerance is None:
         tolerance = getattr(spec.mesh, "tolerance", None)
     if tolerance is not None:
         tolerance = check_tolerance(tolerance, field="tolerance")
     limit = int(max_dofs if max_dofs is not None else spec.mesh.max_dofs)
     note = progress or (lambda stage, fraction=None: None)
-
+    base = base_size(spec.mesh.size)
     results: dict[int, Any] = {}
 
-    def run(k: int, allow_limit: bool) -> Level | None:
-        size = ladder_size(spec.mesh.size, k, ratio)
-        t = time.perf_counter()
+    def run(j: int, allow_limit: bool) -> Level | None:
+        size = float(f"{base * RATIO ** j:.6g}")
+        t, cpu = time.perf_counter(), time.process_time()
         try:
-            res = characterise(spec, size=size, max_dofs=limit,
-                               progress=lambda s, f=None: note(f"level {k:+d} ({size:g} mm): {s}", f), **kwargs)
+            res = characterise(level_spec(spec, base, j), max_dofs=limit,
+                               progress=lambda s, f=None: note(f"level {j} ({size:g} mm): {s}", f), **kwargs)
         except InputError as exc:
             if allow_limit and getattr(exc, "field", None) == "mesh.size" and "above the limit" in str(exc):
                 return None
             raise
-        results[k] = res
+        results[j] = res
         dofs = int(res.mesh.get("dofs") or 0)
-        logger.info("level %+d: %g mm, %d DOFs, %s", k, size, dofs, "cached" if res.cached else "computed")
-        return Level(k=k, size=size, dofs=dofs, seconds=time.perf_counter() - t, cached=bool(res.cached),
-                     key=res.key, compliance=np.asarray(res.compliance, float))
+        logger.info("level %d: %g mm base refined %d times, %d DOFs, %s", j, base, j, dofs,
+                    "cached" if res.cached else "computed")
+        return Level(k=j, size=size, dofs=dofs, seconds=time.perf_counter() - t, cached=bool(res.cached),
+                     key=res.key, compliance=np.asarray(res.compliance, float), refine=j, base_size=base,
+                     cpu_seconds=time.process_time() - cpu)
 
-    # k = -2, -1, 0; a level whose DOFs do not exceed the next finer one's by MIN_DOF_GROWTH is the
-    # same mesh in effect (gmsh sizes small features on its own): it is dropped and a coarser one added
-    levels = _distinct([run(k, False) for k in range(FIRST_LEVEL, 1)])
-    k = FIRST_LEVEL
-    while len(levels) < 3:
-        k -= 1
-        if k < FIRST_LEVEL - MAX_EXTRA_COARSE:
-            raise InputError(f"{spec.mesh.size!r}: the mesh hardly changes with the size (DOFs "
-                             f"{', '.join(str(lv.dofs) for lv in levels)} down to {ladder_size(spec.mesh.size, k + 1)} mm); "
-                             "no error estimate: use a smaller size", source=spec.source, field="mesh.size")
-        levels = _distinct([run(k, False)] + levels)
+    levels = [run(j, False) for j in range(-FIRST_LEVEL + 1)]
+    if not levels[0].dofs < levels[1].dofs < levels[2].dofs:
+        raise InputError(f"the refined meshes do not grow ({', '.join(str(lv.dofs) for lv in levels)} DOFs)",
+                         source=spec.source, field="mesh.size")
     order = int(spec.mesh.order)
-    est = estimate([lv.compliance for lv in levels], [lv.dofs for lv in levels], order=order)
+
+    def estimate_of(lv):
+        return estimate([x.compliance for x in lv], [x.dofs for x in lv], order=order,
+                        sizes=[x.size for x in lv], floor=NESTED_NOISE_FLOOR)
+
+    est = estimate_of(levels)
     stopped = "estimate" if tolerance is None else "tolerance"
     reached = True
     if tolerance is not None:
         while est.error_of(extrapolate) > tolerance:
             growth = levels[-1].dofs / max(levels[-2].dofs, 1)
             predicted = levels[-1].dofs * max(growth, 1.0)
-            new = None if predicted > limit else run(levels[-1].k + 1, True)
+            j = levels[-1].refine + 1
+            new = None if predicted > limit or j > MAX_REFINE else run(j, True)
             if new is None:
                 reached, stopped = False, "dof limit"
                 break
-            levels = _distinct(levels + [new])
-            est = estimate([lv.compliance for lv in levels], [lv.dofs for lv in levels], order=order)
+            levels.append(new)
+            est = estimate_of(levels)
         if reached and est.error_of(extrapolate) > tolerance:
             reached = False
-    last = results[levels[-1].k]
+    last = results[levels[-1].refine]
     conv = Convergence(levels=tuple(levels), estimate=est, extrapolate=extrapolate, tolerance=tolerance,
-                       reached=reached, stopped=stopped, result=last, ratio=ratio)
+                       reached=reached, stopped=stopped, result=last, base_size=base)
     if tolerance is not None and not reached:
         warnings.warn(f"{spec.name}: tolerance {100 * tolerance:.3g} % not reached within the DOF limit "
                       f"({limit:,}): estimated error {100 * conv.error:.3g} % at {levels[-1].dofs:,} DOFs "
                       f"(size {levels[-1].size:g} mm); result marked not converged", stacklevel=2)
     return conv
-
-
-def _distinct(levels: list[Level]) -> list[Level]:
-    """``levels`` (coarse to fine) without those whose DOFs do not stay below the next finer kept
-    level's by the factor :data:`MIN_DOF_GROWTH` (the finer one is kept)."""
-    kept: list[Level] = []
-    for lv in reversed(levels):
-        if not kept or lv.dofs * MIN_DOF_GROWTH <= kept[-1].dofs:
-            kept.append(lv)
-        else:
-            logger.info("level %+d (%g mm, %d DOFs) dropped: not coarser than level %+d (%d DOFs)",
-                        lv.k, lv.size, lv.dofs, kept[-1].k, kept[-1].dofs)
-    return kept[::-1]
 
 
 def fea_error_record(conv: Convergence) -> dict[str, Any]:

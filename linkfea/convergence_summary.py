@@ -28,14 +28,17 @@ def print_convergence(console, conv) -> None:
     """Print ``conv`` on a rich ``console``."""
 
     est = conv.estimate
-    lv = Table(title="mesh ladder (size ratio %.2f)" % conv.ratio, box=box.SIMPLE_HEAD, show_edge=False,
-               pad_edge=False, padding=(0, 1))
-    for col in ("level", "size, mm", "DOFs", "seconds", ""):
+    lv = Table(title=f"nested mesh ladder (base mesh {conv.base_size:g} mm refined k times, size ratio "
+                     f"{conv.ratio:g})", box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, padding=(0, 1))
+    for col in ("k", "size, mm", "DOFs", "seconds", "CPU s", ""):
         lv.add_column(col, justify="right")
     for level in conv.levels:
-        lv.add_row(f"{level.k:+d}", f"{level.size:g}", f"{level.dofs:,}", f"{level.seconds:.2f}",
-                   "cached" if level.cached else "computed")
+        lv.add_row(f"{level.k:d}", f"{level.size:g}", f"{level.dofs:,}", f"{level.seconds:.2f}",
+                   f"{level.cpu_seconds:.2f}", "cached" if level.cached else "computed")
     console.print(lv)
+    finest = conv.levels[-1].seconds
+    if finest > 0 and not any(level.cached for level in conv.levels):
+        console.print(f"ladder {conv.seconds:.1f} s = {conv.seconds / finest:.2f} x the finest level")
 
     which = "extrapolated" if conv.extrapolate else "finest level"
     err = est.error_extrapolated if conv.extrapolate else est.error

@@ -169,7 +169,7 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         vol_all = volume + sum(occ.getMass(3, t) for t in block_vols)
         skin = gmsh.model.getBoundary([(3, t) for t in link_vols + block_vols], combined=False)
         area = sum(occ.getMass(2, abs(t)) for _, t in skin)
-        est = estimate_dofs(vol_all, area, float(options.size), options.order)
+        est = estimate_dofs(vol_all, area, float(options.size), options.order) * 8 ** int(options.refine)
         _check_limit(est, options, source, "estimated")
         if check_estimate is not None:
             check_estimate(est)
@@ -190,6 +190,8 @@ def generate(family_module, params: Mapping[str, Any], options: MeshOptions, *, 
         "estimated_dofs": int(est),
         "seconds": time.perf_counter() - t0,
         "size": float(options.size),
+        "refine": int(options.refine),
+        "curvature": int(options.curvature),
         "order": int(options.order),
         "volume": mesh_volume,
         "geometry_volume": float(volume),
@@ -279,12 +281,14 @@ def _mesh(gmsh, options: MeshOptions, source) -> None:
     opt = gmsh.option
     opt.setNumber("Mesh.MeshSizeMax", float(options.size))
     opt.setNumber("Mesh.MeshSizeMin", 0.0)
-    opt.setNumber("Mesh.MeshSizeFromCurvature", 12)  # at least 12 elements around a full circle
+    opt.setNumber("Mesh.MeshSizeFromCurvature", int(options.curvature))  # elements around a full circle (12)
     opt.setNumber("Mesh.Algorithm3D", ALGORITHMS[options.algorithm])
     opt.setNumber("Mesh.ElementOrder", 1)  # mid-edge nodes are added by _second_order (faster)
     opt.setNumber("General.NumThreads", 1)  # HXT with more threads is not deterministic
     try:
         gmsh.model.mesh.generate(3)
+        for _ in range(int(options.refine)):  # 1 tet -> 8, new boundary nodes placed on the CAD surfaces
+            gmsh.model.mesh.refine()
     except Exception as exc:
         raise GeometryError(f"gmsh could not mesh {source or 'the link'} at size {options.size!r} mm: "
                             f"{_one_line(exc)}") from None

@@ -64,6 +64,10 @@ DEFAULT_ORDER = 2
 #: gmsh 3-D mesh algorithms by name (value: gmsh's ``Mesh.Algorithm3D`` number); HXT is the default.
 ALGORITHMS = {"hxt": 10, "delaunay": 1, "frontal": 4, "mmg3d": 7}
 DEFAULT_ALGORITHM = "hxt"
+#: Most uniform refinements of a mesh (each multiplies the elements by 8).
+MAX_REFINE = 4
+#: Elements per full circle on curved edges of a plain mesh (fewest 3).
+DEFAULT_CURVATURE = 12
 #: Direct sparse backends of the solve stage, fastest first: (name, the module it imports, the
 #: distribution whose version enters the cache key).  Defined here, with the other choices, so that
 #: the cache can check and key a solver without importing the solve stage.
@@ -103,6 +107,14 @@ class MeshOptions:
     tolerance
         Relative tolerance on the estimated discretisation error (:func:`check_tolerance`), or
         ``None``: mesh at ``size`` only (see :mod:`linkfea.convergence`); not part of the cache key.
+    refine
+        Uniform refinements of the mesh made at ``size`` (each splits every tetrahedron into 8,
+        new boundary nodes on the CAD surfaces): the nested levels of :mod:`linkfea.convergence`;
+        0 to :data:`MAX_REFINE`.  Part of the cache key when > 0.
+    curvature
+        Elements per full circle on curved edges (gmsh ``Mesh.MeshSizeFromCurvature``), 3 to
+        :data:`DEFAULT_CURVATURE`; a nested ladder's coarse base mesh uses fewer (its refinements
+        restore them).  Part of the cache key when not the default.
     """
 
     size: float
@@ -111,6 +123,8 @@ class MeshOptions:
     force: bool = False
     algorithm: str = DEFAULT_ALGORITHM
     tolerance: float | None = None
+    refine: int = 0
+    curvature: int = 12
 
 
 @dataclass(frozen=True)
@@ -183,7 +197,10 @@ class LinkSpec:
             "material": ({"E": float(self.material.E), "nu": float(self.material.nu)} if not self.regions
                          else {"regions": {k: v.canonical() for k, v in sorted(self.regions.items())}}),
             "mesh": {"size": float(self.mesh.size), "order": int(self.mesh.order),
-                     "algorithm": self.mesh.algorithm},
+                     "algorithm": self.mesh.algorithm,
+                     **({"refine": int(self.mesh.refine)} if self.mesh.refine else {}),
+                     **({"curvature": int(self.mesh.curvature)}
+                        if self.mesh.curvature != DEFAULT_CURVATURE else {})},
             "reference": ref,
         }
 
@@ -295,6 +312,7 @@ def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | No
                    reference: str | None = None, stiffness_ratio: float | None = None,
                    block_thickness: float | None = None, max_dofs: int | None = None,
                    algorithm: str | None = None, tolerance: float | str | None = None,
+                   refine: int | None = None, curvature: int | None = None,
                    source: str = "command line") -> LinkSpec:
     """A copy of ``spec`` with the given settings replaced (``None`` keeps the file's value).
 
@@ -302,9 +320,10 @@ def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | No
     ``command line: mesh.size: -1.0: must be a number > 0 (mm)``.
     """
     mesh = {"size": spec.mesh.size, "order": spec.mesh.order, "max_dofs": spec.mesh.max_dofs,
-            "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance}
+            "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance, "refine": spec.mesh.refine,
+            "curvature": spec.mesh.curvature}
     for k, v in (("size", size), ("order", order), ("max_dofs", max_dofs), ("algorithm", algorithm),
-                 ("tolerance", tolerance)):
+                 ("tolerance", tolerance), ("refine", refine), ("curvature", curvature)):
         if v is not None:
             mesh[k] = v
     ref = dataclasses.asdict(spec.reference)
@@ -313,10 +332,13 @@ def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | No
         if v is not None:
             ref[k] = v
     if mesh == {"size": spec.mesh.size, "order": spec.mesh.order, "max_dofs": spec.mesh.max_dofs,
-                "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance} and ref == dataclasses.asdict(spec.reference):
+                "algorithm": spec.mesh.algorithm, "tolerance": spec.mesh.tolerance,
+                "refine": spec.mesh.refine, "curvature": spec.mesh.curvature} and ref == dataclasses.asdict(spec.reference):
         return spec
     fam = get_family(spec.family)
-    return dataclasses.replace(spec, mesh=_mesh(mesh, source), reference=_reference(ref, fam, spec.params, source))
+    nested = {"refine": mesh.pop("refine"), "curvature": mesh.pop("curvature")}  # not file keys: the ladder's
+    return dataclasses.replace(spec, mesh=dataclasses.replace(_mesh(mesh, source), **nested),
+                               reference=_reference(ref, fam, spec.params, source))
 
 
 # -- sections -------------------------------------------------------------------------------------
@@ -455,7 +477,17 @@ def check_mesh_options(options: MeshOptions, *, source: str | None = None) -> Me
                                order=check_order(options.order, source=source),
                                max_dofs=check_max_dofs(options.max_dofs, source=source),
                                algorithm=check_algorithm(options.algorithm, source=source),
-                               tolerance=None if tol is None else check_tolerance(tol, source=source))
+                               tolerance=None if tol is None else check_tolerance(tol, source=source),
+                               refine=check_refine(options.refine, source=source),
+                               curvature=check_number(options.curvature, source=source, field="mesh.curvature",
+                                                      integer=True, minimum=3, exclusive=False,
+                                                      maximum=DEFAULT_CURVATURE))
+
+
+def check_refine(v, *, source: str | None = None, field: str = "mesh.refine") -> int:
+    """The number of uniform refinements, an integer 0 to :data:`MAX_REFINE`, else :class:`InputError`."""
+    return check_number(v, source=source, field=field, integer=True, minimum=0, exclusive=False,
+                        maximum=MAX_REFINE)
 
 
 def _reference(sec: Mapping, fam, params: Mapping, source) -> ReferenceSpec:

@@ -25,6 +25,7 @@ References and tolerances
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import warnings
@@ -37,8 +38,8 @@ from typer.testing import CliRunner
 from linkfea.characterise import characterise
 from linkfea.cli import app
 from linkfea.convergence import (ASYMPTOTIC, FALLBACK_SAFETY, NOISE_FLOOR, ORDER_HIGH, ORDER_LOW, OSCILLATING,
-                                 SAFETY, STRUCTURAL_ZERO, converge, effective_sizes, estimate,
-                                 estimate_term, fit_order, ladder_size)
+                                 SAFETY, STRUCTURAL_ZERO, base_size, converge, effective_sizes, estimate,
+                                 estimate_term, fit_order, ladder_size, level_spec)
 from linkfea.spec import check_tolerance
 from linkfea.errors import InputError
 from linkfea.spec import load_link, with_overrides
@@ -54,6 +55,10 @@ BRACKET = (1 / 8, 2.0)
 #: measured up to 12x (ry/My at 21 k DOF, observed order 0.8, whose Richardson factor is ~4 and whose
 #: measured error understates the true one, the reference converging slowly itself).
 LB_PESSIMISM = 15.0
+#: The L-bracket ladder's finest nominal size (base mesh 8 mm: 2.4 k, 15 k, 95 k DOF; reference k = 3).
+LB_FINEST = 2.0
+#: Tolerances of the short box's counted reuse test: met by three levels, then by four.
+SHORT_LOOSE, SHORT_TIGHT = 0.05, 0.01
 #: The bar's terms: axial, bending (two planes), torsion, bending rotations and the couplings.
 BAR_TERMS = [(0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5), (1, 5), (2, 4)]
 
@@ -118,7 +123,7 @@ def test_noise_floor_and_structural_zeros():
 
 def test_effective_sizes_and_ladder():
     assert effective_sizes([1000, 8000]) == pytest.approx([0.1, 0.05])
-    assert ladder_size(4.5, -2) == 8.0 and ladder_size(4.5, 1) == 3.375
+    assert ladder_size(4.5, -2) == 18.0 and ladder_size(4.5, 1) == 2.25 and base_size(4.5) == 18.0
     p, c = fit_order([3.0 + 0.2 * h ** 2.5 for h in H + [0.5]], H + [0.5])
     assert p == pytest.approx(2.5, abs=0.011) and c == pytest.approx(3.0, rel=1e-3)
 
@@ -172,26 +177,25 @@ def box_reference(cache):
     return characterise(BOX, size=1.9, cache=cache).compliance
 
 
-@pytest.fixture(scope="module")
-def lb_reference(cache):
-    return characterise(LB, size=1.07, cache=cache).compliance
-
-
 def _true(C, ref):
     return np.abs(C - ref) / np.abs(ref)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("finest", [4.5, 3.375], ids=["25k", "46k"])
+@pytest.mark.parametrize("finest", [8.0, 6.0], ids=["43k", "77k"])
 def test_box_estimate_brackets_the_true_error(cache, box_reference, finest):
     conv = converge(with_overrides(load_link(BOX), size=finest), cache=cache)
-    assert [lv.size for lv in conv.levels] == [ladder_size(finest, k) for k in (-2, -1, 0)]
-    assert conv.levels[-1].dofs <= 60_000
+    base = 4 * finest
+    assert [lv.size for lv in conv.levels] == [base, base / 2, base / 4]
+    assert [lv.refine for lv in conv.levels] == [0, 1, 2]
+    assert conv.levels[-1].dofs <= 100_000
     est = conv.estimate
     true = _true(conv.levels[-1].compliance, box_reference)
     for i, j in BAR_TERMS:
         ratio = true[i, j] / est.error[i, j]
         assert BRACKET[0] <= ratio <= BRACKET[1], (i, j, true[i, j], est.error[i, j], est.flags[i][j])
+    # nested levels: every diagonal term in the asymptotic range, orders near the edge-singular 2
+    assert est.asymptotic and all(1.2 <= est.order[i, i] <= 2.6 for i in range(6)), np.diag(est.order)
     # torsion is the slowest term: it sets the headline
     assert est.headline == pytest.approx(est.error[3, 3], rel=0.05)
     # the bar's symmetric couplings (e.g. axial-bending) are recognised as zeros
@@ -199,67 +203,64 @@ def test_box_estimate_brackets_the_true_error(cache, box_reference, finest):
         assert est.flags[i][j] == STRUCTURAL_ZERO
 
 
+@pytest.fixture(scope="module")
+def lb_ladder(cache):
+    """The L-bracket's nested ladder to k = 3 (2.4 k, 15 k, 95 k, 600 k DOF): the estimate of the
+    first three, the fourth as the reference."""
+    spec = with_overrides(load_link(LB), size=LB_FINEST)
+    first = converge(spec, cache=cache)
+    ref = characterise(level_spec(spec, first.base_size, 3), cache=cache)
+    return first, ref
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("finest", [ladder_size(4.5, 2), ladder_size(4.5, 3)], ids=["21k", "41k"])
-def test_l_bracket_estimate_bounds_the_error(cache, lb_reference, finest):
-    conv = converge(with_overrides(load_link(LB), size=finest), cache=cache)
-    assert conv.levels[-1].dofs <= 60_000
+def test_l_bracket_estimate_bounds_the_error(lb_ladder):
+    conv, ref = lb_ladder
     est = conv.estimate
-    measured = _true(conv.levels[-1].compliance, lb_reference)
+    R = ref.compliance
+    measured = _true(conv.levels[-1].compliance, R)
     for i in range(6):
         assert measured[i, i] <= est.error[i, i] <= LB_PESSIMISM * measured[i, i], (i, measured[i, i], est.error[i, i])
     from linkfea.compare import compare_link
 
-    assert compare_link(conv.levels[-1].compliance, lb_reference).headline <= est.headline
+    assert compare_link(conv.levels[-1].compliance, R).headline <= est.headline
 
 
 @pytest.mark.slow
-def test_l_bracket_converges_more_slowly_than_the_bar(cache):
-    """Ladder-fitted orders (five/four levels, 3–46 k DOF): the bracket's in-plane terms (dx/Fx,
-    rz/Mz: loaded across the re-entrant edge) below the bar's axial and bending terms."""
-    def orders(path, size, levels):
-        spec = with_overrides(load_link(path), size=size)
-        conv = converge(spec, cache=cache)
-        for k in range(1, levels - 2):
-            conv = converge(with_overrides(spec, size=ladder_size(size, k)), cache=cache)
-        ks = range(-2, levels - 2)
-        Cs = [characterise(spec, size=ladder_size(size, k), cache=cache) for k in ks]
-        h = effective_sizes([r.mesh["dofs"] for r in Cs])
-        return [fit_order([r.compliance[i, i] for r in Cs], h)[0] for i in range(6)]
-
-    bar = orders(BOX, 4.5, 4)              # 8, 6, 4.5, 3.375 mm
-    bracket = orders(LB, 3.375, 5)         # 6, 4.5, 3.375, 2.53, 1.90 mm
-    bar_smooth = min(bar[i] for i in (0, 1, 2, 4, 5))
-    assert max(bracket[0], bracket[5]) < bar_smooth, (bracket, bar)
-    assert max(bracket[0], bracket[5]) < 3.0 < 4.0  # below the P2 smooth-solution rate
+def test_l_bracket_converges_more_slowly_than_the_bar(cache, lb_ladder):
+    """Observed orders of the nested three-level ladders (no re-meshing noise): the bracket's
+    in-plane terms (dx/Fx, rz/Mz: loaded across the re-entrant edge) below the bar's smooth terms
+    (axial, both bendings, bending rotations), and below the P2 smooth-solution rate."""
+    bar = converge(with_overrides(load_link(BOX), size=8.0), cache=cache).estimate.order
+    bracket = lb_ladder[0].estimate.order
+    bar_smooth = min(bar[i, i] for i in (0, 1, 2, 4, 5))
+    assert max(bracket[0, 0], bracket[5, 5]) < bar_smooth, (np.diag(bracket), np.diag(bar))
+    assert max(bracket[0, 0], bracket[5, 5]) < 3.0 < 4.0
 
 
 # -- meshing to a tolerance ---------------------------------------------------------------------
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path, size, loose, tight", [(BOX, 6.0, 0.04, 0.015), (LB, 3.0, 0.04, 0.012)],
-                         ids=["box", "l_bracket"])
-def test_tolerance_reached_and_levels_reused(tmp_path, box_reference, path, size, loose, tight):
-    spec = with_overrides(load_link(path), size=size)
+def test_tolerance_reached_and_levels_reused(tmp_path):
+    """A short box (the bundled bar's section, 120 mm): a loose tolerance met by the three levels, a
+    tighter one by a fourth (one more refinement); the second call reuses the first three (counted)."""
+    spec = with_overrides(load_link(BOX), size=10.0)
+    spec = dataclasses.replace(spec, params=dict(spec.params, length=120.0))
     store = tmp_path / "cache"
-    first = converge(spec, tolerance=loose, cache=store, max_dofs=60_000)
-    assert first.reached and first.error <= loose
-    assert first.computed == len(first.levels) and first.cache_hits == 0
-    second = converge(spec, tolerance=tight, cache=store, max_dofs=60_000)
-    assert second.reached and second.error <= tight
-    assert len(second.levels) > len(first.levels)
-    assert second.cache_hits == len(first.levels)
-    assert second.computed == len(second.levels) - len(first.levels)
-    assert [lv.key for lv in second.levels[:len(first.levels)]] == [lv.key for lv in first.levels]
-    if path == BOX:   # the error measured against the 203 k DOF mesh is below the tolerance too
-        true = _true(second.levels[-1].compliance, box_reference)
-        assert np.max(np.diag(true)) <= tight
+    first = converge(spec, tolerance=SHORT_LOOSE, cache=store, max_dofs=200_000)
+    assert first.reached and first.error <= SHORT_LOOSE and len(first.levels) == 3
+    assert first.computed == 3 and first.cache_hits == 0
+    second = converge(spec, tolerance=SHORT_TIGHT, cache=store, max_dofs=200_000)
+    assert second.reached and second.error <= SHORT_TIGHT
+    assert len(second.levels) == 4 and second.levels[-1].refine == 3
+    assert second.cache_hits == 3 and second.computed == 1
+    assert [lv.key for lv in second.levels[:3]] == [lv.key for lv in first.levels]
 
 
 @pytest.mark.slow
 def test_unreachable_tolerance_warns_with_the_figure_and_marks_the_result(tmp_path):
     out = tmp_path / "lb.json"
-    r = runner.invoke(app, ["link", str(LB), "--tolerance", "0.1%", "--max-dofs", "30000",
+    r = runner.invoke(app, ["link", str(LB), "--tolerance", "0.1%", "--max-dofs", "120000",
                             "--cache", str(tmp_path / "c"), "--json", str(out), "-q"])
     assert r.exit_code == 0, r.output
     warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning: ")]
@@ -269,7 +270,7 @@ def test_unreachable_tolerance_warns_with_the_figure_and_marks_the_result(tmp_pa
     assert conv["reached"] is False and conv["stopped"] == "dof limit"
     assert f"estimated error {100 * conv['error']:.3g} %" in warn[0]
     assert conv["error"] > 0.001
-    assert all(lv["dofs"] <= 30_000 for lv in conv["levels"])
+    assert all(lv["dofs"] <= 120_000 for lv in conv["levels"]) and len(conv["levels"]) == 3
     assert conv["returned"] == "finest"
     assert doc["compliance"] == conv["compliance"]
 
@@ -283,13 +284,14 @@ def test_cli_estimate_json_and_extrapolate(tmp_path):
     assert "estimated relative FEA error of C" in r.stdout and "mesh ladder" in r.stdout
     doc = json.loads(out.read_text())
     conv = doc["convergence"]
-    assert [lv["size"] for lv in conv["levels"]] == [10.6667, 8.0, 6.0]
-    level_keys = {"size", "dofs", "seconds", "cached"}  # the record's fields (no timing is asserted)
+    assert [lv["size"] for lv in conv["levels"]] == [24.0, 12.0, 6.0] and conv["nested"] is True
+    assert [lv["refine"] for lv in conv["levels"]] == [0, 1, 2] and conv["base_size"] == 24.0
+    level_keys = {"size", "dofs", "seconds", "cpu_seconds", "cached"}  # the record's fields (no timing is asserted)
     assert all(set(lv) >= level_keys for lv in conv["levels"])
     est = conv["estimate"]
     assert len(est["error"]) == 6 and len(est["flags"][0]) == 6 and est["rules"]["safety"] == SAFETY
-    plain = characterise(BOX, size=6.0, cache=store)
-    assert plain.cached and np.allclose(doc["compliance"], plain.compliance, rtol=0, atol=0)
+    finest = characterise(level_spec(load_link(BOX), 24.0, 2), cache=store)   # the finest level, by its key
+    assert finest.cached and np.allclose(doc["compliance"], finest.compliance, rtol=0, atol=0)
     r2 = runner.invoke(app, ["link", str(BOX), "--size", "6", "--extrapolate", "--cache", str(store),
                              "--json", str(out), "-q"])
     assert r2.exit_code == 0, r2.output
@@ -393,7 +395,7 @@ def test_study_with_fea_estimate_reports_the_uncertainty(tmp_path):
     doc = json.loads((run.out_dir / "results.json").read_text())
     assert doc["schema_version"] == 2
     rec = doc["links"]["box"]["fea"]["provenance"]["fea_error"]
-    assert [lv["size"] for lv in rec["levels"]] == [ladder_size(8.0, k) for k in (-2, -1, 0)]
+    assert [lv["size"] for lv in rec["levels"]] == [32.0, 16.0, 8.0]
     comp = doc["link_comparisons"]["box"]["beam"]
     assert comp["fea_uncertainty"] == pytest.approx(rec["headline"])
     assert comp["fea_uncertainty_not_small"] == (rec["headline"] > 0.2 * comp["headline_accuracy"])
@@ -405,22 +407,24 @@ def test_study_with_fea_estimate_reports_the_uncertainty(tmp_path):
 # -- the ladder driver with a stand-in for characterise (closed-form levels) ---------------------------
 
 def _fake(dofs_of, calls):
-    """A characterise stand-in: DOFs from ``dofs_of(size)``, C = C∞ (1 + 0.001 h²) with h = 100 DOFs^(-1/3),
-    the DOF limit enforced like linkfea.mesh; ``calls`` counts the sizes computed (a dict as cache)."""
+    """A characterise stand-in: a level's size h = base / 2^refine, DOFs from ``dofs_of(h)``,
+    C = C∞ (1 + 0.001 h²), the DOF limit enforced like linkfea.mesh; ``calls`` counts the levels
+    computed (a dict as cache)."""
     from types import SimpleNamespace
 
     C_inf = np.diag([1e-5, 6e-3, 2.5e-2, 8e-7, 8.5e-7, 2e-7])
 
-    def characterise(spec, *, size, max_dofs, progress=None, **kw):
-        n = dofs_of(size)
+    def characterise(spec, *, max_dofs, progress=None, **kw):
+        h = spec.mesh.size / 2 ** spec.mesh.refine
+        n = dofs_of(h)
         if n > max_dofs:
-            raise InputError(f"{size!r} mm gives {n:,} estimated DOFs, above the limit of {max_dofs:,}",
+            raise InputError(f"{spec.mesh.size!r} mm gives {n:,} estimated DOFs, above the limit of {max_dofs:,}",
                              field="mesh.size")
-        cached = size in calls
-        calls[size] = calls.get(size, 0) + (0 if cached else 1)
-        h = 100.0 * n ** (-1 / 3)
+        name = (spec.mesh.size, spec.mesh.refine, spec.mesh.curvature)
+        cached = name in calls
+        calls[name] = calls.get(name, 0) + (0 if cached else 1)
         return SimpleNamespace(mesh={"dofs": n}, compliance=C_inf * (1 + 0.001 * h ** 2), cached=cached,
-                               key=f"k{size}")
+                               key=f"k{name}")
 
     return characterise
 
@@ -428,28 +432,30 @@ def _fake(dofs_of, calls):
 def test_driver_refines_to_the_tolerance_then_stops_at_the_limit():
     spec = with_overrides(load_link(BOX), size=4.0)
     calls: dict = {}
-    fake = _fake(lambda s: int(1e6 / s ** 3), calls)
-    conv = converge(spec, tolerance=0.01, characterise=fake)
-    true = 0.001 * (100 * conv.levels[-1].dofs ** (-1 / 3)) ** 2
-    assert conv.reached and conv.error <= 0.01 and conv.stopped == "tolerance"
-    assert conv.estimate.worst_diagonal == pytest.approx(SAFETY * true, rel=0.02)  # exact h² law: Fs × true
+    fake = _fake(lambda h: int(1e6 / h ** 3), calls)
+    conv = converge(spec, tolerance=0.006, characterise=fake)
+    h = conv.levels[-1].size
+    true = 0.001 * h ** 2 / (1 + 0.001 * h ** 2)
+    assert conv.reached and conv.error <= 0.006 and conv.stopped == "tolerance"
+    assert [lv.size for lv in conv.levels] == [16.0, 8.0, 4.0, 2.0]
+    # exact h² law on exactly halved sizes: the estimate is Fs × the error relative to C∞ (to the
+    # finest level's own error, ~h², of the error's denominator)
+    assert conv.estimate.worst_diagonal == pytest.approx(SAFETY * 0.001 * h ** 2, rel=1e-9)
+    assert conv.estimate.worst_diagonal == pytest.approx(SAFETY * true, rel=0.01)
     n1 = len(conv.levels)
-    assert conv.computed == n1 and n1 > 3
+    assert conv.computed == n1 == 4
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        tight = converge(spec, tolerance=1e-3, characterise=fake, max_dofs=200_000)
+        tight = converge(spec, tolerance=1e-4, characterise=fake, max_dofs=2_000_000)
     assert not tight.reached and tight.stopped == "dof limit"
-    assert tight.cache_hits == n1 and all(lv.dofs <= 200_000 for lv in tight.levels)
+    assert tight.cache_hits == n1 and all(lv.dofs <= 2_000_000 for lv in tight.levels)
     assert len(w) == 1 and f"estimated error {100 * tight.error:.3g} %" in str(w[0].message)
     assert max(calls.values()) == 1   # no level computed twice
 
 
-def test_driver_drops_levels_that_are_the_same_mesh():
-    """gmsh sizing small features itself: sizes 5.33 and 7.1 mm give the 4 mm mesh's DOFs; the ladder
-    reaches further down (9.5, 12.6 mm) for three distinct levels and keeps the file's size finest."""
+def test_driver_refuses_a_ladder_that_does_not_grow_or_exceeds_the_limit():
     spec = with_overrides(load_link(BOX), size=4.0)
-    conv = converge(spec, characterise=_fake(lambda s: 15625 if s < 9 else int(1e6 / s ** 3), {}))
-    assert conv.levels[-1].size == 4.0
-    assert [lv.k for lv in conv.levels] == [-4, -3, 0]
-    with pytest.raises(InputError, match="hardly changes"):
-        converge(spec, characterise=_fake(lambda s: 1000, {}))
+    with pytest.raises(InputError, match="do not grow"):
+        converge(spec, characterise=_fake(lambda h: 1000, {}))
+    with pytest.raises(InputError, match="above the limit"):   # the third level itself beyond the limit
+        converge(spec, characterise=_fake(lambda h: int(1e6 / h ** 3), {}), max_dofs=10_000)
