@@ -4,13 +4,12 @@ whether the tolerance was reached."""
 
 from __future__ import annotations
 
-from rich import box
-from rich.table import Table
-from rich.text import Text
-
 import math
 
 import numpy as np
+from rich import box
+from rich.table import Table
+from rich.text import Text
 
 from .conventions import TWIST, WRENCH
 

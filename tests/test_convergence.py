@@ -5,27 +5,26 @@ References and tolerances
 * Synthetic sequences ``c(h) = c∞ + a h^p`` (closed form): the observed order and ``c∞`` are
   recovered to 1e-9 (a root find on smooth functions); the estimate is exactly ``Fs = 1.25`` times
   the true error for ``p ≤ 2`` and larger (the order is capped at 2 for the estimate) above.
-* Box cantilever 300×20×10 mm (steel, pseudo-rigid block): the "true" error of a ladder's finest
-  level (25 k and 46 k DOF) is measured against a mesh four to eight times larger (size 1.9 mm,
-  203 k DOF).  That reference itself is ~8e-4 (torsion) and ~1e-4 (other terms) from converged
-  (extrapolated from 1.9/1.42/1.07 mm, docs/error-estimates.md), small beside the errors measured
-  (0.3–0.8 % torsion, 2–6e-4 elsewhere).  Measured true/estimate over the axial, bending,
-  coupling and torsion terms: 0.22–1.33.  Asserted: within [1/8, 2] — the estimate is at most 2× optimistic
-  (where the levels' differences are at the re-meshing noise, the noise floor of 3e-4 carries the
-  estimate) and at most 8× pessimistic (the conservative fallback on pre-asymptotic levels).
-* L-bracket (re-entrant edge): the reference is a 181 k DOF mesh (size 1.07 mm).  Its own error
-  is not small (slow convergence), so the measured error is a LOWER bound of the true one:
-  asserted estimate ≥ measured error (measured ratio 0.08–0.68) and estimate ≤ 15× measured.
-  The order fitted over five levels of the in-plane terms (loaded across the corner) is below
-  the bar's axial and bending orders over a ladder of similar DOFs (measured 2.2 vs ≥ 3.3).
-* Tolerance runs: the estimated error of the returned value is below the tolerance and, on the
-  box, so is the error measured against the 445 k DOF reference; the second, tighter call reuses
-  every level of the first (counted through the cache-hit flags of the levels).
+* Box cantilever 300×20×10 mm (steel, pseudo-rigid block), nested ladders (base mesh 32 mm and
+  24 mm refined 0, 1, 2 times: finest 43 k and 77 k DOF): the "true" error of the finest level is
+  measured against a plain mesh of 203 k DOF (size 1.9 mm), itself ~1e-4 (axial, bending) to ~8e-4
+  (torsion) from converged (docs/error-estimates.md).  Measured true/estimate at 77 k DOF over the
+  axial, bending, coupling and torsion terms: 0.25–0.57 (0.36–0.87 against the extrapolation of the
+  next nested window, k = 1, 2, 3).  Asserted: within [1/8, 2] — at most 2× optimistic (the
+  reference's own error is up to half the smallest measured errors) and at most 8× pessimistic.
+* L-bracket (re-entrant edge), nested ladder of base 8 mm (2.4 k, 15 k, 104 k DOF); the reference is
+  the next refinement of the same base (777 k DOF).  It is not converged itself (slow convergence),
+  and nested errors decrease monotonically here, so the error measured against it is a LOWER bound
+  of the true one: asserted estimate ≥ measured (measured estimate/measured 1.77–2.17) and
+  estimate ≤ 15× measured.  The observed orders of the nested ladders: the bracket's in-plane
+  terms (1.35, 1.40) below the bar's bending terms (1.69–1.76) by more than 0.15.
+* Tolerance runs (a 120 mm box, so that a fourth level stays small): the estimated error of the
+  returned value is below the tolerance; the second, tighter call reuses the first call's three
+  levels (counted through the cache-hit flags) and computes one.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import warnings
@@ -37,12 +36,26 @@ from typer.testing import CliRunner
 
 from linkfea.characterise import characterise
 from linkfea.cli import app
-from linkfea.convergence import (ASYMPTOTIC, FALLBACK_SAFETY, NOISE_FLOOR, ORDER_HIGH, ORDER_LOW, OSCILLATING,
-                                 SAFETY, STRUCTURAL_ZERO, base_size, converge, effective_sizes, estimate,
-                                 estimate_term, fit_order, ladder_size, level_spec)
-from linkfea.spec import check_tolerance
+from linkfea.convergence import (
+    ASYMPTOTIC,
+    FALLBACK_SAFETY,
+    NOISE_FLOOR,
+    ORDER_HIGH,
+    ORDER_LOW,
+    OSCILLATING,
+    SAFETY,
+    STRUCTURAL_ZERO,
+    base_size,
+    converge,
+    effective_sizes,
+    estimate,
+    estimate_term,
+    fit_order,
+    ladder_size,
+    level_spec,
+)
 from linkfea.errors import InputError
-from linkfea.spec import load_link, with_overrides
+from linkfea.spec import check_tolerance, load_link, with_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 BOX = ROOT / "geometry" / "box_300x20x10.toml"
@@ -57,8 +70,8 @@ BRACKET = (1 / 8, 2.0)
 LB_PESSIMISM = 15.0
 #: The L-bracket ladder's finest nominal size (base mesh 8 mm: 2.4 k, 15 k, 95 k DOF; reference k = 3).
 LB_FINEST = 2.0
-#: Tolerances of the short box's counted reuse test: met by three levels, then by four.
-SHORT_LOOSE, SHORT_TIGHT = 0.05, 0.01
+#: Tolerances of the bar's counted reuse test (from 8 mm): met by three levels, then by four.
+BOX_LOOSE, BOX_TIGHT = 0.03, 0.005
 #: The bar's terms: axial, bending (two planes), torsion, bending rotations and the couplings.
 BAR_TERMS = [(0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5), (1, 5), (2, 4)]
 
@@ -229,32 +242,50 @@ def test_l_bracket_estimate_bounds_the_error(lb_ladder):
 @pytest.mark.slow
 def test_l_bracket_converges_more_slowly_than_the_bar(cache, lb_ladder):
     """Observed orders of the nested three-level ladders (no re-meshing noise): the bracket's
-    in-plane terms (dx/Fx, rz/Mz: loaded across the re-entrant edge) below the bar's smooth terms
-    (axial, both bendings, bending rotations), and below the P2 smooth-solution rate."""
-    bar = converge(with_overrides(load_link(BOX), size=8.0), cache=cache).estimate.order
+    in-plane terms (dx/Fx, rz/Mz: loaded across the re-entrant edge; measured 1.35, 1.40) below the
+    bar's bending terms (both planes, displacement and rotation; measured 1.69-1.76 on the same
+    ladder) by a margin of 0.15, and below the P2 smooth-solution rate.  (The bar's axial term,
+    1.47, is slowed by the clamped edge too: it is not a smooth reference.)"""
+    bar = converge(with_overrides(load_link(BOX), size=6.0), cache=cache).estimate.order
     bracket = lb_ladder[0].estimate.order
-    bar_smooth = min(bar[i, i] for i in (0, 1, 2, 4, 5))
-    assert max(bracket[0, 0], bracket[5, 5]) < bar_smooth, (np.diag(bracket), np.diag(bar))
+    bar_bending = min(bar[i, i] for i in (1, 2, 4, 5))
+    assert max(bracket[0, 0], bracket[5, 5]) < bar_bending - 0.15, (np.diag(bracket), np.diag(bar))
     assert max(bracket[0, 0], bracket[5, 5]) < 3.0 < 4.0
 
 
 # -- meshing to a tolerance ---------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_tolerance_reached_and_levels_reused(tmp_path):
-    """A short box (the bundled bar's section, 120 mm): a loose tolerance met by the three levels, a
-    tighter one by a fourth (one more refinement); the second call reuses the first three (counted)."""
-    spec = with_overrides(load_link(BOX), size=10.0)
-    spec = dataclasses.replace(spec, params=dict(spec.params, length=120.0))
+def test_tolerance_reached_and_levels_reused(tmp_path, box_reference):
+    """The bundled bar from 8 mm (base 32 mm: 1 k, 6 k, 43 k DOF): a loose tolerance met by the three
+    levels; a tighter one by a fourth (one more refinement, ~290 k DOF), reusing the first three
+    (counted); the error measured against the 203 k DOF mesh is below the tolerance too."""
+    spec = with_overrides(load_link(BOX), size=8.0)
     store = tmp_path / "cache"
-    first = converge(spec, tolerance=SHORT_LOOSE, cache=store, max_dofs=200_000)
-    assert first.reached and first.error <= SHORT_LOOSE and len(first.levels) == 3
+    first = converge(spec, tolerance=BOX_LOOSE, cache=store)
+    assert first.reached and first.error <= BOX_LOOSE and len(first.levels) == 3
     assert first.computed == 3 and first.cache_hits == 0
-    second = converge(spec, tolerance=SHORT_TIGHT, cache=store, max_dofs=200_000)
-    assert second.reached and second.error <= SHORT_TIGHT
+    second = converge(spec, tolerance=BOX_TIGHT, cache=store)
+    assert second.reached and second.error <= BOX_TIGHT
     assert len(second.levels) == 4 and second.levels[-1].refine == 3
     assert second.cache_hits == 3 and second.computed == 1
     assert [lv.key for lv in second.levels[:3]] == [lv.key for lv in first.levels]
+    true = _true(second.levels[-1].compliance, box_reference)
+    assert np.max(np.diag(true)) <= BOX_TIGHT
+
+
+@pytest.mark.slow
+def test_l_bracket_tolerance_reached_then_limit_with_reuse(cache):
+    """The bundled L-bracket (levels shared with the tests above when run with them): 1.2 % met by the three levels; 0.5 % is not
+    within a 200 k DOF limit (the fourth level, 777 k, is not tried): warned with the figure, marked,
+    and the three levels come from the cache (none computed)."""
+    spec = with_overrides(load_link(LB), size=LB_FINEST)
+    met = converge(spec, tolerance=0.012, cache=cache)
+    assert met.reached and met.error <= 0.012 and len(met.levels) == 3
+    with pytest.warns(UserWarning, match="not reached within the DOF limit") as w:
+        tight = converge(spec, tolerance=0.005, cache=cache, max_dofs=200_000)
+    assert not tight.reached and tight.stopped == "dof limit" and tight.computed == 0 and tight.cache_hits == 3
+    assert f"estimated error {100 * tight.error:.3g} %" in str(w[0].message)
 
 
 @pytest.mark.slow
@@ -321,9 +352,10 @@ def test_table1_uncertainty_by_reassembly(tmp_path):
     import dataclasses
     from types import MappingProxyType
 
+    from test_pipeline import explicit_study
+
     from linkfea.pipeline import LinkModelResult, assemble_study, load_study
     from linkfea.pipeline.uncertainty import table1_uncertainty
-    from test_pipeline import explicit_study
 
     study = load_study(explicit_study(tmp_path))
     study = dataclasses.replace(study, manipulators={n: dataclasses.replace(e, link_models=("fea",))
@@ -386,8 +418,9 @@ def test_l_bracket_volume_frame_and_bad_parameters():
 def test_study_with_fea_estimate_reports_the_uncertainty(tmp_path):
     """A study with `[fea] estimate = true`: results.json (schema 2) carries the link's fea_error and
     each comparison's FEA uncertainty and flag; the report's link table shows the column."""
-    from linkfea import pipeline
     from test_pipeline import explicit_study
+
+    from linkfea import pipeline
 
     extra = (f'\n[fea]\nsize = 8.0\nestimate = true\n[links.box]\ngeometry = "{BOX.as_posix()}"\n'
              'models = ["fea", "beam"]\n')
