@@ -28,7 +28,7 @@ The rules (justified by the measurements quoted in ``docs/error-estimates.md``):
   the asymptotic range, the extrapolation is not used (``c∞ := c2``) and the estimate is the
   conservative ``FALLBACK_SAFETY · max(|d1|, |d2|) / |c2|`` (:data:`FALLBACK_SAFETY` = 3,
   Roache's factor when the order is not confirmed; it covers an error decaying as slowly as
-  ``h^1`` at r = 0.75, for which the error of the finest level is ``3 |d2|``);
+  ``h^0.42`` at the ratio 1/2 (``h^1`` at 0.75), for which the error of the finest level is ``3 |d2|``);
 * no estimate below :data:`NESTED_NOISE_FLOOR` (1e-4; :data:`NOISE_FLOOR`, 3e-4, for unrelated
   meshes: the scatter of re-meshing);
 * *structural zero*: ``|c| < ZERO_TOL · sqrt(C_ii C_jj)`` (1e-3) on the finest level (zero by

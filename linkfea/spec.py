@@ -337,7 +337,8 @@ def with_overrides(spec: LinkSpec, *, size: float | None = None, order: int | No
         return spec
     fam = get_family(spec.family)
     nested = {"refine": mesh.pop("refine"), "curvature": mesh.pop("curvature")}  # not file keys: the ladder's
-    return dataclasses.replace(spec, mesh=dataclasses.replace(_mesh(mesh, source), **nested),
+    return dataclasses.replace(spec, mesh=check_mesh_options(dataclasses.replace(_mesh(mesh, source), **nested),
+                                                             source=source),
                                reference=_reference(ref, fam, spec.params, source))
 
 

@@ -492,3 +492,35 @@ def test_driver_refuses_a_ladder_that_does_not_grow_or_exceeds_the_limit():
         converge(spec, characterise=_fake(lambda h: 1000, {}))
     with pytest.raises(InputError, match="above the limit"):   # the third level itself beyond the limit
         converge(spec, characterise=_fake(lambda h: int(1e6 / h ** 3), {}), max_dofs=10_000)
+
+
+# -- the nested levels: refinement on the CAD, keys ------------------------------------------------
+
+@pytest.mark.slow
+def test_refinement_puts_new_boundary_nodes_on_the_cad_and_keys_the_level():
+    """The Orthoglide foot's base mesh (20 mm, 6 per circle) refined once: every node of the Ø14
+    reference bore at radius 7 mm (1e-9 mm: gmsh places the new nodes on the OCC cylinder, the P2
+    mid-edge nodes are projected on it), the mesh volume closer to the CAD volume than the base's
+    (curved boundary recovered), ~6-8x the DOFs; refinements and curvature count enter the key."""
+    from linkfea.cache import cache_key
+    from linkfea.mesh import generate
+    from linkfea.reference import block_options
+    from linkfea.shapes import family
+
+    spec = load_link(ROOT / "geometry" / "orthoglide_foot.toml")
+    fam = family(spec.family)
+    blk = block_options(fam, spec.params, spec.reference.model, spec.reference.block_thickness)
+    meshes = [generate(fam, dict(spec.params), level_spec(spec, 20.0, j).mesh, block=blk) for j in (0, 1)]
+    for m in meshes:
+        X = m.nodes[m.reference_nodes]
+        np.testing.assert_allclose(np.hypot(X[:, 0], X[:, 2]), 7.0, atol=1e-9)
+    cad = meshes[0].stats["geometry_volume"]
+    assert abs(meshes[1].stats["volume"] - cad) < abs(meshes[0].stats["volume"] - cad)
+    assert 6.0 < meshes[1].dofs / meshes[0].dofs < 8.0
+    assert meshes[1].stats["refine"] == 1 and meshes[1].stats["curvature"] == 6
+    keys = {cache_key(level_spec(spec, 20.0, j)) for j in (0, 1, 2)} | {cache_key(with_overrides(spec, size=20.0))}
+    assert len(keys) == 4
+    assert "refine" not in load_link(BOX).canonical()["mesh"]          # a plain mesh's key material is unchanged
+    for bad in ({"refine": 5}, {"refine": -1}, {"refine": 1.5}, {"curvature": 2}, {"curvature": 13}):
+        with pytest.raises(InputError):
+            with_overrides(spec, **bad)
