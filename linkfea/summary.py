@@ -32,7 +32,11 @@ def print_summary(console, res) -> None:
     if ref == "block":
         ref += f" (stiffness ratio {spec.reference.stiffness_ratio:g}, thickness {spec.reference.block_thickness:g} mm)"
     console.print(Text.assemble((spec.name, "bold"), f": {spec.family} ({params}, mm)"))
-    console.print(f"material {mat_s}; mesh P{spec.mesh.order}, size {spec.mesh.size:g} mm; reference {ref}")
+    size = f"size {spec.mesh.size:g} mm"
+    if spec.mesh.refine:   # a nested ladder's level (linkfea.convergence)
+        size = (f"size {spec.mesh.size / 2 ** spec.mesh.refine:g} mm (base mesh {spec.mesh.size:g} mm, "
+                f"{spec.mesh.curvature} per circle, refined {spec.mesh.refine}x)")
+    console.print(f"material {mat_s}; mesh P{spec.mesh.order}, {size}; reference {ref}")
     state = "served from the cache" if res.cached else "computed"
     console.print(f"cache key {res.key[:12]} ({state})")
 

@@ -66,6 +66,8 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
     }
     if fea_error is not None:
         prov["fea_error"] = fea_error
+        finest = conv.levels[-1]   # the nested level's nominal size (its spec carries the base mesh's)
+        prov["settings"].update(size=finest.size, base_size=finest.base_size, refine=finest.refine)
     return LinkModelResult(entry.name, "fea", np.asarray(res.compliance, float), MappingProxyType(prov),
                            surface=res.surface)
 
