@@ -4,7 +4,9 @@ For each link (the 300×20×10 mm box bar, the Orthoglide foot, the STEP foot) o
 run from an empty cache with the tightest tolerance (0.2 %) by :func:`linkfea.convergence.converge`;
 the estimate after ``n`` levels is the one ``converge`` computes there, so the time at which each
 tolerance (1 %, 0.5 %, 0.2 %) is first met is the time ``converge(spec, tolerance=tol)`` takes from
-scratch.  Printed per tolerance: the levels used, the ladder's wall and CPU seconds, the finest
+scratch.  When the next refinement does not fit the DOF limit, ``converge`` may start a second
+(refill) ladder whose third level fills the limit; its base-size probes count in the ladder's cost.
+Printed per tolerance: the levels used, the ladder's wall and CPU seconds, the finest
 level's own (one direct solve at the size that happens to give that error, had it been known) and
 their ratio (the ladder's overhead; target < 2×), and the estimated error reached.  The machine's
 load (``uptime``) is printed before and after: the machine is shared, CPU seconds (all threads of
@@ -61,11 +63,19 @@ def bench(name: str, path: Path, max_dofs: int) -> dict:
     levels = conv.levels
     errs = {}
     for n in range(3, len(levels) + 1):
-        est = estimate([lv.compliance for lv in levels[:n]], [lv.dofs for lv in levels[:n]],
-                       sizes=[lv.size for lv in levels[:n]], floor=NESTED_NOISE_FLOOR, order=spec.mesh.order)
+        win = levels[n - 3:n]
+        if len({lv.base_size for lv in win}) != 1:
+            continue   # a refill ladder's first levels: no estimate of their own
+        est = estimate([lv.compliance for lv in win], [lv.dofs for lv in win],
+                       sizes=[lv.size for lv in win], floor=NESTED_NOISE_FLOOR, order=spec.mesh.order)
         errs[n] = (est.error_of(False), est.headline, est.asymptotic)
+    for lv in conv.probes:
+        print(f"  {name}: refill probe, base {lv.base_size:g} mm: {lv.dofs:,} DOFs, {lv.seconds:.2f} s wall, "
+              f"{lv.cpu_seconds:.2f} s CPU (not used)", flush=True)
+    probe_s = sum(lv.seconds for lv in conv.probes)
+    probe_cpu = sum(lv.cpu_seconds for lv in conv.probes)
     for n, lv in enumerate(levels, 1):
-        line = (f"  {name}: level {lv.k} (base {lv.base_size:g} mm refined {lv.refine}x, {lv.size:g} mm), "
+        line = (f"  {name}: level {lv.refine} (base {lv.base_size:g} mm refined {lv.refine}x, {lv.size:g} mm), "
                 f"{lv.dofs:,} DOFs, {lv.seconds:.2f} s wall, {lv.cpu_seconds:.2f} s CPU")
         if n in errs:
             e, head, asym = errs[n]
@@ -77,12 +87,14 @@ def bench(name: str, path: Path, max_dofs: int) -> dict:
         n = next((n for n in sorted(errs) if errs[n][0] <= tol), None)
         if n is None:
             rows.append({"tolerance": tol, "reached": False, "levels": len(levels), "dofs": levels[-1].dofs,
-                         "ladder_s": sum(lv.seconds for lv in levels),
-                         "ladder_cpu": sum(lv.cpu_seconds for lv in levels), "error": errs[len(levels)][0]})
+                         "ladder_s": sum(lv.seconds for lv in levels) + probe_s,
+                         "ladder_cpu": sum(lv.cpu_seconds for lv in levels) + probe_cpu,
+                         "error": errs[max(errs)][0]})
             continue
         used = levels[:n]
-        ladder = sum(lv.seconds for lv in used)
-        cpu = sum(lv.cpu_seconds for lv in used)
+        refilled = used[-1].base_size != levels[0].base_size
+        ladder = sum(lv.seconds for lv in used) + (probe_s if refilled else 0.0)
+        cpu = sum(lv.cpu_seconds for lv in used) + (probe_cpu if refilled else 0.0)
         rows.append({"tolerance": tol, "reached": True, "levels": n, "dofs": used[-1].dofs, "size": used[-1].size,
                      "ladder_s": ladder, "finest_s": used[-1].seconds, "ratio": ladder / used[-1].seconds,
                      "ladder_cpu": cpu, "finest_cpu": used[-1].cpu_seconds, "ratio_cpu": cpu / used[-1].cpu_seconds,

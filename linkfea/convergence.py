@@ -482,6 +482,7 @@ class Convergence:
     result: Any
     ratio: float = RATIO
     base_size: float = math.nan
+    probes: tuple = ()
 
     @property
     def compliance(self) -> np.ndarray:
@@ -495,23 +496,29 @@ class Convergence:
     @property
     def ladder_order(self) -> list[float] | None:
         """:func:`fit_order` of the six diagonal entries over every level (four or more), else ``None``."""
-        if len(self.levels) < 4:
+        same = [lv for lv in self.levels if lv.base_size == self.levels[-1].base_size]
+        if len(same) < 4:
             return None
-        h = [lv.size for lv in self.levels]
-        return [fit_order([lv.compliance[i, i] for lv in self.levels], h)[0] for i in range(6)]
+        h = [lv.size for lv in same]
+        return [fit_order([lv.compliance[i, i] for lv in same], h)[0] for i in range(6)]
 
     @property
     def computed(self) -> int:
-        return sum(not lv.cached for lv in self.levels)
+        """Levels (and refill probes) computed in this call."""
+        return sum(not lv.cached for lv in self.levels + self.probes)
 
     @property
     def cache_hits(self) -> int:
-        return sum(lv.cached for lv in self.levels)
+        return sum(lv.cached for lv in self.levels + self.probes)
 
     @property
     def seconds(self) -> float:
-        """Wall seconds of the levels (cache hits count their read time)."""
-        return float(sum(lv.seconds for lv in self.levels))
+        """Wall seconds of the levels and probes (cache hits count their read time)."""
+        return float(sum(lv.seconds for lv in self.levels + self.probes))
+
+    @property
+    def cpu_seconds(self) -> float:
+        return float(sum(lv.cpu_seconds for lv in self.levels + self.probes))
 
     def to_dict(self) -> dict[str, Any]:
 
@@ -521,6 +528,7 @@ class Convergence:
             "base_size": self.base_size,
             "curvature": BASE_CURVATURE,
             "levels": [lv.to_dict() for lv in self.levels],
+            "probes": [lv.to_dict() for lv in self.probes],
             "returned": "extrapolated" if self.extrapolate else "finest",
             "compliance": self.compliance,
             "tolerance": self.tolerance,
@@ -599,9 +607,9 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
     limit = int(max_dofs if max_dofs is not None else spec.mesh.max_dofs)
     note = progress or (lambda stage, fraction=None: None)
     base = base_size(spec.mesh.size)
-    results: dict[int, Any] = {}
+    results: dict[tuple, Any] = {}
 
-    def run(j: int, allow_limit: bool) -> Level | None:
+    def run(j: int, allow_limit: bool, base: float = base) -> Level | None:
         size = float(f"{base * RATIO ** j:.6g}")
         t, cpu = time.perf_counter(), time.process_time()
         try:
@@ -611,7 +619,7 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
             if allow_limit and getattr(exc, "field", None) == "mesh.size" and "above the limit" in str(exc):
                 return None
             raise
-        results[j] = res
+        results[base, j] = res
         dofs = int(res.mesh.get("dofs") or 0)
         logger.info("level %d: %g mm base refined %d times, %d DOFs, %s", j, base, j, dofs,
                     "cached" if res.cached else "computed")
@@ -632,6 +640,7 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
     est = estimate_of(levels)
     stopped = "estimate" if tolerance is None else "tolerance"
     reached = True
+    tried: list[Level] = []   # base levels meshed while looking for a refill ladder (not in the estimate)
     if tolerance is not None:
         while est.error_of(extrapolate) > tolerance:
             growth = levels[-1].dofs / max(levels[-2].dofs, 1)
@@ -639,20 +648,84 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
             j = levels[-1].refine + 1
             new = None if predicted > limit or j > MAX_REFINE else run(j, True)
             if new is None:
-                reached, stopped = False, "dof limit"
-                break
-            levels.append(new)
-            est = estimate_of(levels)
+                refill = _refill(levels, est, tolerance, extrapolate, limit, run, tried)
+                if refill is None:
+                    reached, stopped = False, "dof limit"
+                    break
+                levels = levels + refill
+            else:
+                levels.append(new)
+            est = estimate_of(levels[-3:])
         if reached and est.error_of(extrapolate) > tolerance:
             reached = False
-    last = results[levels[-1].refine]
+    last = results[levels[-1].base_size, levels[-1].refine]
     conv = Convergence(levels=tuple(levels), estimate=est, extrapolate=extrapolate, tolerance=tolerance,
-                       reached=reached, stopped=stopped, result=last, base_size=base)
+                       reached=reached, stopped=stopped, result=last, base_size=levels[-1].base_size,
+                       probes=tuple(tried))
     if tolerance is not None and not reached:
         warnings.warn(f"{spec.name}: tolerance {100 * tolerance:.3g} % not reached within the DOF limit "
                       f"({limit:,}): estimated error {100 * conv.error:.3g} % at {levels[-1].dofs:,} DOFs "
                       f"(size {levels[-1].size:g} mm); result marked not converged", stacklevel=2)
     return conv
+
+
+#: A refill ladder's third level aims at this fraction of the DOF limit.
+REFILL_FILL = 0.93
+#: Base meshes tried (mesh + solve of the coarse level) to find a refill ladder's base size.
+REFILL_TRIES = 4
+
+
+def _refill(levels: list[Level], est: ErrorEstimate, tolerance: float, extrapolate: bool, limit: int,
+            run: Callable, tried: list) -> list[Level] | None:
+    """A second nested ladder that fills the DOF limit, when the next refinement does not fit and
+    the observed convergence predicts that a finest level of ``REFILL_FILL · limit`` DOFs meets the
+    tolerance; ``None`` otherwise.
+
+    The prediction is the estimated error scaled by ``(N / N_last)^(-q/3)`` with ``q`` the smallest
+    capped order of the diagonal terms (every diagonal term must be asymptotic).  The base size is
+    found from the measured DOF(size) relation of base meshes (``N0 ∝ H^-a``, ``a`` fitted from the
+    last two bases meshed, 3 to start; flat where small features pin the mesh): at most
+    :data:`REFILL_TRIES` base meshes, each solved and cached like any level (the ones not used are
+    reported as ``probes``); a base is used when its predicted third level (its DOFs × the first
+    ladder's growth) fits the limit and is predicted to meet the tolerance.  The refill ladder's own three levels give
+    the estimate; it costs about 1.2× its finest level, on top of the first ladder.
+    """
+    if not est.asymptotic:
+        return None
+    last = levels[-1]
+    first = next(lv for lv in levels if lv.base_size == last.base_size and lv.refine == 0)
+    q = min(min(est.terms[i][i].order, P_ESTIMATE_MAX) for i in range(6))
+    target = REFILL_FILL * limit
+    if not q > 0 or target < 1.1 * last.dofs:
+        return None
+    if est.error_of(extrapolate) * (target / last.dofs) ** (-q / 3.0) > tolerance:
+        return None
+    growth = last.dofs / first.dofs   # the DOF growth of `last.refine` refinements
+    want = target / growth            # DOFs of the new base mesh
+    pts = [(first.base_size, first.dofs)]
+    for _ in range(REFILL_TRIES):
+        if len(pts) >= 2 and pts[-1][1] != pts[-2][1]:
+            (h1, n1), (h2, n2) = pts[-2:]
+            a = max(0.5, min(6.0, math.log(n2 / n1) / math.log(h1 / h2)))
+        else:
+            a = 3.0
+        h_ref, n_ref = min(pts, key=lambda x: abs(math.log(x[1] / want)))
+        size = float(f"{h_ref * (n_ref / want) ** (1.0 / a):.4g}")
+        if any(size == h for h, _ in pts):
+            return None
+        base_level = run(0, True, size)
+        if base_level is None:
+            return None
+        tried.append(base_level)
+        pts.append((size, base_level.dofs))
+        finest = base_level.dofs * growth   # predicted DOFs of its third level
+        if finest <= limit and est.error_of(extrapolate) * (finest / last.dofs) ** (-q / 3.0) <= tolerance:
+            new = [base_level] + [run(j, True, size) for j in range(1, last.refine + 1)]
+            if any(lv is None for lv in new):
+                return None
+            tried.pop()
+            return new if len(new) >= 3 else None
+    return None
 
 
 def fea_error_record(conv: Convergence) -> dict[str, Any]:

@@ -486,6 +486,26 @@ def test_driver_refines_to_the_tolerance_then_stops_at_the_limit():
     assert max(calls.values()) == 1   # no level computed twice
 
 
+def test_driver_refills_to_the_limit_when_the_next_refinement_does_not_fit():
+    """Levels 16/8/4 mm (15.6 k DOF, estimate 2 %), tolerance 1.5 %, limit 100 k: the next refinement
+    (125 k) does not fit, the observed order (2) predicts 0.61 % at 93 k DOF: a second ladder whose
+    base (8.83 mm, found from N ∝ h^-3) puts its third level at 93 k DOF meets it (estimate
+    Fs · 0.001 h² exactly on the closed-form levels)."""
+    spec = with_overrides(load_link(BOX), size=4.0)
+    calls: dict = {}
+    conv = converge(spec, tolerance=0.015, characterise=_fake(lambda h: int(1e6 / h ** 3), calls), max_dofs=100_000)
+    assert conv.reached and conv.stopped == "tolerance" and conv.error <= 0.015
+    assert len(conv.levels) == 6 and conv.levels[-1].dofs <= 100_000 and conv.levels[-1].dofs > 0.85 * 93_000
+    assert [lv.refine for lv in conv.levels] == [0, 1, 2, 0, 1, 2] and conv.base_size == conv.levels[-1].base_size
+    h = conv.levels[-1].size
+    assert conv.estimate.worst_diagonal == pytest.approx(SAFETY * 0.001 * h ** 2, rel=1e-9)
+    assert conv.probes == () and max(calls.values()) == 1
+    # unreachable even at the limit (0.5 % predicted 0.61 %): no refill, the DOF-limit warning
+    with pytest.warns(UserWarning, match="not reached"):
+        miss = converge(spec, tolerance=0.005, characterise=_fake(lambda h: int(1e6 / h ** 3), {}), max_dofs=100_000)
+    assert not miss.reached and len(miss.levels) == 3
+
+
 def test_driver_refuses_a_ladder_that_does_not_grow_or_exceeds_the_limit():
     spec = with_overrides(load_link(BOX), size=4.0)
     with pytest.raises(InputError, match="do not grow"):
