@@ -1,11 +1,11 @@
 """Benchmark of meshing to a tolerance (linkfea.convergence, nested ladder): accuracy per second.
 
-For each link (the 300×20×10 mm box bar, the Orthoglide foot, the STEP foot) one nested ladder is
-run from an empty cache with the tightest tolerance (0.2 %) by :func:`linkfea.convergence.converge`;
-the estimate after ``n`` levels is the one ``converge`` computes there, so the time at which each
-tolerance (1 %, 0.5 %, 0.2 %) is first met is the time ``converge(spec, tolerance=tol)`` takes from
+For each link (the 300×20×10 mm box bar, the Orthoglide foot, the STEP foot)
+:func:`linkfea.convergence.converge` is called with each tolerance (1 %, 0.5 %, 0.2 %, loosest
+first) on one cache; every level's (and refill probe's) wall and CPU seconds are those of its first
+computation, so each tolerance's cost is the time ``converge(spec, tolerance=tol)`` takes from
 scratch.  When the next refinement does not fit the DOF limit, ``converge`` may start a second
-(refill) ladder whose third level fills the limit; its base-size probes count in the ladder's cost.
+(refill) ladder whose third level fills the limit; its base-size probes count in the cost.
 Printed per tolerance: the levels used, the ladder's wall and CPU seconds, the finest
 level's own (one direct solve at the size that happens to give that error, had it been known) and
 their ratio (the ladder's overhead; target < 2×), and the estimated error reached.  The machine's
@@ -52,53 +52,36 @@ def uptime() -> str:
 
 
 def bench(name: str, path: Path, max_dofs: int) -> dict:
-    from linkfea.convergence import NESTED_NOISE_FLOOR, converge, estimate
+    from linkfea.convergence import converge
     from linkfea.spec import load_link, with_overrides
 
     spec = with_overrides(load_link(path), size=START[name])
     cache = Path(tempfile.mkdtemp(prefix=f"bench-conv-{name}-"))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")   # the 0.2 % warning: its figure is printed below
-        conv = converge(spec, tolerance=min(TOLERANCES), cache=cache, max_dofs=max_dofs)
-    levels = conv.levels
-    errs = {}
-    for n in range(3, len(levels) + 1):
-        win = levels[n - 3:n]
-        if len({lv.base_size for lv in win}) != 1:
-            continue   # a refill ladder's first levels: no estimate of their own
-        est = estimate([lv.compliance for lv in win], [lv.dofs for lv in win],
-                       sizes=[lv.size for lv in win], floor=NESTED_NOISE_FLOOR, order=spec.mesh.order)
-        errs[n] = (est.error_of(False), est.headline, est.asymptotic)
-    for lv in conv.probes:
-        print(f"  {name}: refill probe, base {lv.base_size:g} mm: {lv.dofs:,} DOFs, {lv.seconds:.2f} s wall, "
-              f"{lv.cpu_seconds:.2f} s CPU (not used)", flush=True)
-    probe_s = sum(lv.seconds for lv in conv.probes)
-    probe_cpu = sum(lv.cpu_seconds for lv in conv.probes)
-    for n, lv in enumerate(levels, 1):
-        line = (f"  {name}: level {lv.refine} (base {lv.base_size:g} mm refined {lv.refine}x, {lv.size:g} mm), "
-                f"{lv.dofs:,} DOFs, {lv.seconds:.2f} s wall, {lv.cpu_seconds:.2f} s CPU")
-        if n in errs:
-            e, head, asym = errs[n]
-            line += (f"; estimated error {100 * e:.3g} % (headline {100 * head:.3g} %, "
-                     f"{'asymptotic' if asym else 'NOT asymptotic'})")
-        print(line, flush=True)
+    cost: dict[str, tuple[float, float]] = {}   # key -> (wall, CPU) seconds when first computed
     rows = []
-    for tol in TOLERANCES:
-        n = next((n for n in sorted(errs) if errs[n][0] <= tol), None)
-        if n is None:
-            rows.append({"tolerance": tol, "reached": False, "levels": len(levels), "dofs": levels[-1].dofs,
-                         "ladder_s": sum(lv.seconds for lv in levels) + probe_s,
-                         "ladder_cpu": sum(lv.cpu_seconds for lv in levels) + probe_cpu,
-                         "error": errs[max(errs)][0]})
-            continue
-        used = levels[:n]
-        refilled = used[-1].base_size != levels[0].base_size
-        ladder = sum(lv.seconds for lv in used) + (probe_s if refilled else 0.0)
-        cpu = sum(lv.cpu_seconds for lv in used) + (probe_cpu if refilled else 0.0)
-        rows.append({"tolerance": tol, "reached": True, "levels": n, "dofs": used[-1].dofs, "size": used[-1].size,
-                     "ladder_s": ladder, "finest_s": used[-1].seconds, "ratio": ladder / used[-1].seconds,
-                     "ladder_cpu": cpu, "finest_cpu": used[-1].cpu_seconds, "ratio_cpu": cpu / used[-1].cpu_seconds,
-                     "error": errs[n][0]})
+    for tol in TOLERANCES:   # loosest first, one cache: each call is timed as from scratch
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # the not-reached warning: its figure is printed below
+            conv = converge(spec, tolerance=tol, cache=cache, max_dofs=max_dofs)
+        for lv in conv.levels + conv.probes:
+            if not lv.cached:
+                cost[lv.key] = (lv.seconds, lv.cpu_seconds)
+                print(f"  {name}: {'probe' if lv in conv.probes else 'level'} {lv.refine} (base {lv.base_size:g} mm "
+                      f"refined {lv.refine}x, {lv.size:g} mm), {lv.dofs:,} DOFs, {lv.seconds:.2f} s wall, "
+                      f"{lv.cpu_seconds:.2f} s CPU", flush=True)
+        est = conv.estimate
+        print(f"  {name} at {100 * tol:g} %: estimated error {100 * conv.error:.3g} % (headline "
+              f"{100 * est.headline:.3g} %, {'asymptotic' if est.asymptotic else 'NOT asymptotic'}), "
+              f"{'reached' if conv.reached else 'not reached'}; {len(conv.levels)} levels, {len(conv.probes)} probes",
+              flush=True)
+        used = conv.levels + conv.probes
+        ladder = sum(cost[lv.key][0] for lv in used)
+        cpu = sum(cost[lv.key][1] for lv in used)
+        fw, fc = cost[conv.levels[-1].key]
+        rows.append({"tolerance": tol, "reached": conv.reached, "levels": len(conv.levels),
+                     "probes": len(conv.probes), "dofs": conv.levels[-1].dofs, "size": conv.levels[-1].size,
+                     "ladder_s": ladder, "finest_s": fw, "ratio": ladder / fw, "ladder_cpu": cpu,
+                     "finest_cpu": fc, "ratio_cpu": cpu / fc, "error": conv.error})
     return {"link": name, "rows": rows, "uptime": uptime()}
 
 
@@ -124,14 +107,10 @@ def main(argv=None) -> int:
           f"{'ladder CPU':>10s} {'finest CPU':>10s} {'ratio':>6s} {'est. error':>10s}")
     for r in out:
         for row in r["rows"]:
-            if not row["reached"]:
-                print(f"{r['link']:10s} {100 * row['tolerance']:5.2g}% {row['levels']:6d} {row['dofs']:9,d} "
-                      f"{row['ladder_s']:9.1f} {'—':>9s} {'—':>6s} {row['ladder_cpu']:10.1f} {'—':>10s} {'—':>6s} "
-                      f"{100 * row['error']:9.3g}%  not reached within {args.max_dofs:,} DOFs")
-                continue
+            note = "" if row["reached"] else f"  not reached within {args.max_dofs:,} DOFs"
             print(f"{r['link']:10s} {100 * row['tolerance']:5.2g}% {row['levels']:6d} {row['dofs']:9,d} "
                   f"{row['ladder_s']:9.1f} {row['finest_s']:9.1f} {row['ratio']:6.2f} {row['ladder_cpu']:10.1f} "
-                  f"{row['finest_cpu']:10.1f} {row['ratio_cpu']:6.2f} {100 * row['error']:9.3g}%")
+                  f"{row['finest_cpu']:10.1f} {row['ratio_cpu']:6.2f} {100 * row['error']:9.3g}%{note}")
     print(f"load after: {uptime()}")
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
