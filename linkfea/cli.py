@@ -11,6 +11,9 @@ Commands::
     linkfea run [PIPELINE.toml] [--out DIR] (the whole study)
     linkfea sweep SWEEP.toml [--out DIR] [--workers N] [--scheduler ADDRESS] [--cache DIR]
                   (a design study on Dask; exit 10 + n when n design points failed)
+    linkfea calibrate CALIBRATION.toml [--out DIR] [--no-fea] [--starts N] [--workers N]
+                  [--scheduler ADDRESS] [--cache DIR] (starts and FEA on the sweep's Dask engine
+                  with --workers / --scheduler)
 
 Every :class:`linkfea.errors.LinkfeaError` becomes one line ``error: <message>``
 on stderr and exit code 2 (:class:`~linkfea.errors.InputError`) or 1 (others);
@@ -542,14 +545,22 @@ def calibrate(calibration: Path = typer.Argument(..., help="Calibration file (pi
               out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default out/<name>)."),
               no_fea: bool = typer.Option(False, "--no-fea", help="Skip the FEA correction and confirmation."),
               starts: Optional[int] = typer.Option(None, "--starts", help="Override [fit] starts."),
+              workers: Optional[int] = typer.Option(None, "--workers",
+                                                    help="Run the starts and FEA on a local Dask cluster of N "
+                                                         "worker processes (default: serially, in this process)."),
+              scheduler: Optional[str] = typer.Option(None, "--scheduler",
+                                                      help="An existing Dask cluster: tcp://HOST:PORT or a "
+                                                           "scheduler file."),
               cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
     """Fit a study's free parameters to measured or published stiffness (see docs/calibration-files.md)."""
     _setup_logging(verbose, quiet)
+    logging.getLogger("distributed").setLevel(logging.ERROR)
 
     con = _console()
     with _progress(con, enabled=quiet == 0) as progress:
         result, where, files = run_calibration(calibration, out, fea=False if no_fea else None, progress=progress,
-                                               starts=starts, cache=default_cache(cache_dir))
+                                               starts=starts, cache=default_cache(cache_dir), workers=workers,
+                                               scheduler=scheduler)
     if quiet == 0:
         con.print(f"wrote {where} ({len(files)} files)")
 

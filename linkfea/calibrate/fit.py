@@ -30,6 +30,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import KinematicsError
+from ..sweep.execute import map_ordered
+from ..sweep.tasks import pinned
 from .model import Model
 
 logger = logging.getLogger(__name__)
@@ -164,8 +166,27 @@ def _starts(prob: _Problem, x0, n: int, seed: int) -> list[np.ndarray]:
     return out
 
 
+def start_task(model: Model, u0) -> StartResult:
+    """One start of the fit: :func:`scipy.optimize.least_squares` from ``u0`` (fitted coordinates).
+
+    The task :func:`fit` runs for each start, in this process or on a Dask worker (the model is
+    sent by cloudpickle); native thread pools are pinned to one thread
+    (:func:`linkfea.sweep.tasks.pinned`) in both cases, so a start gives the same numbers wherever
+    it runs.
+    """
+    prob = _Problem(model)
+    lo_u, hi_u = prob.to_u(prob.lo), prob.to_u(prob.hi)
+    u0 = np.asarray(u0, float)
+    with pinned(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = least_squares(prob.residuals, u0, bounds=(lo_u, hi_u), method="trf", x_scale=1.0,
+                          diff_step=1e-5, xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200 * len(u0))
+    return StartResult(prob.to_x(u0), prob.to_x(r.x), float(r.cost), int(r.nfev), int(r.status),
+                       np.array(prob.history))
+
+
 def fit(model: Model, *, starts: int | None = None, seed: int | None = None, rtol: float | None = None,
-        progress=None) -> FitResult:
+        progress=None, client=None) -> FitResult:
     """Fit the calibration's free parameters to its targets (see the module docstring).
 
     Parameters
@@ -176,6 +197,10 @@ def fit(model: Model, *, starts: int | None = None, seed: int | None = None, rto
         Override the file's ``[fit]`` values.
     progress
         ``progress(stage, fraction)``.
+    client
+        A :class:`distributed.Client` (:func:`linkfea.sweep.execute.cluster_client`): the starts run
+        on its workers as tasks of :func:`start_task`; ``None``: one after the other in this process.
+        The result is the same either way.
     """
     cal = model.cal
     starts = cal.starts if starts is None else starts
@@ -185,19 +210,11 @@ def fit(model: Model, *, starts: int | None = None, seed: int | None = None, rto
     lo_u, hi_u = prob.to_u(prob.lo), prob.to_u(prob.hi)
     eps = 1e-12 * np.maximum(1.0, np.abs(hi_u - lo_u))
     model.predict(model.start())  # the start must be a valid machine: KinematicsError names the posture
-    results = []
-    for k, u0 in enumerate(_starts(prob, model.start(), starts, seed)):
-        if progress is not None:
-            progress(f"fit: start {k + 1} of {starts}", k / starts)
-        prob.history = []
-        u0 = np.clip(u0, lo_u + eps, hi_u - eps)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            r = least_squares(prob.residuals, u0, bounds=(lo_u, hi_u), method="trf", x_scale=1.0,
-                              diff_step=1e-5, xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200 * len(u0))
-        results.append(StartResult(prob.to_x(u0), prob.to_x(r.x), float(r.cost), int(r.nfev), int(r.status),
-                                   np.array(prob.history)))
-        logger.info("start %d: cost %.6g after %d evaluations", k, r.cost, r.nfev)
+    u0s = [np.clip(u0, lo_u + eps, hi_u - eps) for u0 in _starts(prob, model.start(), starts, seed)]
+    results = map_ordered(client, start_task, [(model, u0) for u0 in u0s], name="fit-start",
+                          progress=progress)
+    for k, s in enumerate(results):
+        logger.info("start %d: cost %.6g after %d evaluations", k, s.cost, s.nfev)
     best = min(results, key=lambda s: s.cost)
     u = prob.to_u(best.x)
     r = prob.residuals(u)

@@ -188,6 +188,7 @@ def plain(result) -> dict:
             "predicted": [float(v) for v in conf.predicted], "settings": dict(conf.settings),
             "links": {k: v.tolist() for k, v in conf.links.items()}, "refit": fr(conf.refit)},
         "timings": dict(result.timings),
+        "executor": {k: v for k, v in dict(result.executor).items() if k != "dashboard"},
         "reading_evidence": [{"manipulator": e.manipulator, "block": e.block, "posture": e.posture, "base": e.base,
                               "target_ratio": e.target,
                               "ranges": {k: {"min": v[0], "median": v[1], "max": v[2], "share_within_5pct": v[3]}

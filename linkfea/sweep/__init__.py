@@ -14,18 +14,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..cache import library_versions
 from ..bounds import MAX_WORKERS
+from ..cache import library_versions
 from ..errors import InputError, check_number
 from ..outputs import OutputFolder
 from . import report
-from .execute import Reporter, SweepRun, default_workers, run_plan
+from .execute import Reporter, SweepRun, cluster_client, default_workers, map_ordered, run_plan
 from .plan import Design, FeaTask, Plan, make_plan
 from .results import check_out_dir, sweep_document, table, to_json, write_outputs
 from .sweepfile import METHODS, Parameter, Sweep, load_sweep, sample
 
 __all__ = ["Design", "FeaTask", "METHODS", "Parameter", "Plan", "Reporter", "Sweep", "SweepOutput", "SweepRun",
-           "default_out_dir", "default_workers", "load_sweep", "make_plan", "run_plan", "run_sweep", "sample",
+           "cluster_client", "default_out_dir", "default_workers", "load_sweep", "make_plan", "map_ordered",
+           "run_plan", "run_sweep", "sample",
            "write_sweep_outputs"]
 
 

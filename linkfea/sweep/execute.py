@@ -22,6 +22,7 @@ one valid entry per key.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import time
@@ -89,7 +90,7 @@ def default_workers(plan: Plan, cache) -> int:
 
 
 def _client(workers: int | None, scheduler: str | None, dashboard: bool):
-    from distributed import Client, LocalCluster  # lazy: dask distributed starts only for a sweep that runs
+    from distributed import Client, LocalCluster  # lazy: dask distributed starts only for a cluster run
 
     if scheduler:
         kw = {"scheduler_file": scheduler} if Path(scheduler).is_file() else {"address": scheduler}
@@ -109,6 +110,56 @@ def _client(workers: int | None, scheduler: str | None, dashboard: bool):
     client = Client(cluster)
     return client, cluster, {"kind": "local", "address": cluster.scheduler_address, "workers": workers,
                              "dashboard": client.dashboard_link if dashboard else None}
+
+
+@contextlib.contextmanager
+def cluster_client(workers: int | None = None, scheduler: str | None = None, *, dashboard: bool = False):
+    """The sweep's Dask client for other stages (``linkfea calibrate``): ``(client, executor info)``.
+
+    A :class:`distributed.LocalCluster` of ``workers`` single-threaded worker processes on
+    127.0.0.1 (default :data:`os.cpu_count`), or the existing cluster at ``scheduler``
+    (``tcp://HOST:PORT`` or a scheduler file).  On leaving, the client is closed and a local
+    cluster stopped (:func:`map_ordered` cancels its own pending tasks first).
+    """
+
+    client, cluster, info = _client(workers or os.cpu_count() or 1, scheduler, dashboard)
+    try:
+        yield client, info
+    finally:
+        try:
+            client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+
+
+def map_ordered(client, fn: Callable, args: list[tuple], *, name: str, progress=None) -> list:
+    """``[fn(*a) for a in args]`` on ``client`` (``None``: in this process), results in argument order.
+
+    ``progress(stage, fraction)`` is called as tasks finish.  The task keys are
+    ``linkfea-<name>-<i>-<token>`` (unique per call, ``pure=False``: every call computes).
+    """
+
+    if client is None:
+        out = []
+        for i, a in enumerate(args):
+            if progress is not None:
+                progress(f"{name} {i + 1} of {len(args)}", i / max(len(args), 1))
+            out.append(fn(*a))
+        return out
+    from distributed import as_completed  # lazy: dask distributed starts only for a run on a cluster
+
+    token = os.urandom(6).hex()
+    futs = [client.submit(fn, *a, key=f"linkfea-{name}-{i}-{token}", pure=False) for i, a in enumerate(args)]
+    try:
+        for n, _ in enumerate(as_completed(futs)):
+            if progress is not None:
+                progress(f"{name}: {n + 1} of {len(args)} done", (n + 1) / max(len(args), 1))
+        return [f.result() for f in futs]
+    finally:
+        pending = [f for f in futs if not f.done()]
+        if pending:  # interrupted or failed: do not leave our tasks on a user's cluster
+            client.cancel(pending)
 
 
 def _base_row(d: Design) -> dict[str, Any]:
