@@ -239,3 +239,65 @@ def test_foot_angle_is_a_turn_of_the_foot_frame(tmp_path):
     assert np.allclose(C["puu"]["Q0"], Cr, rtol=1e-12, atol=1e-12 * np.abs(Cr).max())
     C0, _ = m.compliances([0.0])
     assert not np.allclose(C0["puu"]["Q0"], Cr, rtol=1e-6, atol=0)
+
+
+# ---- joint mounting compliances ------------------------------------------------------------------
+# Reference (derived by hand, independent of the code): at Q0 the 3-PUU's legs lie along their
+# actuators and each U-joint chain resists only the force along its leg and the couple about it
+# (its four joint axes span the other twists), so C_m[rx, Mx] and C_m[dx, Fx] are chain x's series
+# compliances for those two wrenches.  A diagonal spring at the leg's first joint (foot frame x = the
+# chain's x at Q0, origin at the joint centre, on the leg's axis) adds exactly its rx to C_m[rx, Mx]
+# and its dx to C_m[dx, Fx]; by the 120° symmetry the diagonal mean of each block rises by the same
+# amount.  Tolerance 1e-9 relative to the added value (round-off of a 6x6 inversion chain).
+MOUNT = """
+[[free]]
+name = "j1_rx"
+path = "manipulators.puu.mounting.joint1.rx"
+bounds = [1e-10, 1e-5]
+start = 1e-7
+[[free]]
+name = "j1_dx"
+path = "manipulators.puu.mounting.joint1.dx"
+bounds = [1e-7, 1e-3]
+start = 1e-5
+[[targets]]
+manipulator = "puu"
+posture = "Q0"
+block = "rotational"
+value = 2e-6
+sigma_rel = 0.01
+[[targets]]
+manipulator = "puu"
+posture = "Q0"
+block = "translational"
+value = 3e-4
+sigma_rel = 0.01
+"""
+
+
+def test_joint1_mounting_adds_in_series_at_q0(tmp_path):
+    cal = load_calibration(_write(tmp_path, MOUNT))
+    m = Model(cal)
+    tiny = np.array([1e-10, 1e-7])  # the bounds' floor: effectively rigid
+    base = m.predict(tiny).values
+    got = m.predict([1e-7, 1e-5]).values - base
+    assert got[0] == pytest.approx(1e-7 - 1e-10, rel=1e-9)
+    assert got[1] == pytest.approx(1e-5 - 1e-7, rel=1e-9)
+
+
+def test_mounting_paths_listed_and_zero_by_default(tmp_path):
+    from linkfea.calibrate.calfile import free_paths
+
+    cal = load_calibration(_write(tmp_path, MOUNT))
+    paths = free_paths(cal.document, cal.study)
+    for where in ("joint1", "joint2", "foot_base"):
+        for c in ("dx", "rz"):
+            p = f"manipulators.orthoglide.mounting.{where}.{c}"
+            assert p in paths
+    assert cal.document["manipulators"]["puu"]["mounting"]["joint2"]["ry"] == 0.0
+
+
+def test_mounting_without_start_is_refused(tmp_path):
+    body = MOUNT.replace("start = 1e-7\n", "", 1)
+    with pytest.raises(InputError, match="start must lie within bounds"):
+        load_calibration(_write(tmp_path, body))

@@ -17,7 +17,10 @@
                       kind = "entry":  row = "dx".."rz", column = "Fx".."Mz"
                       kind = "deflection": wrench = [6 numbers], component = "dx".."rz"
     [[free]]        name, path = "dotted.path" or paths = [...] (tied: one value), bounds = [lo, hi],
-                    start (default: the study's value), scale = "log" (default) | "linear"
+                    start (default: the study's value), scale = "log" (default) | "linear";
+                    besides the study's numbers: manipulators.NAME.geometry.foot_angle (rad) and
+                    manipulators.NAME.mounting.{foot_base,joint1,joint2}.{dx..rz} (joint mounting
+                    compliances, 0 = rigid by default: give a start inside the bounds)
 
 Every mistake is ONE :class:`~linkfea.errors.InputError` line naming the file, the field, the
 value and what is allowed, raised before anything is computed.
@@ -115,7 +118,9 @@ def expand(study) -> dict[str, Any]:
     ``links.NAME.link.*`` / ``links.NAME.material.{E,nu}``: the link's geometry file (parameters with
     defaults filled in, the material's E and nu); ``manipulators.NAME.actuator_stiffness`` and
     ``manipulators.NAME.geometry.*``: the machine's values, defaults of its type filled in, plus the
-    virtual ``foot_angle`` (rad, 0: the study's ``foot_frame``) of machines with a foot frame.
+    virtual ``foot_angle`` (rad, 0: the study's ``foot_frame``) of machines with a foot frame;
+    ``manipulators.NAME.mounting.WHERE.C``: virtual joint mounting compliances (:data:`MOUNTINGS`,
+    ``C`` one of dx..rz; 0 = rigid).
     """
 
 
@@ -141,11 +146,27 @@ def expand(study) -> dict[str, Any]:
                 g[f.name] = v.tolist() if isinstance(v, np.ndarray) else v
         if "foot_frame" in g:
             g[FOOT_ANGLE] = 0.0  # virtual: the foot frame turned about its own x axis (rad), see model.py
+        # virtual: joint mounting compliances (0 = rigid mounting), see model.py and MOUNTINGS
+        foot = doc["links"].get(m.links.get("foot"), {})
+        t[MOUNTING] = {where: {c: 0.0 for c in TWIST} for where in MOUNTINGS
+                       if where != "foot_base" or _numeric((foot.get("link") or {}).get("length"))}
     return doc
 
 
 #: The virtual geometry key of a foot's mounting angle (rad, about the foot's x axis, from ``foot_frame``).
 FOOT_ANGLE = "foot_angle"
+#: The virtual table of joint mounting compliances of a machine (``manipulators.NAME.mounting.WHERE.C``).
+MOUNTING = "mounting"
+#: Where a mounting spring sits (each a diagonal 6-dof spring ``dx dy dz`` mm/N, ``rx ry rz``
+#: rad/(N·mm), in series, default 0 = rigid):
+#:
+#: * ``foot_base``: the foot's bolted face on the carriage (foot frame axes, at ``x = -length`` of the
+#:   foot link; moved to the foot's reference point by the adjoint; only for a foot with a geometry);
+#: * ``joint1``: the leg's first joint (its bearing seat in the foot's boss; foot frame axes, at the
+#:   foot's reference point = the joint centre);
+#: * ``joint2``: the leg's far joint (leg frame axes at its reference point; for a parallelogram
+#:   machine the joint of EACH bar, added to the bar's compliance).
+MOUNTINGS = ("foot_base", "joint1", "joint2")
 
 
 def _numeric(v) -> bool:
@@ -170,6 +191,8 @@ def free_paths(doc: Mapping[str, Any], study) -> list[str]:
                 out.append(f"manipulators.{name}.geometry.{k}")
             elif isinstance(v, list) and all(_numeric(x) for x in v):
                 out += [f"manipulators.{name}.geometry.{k}.{i}" for i in range(len(v))]
+        for where, comps in t.get(MOUNTING, {}).items():
+            out += [f"manipulators.{name}.{MOUNTING}.{where}.{c}" for c in comps]
     return out
 
 

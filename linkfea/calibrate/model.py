@@ -19,11 +19,11 @@ import numpy as np
 
 from ..assemble.manipulators import build
 from ..assemble.workspace import evaluate_fast
-from ..conventions import rotation_matrix
+from ..conventions import TWIST, rotation_matrix, transform_compliance
 from ..dotted import assign
 from ..dotted import get as get_path
 from ..errors import SingularityWarning
-from .calfile import FOOT_ANGLE, Calibration, Target
+from .calfile import FOOT_ANGLE, MOUNTING, Calibration, Target
 from .closedform import link_compliance
 
 _BLK = {"translational": slice(0, 3), "rotational": slice(3, 6)}
@@ -122,8 +122,10 @@ class Model:
         angle = float(geom.pop(FOOT_ANGLE, 0.0))
         if angle:
             geom["foot_frame"] = np.asarray(geom["foot_frame"], float) @ rotation_matrix([1.0, 0.0, 0.0], angle)
-        return build(entry.type, foot_compliance=links[entry.links["foot"]],
-                     leg_compliance=links[entry.links["leg"]], actuator_stiffness=t.get("actuator_stiffness"),
+        foot, leg = mounted(links[entry.links["foot"]], links[entry.links["leg"]], t.get(MOUNTING) or {},
+                            foot_length=_length(doc, entry.links["foot"]))
+        return build(entry.type, foot_compliance=foot,
+                     leg_compliance=leg, actuator_stiffness=t.get("actuator_stiffness"),
                      parallelogram=t.get("parallelogram"), geometry=geom,
                      source=str(self.cal.study.source), field=f"manipulators.{name}")
 
@@ -150,6 +152,43 @@ class Model:
         v = np.array([statistic(C[t.manipulator][t.posture], t, statistic_override=so.get(t.label))
                       for t in self.cal.targets])
         return Prediction(v, C, links)
+
+
+def _length(doc, link) -> float | None:
+    v = (doc["links"][link].get("link") or {}).get("length")
+    return float(v) if v is not None else None
+
+
+def mounted(C_foot, C_leg, mounting: Mapping[str, Mapping[str, float]], *, foot_length: float | None):
+    """The foot and leg compliances with the joint mounting springs in series (:data:`.calfile.MOUNTINGS`).
+
+    ``joint1`` (foot frame, at the joint centre) is added to the foot's compliance as it is;
+    ``foot_base`` (foot frame axes, at ``x = -foot_length``) after the adjoint to the foot's
+    reference point, ``Ad C Adᵀ`` with ``p = (-foot_length, 0, 0)``; ``joint2`` (leg frame, at its
+    reference point) is added to the leg's (one bar's) compliance.  All zero: the inputs unchanged.
+    (A turn ``rz`` of the base moves the joint by ``+foot_length·rz`` along y: ``C[dy, Mz] = +L c``, the
+    sign of eq. 13.)
+
+    >>> m = {"foot_base": {"rz": 1e-7}}
+    >>> f, _ = mounted(np.eye(6) * 1e-6, np.eye(6), m, foot_length=100.0)
+    >>> bool(np.isclose(f[1, 1] - 1e-6, 1e-7 * 100.0**2)), bool(np.isclose(f[1, 5], +1e-7 * 100.0))
+    (True, True)
+    """
+
+    def diag(where):
+        return np.diag([float((mounting.get(where) or {}).get(c, 0.0)) for c in TWIST])
+
+    foot, leg = np.asarray(C_foot, float), np.asarray(C_leg, float)
+    j1, base, j2 = diag("joint1"), diag("foot_base"), diag("joint2")
+    if j1.any():
+        foot = foot + j1
+    if base.any():
+        if foot_length is None:
+            raise ValueError("a foot_base mounting needs the foot link's length (a geometry link)")
+        foot = foot + transform_compliance(base, np.eye(3), [-foot_length, 0.0, 0.0])
+    if j2.any():
+        leg = leg + j2
+    return foot, leg
 
 
 def study_value(cal: Calibration, path: str) -> float:
