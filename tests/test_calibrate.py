@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linkfea.calibrate import Model, fit, load_calibration
-from linkfea.calibrate import closedform
+from linkfea.calibrate import Model, closedform, fit, load_calibration
 from linkfea.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
