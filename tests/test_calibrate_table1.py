@@ -87,6 +87,17 @@ def test_table1_all_twelve_within_5_percent(table1_fit):
     assert np.max(np.abs(table1_fit.fit.predicted / y - 1)) < 0.05
 
 
+def test_mounting_variant_loads_with_joint_springs_tied_across_machines():
+    cal = load_calibration(ROOT / "pipelines" / "table1_calibration_mounting.toml")
+    mounts = [f for f in cal.free if any(".mounting." in p for p in f.paths)]
+    assert len(mounts) == 8
+    for f in mounts:
+        assert len(f.paths) == 2 and {p.split(".")[1] for p in f.paths} == {"puu", "orthoglide"}
+        assert f.low < f.start < f.high
+    doc = Model(cal).document([f.start for f in cal.free])
+    assert doc["manipulators"]["puu"]["mounting"]["joint1"]["rx"] == 1e-8
+
+
 def test_free_leg_variant_loads_and_ties_the_lengths():
     cal = load_calibration(ROOT / "pipelines" / "table1_calibration_free_leg.toml")
     leg = next(f for f in cal.free if f.name == "leg_length")
