@@ -16,7 +16,11 @@ References and tolerances
   (it was meshed).
 * NOT met (strict xfail, so the test fails the day it passes): all twelve within 5 % of the paper
   under the adopted reading.  With the bundled link families and plausible bounds the best fit misses
-  the translational Q0 entries by ~46 % (see README "Which number Table I lists").
+  the translational Q0 entries by ~46 %; with the joint mounting springs free as well
+  (``table1_calibration_mounting.toml``) by 58.5 % (the 3-PRPaR's Q2 entry).  It is NOT shown
+  unreachable: with fully general coupled SPD link compliances the VJM reproduces all twelve
+  (``benchmarks/table1_bound.py``), but only with compliances 1e-5 to 2e4 times the bundled links' —
+  not a plausible machine (README "Which number Table I lists", "Why not, and what is missing").
 """
 
 from __future__ import annotations
@@ -80,8 +84,10 @@ def test_table1_fea_confirms_the_fit(table1_fit):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not reached: the bundled link families cannot reproduce Table I's "
-                                       "translational column within 5 % under either reading (README)")
+@pytest.mark.xfail(strict=True, reason="not reached: no plausible parameterisation tried (bundled link families, "
+                                       "tool offset, leg length, foot angle, joint mounting springs) reproduces "
+                                       "Table I within 5 %; only implausible coupled SPD link compliances do "
+                                       "(README 'Which number Table I lists')")
 def test_table1_all_twelve_within_5_percent(table1_fit):
     y = np.array([t.value for t in table1_fit.cal.targets])
     assert np.max(np.abs(table1_fit.fit.predicted / y - 1)) < 0.05
