@@ -111,3 +111,24 @@ def test_free_leg_variant_loads_and_ties_the_lengths():
                               "links.parallelogram_bar.link.length", "links.puu_limb.link.length"}
     doc = Model(cal).document([f.start if f.name != "leg_length" else 350.0 for f in cal.free])
     assert doc["links"]["puu_limb"]["link"]["length"] == doc["manipulators"]["puu"]["geometry"]["leg_length"] == 350.0
+
+
+def test_table1_postures_are_the_critical_points_of_the_study_leg_length():
+    """Reference: the Orthoglide's design rule (Chablat & Wenger, IEEE T-RA 19(3), 2003, the paper's
+    [15]): the velocity amplification of the actuated joints stays within [1/2, 2] over the workspace,
+    reached at its critical points.  With linkfea's inverse kinematics at the study's leg length the
+    largest singular value of the Cartesian-to-actuator velocity map's inverse is 2 at Q1 and the
+    smallest 1/2 at Q2, within 1 % (Table I prints the postures to 0.01 mm; measured 2.016, 0.501)."""
+    from linkfea.assemble.manipulators.orthoglide import Orthoglide
+
+    m = Orthoglide.example()
+    assert m.leg_length == 310.25
+    post = TABLE["postures"]
+    ik = m.inverse_kinematics(np.array([post["Q0"], post["Q1"], post["Q2"]]))
+    sv = []
+    for u in ik.leg_directions:  # (3 chains, 3): rho_dot_i = (u_i . v) / (u_i . e_i)
+        A = u / np.diag(u)[:, None]
+        sv.append(np.linalg.svd(np.linalg.inv(A), compute_uv=False))
+    assert np.allclose(sv[0], 1.0, atol=1e-12)
+    assert sv[1].max() == pytest.approx(2.0, rel=0.01)
+    assert sv[2].min() == pytest.approx(0.5, rel=0.01)

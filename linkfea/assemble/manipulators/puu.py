@@ -14,7 +14,9 @@ Default geometry (assumed, Orthoglide prototype): ``L = 310.25`` mm — the leg
 length for which the 200 mm cubic Cartesian workspace has its critical points
 Q1 = −73.65·(1,1,1) and Q2 = 126.35·(1,1,1) (Pashkevich, Wenger & Chablat,
 "Design strategies for the geometric synthesis of Orthoglide-type mechanisms",
-Mech. Mach. Theory 40, 2005; quoted from memory); tool offset 40 mm along each
+Mech. Mach. Theory 40, 2005; quoted from memory — and consistent with Table I: at
+this length the largest velocity amplification is 2.02 at Q1 and the smallest 0.50 at Q2, the
+Orthoglide's design limits, ``benchmarks/table1_bound.py``); tool offset 40 mm along each
 leg (assumed); ``K_act = 1e4`` N/mm (assumed: Table I's translational compliance
 at Q0, 2.78e-4 mm/N, bounds ``1/K_act`` from above, i.e. ``K_act >= 3.6e3`` N/mm).
 
