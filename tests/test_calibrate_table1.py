@@ -16,7 +16,11 @@ References and tolerances
   (it was meshed).
 * NOT met (strict xfail, so the test fails the day it passes): all twelve within 5 % of the paper
   under the adopted reading.  With the bundled link families and plausible bounds the best fit misses
-  the translational Q0 entries by ~46 % (see README "Which number Table I lists").
+  the translational Q0 entries by ~46 %; with the joint mounting springs free as well
+  (``table1_calibration_mounting.toml``) by 58.5 % (the 3-PRPaR's Q2 entry).  It is NOT shown
+  unreachable: with fully general coupled SPD link compliances the VJM reproduces all twelve
+  (``benchmarks/table1_bound.py``), but only with compliances 1e-5 to 2e4 times the bundled links' —
+  not a plausible machine (README "Which number Table I lists", "Why not, and what is missing").
 """
 
 from __future__ import annotations
@@ -80,11 +84,24 @@ def test_table1_fea_confirms_the_fit(table1_fit):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="not reached: the bundled link families cannot reproduce Table I's "
-                                       "translational column within 5 % under either reading (README)")
+@pytest.mark.xfail(strict=True, reason="not reached: no plausible parameterisation tried (bundled link families, "
+                                       "tool offset, leg length, foot angle, joint mounting springs) reproduces "
+                                       "Table I within 5 %; only implausible coupled SPD link compliances do "
+                                       "(README 'Which number Table I lists')")
 def test_table1_all_twelve_within_5_percent(table1_fit):
     y = np.array([t.value for t in table1_fit.cal.targets])
     assert np.max(np.abs(table1_fit.fit.predicted / y - 1)) < 0.05
+
+
+def test_mounting_variant_loads_with_joint_springs_tied_across_machines():
+    cal = load_calibration(ROOT / "pipelines" / "table1_calibration_mounting.toml")
+    mounts = [f for f in cal.free if any(".mounting." in p for p in f.paths)]
+    assert len(mounts) == 8
+    for f in mounts:
+        assert len(f.paths) == 2 and {p.split(".")[1] for p in f.paths} == {"puu", "orthoglide"}
+        assert f.low < f.start < f.high
+    doc = Model(cal).document([f.start for f in cal.free])
+    assert doc["manipulators"]["puu"]["mounting"]["joint1"]["rx"] == 1e-8
 
 
 def test_free_leg_variant_loads_and_ties_the_lengths():
@@ -94,3 +111,24 @@ def test_free_leg_variant_loads_and_ties_the_lengths():
                               "links.parallelogram_bar.link.length", "links.puu_limb.link.length"}
     doc = Model(cal).document([f.start if f.name != "leg_length" else 350.0 for f in cal.free])
     assert doc["links"]["puu_limb"]["link"]["length"] == doc["manipulators"]["puu"]["geometry"]["leg_length"] == 350.0
+
+
+def test_table1_postures_are_the_critical_points_of_the_study_leg_length():
+    """Reference: the Orthoglide's design rule (Chablat & Wenger, IEEE T-RA 19(3), 2003, the paper's
+    [15]): the velocity amplification of the actuated joints stays within [1/2, 2] over the workspace,
+    reached at its critical points.  With linkfea's inverse kinematics at the study's leg length the
+    largest singular value of the Cartesian-to-actuator velocity map's inverse is 2 at Q1 and the
+    smallest 1/2 at Q2, within 1 % (Table I prints the postures to 0.01 mm; measured 2.016, 0.501)."""
+    from linkfea.assemble.manipulators.orthoglide import Orthoglide
+
+    m = Orthoglide.example()
+    assert m.leg_length == 310.25
+    post = TABLE["postures"]
+    ik = m.inverse_kinematics(np.array([post["Q0"], post["Q1"], post["Q2"]]))
+    sv = []
+    for u in ik.leg_directions:  # (3 chains, 3): rho_dot_i = (u_i . v) / (u_i . e_i)
+        A = u / np.diag(u)[:, None]
+        sv.append(np.linalg.svd(np.linalg.inv(A), compute_uv=False))
+    assert np.allclose(sv[0], 1.0, atol=1e-12)
+    assert sv[1].max() == pytest.approx(2.0, rel=0.01)
+    assert sv[2].min() == pytest.approx(0.5, rel=0.01)
