@@ -150,6 +150,36 @@ def test_compliance_settles_long_before_the_default_tolerance(boxb):
     assert np.all(u[(3 * boxb.clamp_nodes[:, None] + np.arange(3)).ravel()] == 0.0)
 
 
+def test_single_precision_v_cycle_keeps_the_double_answer(boxb):
+    """The float32 V-cycle (dtype=np.float32) preconditions a double CG: its compliance equals the
+    direct solve's to 1e-6 of each term (the direct solve's own round-off floor on the 1e4-stiff
+    block, as above) and the float64 V-cycle's to 1e-7 (measured 1.6e-8: the single-precision
+    cycle is not exactly symmetric, so CG stops with the accuracy of a double CG at rtol ~1e-4,
+    whose C error is 3e-8 by the next test); the block product in single precision matches scipy's double product to
+    float32 round-off (1e-6 of the result's scale)."""
+    nn = len(boxb.nodes)
+    Ee = np.where(boxb.region == 1, E * 1e4, E)
+    ids, G = reference_operator(boxb, "block")
+    d = (3 * ids[:, None] + np.arange(3)).ravel()
+    F = np.zeros((3 * nn, 6))
+    F[d] = G.T
+    C = {}
+    for dt in (np.float64, np.float32):
+        u, info = multigrid.solve(boxb.nodes, boxb.elements, Ee, NU, boxb.clamp_nodes, F,
+                                  coarse_solver="scipy", dtype=dt)
+        assert u.dtype == np.float64 and info.history[-1] < multigrid.DEFAULT_RTOL
+        C[dt] = G @ u[d]
+    _, Cd = _C(boxb, SolveOptions())
+    assert _scaled(C[np.float32], Cd) < 1e-6
+    assert _scaled(C[np.float32], C[np.float64]) < 1e-7
+    K = assemble_blocks(boxb.nodes, boxb.elements, E, NU)
+    K32 = K.astype(np.float32)
+    X = np.random.default_rng(1).standard_normal((K.shape[0], 6))
+    ref = K.tocsr() @ X
+    Y = multigrid.block_matmul(K32, X.astype(np.float32))
+    assert Y.dtype == np.float32 and np.abs(Y - ref).max() < 1e-6 * np.abs(ref).max()
+
+
 def test_non_convergence_is_an_error(boxb):
     nn = len(boxb.nodes)
     F = np.zeros((3 * nn, 6))

@@ -71,6 +71,13 @@ SA_THETA = 0.02
 #: Jacobi weighting of the prolongator smoothing: "local" (Gershgorin row weights) spares pyamg's
 #: spectral-radius estimate of D⁻¹K (7 of the 8.4 s set-up of a 20 k DOF tube here).
 SA_WEIGHTING = "local"
+#: Precision of the V-cycle (smoother products, prolongation, vectors); CG stays in double.
+#: ``np.float32`` (``dtype=`` of :func:`solve`) makes an iteration ~27 % cheaper in CPU seconds but,
+#: measured on the 300×20×10 bar with its 1e4-stiff block at 0.2 M DOF, takes 15 iterations instead
+#: of 12 (float32 blocks with double vectors: 14; a flexible Polak–Ribière β: still 15): rounding K's
+#: entries by 6e-8 breaks the stiff block's rigid-body null space by ~6e-8 × 1e4 of the link's
+#: stiffness, as large as the bar's lowest bending eigenvalues.  Net: no gain, so double stays.
+PRECONDITIONER_DTYPE = np.float64
 #: Columns handled by the compiled kernel at once (the six unit loads).
 WIDTH = 6
 
@@ -178,10 +185,12 @@ if AVAILABLE:
 def block_matmul(K: sp.bsr_matrix, X: np.ndarray) -> np.ndarray:
     """``K @ X`` for a BSR matrix with 3×3 blocks and ``X`` of shape (n, WIDTH).
 
-    The compiled kernel when numba is importable, else scipy's BSR product (same numbers to
+    In ``K``'s precision (float32 or float64; the sums in double).  The compiled kernel when numba is importable, else scipy's BSR product (same numbers to
     round-off, ~5× slower).
     """
-    X = np.ascontiguousarray(X, dtype=np.float64)
+    X = np.ascontiguousarray(X)
+    if X.dtype not in (np.float32, np.float64):
+        X = X.astype(np.float64)
     if not AVAILABLE or X.ndim != 2 or X.shape[1] != WIDTH or K.blocksize != (3, 3):
         return K @ X
     Y = np.empty_like(X)
@@ -241,21 +250,34 @@ def prolongation(elements, fine: np.ndarray, coarse: np.ndarray) -> sp.csr_matri
 
 
 class _Preconditioner:
-    """Symmetric two-level V-cycle: Chebyshev–Jacobi, P1 coarse solve, Chebyshev–Jacobi.
+    """Symmetric two-level V-cycle: Chebyshev–Jacobi, coarse solve, Chebyshev–Jacobi.
 
     ``M(r)`` returns the correction for residual ``r`` (left untouched): ``2·degree`` products
-    with K per application.
+    with K per application.  ``dtype=np.float32`` (:data:`PRECONDITIONER_DTYPE`) runs the whole
+    cycle in single precision: a float32 copy of K's blocks, of P, Pᵀ and of the vectors; the
+    coarse factorisation stays the direct backend's (double).  CG itself stays in double.
     """
 
-    def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0):
-        self.K, self.P, self.PT, self.coarse_solve = K, P, P.T.tocsr(), coarse_solve
-        self.dinv = 1.0 / K.diagonal()
-        if not np.all(np.isfinite(self.dinv)) or np.any(self.dinv <= 0):
+    def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0,
+                 dtype=None):
+        self.dtype = np.dtype(PRECONDITIONER_DTYPE if dtype is None else dtype)
+        if self.dtype == np.float64:
+            self.K = K
+        else:  # the same pattern (shared index arrays), blocks rounded to single precision
+            self.K = sp.bsr_matrix((K.data.astype(self.dtype), K.indices, K.indptr), shape=K.shape,
+                                   copy=False)
+            self.K.has_sorted_indices = True
+        self.P = P.astype(self.dtype).tocsr()
+        self.PT = self.P.T.tocsr()
+        self.coarse_solve = coarse_solve
+        diag = K.diagonal()
+        if not np.all(np.isfinite(diag)) or np.any(diag <= 0):
             raise SolverError("the stiffness matrix has a non-positive diagonal entry")
-        v = np.random.default_rng(seed).random((K.shape[0], WIDTH))
+        self.dinv = (1.0 / diag).astype(self.dtype)
+        v = np.random.default_rng(seed).random((K.shape[0], WIDTH)).astype(self.dtype)
         lam = 0.0
         for _ in range(POWER_ITERATIONS):
-            w = self.dinv[:, None] * block_matmul(K, v)
+            w = self.dinv[:, None] * block_matmul(self.K, v)
             nw = np.linalg.norm(w, axis=0)
             lam = float(np.max(nw / np.linalg.norm(v, axis=0)))
             v = w / nw
@@ -270,7 +292,7 @@ class _Preconditioner:
             rho_new = 1.0 / (2.0 * sigma - rho)
             self.coef.append((rho_new * rho, 2.0 * rho_new / delta))
             rho = rho_new
-        self._empty = np.empty((0, WIDTH))
+        self._empty = np.empty((0, WIDTH), self.dtype)
 
     def _smooth(self, x, w, *, residual: bool):
         """Chebyshev steps on K e = w added to ``x`` (in place); ``w``, the residual, is updated in
@@ -283,13 +305,14 @@ class _Preconditioner:
         return w
 
     def __call__(self, r):
-        x = np.zeros_like(r)
-        w = self._smooth(x, r.copy(), residual=True)
-        e = self.P @ np.asarray(self.coarse_solve(self.PT @ w))
+        x = np.zeros(r.shape, self.dtype)
+        w = self._smooth(x, r.astype(self.dtype), residual=True)
+        c = np.asarray(self.coarse_solve(self.PT @ w))
+        e = self.P @ c.astype(self.dtype, copy=False)
         x += e
         w -= block_matmul(self.K, e)
         self._smooth(x, w, residual=False)
-        return x
+        return x.astype(np.float64)
 
 
 def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None):
@@ -381,7 +404,7 @@ def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
 
 
 def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coarse: str = "p1",
-          rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None):
+          rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None, dtype=None):
     """Displacements of a P2 mesh with clamped nodes under up to six load columns.
 
     Parameters
@@ -406,6 +429,9 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         Stopping rule of :func:`pcg`.
     progress
         ``progress(stage)`` as each of ``assemble``, ``constrain``, ``factorise``, ``solve`` starts.
+    dtype
+        Precision of the V-cycle: ``np.float32`` or ``np.float64`` (default
+        :data:`PRECONDITIONER_DTYPE`); the CG recurrence and the solution are double either way.
 
     Returns
     -------
@@ -468,7 +494,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     t = time.perf_counter()
     coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse == "p1")
     try:
-        M = _Preconditioner(K, P, coarse_solve)
+        M = _Preconditioner(K, P, coarse_solve, dtype=dtype)
         timings["factorise"] = time.perf_counter() - t
 
         say("solve")
