@@ -26,6 +26,7 @@ ratios, and the compliance difference.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -69,7 +70,7 @@ def run_point(size: float, reference: str, solver: str = "auto") -> dict:
     from linkfea.solve import SolveOptions, solve_unit_loads
 
     fam = shapes.family("box")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     mesh = generate(fam, BAR, MeshOptions(size, max_dofs=10**8), block=block_options(fam, BAR, reference))
     t_mesh = time.perf_counter() - t0
     cases = solve_unit_loads(mesh, E, NU, SolveOptions(reference=reference, solver=solver))
@@ -78,14 +79,20 @@ def run_point(size: float, reference: str, solver: str = "auto") -> dict:
     t_fit = time.perf_counter() - t
     total = time.perf_counter() - t0
     return {"size": size, "dofs": mesh.dofs, "free": cases.dofs, "solver": cases.solver,
-            "mesh": t_mesh, **cases.timings, "fit": t_fit, "total": total,
-            "rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+            "mesh": t_mesh, **cases.timings, "fit": t_fit, "total": total, "cpu": _cpu(c0),
+            "load": os.getloadavg()[0], "rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
             "iterations": cases.iterations, "C": comp.matrix.tolist()}
+
+
+def _cpu(c0: float) -> float:
+    """CPU seconds of this process (all its threads) and of its finished children (gmsh runs in
+    process) since ``c0`` (a ``time.process_time()``)."""
+    return time.process_time() - c0
 
 
 # --- CalculiX ---------------------------------------------------------------------------------
 
-def _ccx_input(mesh, path: str) -> tuple[int, int]:
+def _ccx_input(mesh, path: str, e_mod: float = E, nu: float = NU) -> tuple[int, int]:
     """Write a ccx deck: C3D10, clamp, *RIGID BODY on the reference face, six unit-load steps."""
     X, el = mesh.nodes, mesh.elements
     v = X[el[:, 1]] - X[el[:, 0]], X[el[:, 2]] - X[el[:, 0]], X[el[:, 3]] - X[el[:, 0]]
@@ -108,7 +115,7 @@ def _ccx_input(mesh, path: str) -> tuple[int, int]:
             for k in range(0, len(ids), 12):
                 f.write(", ".join(map(str, ids[k:k + 12])) + "\n")
         f.write(f"*NSET, NSET=NRP\n{ref}, {rot}\n")
-        f.write("*MATERIAL, NAME=STEEL\n*ELASTIC\n%g, %g\n" % (E, NU))
+        f.write("*MATERIAL, NAME=STEEL\n*ELASTIC\n%.12g, %.12g\n" % (e_mod, nu))
         f.write("*SOLID SECTION, ELSET=EALL, MATERIAL=STEEL\n")
         f.write(f"*RIGID BODY, NSET=NTIE, REF NODE={ref}, ROT NODE={rot}\n")
         f.write("*BOUNDARY\nNCLAMP, 1, 3, 0.\n")
@@ -132,19 +139,31 @@ def _ccx_read(dat: str, ref: int, rot: int) -> np.ndarray:
     return C
 
 
-def run_ccx(size: float) -> dict:
+def run_ccx(size: float, path: str = "bar") -> dict:
+    """CalculiX against linkfea's ``rigid`` model on the same bare mesh: the bar (``path="bar"``) or a
+    bundled link's geometry TOML, at mesh ``size`` (mm)."""
     from linkfea import shapes
     from linkfea.fit import compliance_from_cases
     from linkfea.mesh import MeshOptions, generate
     from linkfea.solve import SolveOptions, solve_unit_loads
 
-    mesh = generate(shapes.family("box"), BAR, MeshOptions(size, max_dofs=10**8))
-    t = time.perf_counter()
-    comp = compliance_from_cases(mesh, solve_unit_loads(mesh, E, NU, SolveOptions(reference="rigid")))
-    t_lf = time.perf_counter() - t
+    if path == "bar":
+        mesh = generate(shapes.family("box"), BAR, MeshOptions(size, max_dofs=10**8))
+        e_mod, nu, arm = E, NU, BAR["length"]
+    else:
+        from linkfea.spec import load_link, with_overrides
+
+        spec = with_overrides(load_link(path), size=size, max_dofs=10**8)
+        mesh = generate(shapes.family(spec.family), dict(spec.params), dataclasses.replace(spec.mesh, force=True),
+                        source=spec.source)
+        e_mod, nu = spec.material.E, spec.material.nu
+        arm = float(np.ptp(mesh.nodes, axis=0).max())
+    t, c = time.perf_counter(), time.process_time()
+    comp = compliance_from_cases(mesh, solve_unit_loads(mesh, e_mod, nu, SolveOptions(reference="rigid")))
+    t_lf, c_lf = time.perf_counter() - t, time.process_time() - c
     with tempfile.TemporaryDirectory() as d:
         deck = os.path.join(d, "bar")
-        ref, rot = _ccx_input(mesh, deck + ".inp")
+        ref, rot = _ccx_input(mesh, deck + ".inp", e_mod, nu)
         env = dict(os.environ, OMP_NUM_THREADS="2", CCX_NPROC_STIFFNESS="2", CCX_NPROC_EQUATION_SOLVER="2")
         t = time.perf_counter()
         proc = subprocess.run(["ccx", "-i", "bar"], cwd=d, env=env, capture_output=True, text=True)
@@ -152,10 +171,12 @@ def run_ccx(size: float) -> dict:
         if proc.returncode != 0 or not os.path.exists(deck + ".dat"):
             return {"error": (proc.stdout + proc.stderr)[-400:]}
         Cc = _ccx_read(deck + ".dat", ref, rot)
-    D = np.diag([1.0, 1, 1, 300, 300, 300])
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    D = np.diag([1.0, 1, 1, arm, arm, arm])
     diff = np.linalg.norm(D @ (Cc - comp.matrix) @ D) / np.linalg.norm(D @ comp.matrix @ D)
-    return {"dofs": mesh.dofs, "linkfea": t_lf, "ccx": t_ccx, "ratio": t_ccx / t_lf, "diff": diff,
-            "ccx_rss_gib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20}
+    return {"dofs": mesh.dofs, "linkfea": t_lf, "linkfea_cpu": c_lf, "ccx": t_ccx,
+            "ccx_cpu": ru.ru_utime + ru.ru_stime, "ratio": t_ccx / t_lf, "diff": diff,
+            "load": os.getloadavg()[0], "ccx_rss_gib": ru.ru_maxrss / 2**20}
 
 
 def run_link(path: str, size: float, solver: str) -> dict:
@@ -173,7 +194,7 @@ def run_link(path: str, size: float, solver: str) -> dict:
     if size > 0:
         spec = with_overrides(spec, size=size, max_dofs=10**8)
     fam = family(spec.family)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     block = block_options(fam, spec.params, spec.reference.model, spec.reference.block_thickness)
     mesh = generate(fam, dict(spec.params), dataclasses.replace(spec.mesh, force=True), block=block,
                     source=spec.source)
@@ -189,8 +210,8 @@ def run_link(path: str, size: float, solver: str) -> dict:
     comp = compliance_from_cases(mesh, cases)
     t_fit = time.perf_counter() - t
     return {"size": spec.mesh.size, "dofs": mesh.dofs, "solver": cases.solver, "mesh": t_mesh,
-            **cases.timings, "fit": t_fit, "total": time.perf_counter() - t0,
-            "rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+            **cases.timings, "fit": t_fit, "total": time.perf_counter() - t0, "cpu": _cpu(c0),
+            "load": os.getloadavg()[0], "rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
             "iterations": cases.iterations, "auto": auto, "why": why.get("rule", ""),
             "across": why.get("elements_across"), "C": comp.matrix.tolist()}
 
@@ -204,9 +225,9 @@ def link_size_for(path: str, dofs: int) -> float:
 
 def links_main(a) -> None:
     head = ("link", "size", "DOF", "solver", "mesh", "assemble", "constrain", "factorise", "solve", "total",
-            "GiB", "it", "|dC|", "auto")
+            "cpu s", "GiB", "it", "|dC|", "load", "auto")
     print(f"links at the sizes of ~{a.dofs} DOF; solvers {a.solvers}; load {os.getloadavg()[0]:.1f}")
-    print(("{:<22} {:>6} {:>8} {:>8}" + " {:>9}" * 7 + " {:>4} {:>8}  {}").format(*head), flush=True)
+    print(("{:<22} {:>6} {:>8} {:>8}" + " {:>9}" * 8 + " {:>4} {:>8} {:>5}  {}").format(*head), flush=True)
     for path in a.links:
         targets = a.dofs or [0]
         sizes = [0.0] if not a.dofs else [link_size_for(path, d) for d in a.dofs]
@@ -223,10 +244,22 @@ def links_main(a) -> None:
                 if ref_C is None and r["iterations"] == 0:
                     ref_C = C
                 dc = "" if ref_C is None else f"{np.abs((C - ref_C) / np.sqrt(np.outer(np.diag(ref_C), np.diag(ref_C)))).max():.1e}"
-                print(("{:<22} {:6.3f} {:8d} {:>8}" + " {:9.2f}" * 6 + " {:9.2f} {:4d} {:>8}  {}").format(
+                print(("{:<22} {:6.3f} {:8d} {:>8}" + " {:9.2f}" * 7 + " {:9.2f} {:4d} {:>8} {:5.1f}  {}").format(
                     os.path.basename(path), r["size"], r["dofs"], r["solver"], r["mesh"], r["assemble"],
-                    r["constrain"], r["factorise"], r["solve"], r["total"], r["rss_gib"], r["iterations"], dc,
-                    f"{r['auto']} ({r['why']})"), flush=True)
+                    r["constrain"], r["factorise"], r["solve"], r["total"], r["cpu"], r["rss_gib"],
+                    r["iterations"], dc, r["load"], f"{r['auto']} ({r['why']})"), flush=True)
+            if a.ccx_max_dofs and tgt and tgt <= a.ccx_max_dofs and shutil.which("ccx"):
+                _print_ccx(_child("ccx", size, path), os.path.basename(path))
+
+
+def _print_ccx(r: dict, name: str) -> None:
+    if "error" in r:
+        print(f"{name}: ccx failed: {r['error']}", flush=True)
+        return
+    print(f"{name}: CalculiX (SPOOLES, 2 threads, *RIGID BODY, six *STEPs) on the bare {r['dofs']} DOF mesh: "
+          f"{r['ccx']:.1f} s wall ({r['ccx_cpu']:.1f} s CPU), linkfea rigid {r['linkfea']:.2f} s "
+          f"({r['linkfea_cpu']:.2f} s CPU): ratio {r['ratio']:.1f}x wall, {r['ccx_cpu'] / r['linkfea_cpu']:.1f}x CPU; "
+          f"|dC|/|C| {r['diff']:.1e}; ccx {r['ccx_rss_gib']:.2f} GiB; load {r['load']:.1f}", flush=True)
 
 
 def _child(kind: str, size: float, reference: str, solver: str = "auto", probe: bool = False) -> dict:
@@ -249,8 +282,11 @@ def _child(kind: str, size: float, reference: str, solver: str = "auto", probe: 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-dofs", type=int, default=1_100_000, help="skip ladder points above this")
+    ap.add_argument("--targets", nargs="+", type=int, help="the bar ladder's DOF targets (default: "
+                    + ", ".join(map(str, TARGETS)) + ")")
     ap.add_argument("--reference", default="block", choices=("block", "rigid", "distributing"))
-    ap.add_argument("--ccx-max-dofs", type=int, default=200_000, help="run CalculiX up to this many DOFs")
+    ap.add_argument("--ccx-max-dofs", type=int, default=200_000, help="run CalculiX up to this many DOFs "
+                    "(with --links: at each target DOF count up to this)")
     ap.add_argument("--solver", default="auto", help="solver of the ladder (default auto: pmg from "
                     "linkfea.solve.PMG_AUTO_DOFS free DOFs on, else the fastest direct backend)")
     ap.add_argument("--direct-max-dofs", type=int, default=1_100_000,
@@ -264,16 +300,17 @@ def main(argv=None) -> None:
     if a.one:
         kind, size, ref, solver = a.one
         out = (run_point(float(size), ref, solver) if kind == "point" else
-               run_link(ref, float(size), solver) if kind == "link" else run_ccx(float(size)))
+               run_link(ref, float(size), solver) if kind == "link" else run_ccx(float(size), ref))
         print(json.dumps(out))
         return
     if a.links:
         links_main(a)
         return
-    targets = [t for t in TARGETS if t <= a.max_dofs]
+    targets = [t for t in (a.targets or TARGETS) if t <= a.max_dofs]
     print(f"box 300x20x10 steel, P2, reference={a.reference}; {os.cpu_count()} cores")
-    head = ("size", "DOF", "mesh", "assemble", "constrain", "factorise", "solve", "fit", "total", "GiB", "solver")
-    print(("{:>7} {:>9}" + " {:>9}" * 8 + " {:>8}").format(*head))
+    head = ("size", "DOF", "mesh", "assemble", "constrain", "factorise", "solve", "fit", "total", "cpu s", "GiB",
+            "load", "solver")
+    print(("{:>7} {:>9}" + " {:>9}" * 9 + " {:>5} {:>8}").format(*head))
     rows = []
     for tgt in targets:
         s = size_for(tgt, a.reference == "block")
@@ -282,10 +319,10 @@ def main(argv=None) -> None:
             print(f"{s:7.3f} failed: {r['error']}")
             continue
         rows.append(r)
-        print(("{:7.3f} {:9d}" + " {:9.2f}" * 7 + " {:9.2f} {:>8}").format(
+        print(("{:7.3f} {:9d}" + " {:9.2f}" * 8 + " {:9.2f} {:5.1f} {:>8}").format(
             s, r["dofs"], r["mesh"], r["assemble"], r["constrain"], r["factorise"], r["solve"], r["fit"],
-            r["total"], r["rss_gib"], r["solver"] + (f" {r['iterations']} it" if r["iterations"] else "")),
-            flush=True)
+            r["total"], r["cpu"], r["rss_gib"], r["load"],
+            r["solver"] + (f" {r['iterations']} it" if r["iterations"] else "")), flush=True)
     if len(rows) >= 3:
         d = np.log([r["dofs"] for r in rows])
         for k in ("mesh", "assemble", "factorise", "total"):
@@ -309,15 +346,9 @@ def main(argv=None) -> None:
     if shutil.which("ccx") is None:
         print("CalculiX not found: install it with `apt-get install calculix-ccx` to compare; skipped")
         return
-    print("\nCalculiX 2 threads (SPOOLES, *RIGID BODY, six *STEPs) vs linkfea rigid on the same mesh")
-    print("{:>9} {:>10} {:>9} {:>8} {:>12} {:>8}".format("DOF", "linkfea s", "ccx s", "ratio", "|dC|/|C|", "ccx GiB"))
+    print()
     for tgt in [t for t in targets if t <= a.ccx_max_dofs]:
-        r = _child("ccx", size_for(tgt, False), "rigid")
-        if "error" in r:
-            print(f"ccx failed: {r['error']}")
-            continue
-        print(f"{r['dofs']:9d} {r['linkfea']:10.2f} {r['ccx']:9.2f} {r['ratio']:8.1f} {r['diff']:12.2e} "
-              f"{r['ccx_rss_gib']:8.2f}", flush=True)
+        _print_ccx(_child("ccx", size_for(tgt, False), "bar"), "bar 300x20x10")
 
 
 if __name__ == "__main__":
