@@ -11,6 +11,7 @@ Commands::
     linkfea run [PIPELINE.toml] [--out DIR] (the whole study)
     linkfea sweep SWEEP.toml [--out DIR] [--workers N] [--scheduler ADDRESS] [--cache DIR]
                   (a design study on Dask; exit 10 + n when n design points failed)
+    linkfea warmup (compile the numba kernels once, ahead of the first run)
 
 Every :class:`linkfea.errors.LinkfeaError` becomes one line ``error: <message>``
 on stderr and exit code 2 (:class:`~linkfea.errors.InputError`) or 1 (others);
@@ -24,6 +25,7 @@ import functools
 import json
 import logging
 import sys
+import time
 import warnings
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -430,6 +432,30 @@ def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (defaul
         result = run_study(pipeline, out, progress=progress, fea_overrides=overrides, cache=default_cache(cache_dir))
     if quiet == 0:
         con.print(run_summary(result))
+
+
+@app.command()
+@_errors
+def warmup(verbose: int = _VERBOSE, quiet: int = _QUIET):
+    """Compile the numba kernels now (FEA assembly, multigrid CG, workspace maps), once per install."""
+    _setup_logging(verbose, quiet)
+    from .warmup import (
+        warmup as compile_kernels,  # lazy: imports numba and every kernel's module
+    )
+
+    con = _console(stderr=True)
+
+    def say(group, seconds):
+        if quiet == 0:
+            con.print(f"warmup: {group} kernels " + ("compiling (or loading from numba's cache)..."
+                                                      if seconds is None else f"ready in {seconds:.1f} s"),
+                      markup=False, highlight=False, soft_wrap=True)
+
+    t = time.perf_counter()
+    res = compile_kernels(progress=say)
+    for group in res.skipped:
+        con.print(f"warning: {group} kernels skipped: numba is not importable here", markup=False, highlight=False)
+    sys.stdout.write(f"warmup: {len(res.seconds)} kernel groups ready in {time.perf_counter() - t:.1f} s\n")
 
 
 # -- linkfea sweep --------------------------------------------------------------------------------
