@@ -141,9 +141,11 @@ def solver_backend(requested: str = "auto") -> str:
 PRESENTATION = ("cli.py", "summary.py", "convergence_summary.py", "report/", "sweep/report.py",
                 "sweep/results.py")
 #: Parts of the package that cannot change a cached result (a link compliance or a beam model):
-#: :data:`PRESENTATION`, and the consumers of link compliances downstream of the cache
-#: (``compare.py``, ``assemble/``, ``pipeline/``, ``sweep/``, ``calibrate/``).
-FINGERPRINT_EXCLUDED = PRESENTATION + ("compare.py", "assemble/", "pipeline/", "sweep/", "calibrate/")
+#: :data:`PRESENTATION`, the consumers of link compliances downstream of the cache
+#: (``compare.py``, ``assemble/``, ``pipeline/``, ``sweep/``, ``calibrate/``) and ``warmup.py``
+#: (it only triggers the compilation of kernels that live elsewhere).
+FINGERPRINT_EXCLUDED = PRESENTATION + ("compare.py", "assemble/", "pipeline/", "sweep/", "calibrate/",
+                                       "warmup.py")
 
 
 def fingerprint_sources(root: str | os.PathLike, exclude: tuple[str, ...] = FINGERPRINT_EXCLUDED) -> list[Path]:
