@@ -217,10 +217,13 @@ def run_link(path: str, size: float, solver: str) -> dict:
 
 
 def link_size_for(path: str, dofs: int) -> float:
-    """Mesh size (mm) of a bundled link whose estimated DOF count is ``dofs`` (scaling its own
-    default mesh by the measured DOF count at that default: DOF ∝ size⁻³)."""
+    """Mesh size (mm) of a bundled link whose DOF count is about ``dofs``: its default mesh's size
+    scaled by DOF ∝ size⁻³, then corrected once by meshing at that size (the exponent is smaller
+    where the size approaches the section's dimensions: the first guess gave 0.7 M for 1 M on the bar)."""
     r = _child("link", 0.0, path, "scipy", probe=True)
-    return float(r["size"]) * (r["dofs"] / dofs) ** (1.0 / 3.0)
+    size = float(r["size"]) * (r["dofs"] / dofs) ** (1.0 / 3.0)
+    r = _child("link", size, path, "scipy", probe=True)
+    return size * (r["dofs"] / dofs) ** (1.0 / 3.0)
 
 
 def links_main(a) -> None:
@@ -266,9 +269,11 @@ def _child(kind: str, size: float, reference: str, solver: str = "auto", probe: 
     if probe:  # mesh only: size and DOF count of a link's default mesh
         code = ("import json,sys; from linkfea.spec import load_link; from linkfea.shapes import family; "
                 "from linkfea.mesh import generate; from linkfea.reference import block_options; "
-                f"s=load_link({reference!r}); f=family(s.family); "
+                "from linkfea.spec import with_overrides; import dataclasses; "
+                f"s=load_link({reference!r}); s=with_overrides(s, size={size!r}, max_dofs=10**8) if {size!r} > 0 else s; "
+                "f=family(s.family); "
                 "b=block_options(f, s.params, s.reference.model, s.reference.block_thickness); "
-                "m=generate(f, dict(s.params), s.mesh, block=b); "
+                "m=generate(f, dict(s.params), dataclasses.replace(s.mesh, force=True), block=b, source=s.source); "
                 "print(json.dumps({'size': s.mesh.size, 'dofs': m.dofs}))")
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
         return json.loads(proc.stdout.strip().splitlines()[-1])
