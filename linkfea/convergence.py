@@ -696,7 +696,7 @@ def _refill(levels: list[Level], est: ErrorEstimate, tolerance: float, extrapola
     first = next(lv for lv in levels if lv.base_size == last.base_size and lv.refine == 0)
     q = min(min(est.terms[i][i].order, P_ESTIMATE_MAX) for i in range(6))
     target = REFILL_FILL * limit
-    if not q > 0 or target < 1.1 * last.dofs:
+    if not q > 0 or target < 1.03 * last.dofs:
         return None
     if est.error_of(extrapolate) * (target / last.dofs) ** (-q / 3.0) > tolerance:
         return None
