@@ -672,7 +672,9 @@ def converge(spec, *, tolerance: float | None = None, extrapolate: bool = False,
 #: A refill ladder's third level aims at this fraction of the DOF limit.
 REFILL_FILL = 0.93
 #: Base meshes tried (mesh + solve of the coarse level) to find a refill ladder's base size.
-REFILL_TRIES = 4
+REFILL_TRIES = 5
+#: Size step of the base-size search where the base mesh's DOFs did not change (pinned by features).
+REFILL_STEP = 0.8
 
 
 def _refill(levels: list[Level], est: ErrorEstimate, tolerance: float, extrapolate: bool, limit: int,
@@ -684,7 +686,8 @@ def _refill(levels: list[Level], est: ErrorEstimate, tolerance: float, extrapola
     The prediction is the estimated error scaled by ``(N / N_last)^(-q/3)`` with ``q`` the smallest
     capped order of the diagonal terms (every diagonal term must be asymptotic).  The base size is
     found from the measured DOF(size) relation of base meshes (``N0 ∝ H^-a``, ``a`` fitted from the
-    last two bases meshed, 3 to start; flat where small features pin the mesh): at most
+    last two bases meshed, 3 to start; where the DOFs did not change — small features pin the mesh — the
+    size steps down by :data:`REFILL_STEP`): at most
     :data:`REFILL_TRIES` base meshes, each solved and cached like any level (the ones not used are
     reported as ``probes``); a base is used when its predicted third level (its DOFs × the first
     ladder's growth) fits the limit and is predicted to meet the tolerance.  The refill ladder's own three levels give
@@ -704,13 +707,15 @@ def _refill(levels: list[Level], est: ErrorEstimate, tolerance: float, extrapola
     want = target / growth            # DOFs of the new base mesh
     pts = [(first.base_size, first.dofs)]
     for _ in range(REFILL_TRIES):
-        if len(pts) >= 2 and pts[-1][1] != pts[-2][1]:
-            (h1, n1), (h2, n2) = pts[-2:]
-            a = max(0.5, min(6.0, math.log(n2 / n1) / math.log(h1 / h2)))
+        if len(pts) >= 2 and pts[-1][1] == pts[-2][1]:
+            size = float(f"{min(h for h, _ in pts) * REFILL_STEP:.4g}")   # flat: features pin the mesh
         else:
             a = 3.0
-        h_ref, n_ref = min(pts, key=lambda x: abs(math.log(x[1] / want)))
-        size = float(f"{h_ref * (n_ref / want) ** (1.0 / a):.4g}")
+            if len(pts) >= 2:
+                (h1, n1), (h2, n2) = pts[-2:]
+                a = max(0.5, min(6.0, math.log(n2 / n1) / math.log(h1 / h2)))
+            h_ref, n_ref = min(pts, key=lambda x: abs(math.log(x[1] / want)))
+            size = float(f"{h_ref * (n_ref / want) ** (1.0 / a):.4g}")
         if any(size == h for h, _ in pts):
             return None
         base_level = run(0, True, size)
