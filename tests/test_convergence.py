@@ -506,6 +506,28 @@ def test_driver_refills_to_the_limit_when_the_next_refinement_does_not_fit():
     assert not miss.reached and len(miss.levels) == 3
 
 
+def test_refill_steps_through_a_base_size_range_where_the_mesh_does_not_change():
+    """Base meshes pinned at 1000 DOFs for sizes ≥ 10 mm (small features), 8x per refinement: the
+    refill's first probes (14.13, 11.3 mm) give the same mesh and are stepped over (×0.8), the third
+    (9.04 mm, 1353 DOFs) puts the third level at 87 k ≤ 100 k; the two unused probes are reported."""
+    from types import SimpleNamespace
+
+    C_inf = np.diag([1e-5, 6e-3, 2.5e-2, 8e-7, 8.5e-7, 2e-7])
+
+    def fake(spec, *, max_dofs, progress=None, **kw):
+        base, j = spec.mesh.size, spec.mesh.refine
+        n = int(1e6 / min(base, 10.0) ** 3) * 8 ** j
+        if n > max_dofs:
+            raise InputError(f"{n:,} DOFs above the limit of {max_dofs:,}", field="mesh.size")
+        h = base / 2 ** j
+        return SimpleNamespace(mesh={"dofs": n}, compliance=C_inf * (1 + 0.001 * h ** 2), cached=False, key=f"{base}/{j}")
+
+    conv = converge(with_overrides(load_link(BOX), size=4.0), tolerance=0.0165, characterise=fake, max_dofs=100_000)
+    assert conv.reached and [lv.base_size for lv in conv.probes] == [14.13, 11.3]   # 4 significant digits
+    assert conv.levels[-1].base_size == 9.04 and conv.levels[-1].dofs == int(1e6 / 9.04 ** 3) * 64 <= 100_000
+    assert conv.computed == 6 + 2
+
+
 def test_driver_refuses_a_ladder_that_does_not_grow_or_exceeds_the_limit():
     spec = with_overrides(load_link(BOX), size=4.0)
     with pytest.raises(InputError, match="do not grow"):
