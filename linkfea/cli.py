@@ -439,9 +439,8 @@ def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (defaul
 def warmup(verbose: int = _VERBOSE, quiet: int = _QUIET):
     """Compile the numba kernels now (FEA assembly, multigrid CG, workspace maps), once per install."""
     _setup_logging(verbose, quiet)
-    from .warmup import (
-        warmup as compile_kernels,  # lazy: imports numba and every kernel's module
-    )
+    # lazy: imports numba and every kernel's module
+    from .warmup import warmup as compile_kernels
 
     con = _console(stderr=True)
 
