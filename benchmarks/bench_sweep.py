@@ -3,8 +3,9 @@
 Run: ``python benchmarks/bench_sweep.py [--size MM] [--points N]``.  In throw-away folders:
 
 1. a ``N``-point (default 24) sweep of the 300×20×10 box bar (width × height × length grid, P2 at
-   ``--size``) with 1 and with 2 local workers, each into an empty cache: designs per hour and the
-   scaling efficiency ``t1 / t2`` (the ideal on 2 cores is 2; FEA-bound points should reach ≥ 1.7);
+   ``--size``) with 1 worker, 2 workers and 1 worker again, each into an empty cache: designs per hour
+   and the scaling efficiency ``t1 / t2`` with the faster 1-worker run (the ideal on 2 cores is 2;
+   FEA-bound points should reach ≥ 1.7), end to end and for the task phase alone;
 2. the same sweep through a ``dask scheduler`` + two ``dask worker --nthreads 1`` on 127.0.0.1;
 3. Dask's overhead per task: 200 cache-hit FEA tasks through one local worker against the same
    call made directly in this process (per task, ms);
@@ -111,9 +112,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         sw = _files(tmp, args.size, args.points)
+        # 1 worker, 2 workers, 1 worker again (fresh caches): the faster 1-worker run is t1, so a
+        # first run that pays one-off costs (file cache, imports) cannot inflate the scaling
         t1, o1 = _run(sw, tmp / "c1", workers=1)
         n = len(o1.run.rows)
         t2, o2 = _run(sw, tmp / "c2", workers=2)
+        t1b, o1b = _run(sw, tmp / "c1b", workers=1)
+        print(f"  1-worker runs: {t1:.1f} s and {t1b:.1f} s (the faster one is used)")
+        if t1b < t1:
+            t1, o1 = t1b, o1b
         strip = lambda rows: [{k: v for k, v in r.items() if k not in ("seconds", "fea_computed")} for r in rows]  # noqa: E731
         assert strip(o1.run.rows) == strip(o2.run.rows)
         fea = [r["seconds"] for r in o1.run.rows]
