@@ -414,10 +414,16 @@ def test_cli_bad_material_exit_2_one_line_nothing_cached(tmp_path, text, field, 
     assert not root.exists() or list(root.iterdir()) == []
 
 
-def test_pmg_refuses_general_materials(bar_p2):
-    with pytest.raises(InputError, match="'pmg' solves links of one isotropic material"):
-        solve_unit_loads(bar_p2, 0, 0, SolveOptions(solver="pmg", reference="distributing"),
-                         laws={"body": RegionLaw(ORTHO)})
+def test_pmg_takes_general_materials(bar_p2):
+    """pmg on an orthotropic bar (distributing: no stiff block) equals the direct solve to 1e-8 of
+    each term's scale (the CG tolerance's effect on C is ~1e-10; tests/test_general_iterative.py)."""
+    laws = {"body": RegionLaw(ORTHO)}
+    it = solve_unit_loads(bar_p2, 0, 0, SolveOptions(solver="pmg", reference="distributing"), laws=laws)
+    dr = solve_unit_loads(bar_p2, 0, 0, SolveOptions(solver="scipy", reference="distributing"), laws=laws)
+    Ci, Cd = compliance_from_cases(bar_p2, it).matrix, compliance_from_cases(bar_p2, dr).matrix
+    d = np.sqrt(np.diag(Cd))
+    assert it.solver == "pmg" and it.iterations > 0
+    assert np.abs((Ci - Cd) / np.outer(d, d)).max() < 1e-8
 
 
 # --- beam models ------------------------------------------------------------------------------

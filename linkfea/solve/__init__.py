@@ -32,7 +32,9 @@ available direct backend; ``LoadCases.solver`` says which ran.
 
 General materials (``laws``: anisotropic, several per link, or a user's scikit-fem form) are
 assembled by :func:`linkfea.solve.forms.assemble_regions` (isotropic regions still by the fast
-kernel) and solved by the direct backends (``pmg`` assembles its own isotropic levels: not yet).
+kernel) and solved by every backend: the direct ones factorise that matrix; ``pmg`` and ``amg``
+take it as their fine operator (``pmg``'s coarse level is the same laws on the P1 mesh of the
+vertices, ``amg``'s smoothed aggregation of the matrix), under the same ``auto`` rule.
 """
 
 from __future__ import annotations
@@ -205,7 +207,7 @@ def solve_unit_loads(mesh, E: float, nu: float, options: SolveOptions = SolveOpt
 
     if solver in ITERATIVE_SOLVERS:
         try:
-            return _solve_iterative(mesh, E, nu, options, say, solver, choice)
+            return _solve_iterative(mesh, E, nu, options, say, solver, choice, laws)
         except SolverError as exc:
             if options.solver == solver:
                 raise
@@ -315,10 +317,9 @@ def _region_laws(mesh, laws):
     return laws
 
 
-def _assemble_general(mesh, laws, ref: str, ratio: float):
-    """Upper triangle of K for per-region laws (:mod:`linkfea.solve.forms`) and the block, if any."""
-    from . import forms  # lazy: imports scikit-fem and meshio
-
+def _element_laws(mesh, laws, ref: str, ratio: float) -> tuple[np.ndarray, list]:
+    """``(law index of each element, laws)``: the regions' laws and, for a ``block`` reference
+    body, an isotropic block law (``ratio`` × the largest Young's modulus) for its elements."""
     which = np.array(mesh.element_regions(), dtype=np.int64)
     laws = list(laws)
     if ref == "block" and np.any(np.asarray(mesh.region) == 1):
@@ -326,6 +327,14 @@ def _assemble_general(mesh, laws, ref: str, ratio: float):
         nu_b = next((lw.material.nu for lw in laws if lw.isotropic), 0.3)
         which[np.asarray(mesh.region) == 1] = len(laws)
         laws.append(RegionLaw(Material(e_max * ratio, nu_b, "block")))
+    return which, laws
+
+
+def _assemble_general(mesh, laws, ref: str, ratio: float):
+    """Upper triangle of K for per-region laws (:mod:`linkfea.solve.forms`) and the block, if any."""
+    from . import forms  # lazy: imports scikit-fem and meshio
+
+    which, laws = _element_laws(mesh, laws, ref, ratio)
     return forms.assemble_regions(mesh.nodes, mesh.elements, which, laws)
 
 
@@ -357,14 +366,11 @@ def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[s
     :data:`AMG_AUTO_ACROSS` elements thick (:func:`elements_across`), else ``"pmg"``.  A direct
     solve whose memory estimate (:mod:`linkfea.solve.memory`) exceeds the memory available
     switches to the iterative solver; one that does not fit either raises :class:`InputError`.
-    ``general``: anisotropic or several materials (:mod:`linkfea.solve.forms`), which only the
-    direct solvers take.
+    ``general``: anisotropic or several materials (:mod:`linkfea.solve.forms`); the same rule (the
+    iterative solvers take the assembled matrix, :func:`_solve_iterative`), noted in the rule.
     """
     check_solver(options.solver, field="solve.solver")
-    if general and options.solver in ITERATIVE_SOLVERS:
-        raise InputError(f"{options.solver!r} solves links of one isotropic material; use a direct solver "
-                         f"({', '.join(DIRECT_SOLVERS[1:])}) with anisotropic or several materials",
-                         field="solve.solver")
+    gen = " (general material: the assembled matrix as fine operator)" if general else ""
     free = _free_dofs(mesh) if options.reference != "rigid" else 3 * len(mesh.nodes)
     choice: dict = {"requested": options.solver, "free_dofs": int(free)}
     if options.solver in ITERATIVE_SOLVERS:
@@ -373,11 +379,10 @@ def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[s
         choice["rule"] = "requested"
     else:
         solver = pick_solver(options.solver)
-        iterative_ok = (not general and options.solver == "auto" and _iterative_available()
+        iterative_ok = (options.solver == "auto" and _iterative_available()
                         and options.reference != "rigid" and mesh.order == 2)
         if not iterative_ok:
             choice["rule"] = ("requested" if options.solver != "auto" else
-                              "direct: anisotropic or several materials" if general else
                               "direct: rigid tie or P1 mesh (the iterative solvers need block/"
                               "distributing and P2)")
         else:
@@ -388,19 +393,19 @@ def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[s
             elif options.reference == "block" and across < AMG_AUTO_ACROSS:
                 solver = "amg"
                 choice["rule"] = (f"amg: {free} free DOFs >= {PMG_AUTO_DOFS}, stiff block and "
-                                  f"{across:.2f} elements across < {AMG_AUTO_ACROSS}")
+                                  f"{across:.2f} elements across < {AMG_AUTO_ACROSS}{gen}")
             else:
                 solver = "pmg"
                 why = ("no stiff block" if options.reference != "block" else
                        f"{across:.2f} elements across >= {AMG_AUTO_ACROSS}")
-                choice["rule"] = f"pmg: {free} free DOFs >= {PMG_AUTO_DOFS}, {why}"
+                choice["rule"] = f"pmg: {free} free DOFs >= {PMG_AUTO_DOFS}, {why}{gen}"
     est = memory.estimate_gib(free, solver)
     avail = memory.available_gib()
     choice["memory_estimate_gib"] = round(est, 3)
     choice["memory_available_gib"] = round(avail, 3)
     if est > avail:
         alt = "pmg" if solver not in ITERATIVE_SOLVERS else None
-        if alt and not general and options.solver == "auto" and options.reference != "rigid" and mesh.order == 2 \
+        if alt and options.solver == "auto" and options.reference != "rigid" and mesh.order == 2 \
                 and _iterative_available() and memory.estimate_gib(free, alt) <= avail:
             choice["rule"] = (f"{alt}: the direct solve needs ~{est:.1f} GiB, {avail:.1f} GiB available")
             solver = alt
@@ -453,20 +458,45 @@ def _check_iterative(mesh, options: SolveOptions) -> None:
                          field="solve.solver")
 
 
-def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choice: dict) -> LoadCases:
-    """:func:`solve_unit_loads` by :mod:`linkfea.solve.multigrid` (``block`` or ``distributing``)."""
+def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choice: dict,
+                     laws=None) -> LoadCases:
+    """:func:`solve_unit_loads` by :mod:`linkfea.solve.multigrid` (``block`` or ``distributing``).
+
+    General ``laws``: the fine operator is the assembled matrix (:func:`_assemble_general`: the
+    scikit-fem form, or the fast kernel for isotropic regions); ``pmg``'s coarse level is the same
+    laws on the P1 mesh of the vertices (:func:`linkfea.solve.forms.assemble_regions` with 4-node
+    elements), ``amg``'s is smoothed aggregation of the matrix itself.
+    """
     from . import multigrid  # lazy: imports numba (and compiles its kernels)
 
     nn = len(mesh.nodes)
-    els, Ee = element_moduli(mesh, E, options.reference, options.stiffness_ratio)
-    u, info = multigrid.solve(np.asarray(mesh.nodes, float), els, Ee, nu, mesh.clamp_nodes,
+    X = np.asarray(mesh.nodes, float)
+    kw: dict = {}
+    if laws is None:
+        els, Ee = element_moduli(mesh, E, options.reference, options.stiffness_ratio)
+    else:
+        from . import forms  # lazy: imports scikit-fem and meshio
+
+        say("assemble")
+        t0 = time.perf_counter()
+        which, all_laws = _element_laws(mesh, laws, options.reference, options.stiffness_ratio)
+        used = which >= 0
+        els, Ee, nu = np.asarray(mesh.elements)[used], 1.0, 0.0
+        kw["matrix"] = forms.assemble_regions(X, els, which[used], all_laws)
+        if solver == "pmg":
+            kw["coarse_matrix"] = lambda Xv, ev: forms.assemble_regions(Xv, ev, which[used], all_laws)
+        t_general = time.perf_counter() - t0
+    u, info = multigrid.solve(X, els, Ee, nu, mesh.clamp_nodes,
                               unit_wrench_loads(mesh, options.reference),
                               coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
-                              coarse="sa" if solver == "amg" else "p1", progress=say)
+                              coarse="sa" if solver == "amg" else "p1", progress=say, **kw)
+    timings = dict(info.timings)
+    if laws is not None:
+        timings["assemble"] = timings.get("assemble", 0.0) + t_general
     logger.info("solved with %s in %d iterations (%s)", solver, info.iterations,
                 ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
     return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), solver,
-                     dict(info.timings), info.residual, info.iterations,
+                     timings, info.residual, info.iterations,
                      choice=dict(choice, coarse_dofs=info.coarse_dofs))
 
 

@@ -347,6 +347,20 @@ def rigid_modes(points) -> np.ndarray:
     return R.reshape(-1, 6)
 
 
+def blocks_from_matrix(U, order) -> sp.bsr_matrix:
+    """The full matrix of ``U`` (its upper triangle, or itself if full; DOF ``3 p + i``) restricted to
+    the nodes ``order`` (new → old; clamped nodes left out) in that order, as 3×3 node blocks (BSR,
+    sorted indices) for :func:`block_matmul`."""
+    U = sp.csr_matrix(U)
+    if sp.tril(U, -1).nnz == 0:
+        U = (U + sp.triu(U, 1, format="csr").T).tocsr()
+    fd = (3 * np.asarray(order, np.int64)[:, None] + np.arange(3)).ravel()
+    K = U[fd][:, fd].tobsr(blocksize=(3, 3))
+    K.sort_indices()
+    K.data = np.ascontiguousarray(K.data, dtype=np.float64)
+    return K
+
+
 def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
     """Smoothed-aggregation coarse level of ``K`` with the rigid-body modes as near-null space.
 
@@ -381,7 +395,8 @@ def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
 
 
 def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coarse: str = "p1",
-          rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None):
+          rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None, matrix=None,
+          coarse_matrix=None):
     """Displacements of a P2 mesh with clamped nodes under up to six load columns.
 
     Parameters
@@ -406,6 +421,14 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         Stopping rule of :func:`pcg`.
     progress
         ``progress(stage)`` as each of ``assemble``, ``constrain``, ``factorise``, ``solve`` starts.
+    matrix : (3N, 3N) sparse, optional
+        A general material's assembled stiffness (upper triangle or full, DOF ``3 p + i``, e.g.
+        :func:`linkfea.solve.forms.assemble_regions`): the fine operator instead of the isotropic
+        kernel's ``E``, ``nu`` (which are then ignored).
+    coarse_matrix : callable, optional
+        With ``matrix`` and ``coarse="p1"``: ``coarse_matrix(vertices (n, 3), p1_elements (M, 4))``
+        returns the upper triangle of the same material law on the P1 mesh of the vertices (DOF
+        ``3 v + i``).  ``coarse="sa"`` needs none (smoothed aggregation works on the matrix).
 
     Returns
     -------
@@ -436,12 +459,20 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     fine[order] = np.arange(len(order))
     timings["constrain"] = time.perf_counter() - t
     t = time.perf_counter()
-    K = assemble_blocks(X, el, E, nu, numbering=fine)
+    if matrix is None:
+        K = assemble_blocks(X, el, E, nu, numbering=fine)
+    else:
+        K = blocks_from_matrix(matrix, order)
     if coarse == "p1":
         vert = np.unique(el[:, :4])
         vmap = np.full(nn, -1, np.int64)
         vmap[vert] = np.arange(len(vert))
-        Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
+        if matrix is None:
+            Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
+        elif coarse_matrix is None:
+            raise ValueError("a general matrix with coarse='p1' needs coarse_matrix (the law on P1)")
+        else:
+            Uc = sp.csr_matrix(coarse_matrix(X[vert], vmap[el[:, :4]]))
     timings["assemble"] = time.perf_counter() - t
     if np.any(np.diff(K.indptr) == 0):
         raise SolverError("the stiffness matrix has empty rows (nodes attached to no element)")
