@@ -133,10 +133,7 @@ def factorise(U: sp.csr_matrix, solver: str, *, node_blocks: bool = True):
         solve.release = lambda: ps.free_memory(everything=True)  # type: ignore[attr-defined]
         return solve
     if solver == "cholmod":
-        from sksparse.cholmod import (  # lazy: optional backend (scikit-sparse)
-            CholmodError,
-            cholesky,
-        )
+        from sksparse.cholmod import CholmodError, cholesky  # lazy: optional backend (scikit-sparse)
 
         try:
             f = cholesky(full_from_upper(U).tocsc())

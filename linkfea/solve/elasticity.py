@@ -14,15 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SolverError
-from .tet import (  # noqa: F401  (re-export)
-    _TET_Q1,
-    _TET_Q4,
-    _TET_Q14,
-    TET10_EDGES,
-    _shape_derivatives,
-    affine_elements,
-    lame,
-)
+from .tet import _TET_Q1, _TET_Q4, _TET_Q14, TET10_EDGES, _shape_derivatives, affine_elements, lame  # noqa: F401  (re-export)
 
 
 def tet_gradients(nodes, elements, *, rule=None) -> tuple[np.ndarray, np.ndarray]:

@@ -26,15 +26,7 @@ from typing import Sequence
 
 import numpy as np
 import scipy.sparse as sp
-from skfem import (
-    Basis,
-    BilinearForm,
-    ElementTetP1,
-    ElementTetP2,
-    ElementVector,
-    MeshTet2,
-    asm,
-)
+from skfem import Basis, BilinearForm, ElementTetP1, ElementTetP2, ElementVector, MeshTet2, asm
 from skfem.helpers import sym_grad
 from skfem.io.meshio import from_meshio
 
