@@ -418,34 +418,52 @@ def axes_matrix(axes, *, source: str | None = None, field: str = "material.axes"
 
 
 
-def beam_moduli(laws: Mapping[str, "RegionLaw"]) -> tuple[float, float, float, str | None]:
-    """``(E, G, nu, note)`` the beam models use for a link of these region laws (MPa, MPa, -).
+def law_beam_moduli(law: "RegionLaw") -> tuple[float, float, float]:
+    """``(E, G, nu)`` a beam along the link x axis takes from one region's law (MPa, MPa, -).
 
-    Along the link x axis: ``E = 1/S'11`` and ``G = 1/S'66`` (x–y shear) of the compliance in the
-    link frame; with axes ``link`` or ``cylindrical`` (axis 1 = x) that is E1 and G12 — exact for
-    the axial and bending terms, and for a thin tube with cylindrical axes the wall's in-plane G12
-    governs both torsion and transverse shear.  ``nu`` (for the sections' shear coefficients) is
-    the material's for an isotropic one, 0 for an anisotropic one (the isotropic shear-coefficient
-    formulas do not hold for it; Cowper's k at ν = 0).  Limits (``note``): the x–z shear modulus
-    (G13 with axes ``link``) is taken equal to G12; with several regions the beam models use the
-    first region's material (the family's main member) and ignore inserts and fittings.
+    Isotropic: ``E``, ``E/2(1 + nu)``, ``nu``.  Anisotropic: the compliance ``S'`` in the link frame
+    (rotated by fixed ``axes``; ``link`` and ``cylindrical`` have axis 1 along x and need no
+    rotation), ``E = 1/S'11`` (the axial modulus along x) and ``G = 1/S'66`` (the x–y shear
+    modulus), ``nu = 0`` for the shear coefficients (the isotropic shear-coefficient formulas do not
+    hold; Cowper's k at ν = 0).  With axes ``link`` or ``cylindrical`` that is E1 and G12.
     """
-    items = list(laws.items())
-    name, law = items[0]
     m = law.material
-    notes = []
-    if len(items) > 1 and len({lw.canonical().__repr__() for _, lw in items}) > 1:
-        notes.append(f"beam models use region {name!r}'s material; regions {', '.join(k for k, _ in items[1:])} "
-                     "are not represented")
     if m.isotropic:
-        return m.E, m.E / (2 * (1 + m.nu)), m.nu, "; ".join(notes) or None
+        return m.E, m.E / (2 * (1 + m.nu)), m.nu
     S = m.compliance()
     if not isinstance(law.axes, str):
         M = bond_matrix(np.asarray(law.axes, float))
         S = np.linalg.inv(M @ np.linalg.inv(S) @ M.T)
-    notes.append("anisotropic: E = 1/S11, G = 1/S66 in the link frame (x–z shear taken equal), "
-                 "shear coefficients at nu = 0")
-    return 1.0 / S[0, 0], 1.0 / S[5, 5], 0.0, "; ".join(notes)
+    return 1.0 / S[0, 0], 1.0 / S[5, 5], 0.0
+
+
+def region_beam_moduli(laws: Mapping[str, "RegionLaw"]) -> dict[str, tuple[float, float, float]]:
+    """:func:`law_beam_moduli` of every region (name → ``(E, G, nu)``), in the laws' order."""
+    return {name: law_beam_moduli(law) for name, law in laws.items()}
+
+
+def beam_moduli(laws: Mapping[str, "RegionLaw"]) -> tuple[float, float, float, str | None]:
+    """``(E, G, nu, note)``: the reference moduli the beam models use for a link of these region laws.
+
+    The first region's :func:`law_beam_moduli` (the family's main member).  A link of several
+    regions of different moduli has composite sections (:mod:`linkfea.models.cuts`, per-region moduli
+    from :func:`region_beam_moduli`), in transformed form with these as reference moduli.  Limits
+    (``note``): for an anisotropic region the x–z shear modulus (G13 with axes ``link``) is taken
+    equal to the x–y one (G12); a wound tube's equivalent layer is its membrane (smeared) G12 — right
+    for torsion and transverse shear of a thin wall, not for a thick one; composite shear areas and
+    shear centres are exact only when G/E is the same in every part.
+    """
+    items = list(laws.items())
+    name, law = items[0]
+    E, G, nu = law_beam_moduli(law)
+    notes = []
+    if len(items) > 1 and len(set(region_beam_moduli(laws).values())) > 1:
+        notes.append(f"composite sections of regions {', '.join(k for k, _ in items)} (transformed to "
+                     f"region {name!r}'s moduli)")
+    if any(not lw.material.isotropic for _, lw in items):
+        notes.append("anisotropic: E = 1/S11, G = 1/S66 in the link frame (x–z shear taken equal), "
+                     "shear coefficients at nu = 0")
+    return E, G, nu, "; ".join(notes) or None
 
 
 # --- the table ------------------------------------------------------------------------------------

@@ -447,7 +447,7 @@ def test_beam_models_take_the_axial_and_shear_moduli():
     E2, G2, _, _ = beam_moduli({"tube": RegionLaw(ORTHO, axes=((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)))})
     assert E2 == pytest.approx(c["E2"], rel=1e-12) and G2 == pytest.approx(c["G12"], rel=1e-12)
     _, _, _, note = beam_moduli({"tube": RegionLaw(ORTHO), "fittings": RegionLaw(STEEL)})
-    assert "not represented" in note
+    assert "composite sections" in note
 
 
 def test_bundled_cfrp_forearm_and_study_load():

@@ -9,17 +9,39 @@ turn them into 6×6 compliances in the link frame (:mod:`linkfea.conventions`).
 from __future__ import annotations
 
 from .beam import BeamModel, beam_compliance, section_compliance, segment_compliance
-from .multibeam import chain_compliance, frame_torsion, mean_compliance_section, multibeam, single_beam
-from .sections import SectionProperties, section_properties
-from .surface import link_features, link_sections, link_surface, slice_section
+from .cuts import SectionCutter
+from .multibeam import (
+    chain_compliance,
+    frame_torsion,
+    mean_compliance_section,
+    multibeam,
+    single_beam,
+)
+from .sections import (
+    PartModuli,
+    SectionProperties,
+    composite_section,
+    section_properties,
+)
+from .surface import (
+    link_features,
+    link_region_sections,
+    link_sections,
+    link_surface,
+    slice_section,
+)
 
 __all__ = [
     "BeamModel",
+    "PartModuli",
+    "SectionCutter",
     "SectionProperties",
     "beam_compliance",
     "chain_compliance",
+    "composite_section",
     "link_sections",
     "link_features",
+    "link_region_sections",
     "link_surface",
     "frame_torsion",
     "mean_compliance_section",

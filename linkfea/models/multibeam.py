@@ -119,8 +119,9 @@ import numpy as np
 
 from ..errors import InputError
 from .beam import BeamModel, _check_theory, _length, resolve_family, segment_compliance
-from .sections import SectionProperties, section_properties
-from .surface import link_features, link_sections
+from .cuts import SectionCutter
+from .sections import PartModuli, SectionProperties
+from .surface import link_features
 
 logger = logging.getLogger(__name__)
 
@@ -145,7 +146,7 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
               n: int = 4, breaks: Sequence[float] | None = None, stations: Sequence[float] | None = None,
               theory: str = "timoshenko", segments: int = 128, elements: int = 300,
               cuts: int = 3, openings: bool = True, placement: str = "features",
-              G: float | None = None) -> BeamModel:
+              G: float | None = None, regions: Mapping[str, PartModuli] | None = None) -> BeamModel:
     """The link ``fam(params)`` as a serial chain of beam segments with sections cut from its geometry.
 
     Parameters
@@ -180,6 +181,13 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     openings
         Add the frame term to the torsion constant of cuts through openings (effective
         sections only; ``False`` adds the parts' Saint-Venant constants alone).
+    G
+        Shear modulus, MPa (default ``E / 2(1 + nu)``); an anisotropic link passes its G12.
+    regions
+        The beam moduli of each material region (:func:`linkfea.materials.region_beam_moduli`).
+        When they differ, every cut is a composite section of the regions it crosses, in
+        transformed form with ``E`` and ``G`` as reference moduli (:mod:`linkfea.models.cuts`,
+        :func:`linkfea.models.sections.composite_section`); ``None`` or equal moduli: one material.
 
     Returns
     -------
@@ -198,6 +206,9 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
                          field="model.placement")
     fam, params = resolve_family(fam, params)
     L = _length(fam, params)
+    cutter = SectionCutter(fam, params, float(E), E / (2.0 * (1.0 + nu)) if G is None else float(G), nu,
+                           regions=None if regions is None else dict(regions), segments=segments,
+                           elements=elements)
     auto = None
     if breaks is None and (isinstance(n, bool) or int(n) != n or n < 1):
         raise InputError(f"n = {n!r}: must be a whole number >= 1", field="model.segments")
@@ -215,18 +226,17 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     if stations is None:
         if isinstance(cuts, bool) or int(cuts) != cuts or cuts < 1:
             raise InputError(f"cuts = {cuts!r}: must be a whole number >= 1", field="model.cuts")
-        return _effective(fam, params, b, E, nu, theory=theory, segments=segments, elements=elements,
-                          cuts=int(cuts), openings=openings, auto=auto, G=G)
+        return _effective(cutter, b, E, nu, theory=theory, cuts=int(cuts), openings=openings, auto=auto, G=G)
     st = np.asarray(stations, dtype=float)
     if st.shape != (len(b) - 1,) or np.any(st <= b[:-1]) or np.any(st >= b[1:]):
         raise InputError(f"stations = {list(map(float, np.atleast_1d(st)))}: need one inside each "
                          f"segment of {list(map(float, b))}", field="model.stations")
-    polys = link_sections(fam, params, st, segments=segments)
+    polys = cutter.cut(st)
     for x, q in zip(st, polys):
-        if q.geom_type == "MultiPolygon":
+        if cutter.is_multi(q):
             logger.info("%s: the cut at x = %g mm has %d disconnected parts; their torsion constants "
-                        "and shear areas are added", fam.NAME, x, len(q.geoms))
-    secs = tuple(section_properties(p, nu=nu, elements=elements) for p in polys)
+                        "and shear areas are added", fam.NAME, x, len(cutter.shape(q).geoms))
+    secs = tuple(cutter.props(p) for p in polys)
     C = chain_compliance(b, secs, E, nu, theory=theory, G=G)
     logger.info("%s multi-beam, %d segment(s), %s", fam.NAME, len(secs), theory)
     return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)), stations=tuple(map(float, st)),
@@ -253,21 +263,21 @@ def _pieces(b: np.ndarray, features) -> tuple[list, list]:
     return pieces(ins), pieces(left) + pieces(right)
 
 
-def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openings, auto=None, G=None) -> BeamModel:
+def _effective(cutter: SectionCutter, b, E, nu, *, theory, cuts, openings, auto=None, G=None) -> BeamModel:
+    fam, params = cutter.fam, cutter.params
     feats = link_features(fam, params)
     inside, outside = _pieces(b, feats)
     g, gw = np.polynomial.legendre.leggauss(cuts)
     xs = [0.5 * (x0 + x1) + 0.5 * (x1 - x0) * g for x0, x1 in inside]
     ws = [0.5 * (x1 - x0) * gw for x0, x1 in inside]
-    polys = link_sections(fam, params, np.concatenate(xs + [[0.5 * (x0 + x1)] for x0, x1 in outside]),
-                          segments=segments)
+    polys = cutter.cut(np.concatenate(xs + [[0.5 * (x0 + x1)] for x0, x1 in outside]))
     n_in = len(inside) * cuts
     cut_polys = [polys[k * cuts:(k + 1) * cuts] for k in range(len(inside))]
     mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[n_in:]))
-    extra = _opening_torsion(fam.NAME, sorted(inside + outside), mid_poly, feats, E, nu, elements, G) \
+    extra = _opening_torsion(fam.NAME, sorted(inside + outside), mid_poly, feats, E, nu, cutter, G) \
         if openings else {}
     if auto is not None:
-        props = [[section_properties(q, nu=nu, elements=elements) for q in cp] for cp in cut_polys]
+        props = [[cutter.props(q) for q in cp] for cp in cut_polys]
         b = place_breaks(inside, xs, ws, props, auto)
         logger.info("%s: %d segment(s) broken at %s mm", fam.NAME, auto, ", ".join(f"{x:.4g}" for x in b))
     secs = []
@@ -275,7 +285,7 @@ def _effective(fam, params, b, E, nu, *, theory, segments, elements, cuts, openi
         group, weights, add = [], [], []
         for k, (p0, p1) in enumerate(inside):
             if x0 <= 0.5 * (p0 + p1) <= x1:
-                group += [section_properties(q, nu=nu, elements=elements) for q in cut_polys[k]]
+                group += [cutter.props(q) for q in cut_polys[k]]
                 weights += list(ws[k])
                 add += [extra.get((p0, p1), 0.0)] * cuts
         secs.append(mean_compliance_section(group, weights, extra_j=add))
@@ -398,9 +408,9 @@ def frame_torsion(parts: Sequence[SectionProperties], centre, length: float, E: 
     return length * k / G
 
 
-def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements, G=None) -> dict:
+def _opening_torsion(name, pieces, mid_poly, feats, E, nu, cutter: SectionCutter, G=None) -> dict:
     """Extra J (mm⁴) per piece lying in an opening whose parts are joined at both ends."""
-    multi = [mid_poly[pc].geom_type == "MultiPolygon" for pc in pieces]
+    multi = [cutter.is_multi(mid_poly[pc]) for pc in pieces]
     out = {}
     k = 0
     while k < len(pieces):
@@ -420,8 +430,8 @@ def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements, G=None) -> 
             mid = 0.5 * (x0 + x1)
             pc = min(run, key=lambda p: abs(0.5 * (p[0] + p[1]) - mid))
             poly = mid_poly[pc]
-            parts = [section_properties(q, nu=nu, elements=elements) for q in poly.geoms]
-            whole = section_properties(poly, nu=nu, elements=elements)
+            parts = cutter.parts(poly)
+            whole = cutter.props(poly)
             dj = frame_torsion(parts, whole.shear_centre, x1 - x0, E, nu, G=G)
             logger.info("%s: opening x = %g … %g mm, %d parts: J %.4g + frame %.4g mm^4", name, x0, x1,
                         len(parts), whole.j, dj)
@@ -433,7 +443,8 @@ def _opening_torsion(name, pieces, mid_poly, feats, E, nu, elements, G=None) -> 
 
 def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
                 theory: str = "timoshenko", at: str | float = "mid", segments: int = 128,
-                elements: int = 300, G: float | None = None) -> BeamModel:
+                elements: int = 300, G: float | None = None,
+                regions: Mapping[str, PartModuli] | None = None) -> BeamModel:
     """The link ``fam(params)`` as one beam (eq. 13) with the section cut from its own geometry.
 
     This is the paper's single beam: ONE cut, at ``at``, over the whole length ``[−L, 0]``.
@@ -455,6 +466,9 @@ def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: 
     segments, elements
         Polygon edges per circle (:func:`linkfea.models.surface.link_sections`) and section
         mesh size (:func:`linkfea.models.sections.section_properties`).
+    G, regions
+        As :func:`multibeam`: the shear modulus, and the regions' beam moduli (the one cut is
+        then a composite section of the regions it crosses).
     """
     fam, params = resolve_family(fam, params)
     L = _length(fam, params)
@@ -465,4 +479,4 @@ def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: 
     else:
         raise InputError(f"at = {at!r}: must be 'mid' or a position x in (-{L:g}, 0) mm", field="model.at")
     return multibeam(fam, params, E, nu, breaks=(-L, 0.0), stations=(x,), theory=theory,
-                     segments=segments, elements=elements, G=G)
+                     segments=segments, elements=elements, G=G, regions=regions)

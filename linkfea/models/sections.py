@@ -23,6 +23,26 @@ and is not included), the shear centre is taken as the area-weighted mean of
 the parts' shear centres.
 
 Results are cached by the polygon's WKB, ν and the mesh setting.
+
+Composite sections (:func:`composite_section`: a cut through several material regions, e.g. a
+steel insert in an aluminium box or a fitting in a tube's bore) are given in *transformed* form:
+the :class:`SectionProperties` of the homogeneous section of reference moduli ``(E_ref, G_ref)``
+that has the same rigidities, ``area = EA/E_ref``, ``iy, iz, iyz = EI/E_ref``, ``j = GJ/G_ref``,
+shear areas ``= G A_s / G_ref``, the centroid the modulus-weighted (elastic) centroid.  Every beam
+formula that takes ``(section, E_ref, G_ref)`` then uses the composite rigidities unchanged.  Each
+part enters by its beam moduli ``(E, G)``: for an isotropic material ``E`` and ``E/2(1+ν)``; for an
+anisotropic one the axial modulus along the link x axis ``E = 1/S'11`` and the x–y shear modulus
+``G = 1/S'66`` of its compliance in the link frame (E1 and G12 for axes ``link`` or
+``cylindrical``; :func:`linkfea.materials.region_beam_moduli`).  How sectionproperties is used
+(its composite analysis weights every integral, the warping ones too, by one modulus per
+material): EA, EI and the elastic centroid from an analysis weighted by ``E`` (exact: the
+transformed-section method); GJ, the shear areas and the shear centre from a second one weighted
+by ``G`` (the Saint-Venant torsion of a composite section is exactly the ``G``-weighted warping
+problem; the flexure problem behind the shear areas and the shear centre mixes ``E`` and ``G``, so
+those two are exact when ``G/E`` is the same in every part — isotropic parts of one ν — and an
+approximation otherwise; for sections symmetric about both axes the shear centre is the centroid
+either way).  Anisotropic parts take their shear coefficients at ν = 0 (Cowper's k at ν = 0), as a
+homogeneous anisotropic section does.
 """
 
 from __future__ import annotations
@@ -161,8 +181,12 @@ def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
 
 
 def _single(poly, nu: float, max_area: float) -> SectionProperties:
-    from sectionproperties.analysis.section import Section  # lazy: heavy (sectionproperties)
-    from sectionproperties.pre.geometry import Geometry  # lazy: heavy (sectionproperties)
+    from sectionproperties.analysis.section import (
+        Section,  # lazy: heavy (sectionproperties)
+    )
+    from sectionproperties.pre.geometry import (
+        Geometry,  # lazy: heavy (sectionproperties)
+    )
     from sectionproperties.pre.pre import Material  # lazy: heavy (sectionproperties)
 
     mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
@@ -202,7 +226,9 @@ def _superlu():
     for a 60-triangle section) and its MKL threads compete with other work.
     """
     import sectionproperties.analysis.solver as solver  # lazy: heavy (sectionproperties)
-    from scipy.sparse.linalg import spsolve  # lazy: only with the sectionproperties patch
+    from scipy.sparse.linalg import (
+        spsolve,  # lazy: only with the sectionproperties patch
+    )
 
     old = solver.sp_solve
     solver.sp_solve = spsolve
@@ -230,6 +256,158 @@ def _combine(props: list[SectionProperties], nu: float) -> SectionProperties:
     )
 
 
+@dataclass(frozen=True)
+class PartModuli:
+    """The beam moduli of one part of a composite section.
+
+    Attributes
+    ----------
+    E : float
+        Axial (Young's) modulus along the link x axis, MPa.
+    G : float
+        Shear modulus for the x–y and x–z (and torsional) shear, MPa.
+    nu : float
+        Poisson's ratio for the shear coefficients (0 for an anisotropic part).
+    """
+
+    E: float
+    G: float
+    nu: float
+
+
+def scaled_section(s: SectionProperties, m: PartModuli, e_ref: float, g_ref: float) -> SectionProperties:
+    """The transformed form (reference ``e_ref``, ``g_ref``, MPa) of a homogeneous section ``s`` of moduli ``m``."""
+    fe, fg = m.E / e_ref, m.G / g_ref
+    if fe == 1.0 and fg == 1.0:
+        return s
+    return dataclasses.replace(s, area=s.area * fe, iy=s.iy * fe, iz=s.iz * fe, iyz=s.iyz * fe, j=s.j * fg,
+                               ky=s.ky * fg / fe, kz=s.kz * fg / fe)
+
+
+def composite_section(parts, *, e_ref: float, g_ref: float, elements: int = 300) -> SectionProperties:
+    """Transformed constants (see the module docstring) of a section made of several materials.
+
+    Parameters
+    ----------
+    parts : sequence of (shapely polygon, PartModuli)
+        The regions of the cut (in the link's ``(y, z)`` plane, mm) and their beam moduli.  Parts
+        that touch must meet on common vertices (:func:`linkfea.models.surface.link_region_sections`
+        cuts them so).
+    e_ref, g_ref : float
+        Reference moduli, MPa: the beam formulas are then used with ``E = e_ref``, ``G = g_ref``.
+    elements : int
+        Target number of section mesh triangles, all parts together.
+
+    Returns
+    -------
+    SectionProperties
+        ``area = EA/e_ref``, ``iy, iz, iyz = EI/e_ref`` about the elastic centroid, ``j = GJ/g_ref``,
+        ``ky A, kz A = G A_s/g_ref``, ``centroid`` the elastic centroid, ``shear_centre`` from the
+        ``G``-weighted analysis.  A single material is :func:`section_properties` scaled exactly.
+
+    >>> from shapely import box
+    >>> steel, alu = PartModuli(210e3, 80e3, 0.3), PartModuli(70e3, 26e3, 0.33)
+    >>> s = composite_section([(box(-10, -5, 0, 5), steel), (box(0, -5, 10, 5), alu)], e_ref=70e3, g_ref=26e3)
+    >>> round(s.area, 6), round(s.centroid[0], 6)   # (3 + 1) × 100 mm²; (−5·3 + 5·1)/4 mm
+    (400.0, -2.5)
+    """
+    from shapely.ops import unary_union  # lazy: only for section analysis
+
+    parts = [(p, m) for p, m in parts if not p.is_empty and p.area > 0]
+    if not parts:
+        raise GeometryError("the composite section has no part of positive area")
+    if not (e_ref > 0 and g_ref > 0):
+        raise InputError(f"reference moduli {e_ref!r}, {g_ref!r}: must be > 0 (MPa)")
+    mods = {m for _, m in parts}
+    if len(mods) == 1:
+        m = parts[0][1]
+        shape = unary_union([p for p, _ in parts]) if len(parts) > 1 else parts[0][0]
+        return scaled_section(section_properties(shape, nu=m.nu, elements=elements), m, e_ref, g_ref)
+    whole = unary_union([p for p, _ in parts])
+    comps = list(getattr(whole, "geoms", [whole]))
+    total = whole.area
+    out = []
+    for comp in comps:  # each connected piece on its own (their warping is independent), then combined
+        mine = [(p.intersection(comp), m) for p, m in parts]
+        mine = [(p, m) for p, m in mine if p.area > 1e-12 * total]
+        n = max(10, int(round(elements * comp.area / total)))
+        if len({m for _, m in mine}) == 1:
+            out.append(composite_section(mine, e_ref=e_ref, g_ref=g_ref, elements=n))
+            continue
+        y0, z0, y1, z1 = comp.bounds
+        key = tuple((_part_key(p, y0, z0, float(np.hypot(y1 - y0, z1 - z0)) or 1.0), m.E, m.G, m.nu)
+                    for p, m in mine)
+        c = _composite_cached(key, float(e_ref), float(g_ref), n)
+        out.append(dataclasses.replace(c, centroid=(c.centroid[0] + y0, c.centroid[1] + z0),
+                                       shear_centre=(c.shear_centre[0] + y0, c.shear_centre[1] + z0)))
+    return out[0] if len(out) == 1 else _combine(out, out[0].nu)
+
+
+def _part_key(poly, y0: float, z0: float, size: float) -> bytes:
+    """WKB of ``poly`` moved by ``(−y0, −z0)``, coordinates rounded to :data:`KEY_ROUND` of ``size``
+    (no simplification: the parts must keep their common vertices)."""
+    import shapely  # lazy: only for section analysis
+    import shapely.affinity  # lazy: only for section analysis
+
+    q = shapely.affinity.translate(poly, -y0, -z0)
+    q = shapely.transform(q, lambda c: np.round(c / (KEY_ROUND * size)) * (KEY_ROUND * size))
+    return shapely.normalize(q).wkb
+
+
+@functools.lru_cache(maxsize=256)
+def _composite_cached(key, e_ref: float, g_ref: float, elements: int) -> SectionProperties:
+    from sectionproperties.analysis.section import (
+        Section,  # lazy: heavy (sectionproperties)
+    )
+    from sectionproperties.pre.geometry import (  # lazy: heavy (sectionproperties)
+        CompoundGeometry,
+        Geometry,
+    )
+    from sectionproperties.pre.pre import Material  # lazy: heavy (sectionproperties)
+    from shapely import wkb as shapely_wkb  # lazy: only for section analysis
+
+    polys = [shapely_wkb.loads(k) for k, *_ in key]
+    area = sum(p.area for p in polys)
+    max_area = 1.5 * area / elements
+
+    def analysed(weights, warping: bool):
+        geoms = []
+        for i, (p, (w, nu)) in enumerate(zip(polys, weights)):
+            mat = Material(f"part{i}", elastic_modulus=float(w), poissons_ratio=float(nu), yield_strength=1.0,
+                           density=1.0, color="w")
+            for q in getattr(p, "geoms", [p]):
+                geoms.append(Geometry(q, material=mat))
+        geom = CompoundGeometry(geoms)
+        geom.create_mesh(mesh_sizes=[max_area] * len(geoms))
+        sec = Section(geom)
+        with warnings.catch_warnings(), _superlu():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            sec.calculate_geometric_properties()
+            if warping:
+                sec.calculate_warping_properties()
+        return sec
+
+    try:
+        se = analysed([(E, nu) for _, E, _, nu in key], warping=False)
+        sg = analysed([(G, nu) for _, _, G, nu in key], warping=True)
+    except Exception as exc:  # triangle / sectionproperties raise plain exceptions
+        raise GeometryError(f"sectionproperties failed on a composite section of {len(polys)} parts, area "
+                            f"{area:.6g} mm²: {exc}") from exc
+    ea = se.get_ea()
+    ixx, iyy, ixy = se.get_eic()
+    gsx, gsy = sg.get_eas()
+    a = float(ea / e_ref)
+    out = SectionProperties(
+        area=a, iy=float(ixx / e_ref), iz=float(iyy / e_ref), iyz=float(ixy / e_ref),
+        j=float(sg.get_ej() / g_ref), ky=float(gsx / g_ref / a), kz=float(gsy / g_ref / a),
+        centroid=tuple(float(c) for c in se.get_c()), shear_centre=tuple(float(c) for c in sg.get_sc()),
+        nu=float(sg.get_nu_eff()), elements=len(sg.elements),
+    )
+    logger.debug("composite section EA=%.6g EIy=%.6g EIz=%.6g GJ=%.6g", ea, ixx, iyy, out.j * g_ref)
+    return out
+
+
 def clear_cache() -> None:
     """Forget the cached section results (for tests and benchmarks)."""
     _cached.cache_clear()
+    _composite_cached.cache_clear()

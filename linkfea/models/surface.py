@@ -35,6 +35,7 @@ import numpy as np
 
 from ..errors import GeometryError
 from ..mesh import gmsh_session
+from ..shapes import region_names
 
 logger = logging.getLogger(__name__)
 
@@ -138,7 +139,11 @@ def slice_section(surface, x: float):
         If the plane misses the solid.
     """
     import trimesh  # lazy: heavy, only for cutting sections
-    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
+    from shapely import (  # lazy: only for cutting sections
+        MultiLineString,
+        MultiPolygon,
+        Polygon,
+    )
     from shapely.ops import linemerge  # lazy: only for cutting sections
 
     mesh = getattr(surface, "mesh", surface)
@@ -151,7 +156,11 @@ def slice_section(surface, x: float):
 
 def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
     """Closed loops of (n, 2, 2) segments in the plane → shapely (Multi)Polygon by the even-odd rule."""
-    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
+    from shapely import (  # lazy: only for cutting sections
+        MultiLineString,
+        MultiPolygon,
+        Polygon,
+    )
     from shapely.ops import linemerge  # lazy: only for cutting sections
 
     # The same edge cut from its two triangles gives end points equal up to rounding, so snap
@@ -246,6 +255,89 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
             raise
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not cut the {fam.NAME!r} link at x = {xs}: {exc}") from exc
+    return out
+
+
+def link_region_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: int = 128) -> list:
+    """Cross-sections of ``fam``'s link by the planes ``x = xs[i]``, one polygon per material region.
+
+    As :func:`link_sections`, but each region's volumes (:attr:`linkfea.shapes.ShapeBuild.regions`,
+    names from :func:`linkfea.shapes.region_names`) are cut separately, and the cut faces of one
+    plane are fragmented together (OpenCASCADE) so that the curve a region shares with another
+    (a fitting's surface in a tube's bore) is meshed once: the polygons of two regions meet on
+    the same vertices, as a composite section mesh needs.
+
+    Returns
+    -------
+    list of dict
+        One per plane: region name → shapely (Multi)Polygon, for the regions the plane cuts (in
+        :func:`linkfea.shapes.region_names` order).
+
+    Raises
+    ------
+    GeometryError
+        If gmsh fails or a plane misses the solid.
+    """
+    xs = [float(x) for x in np.atleast_1d(xs)]
+    names = region_names(fam, params)
+    out = []
+    with gmsh_session("region sections") as gmsh:
+        occ = gmsh.model.occ
+        try:
+            build = fam.build(dict(params), block=None)
+            regions = dict(build.regions) or {names[0]: tuple(build.link)}
+            occ.synchronize()
+            xmin, ymin, zmin, xmax, ymax, zmax = gmsh.model.getBoundingBox(-1, -1)
+            pad = 0.1 * max(ymax - ymin, zmax - zmin) + 1.0
+            scale = max(xmax - xmin, ymax - ymin, zmax - zmin)
+            faces_at = []
+            for x in xs:
+                faces, labels = [], []
+                for name in names:
+                    tags = regions.get(name, ())
+                    if not tags:
+                        continue
+                    rect = occ.addRectangle(ymin - pad, zmin - pad, 0.0, ymax - ymin + 2 * pad,
+                                            zmax - zmin + 2 * pad)
+                    occ.rotate([(2, rect)], 0, 0, 0, 1, 1, 1, 2 * np.pi / 3)  # (u, v, 0) → (0, u, v)
+                    occ.translate([(2, rect)], x, 0, 0)
+                    cut, _ = occ.intersect(occ.copy([(3, t) for t in tags]), [(2, rect)],
+                                           removeObject=True, removeTool=True)
+                    for d, t in cut:
+                        if d == 2:
+                            faces.append((2, t))
+                            labels.append(name)
+                if len(faces) > 1:  # shared curves between the regions' faces
+                    _, mp = occ.fragment(faces[:1], faces[1:])
+                    per = [[t for d, t in m if d == 2] for m in mp[:len(faces)]]
+                else:
+                    per = [[t] for _, t in faces]
+                faces_at.append((labels, per))
+            occ.remove([(3, t) for t in build.link], recursive=True)
+            occ.synchronize()
+            gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", segments)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", scale)
+            gmsh.model.mesh.generate(2)
+            tags, coords, _ = gmsh.model.mesh.getNodes()
+            index = np.full(int(np.max(tags)) + 1, -1)
+            index[np.asarray(tags, dtype=int)] = np.arange(len(tags))
+            yz = np.asarray(coords).reshape(-1, 3)[:, 1:]
+            for x, (labels, per) in zip(xs, faces_at):
+                if not labels:
+                    raise GeometryError(f"the plane x = {x:g} mm does not cut the {fam.NAME!r} link "
+                                        f"(its x range is {xmin:g} to {xmax:g} mm)")
+                tris: dict[str, list] = {}
+                for name, fs in zip(labels, per):
+                    for f in fs:
+                        _, _, nodes = gmsh.model.mesh.getElements(2, f)
+                        tris.setdefault(name, []).append(np.asarray(nodes[0], dtype=int).reshape(-1, 3))
+                out.append({name: _polygon_from_segments(yz[index[_boundary_edges(np.vstack(tris[name]))]],
+                                                         scale, x)
+                            for name in names if name in tris})
+        except GeometryError:
+            raise
+        except Exception as exc:  # gmsh raises plain Exception
+            raise GeometryError(f"gmsh could not cut the {fam.NAME!r} link by region at x = {xs}: {exc}") from exc
     return out
 
 

@@ -18,7 +18,7 @@ from ..characterise import characterise
 from ..compare import compare_link
 from ..convergence import converge, fea_error_record
 from ..errors import CacheError, SolverError, nonfinite
-from ..materials import beam_moduli
+from ..materials import beam_moduli, region_beam_moduli
 from ..shapes import family
 from ..spec import load_link, with_overrides
 from .results import LinkModelResult
@@ -71,7 +71,7 @@ def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModel
 
 
 #: Version of the cached beam-model payloads (bump when the beam models change meaning).
-BEAM_CACHE_SCHEMA = 2
+BEAM_CACHE_SCHEMA = 3
 #: Libraries whose versions key the cached beam models.
 BEAM_KEY_LIBRARIES = ("linkfea", "sectionproperties", "trimesh", "shapely", "gmsh", "numpy", "scipy")
 
@@ -111,7 +111,11 @@ def _beam_material(spec, model: str, settings: Mapping[str, Any]) -> dict[str, A
 def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     spec = _link_spec(entry)
     t0 = time.perf_counter()
-    E, G, nu, note = beam_moduli(spec.region_laws())
+    laws = spec.region_laws()
+    E, G, nu, note = beam_moduli(laws)
+    per_region = region_beam_moduli(laws)
+    regions = {k: models.PartModuli(*v) for k, v in per_region.items()} if len(set(per_region.values())) > 1 \
+        else None
     if model == "multibeam":
         settings = {"segments": entry.multibeam_segments, "theory": "timoshenko", "placement": "features",
                     "cuts": 3, "openings": True}
@@ -126,9 +130,10 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
         if model == "multibeam":
             bm = models.multibeam(fam, dict(spec.params), E, nu, G=G, n=settings["segments"], theory=settings["theory"],
                                   placement=settings["placement"], cuts=settings["cuts"],
-                                  openings=settings["openings"])
+                                  openings=settings["openings"], regions=regions)
         else:
-            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"], G=G)
+            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"], G=G,
+                                    regions=regions)
         C = np.asarray(bm.matrix, float)
         if not np.all(np.isfinite(C)):  # never stored (linkfea.bounds keeps it from happening)
             raise SolverError(f"{entry.geometry}: the {model} model gave a non-finite compliance; not cached")
@@ -139,7 +144,8 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     if nonfinite(payload.get("compliance")) is not None or np.shape(payload.get("compliance")) != (6, 6):
         raise CacheError(f"{entry.geometry}: beam-model entry {key[:12]} holds no finite 6x6 compliance: corrupt")
     prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
-            "nu": nu, "G": G, **({"material_note": note} if note else {}), "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
+            "nu": nu, "G": G, **({"regions": {k: {"E": v[0], "G": v[1], "nu": v[2]} for k, v in per_region.items()}}
+                                if regions else {}), **({"material_note": note} if note else {}), "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
     return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))
 
 

@@ -1,0 +1,204 @@
+"""Beam models of links of several materials: composite sections (linkfea.models.cuts, sections).
+
+Independent references, each with its tolerance and why:
+
+* the transformed-section method in closed form (EA = Σ E_i A_i, elastic centroid
+  Σ E_i A_i c_i / EA, EI = Σ E_i (I_i + A_i d_i²)) for bimetal cross-sections with straight edges
+  (a steel core in an aluminium box; a steel and an aluminium half side by side) — 1e-9: the
+  sections are exact polygons and sectionproperties integrates polynomials exactly on them, so
+  only round-off remains;
+* the exact A and I of the regular-polygon rings that approximate circles
+  (tests/closed_form.regular_polygon_annulus) for a concentric composite of a CFRP tube and an
+  aluminium core — 1e-9, and its torsion ``GJ = G_a J_core + G12 J_tube`` (exact for concentric
+  circles: no warping) — 2e-3, the 128-gon's chord error on J, ~(2π/128)²/3 = 8e-4 relative.  G/E
+  differs by 3.2× between the parts, so an E-weighted torsion (sectionproperties' default composite
+  J) would be 40 % off: the test tells the G-weighted analysis apart;
+* the series of cantilever segments in closed form (tests/closed_form.cantilever_compliance, moved
+  to the link frame) for a two-material bar along its length and for a CFRP tube with aluminium
+  end fittings — 1e-3 on the bar (section FE: J to ~2e-4; Pilkey's vs Cowper's shear coefficient
+  changes the shear part of the deflection, < 1e-3 of the term at L/h = 30) and 3e-3 on the tube
+  (Euler-Bernoulli: the 128-gon's 4e-4 in A and 8e-4 in I);
+* the FEA of the bundled CFRP Delta forearm (slow) — 0.75 % per term: the beam model measured within
+  0.35 % of it on every term (axial, bending, shear, torsion, coupling); what the beam cannot see is
+  the load transfer at the ends of the bonded fittings and the clamp's local restraint, and the FEA
+  at the bundled 3 mm mesh has its own ~0.1-0.2 %.  The first-region model (tube material for the
+  whole section) is 1-2 % off on these terms and fails the bound.
+"""
+
+from __future__ import annotations
+
+import closed_form as cf
+import numpy as np
+import pytest
+from shapely import Point, box
+
+from linkfea import models, shapes
+from linkfea.materials import (
+    RegionLaw,
+    beam_moduli,
+    material_by_name,
+    region_beam_moduli,
+)
+from linkfea.models.sections import PartModuli, composite_section, section_properties
+
+BOX = shapes.family("box")
+TUBE = shapes.family("tube")
+STEEL = material_by_name("steel")
+ALU = material_by_name("aluminium")
+
+
+def _pm(m) -> PartModuli:
+    return PartModuli(m.E, m.E / (2 * (1 + m.nu)), m.nu)
+
+
+S, A = _pm(STEEL), _pm(ALU)
+
+
+# --- cross-sections -------------------------------------------------------------------------------
+
+def test_steel_core_in_an_aluminium_box_is_the_transformed_section():
+    """20×12 box, 8×4 steel core (hole in the aluminium): symmetric, centroid at the centre."""
+    outer, core = box(-10, -6, 10, 6), box(-4, -2, 4, 2)
+    s = composite_section([(outer.difference(core), A), (core, S)], e_ref=A.E, g_ref=A.G)
+    EA = A.E * (outer.area - core.area) + S.E * core.area
+    EIy = A.E * (20 * 12**3 - 8 * 4**3) / 12 + S.E * 8 * 4**3 / 12   # ∫ z² dA
+    EIz = A.E * (12 * 20**3 - 4 * 8**3) / 12 + S.E * 4 * 8**3 / 12
+    assert s.area * A.E == pytest.approx(EA, rel=1e-9)
+    assert s.iy * A.E == pytest.approx(EIy, rel=1e-9) and s.iz * A.E == pytest.approx(EIz, rel=1e-9)
+    assert abs(s.iyz) < 1e-9 * s.iy and np.allclose(s.centroid, 0.0, atol=1e-9)
+    # the transformed section is not the aluminium one: the core adds (E_s/E_a − 1) × its share
+    plain = section_properties(outer, nu=ALU.nu)
+    assert s.area / plain.area - 1 == pytest.approx((S.E / A.E - 1) * core.area / outer.area, rel=1e-9)
+
+
+def test_bimetal_halves_shift_the_elastic_centroid():
+    """Steel y ∈ [−10, 0], aluminium y ∈ [0, 10], height 10: unsymmetric in y."""
+    st, al = box(-10, -5, 0, 5), box(0, -5, 10, 5)
+    s = composite_section([(st, S), (al, A)], e_ref=S.E, g_ref=S.G)
+    EA = (S.E + A.E) * 100.0
+    yc = (S.E * 100 * -5 + A.E * 100 * 5) / EA
+    EIz = sum(E * (10 * 10**3 / 12 + 100 * (y - yc) ** 2) for E, y in ((S.E, -5.0), (A.E, 5.0)))
+    EIy = (S.E + A.E) * 10 * 10**3 / 12
+    assert s.area * S.E == pytest.approx(EA, rel=1e-9)
+    assert s.centroid[0] == pytest.approx(yc, rel=1e-9) and abs(s.centroid[1]) < 1e-9
+    assert s.iz * S.E == pytest.approx(EIz, rel=1e-9) and s.iy * S.E == pytest.approx(EIy, rel=1e-9)
+    # the reference moduli only rescale: the same rigidities with aluminium as reference
+    t = composite_section([(st, S), (al, A)], e_ref=A.E, g_ref=A.G)
+    assert t.area * A.E == pytest.approx(EA, rel=1e-12) and t.j * A.G == pytest.approx(s.j * S.G, rel=1e-9)
+
+
+def test_cfrp_tube_on_an_aluminium_core_torsion_is_g_weighted():
+    """Ø20/14 CFRP tube (E1, G12 of the wound tube) on a Ø14 aluminium core, 128-gons."""
+    wound = material_by_name("cfrp_wound_tube")
+    E1, G12, nu = region_beam_moduli({"t": RegionLaw(wound, axes="cylindrical")})["t"]
+    c = wound.engineering()
+    assert (E1, G12, nu) == pytest.approx((c["E1"], c["G12"], 0.0), rel=1e-12)
+    R, r = 10.0, 7.0
+    ring = Point(0, 0).buffer(R, quad_segs=32).difference(Point(0, 0).buffer(r, quad_segs=32))
+    core = Point(0, 0).buffer(r, quad_segs=32)
+    tube, al = PartModuli(E1, G12, 0.0), A
+    s = composite_section([(ring, tube), (core, al)], e_ref=E1, g_ref=G12)
+    At, It = cf.regular_polygon_annulus(R, r, 128)
+    Ac, Ic = cf.regular_polygon_annulus(r, 0.0, 128)
+    assert s.area * E1 == pytest.approx(E1 * At + al.E * Ac, rel=1e-9)
+    assert s.iy * E1 == pytest.approx(E1 * It + al.E * Ic, rel=1e-9)
+    GJ = G12 * np.pi * (2 * R) ** 4 / 32 * (1 - (r / R) ** 4) + al.G * np.pi * (2 * r) ** 4 / 32
+    assert s.j * G12 == pytest.approx(GJ, rel=2e-3)
+    EJ = (E1 * It + al.E * Ic) * 2 * (G12 / E1)   # what an E-weighted torsion would give, in G12 units
+    assert abs(EJ / GJ - 1) > 0.2
+
+
+# --- along the length ------------------------------------------------------------------------------
+
+def _transport(r):
+    Sk = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+    G = np.eye(6)
+    G[3:, :3] = Sk
+    return G
+
+
+def _series(segments):
+    """Cantilever segments ``(length, C_segment)`` from the clamp to the tip, in the link frame:
+    each segment's own compliance about its tip, moved to the reference point (tests/test_materials.py)."""
+    C = np.zeros((6, 6))
+    x_tip = 0.0
+    for length, Cs in reversed(segments):
+        G = _transport(np.array([-x_tip, 0.0, 0.0]))
+        C += G.T @ Cs @ G
+        x_tip -= length
+    return C
+
+
+TERMS = {"axial": (0, 0), "dy/Fy": (1, 1), "dz/Fz": (2, 2), "rx/Mx": (3, 3), "ry/My": (4, 4),
+         "rz/Mz": (5, 5), "dy/Mz": (1, 5), "dz/My": (2, 4)}
+
+
+def test_two_material_bar_beam_model_is_the_series_of_two_cantilevers():
+    """300×20×10 bar: aluminium body, steel insert on the tip half."""
+    L, b, h = 300.0, 20.0, 10.0
+    p = shapes.check_params(BOX, {"length": L, "width": b, "height": h, "insert_length": L / 2})
+    laws = {"body": RegionLaw(ALU), "insert": RegionLaw(STEEL)}
+    E, G, nu, note = beam_moduli(laws)
+    assert (E, nu) == (ALU.E, ALU.nu) and "composite" in note
+    regions = {k: PartModuli(*v) for k, v in region_beam_moduli(laws).items()}
+    bm = models.multibeam(BOX, p, E, nu, G=G, regions=regions)
+    assert -150.0 in [round(x, 9) for x in bm.breaks]
+
+    def seg(m, length):
+        s = cf.rectangle(b, h, nu=m.nu)
+        return length, cf.cantilever_compliance(length, m.E, m.E / (2 * (1 + m.nu)), s.A, s.Iy, s.Iz, s.J,
+                                                ky=s.ky, kz=s.kz)
+
+    ref = _series([seg(ALU, L / 2), seg(STEEL, L / 2)])
+    for name, (i, j) in TERMS.items():
+        assert bm.matrix[i, j] == pytest.approx(ref[i, j], rel=1e-3), name
+    # not a one-material answer (the old first-region model): 8 % softer in dy/Fy
+    old = models.multibeam(BOX, p, E, nu, G=G)
+    assert old.matrix[1, 1] / ref[1, 1] > 1.05
+    # the single beam's one cut at mid-length lies on the interface: it takes the clamp side (aluminium)
+    sb = models.single_beam(BOX, p, E, nu, G=G, regions=regions, theory="euler")
+    assert sb.matrix[0, 0] == pytest.approx(L / (ALU.E * b * h), rel=1e-9)
+
+
+def test_tube_with_fittings_multibeam_uses_the_composite_through_the_fittings():
+    """CFRP tube Ø14/11 with 25 mm aluminium plugs at both ends, 300 mm; Euler-Bernoulli series of
+    plug+tube (EA = E1 A_t + E_a A_p, EI alike, GJ = G12 J_t + G_a J_p), tube, plug+tube."""
+    wound = material_by_name("cfrp_wound_tube")
+    al = material_by_name("aluminium_7075")
+    L, D, d, lf = 300.0, 14.0, 11.0, 25.0
+    p = shapes.check_params(TUBE, {"length": L, "outer_diameter": D, "inner_diameter": d, "fitting_length": lf})
+    laws = {"tube": RegionLaw(wound, axes="cylindrical"), "fittings": RegionLaw(al)}
+    E, G, nu, _ = beam_moduli(laws)
+    regions = {k: PartModuli(*v) for k, v in region_beam_moduli(laws).items()}
+    bm = models.multibeam(TUBE, p, E, nu, G=G, regions=regions, theory="euler", n=3)
+    assert np.allclose(sorted(bm.breaks), [-L, -L + lf, -lf, 0.0])
+    t, c = cf.tube(D, d), cf.circle(d)
+    Ga = al.E / (2 * (1 + al.nu))
+
+    def seg(length, EA, EI, GJ):
+        return length, cf.cantilever_compliance(length, 1.0, 1.0, EA, EI, EI, GJ)
+
+    both = (E * t.A + al.E * c.A, E * t.Iy + al.E * c.Iy, G * t.J + Ga * c.J)
+    ref = _series([seg(lf, *both), seg(L - 2 * lf, E * t.A, E * t.Iy, G * t.J), seg(lf, *both)])
+    for name, (i, j) in TERMS.items():
+        assert bm.matrix[i, j] == pytest.approx(ref[i, j], rel=3e-3), name
+
+
+@pytest.mark.slow
+def test_cfrp_forearm_beam_model_vs_fea(tmp_path):
+    from linkfea.characterise import characterise
+    from linkfea.paths import repo_root
+    from linkfea.spec import load_link
+
+    spec = load_link(repo_root() / "geometry" / "delta_forearm_cfrp.toml")
+    C = np.asarray(characterise(spec, cache=tmp_path / "cache").compliance)
+    laws = spec.region_laws()
+    E, G, nu, _ = beam_moduli(laws)
+    regions = {k: PartModuli(*v) for k, v in region_beam_moduli(laws).items()}
+    bm = models.multibeam(TUBE, dict(spec.params), E, nu, G=G, regions=regions)
+    old = models.multibeam(TUBE, dict(spec.params), E, nu, G=G)
+    worst_old = 0.0
+    for name, (i, j) in TERMS.items():
+        assert bm.matrix[i, j] == pytest.approx(C[i, j], rel=0.0075), name
+        worst_old = max(worst_old, abs(old.matrix[i, j] / C[i, j] - 1))
+    assert worst_old > 0.0075
