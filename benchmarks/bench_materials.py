@@ -7,11 +7,13 @@
    ``skfem.asm`` of the form itself (``--asm``; slow).
 2. End to end (mesh, assemble, constrain, factorise, solve, fit; no cache): an orthotropic link
    (the bar in cfrp_ud, axes link; and a CFRP tube with cylindrical axes) against the isotropic
-   one on the same mesh, with the same direct solver (PARDISO where installed), and the
-   isotropic one with ``solver="auto"`` (multigrid from 150 k DOF) for reference.
+   one on the same mesh, with the same direct solver (PARDISO where installed), and both with
+   ``solver="auto"`` (from 150 k DOF an iterative solver, which takes general materials too: the
+   assembled matrix as fine operator).  The ratio orthotropic / isotropic is printed per solver
+   pair against the issue's target (within 2×).
 
-Each figure is the best of ``--repeat`` runs; the load average (``os.getloadavg``) is printed
-before and after each, since the machine may be shared.
+Each figure is the best of ``--repeat`` runs, wall and CPU (process) seconds; the load average
+(``os.getloadavg``) is printed beside each, since the machine may be shared.
 
 Usage::
 
@@ -39,6 +41,18 @@ def _best(fn, repeat: int):
         out = fn()
         best = min(best, time.perf_counter() - t)
     return best, out
+
+
+def _best_cpu(fn, repeat: int):
+    """``(wall s, CPU s, result)`` of the run with the least wall time (CPU: this process, all threads)."""
+    best, cpu, out = float("inf"), float("nan"), None
+    for _ in range(repeat):
+        t, c = time.perf_counter(), time.process_time()
+        r = fn()
+        w = time.perf_counter() - t
+        if w < best:
+            best, cpu, out = w, time.process_time() - c, r
+    return best, cpu, out
 
 
 def _size_for(fam, params, dofs: int) -> float:
@@ -107,18 +121,26 @@ def end_to_end(dofs: int, repeat: int) -> None:
     ]
     for fam, params, iso_mat, ortho_mat in cases:
         size = _size_for(fam, params, dofs)
-        rows = []
+        rows = {}
         for label, mat, solver in (("isotropic", iso_mat, direct), ("orthotropic", ortho_mat, direct),
-                                   ("isotropic", iso_mat, "auto")):
+                                   ("isotropic", iso_mat, "auto"), ("orthotropic", ortho_mat, "auto")):
             spec = spec_from_dict({"link": {"family": fam, **params}, "material": mat,
                                    "mesh": {"size": size, "max_dofs": 10**7}, "reference": {"model": "block"}})
-            t, res = _best(lambda: characterise(spec, cache=False, solver=solver), repeat)
-            rows.append((label, solver, t, res))
-        print(f"end to end: {fam} {params}, P2 size {size:.3g} mm, {rows[0][3].mesh['dofs']} DOFs, block")
-        base = rows[0][2]
-        for label, solver, t, res in rows:
+            load = _load()
+            t, cpu, res = _best_cpu(lambda: characterise(spec, cache=False, solver=solver), repeat)
+            rows[(label, solver)] = (t, cpu, res, load)
+        first = next(iter(rows.values()))[2]
+        print(f"end to end: {fam} {params}, P2 size {size:.3g} mm, {first.mesh['dofs']} DOFs, block")
+        for (label, solver), (t, cpu, res, load) in rows.items():
             st = ", ".join(f"{k} {v:.1f}" for k, v in res.timings.items() if k != "total")
-            print(f"  {label:11s} {res.provenance.get('solver', solver):8s} {t:7.2f} s  {t / base:5.2f}×   ({st})")
+            ran = res.provenance.get("solver", solver) if hasattr(res, "provenance") else solver
+            print(f"  {label:11s} {solver:8s} ran {str(ran):8s} wall {t:7.2f} s  CPU {cpu:7.2f} s   ({st})   "
+                  f"[{load} before]")
+        for solver in (direct, "auto"):
+            ti, ci = rows[("isotropic", solver)][:2]
+            to, co = rows[("orthotropic", solver)][:2]
+            ok = "within" if to / ti <= 2.0 else "NOT within"
+            print(f"  orthotropic / isotropic, {solver:8s}: wall {to / ti:5.2f}×, CPU {co / ci:5.2f}×  ({ok} 2×)")
         print("  " + _load())
 
 

@@ -181,12 +181,8 @@ def _cached(wkb: bytes, nu: float, elements: int) -> SectionProperties:
 
 
 def _single(poly, nu: float, max_area: float) -> SectionProperties:
-    from sectionproperties.analysis.section import (
-        Section,  # lazy: heavy (sectionproperties)
-    )
-    from sectionproperties.pre.geometry import (
-        Geometry,  # lazy: heavy (sectionproperties)
-    )
+    from sectionproperties.analysis.section import Section  # lazy: heavy (sectionproperties)
+    from sectionproperties.pre.geometry import Geometry  # lazy: heavy (sectionproperties)
     from sectionproperties.pre.pre import Material  # lazy: heavy (sectionproperties)
 
     mat = Material("linkfea", elastic_modulus=1.0, poissons_ratio=nu, yield_strength=1.0,
@@ -226,9 +222,7 @@ def _superlu():
     for a 60-triangle section) and its MKL threads compete with other work.
     """
     import sectionproperties.analysis.solver as solver  # lazy: heavy (sectionproperties)
-    from scipy.sparse.linalg import (
-        spsolve,  # lazy: only with the sectionproperties patch
-    )
+    from scipy.sparse.linalg import spsolve  # lazy: only with the sectionproperties patch
 
     old = solver.sp_solve
     solver.sp_solve = spsolve
@@ -356,14 +350,10 @@ def _part_key(poly, y0: float, z0: float, size: float) -> bytes:
 
 @functools.lru_cache(maxsize=256)
 def _composite_cached(key, e_ref: float, g_ref: float, elements: int) -> SectionProperties:
-    from sectionproperties.analysis.section import (
-        Section,  # lazy: heavy (sectionproperties)
-    )
-    from sectionproperties.pre.geometry import (  # lazy: heavy (sectionproperties)
-        CompoundGeometry,
-        Geometry,
-    )
-    from sectionproperties.pre.pre import Material  # lazy: heavy (sectionproperties)
+    # lazy: heavy (sectionproperties)
+    from sectionproperties.analysis.section import Section
+    from sectionproperties.pre.geometry import CompoundGeometry, Geometry
+    from sectionproperties.pre.pre import Material
     from shapely import wkb as shapely_wkb  # lazy: only for section analysis
 
     polys = [shapely_wkb.loads(k) for k, *_ in key]

@@ -139,11 +139,7 @@ def slice_section(surface, x: float):
         If the plane misses the solid.
     """
     import trimesh  # lazy: heavy, only for cutting sections
-    from shapely import (  # lazy: only for cutting sections
-        MultiLineString,
-        MultiPolygon,
-        Polygon,
-    )
+    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
     from shapely.ops import linemerge  # lazy: only for cutting sections
 
     mesh = getattr(surface, "mesh", surface)
@@ -156,11 +152,7 @@ def slice_section(surface, x: float):
 
 def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
     """Closed loops of (n, 2, 2) segments in the plane → shapely (Multi)Polygon by the even-odd rule."""
-    from shapely import (  # lazy: only for cutting sections
-        MultiLineString,
-        MultiPolygon,
-        Polygon,
-    )
+    from shapely import MultiLineString, MultiPolygon, Polygon  # lazy: only for cutting sections
     from shapely.ops import linemerge  # lazy: only for cutting sections
 
     # The same edge cut from its two triangles gives end points equal up to rounding, so snap

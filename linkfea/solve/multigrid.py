@@ -9,6 +9,12 @@ fine level
     nodes dropped, nodes renumbered for locality (reverse Cuthill–McKee of the vertex graph, each
     mid-edge node after its first vertex) so that the block product streams through memory; the
     six right-hand sides are multiplied together by a compiled kernel (numba, both cores).
+general materials
+    ``matrix=`` (anisotropic, several regions, a user's form: :func:`linkfea.solve.forms.assemble_regions`)
+    replaces the kernel's fine level by the assembled matrix, restricted and renumbered the same way
+    (:func:`blocks_from_matrix`); ``coarse_matrix=`` assembles the same laws on the P1 mesh of the
+    vertices for the P1 coarse level, while smoothed aggregation (``coarse="sa"``) needs only the
+    matrix (tests/test_general_iterative.py: both equal a direct solve to 1e-6 of each term).
 coarse level
     the P1 stiffness of the same tetrahedra on their vertices, factorised once by the direct
     backend.  On straight-sided elements P1 ⊂ P2 and the prolongation (vertex values copied,
