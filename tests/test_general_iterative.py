@@ -120,3 +120,40 @@ def test_auto_solves_a_large_general_mesh_iteratively(bar2, monkeypatch):
     assert cases.solver == name and cases.iterations > 0 and "general material" in cases.choice["rule"]
     _, Cd = _C(bar2, BAR_LAWS, reference="block", solver="scipy")
     assert _scaled(C, Cd) < 1e-6
+
+
+def test_general_coarse_level_is_the_galerkin_product_on_straight_elements(bar2):
+    """pmg's coarse level for a general law (the law assembled on P1 by scikit-fem) is exactly
+    PᵀK₂P of the fine matrix (P1 ⊂ P2 on straight edges): round-off, 1e-11 of the matrix.  An
+    orthotropic body with rotated axes and an isotropic insert (the fast kernel for it on both levels)."""
+    from linkfea.solve import forms
+    from linkfea.solve.elasticity import full_from_upper
+
+    m = bar2
+    el, X = np.asarray(m.elements), np.asarray(m.nodes)
+    keep = np.asarray(m.region) == 0   # the link only (no block), so every element is straight-sided
+    el, which = el[keep], np.asarray(m.element_regions())[keep]
+    c, s = np.cos(0.4), np.sin(0.4)
+    laws = [RegionLaw(ORTHO, axes=((c, s, 0.0), (-s, c, 0.0), (0.0, 0.0, 1.0))), RegionLaw(STEEL)]
+    nn = len(X)
+    free = np.ones(nn, bool)
+    free[m.clamp_nodes] = False
+    free &= np.isin(np.arange(nn), el)
+    order = multigrid.node_order(el, nn)
+    order = order[free[order]]
+    fine = np.full(nn, -1)
+    fine[order] = np.arange(len(order))
+    K2 = multigrid.blocks_from_matrix(forms.assemble_regions(X, el, which, laws), order).tocsr()
+    vert = np.unique(el[:, :4])
+    vmap = np.full(nn, -1)
+    vmap[vert] = np.arange(len(vert))
+    vfree = vert[free[vert]]
+    coarse = np.full(nn, -1)
+    coarse[vfree] = np.arange(len(vfree))
+    P = multigrid.prolongation(el, fine, coarse)
+    K1 = full_from_upper(forms.assemble_regions(X[vert], vmap[el[:, :4]], which, laws))
+    cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
+    K1 = K1[cd][:, cd]
+    G = (P.T @ K2 @ P).tocsr()
+    assert abs(G - K1).max() < 1e-11 * abs(K1).max()
+    assert abs(K2 - K2.T).max() < 1e-12 * abs(K2).max()
