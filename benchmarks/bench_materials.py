@@ -107,7 +107,7 @@ def assembly(dofs: int, repeat: int, with_asm: bool) -> None:
         print(f"  skfem.asm(anisotropic_elasticity)   {ta:7.2f} s   {ta / tk:5.2f}× kernel (basis excluded)   ({_load()})")
 
 
-def end_to_end(dofs: int, repeat: int) -> None:
+def end_to_end(dofs: int, repeat: int, only: str | None = None) -> None:
     from linkfea.cache import solver_backend
     from linkfea.characterise import characterise
     from linkfea.spec import spec_from_dict
@@ -120,6 +120,8 @@ def end_to_end(dofs: int, repeat: int) -> None:
          {"name": "cfrp_wound_tube", "axes": "cylindrical"}),
     ]
     for fam, params, iso_mat, ortho_mat in cases:
+        if only is not None and fam != only:
+            continue
         size = _size_for(fam, params, dofs)
         rows = {}
         for label, mat, solver in (("isotropic", iso_mat, direct), ("orthotropic", ortho_mat, direct),
@@ -134,7 +136,9 @@ def end_to_end(dofs: int, repeat: int) -> None:
         for (label, solver), (t, cpu, res, load) in rows.items():
             st = ", ".join(f"{k} {v:.1f}" for k, v in res.timings.items() if k != "total")
             ran = res.provenance.get("solver", solver) if hasattr(res, "provenance") else solver
-            print(f"  {label:11s} {solver:8s} ran {str(ran):8s} wall {t:7.2f} s  CPU {cpu:7.2f} s   ({st})   "
+            its = res.provenance.get("iterations", 0) if hasattr(res, "provenance") else 0
+            ran = f"{ran}/{its}it" if its else ran
+            print(f"  {label:11s} {solver:8s} ran {str(ran):11s} wall {t:7.2f} s  CPU {cpu:7.2f} s   ({st})   "
                   f"[{load} before]")
         for solver in (direct, "auto"):
             ti, ci = rows[("isotropic", solver)][:2]
@@ -150,11 +154,14 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--asm", action="store_true", help="also time skfem.asm of the form (slow)")
     ap.add_argument("--skip-end-to-end", action="store_true")
+    ap.add_argument("--skip-assembly", action="store_true")
+    ap.add_argument("--only", choices=("box", "tube"), help="end to end: this link only")
     a = ap.parse_args()
     print(f"{os.cpu_count()} CPUs; {_load()}")
-    assembly(a.dofs, a.repeat, a.asm)
+    if not a.skip_assembly:
+        assembly(a.dofs, a.repeat, a.asm)
     if not a.skip_end_to_end:
-        end_to_end(a.dofs, a.repeat)
+        end_to_end(a.dofs, a.repeat, a.only)
 
 
 if __name__ == "__main__":

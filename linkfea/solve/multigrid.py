@@ -70,6 +70,12 @@ DEFAULT_MAXITER = 200
 CHEB_DEGREE = 4
 CHEB_INTERVAL = (0.1, 1.1)
 POWER_ITERATIONS = 10
+#: Power iterations for λ_max with a general matrix (``solve(matrix=...)``).  Strongly anisotropic laws
+#: make 10 underestimate λ_max by more than the interval's 10 % margin, and the Chebyshev smoother then
+#: amplifies the top modes: the CFRP wound tube (cylindrical axes) 300×20×16 with its block, 198 k DOF,
+#: ``amg`` did not converge in 200 iterations (residual 0.15) with 10 and took 29 with 40 (the
+#: isotropic tube: 28).  40 products cost about two and a half CG iterations.
+POWER_ITERATIONS_GENERAL = 40
 #: Strength-of-connection threshold of the smoothed-aggregation coarse level (``solver="amg"``).
 #: Measured on the Delta forearm (36 k DOF): 0 → 37 CG iterations (coarse 2.2 k DOF), 0.02 → 24
 #: (coarse 3.6 k DOF); 0.08 left rank-deficient aggregates (singular coarse matrix).
@@ -253,14 +259,15 @@ class _Preconditioner:
     with K per application.
     """
 
-    def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0):
+    def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0,
+                 power_iterations=POWER_ITERATIONS):
         self.K, self.P, self.PT, self.coarse_solve = K, P, P.T.tocsr(), coarse_solve
         self.dinv = 1.0 / K.diagonal()
         if not np.all(np.isfinite(self.dinv)) or np.any(self.dinv <= 0):
             raise SolverError("the stiffness matrix has a non-positive diagonal entry")
         v = np.random.default_rng(seed).random((K.shape[0], WIDTH))
         lam = 0.0
-        for _ in range(POWER_ITERATIONS):
+        for _ in range(power_iterations):
             w = self.dinv[:, None] * block_matmul(K, v)
             nw = np.linalg.norm(w, axis=0)
             lam = float(np.max(nw / np.linalg.norm(v, axis=0)))
@@ -505,7 +512,8 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     t = time.perf_counter()
     coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse == "p1")
     try:
-        M = _Preconditioner(K, P, coarse_solve)
+        M = _Preconditioner(K, P, coarse_solve, power_iterations=POWER_ITERATIONS if matrix is None
+                            else POWER_ITERATIONS_GENERAL)
         timings["factorise"] = time.perf_counter() - t
 
         say("solve")
