@@ -103,6 +103,16 @@ with the default placement the chain has converged to beam theory by N = 4 on
 the bundled links (foot 32, 24, 26 %; Delta arm 9.5, 12.8, 13.0 %, its beam-theory
 residual, ~13 % stiffer than the FEA).
 
+Several materials
+-----------------
+With ``regions`` (each region's beam moduli, :func:`linkfea.materials.region_beam_moduli`) every cut
+is a composite section of the regions it crosses, in transformed form with the reference moduli
+``E``, ``G`` (:mod:`linkfea.models.cuts`); everything above then holds unchanged (the mean
+compliance, the break placement and the opening term all work on the transformed rigidities).  A
+region's faces are features, so a step in material (an insert's end, a fitting's end) is a piece
+boundary like a step in shape.  Measured on the CFRP Delta forearm (tube + bonded plugs): within
+0.35 % of the FEA on every term (tests/test_composite_beams.py).
+
 Cost: one section (FE warping solution) per Gauss cut; identical cuts (prismatic
 stretches) are computed once (:func:`linkfea.models.sections.section_properties`
 caches by polygon).  Measured (loaded 2-core machine): the foot at N = 4 in ~6 s (about 60 cuts), the eye
