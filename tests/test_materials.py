@@ -414,10 +414,16 @@ def test_cli_bad_material_exit_2_one_line_nothing_cached(tmp_path, text, field, 
     assert not root.exists() or list(root.iterdir()) == []
 
 
-def test_pmg_refuses_general_materials(bar_p2):
-    with pytest.raises(InputError, match="'pmg' solves links of one isotropic material"):
-        solve_unit_loads(bar_p2, 0, 0, SolveOptions(solver="pmg", reference="distributing"),
-                         laws={"body": RegionLaw(ORTHO)})
+def test_pmg_takes_general_materials(bar_p2):
+    """pmg on an orthotropic bar (distributing: no stiff block) equals the direct solve to 1e-8 of
+    each term's scale (the CG tolerance's effect on C is ~1e-10; tests/test_general_iterative.py)."""
+    laws = {"body": RegionLaw(ORTHO)}
+    it = solve_unit_loads(bar_p2, 0, 0, SolveOptions(solver="pmg", reference="distributing"), laws=laws)
+    dr = solve_unit_loads(bar_p2, 0, 0, SolveOptions(solver="scipy", reference="distributing"), laws=laws)
+    Ci, Cd = compliance_from_cases(bar_p2, it).matrix, compliance_from_cases(bar_p2, dr).matrix
+    d = np.sqrt(np.diag(Cd))
+    assert it.solver == "pmg" and it.iterations > 0
+    assert np.abs((Ci - Cd) / np.outer(d, d)).max() < 1e-8
 
 
 # --- beam models ------------------------------------------------------------------------------
@@ -441,7 +447,7 @@ def test_beam_models_take_the_axial_and_shear_moduli():
     E2, G2, _, _ = beam_moduli({"tube": RegionLaw(ORTHO, axes=((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)))})
     assert E2 == pytest.approx(c["E2"], rel=1e-12) and G2 == pytest.approx(c["G12"], rel=1e-12)
     _, _, _, note = beam_moduli({"tube": RegionLaw(ORTHO), "fittings": RegionLaw(STEEL)})
-    assert "not represented" in note
+    assert "composite sections" in note
 
 
 def test_bundled_cfrp_forearm_and_study_load():

@@ -12,6 +12,13 @@ atomic writes, checksums and reading checks of :class:`linkfea.cache.Cache`.  Th
   (``sections.py``, ``warping.py``) — not of the whole package, so an unrelated edit elsewhere in
   linkfea keeps the entries (the beam-model store above it keys on the whole source).
 
+A composite section's connected piece of several materials (:func:`linkfea.models.sections.composite_section`)
+is stored under another kind of key (:func:`composite_key_material`): every part's normalised shape
+with its beam moduli ``(E, G, nu)``, the reference moduli and the mesh setting — the composite
+warping problem does not split into per-part geometric constants, so the moduli must key it, and a
+composite cut is never served a one-material entry.  A composite cut through one material only is a
+one-material section (keyed by shape, ν and mesh) scaled by its moduli after reading.
+
 The stored constants are those of the normalised shape (centroid and shear centre in its frame);
 :func:`linkfea.models.sections.section_properties` moves them back.  An entry whose numbers are not
 finite, or whose area, second moments, torsion constant or shear coefficients are not positive,
@@ -101,6 +108,21 @@ def key_material(wkb: bytes, nu: float, elements: int) -> dict[str, Any]:
             "nu": float(nu), "elements": int(elements), "versions": _versions(), "source": source_digest()}
 
 
+def composite_key_material(parts, e_ref: float, g_ref: float, elements: int) -> dict[str, Any]:
+    """What a stored composite section's key hashes: every part's normalised shape AND its beam
+    moduli ``(E, G, nu)``, the reference moduli and the mesh setting.  Its ``kind`` differs from
+    :func:`key_material`'s, so a composite cut is never served a one-material entry (nor the
+    reverse), and two cuts of the same shapes in other materials never share an entry.
+
+    ``parts``: ((WKB of the part moved to the cut's frame, E, G, nu), ...), MPa.
+    """
+    return {"kind": "composite-section", "schema": SECTION_SCHEMA,
+            "parts": [{"shape_sha256": hashlib.sha256(k).hexdigest(), "E": float(E), "G": float(G), "nu": float(nu)}
+                      for k, E, G, nu in parts],
+            "e_ref": float(e_ref), "g_ref": float(g_ref), "elements": int(elements), "versions": _versions(),
+            "source": source_digest()}
+
+
 def get_or_compute(wkb: bytes, nu: float, elements: int, compute: Callable[[], Any],
                    decode: Callable[[Any], Any]) -> Any:
     """``compute()`` (a frozen dataclass of section constants) through the current store, if any.
@@ -108,10 +130,17 @@ def get_or_compute(wkb: bytes, nu: float, elements: int, compute: Callable[[], A
     ``decode(record)`` rebuilds it from a stored record and raises :class:`CacheError` if the
     record is not a valid one; such an entry is a warning, removed and recomputed.
     """
+    if current_store() is None:
+        return compute()
+    return get_or_compute_material(key_material(wkb, nu, elements), compute, decode)
+
+
+def get_or_compute_material(material: dict[str, Any], compute: Callable[[], Any],
+                            decode: Callable[[Any], Any]) -> Any:
+    """As :func:`get_or_compute`, keyed by ``material`` (:func:`key_material`, :func:`composite_key_material`)."""
     store = current_store()
     if store is None:
         return compute()
-    material = key_material(wkb, nu, elements)
     key = key_of(material)
     got = store.get(key)
     if got is not None:

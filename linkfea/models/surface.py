@@ -35,6 +35,7 @@ import numpy as np
 
 from ..errors import GeometryError
 from ..mesh import gmsh_session
+from ..shapes import region_names
 
 logger = logging.getLogger(__name__)
 
@@ -217,7 +218,8 @@ class LinkCut:
     xs : tuple of float
         The cutting planes, mm.
     polygons : tuple
-        One shapely (Multi)Polygon per plane.
+        One per plane: a shapely (Multi)Polygon, or with ``by_region`` a dict region name →
+        (Multi)Polygon of the regions the plane cuts (in :func:`linkfea.shapes.region_names` order).
     """
 
     features: "LinkFeatures"
@@ -225,7 +227,8 @@ class LinkCut:
     polygons: tuple
 
 
-def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int = 128) -> LinkCut:
+def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int = 128,
+             by_region: bool = False) -> LinkCut:
     """Build ``fam``'s solid once, read its features, and cut it at ``plan(features)``.
 
     The multi-beam model places its cuts between the features; doing both in one gmsh session
@@ -239,6 +242,12 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
         ``plan(features) -> xs``, the plane positions along x, mm.
     segments
         Polygon edges per full circle on curved section edges.
+    by_region
+        Cut each material region (:attr:`linkfea.shapes.ShapeBuild.regions`) on its own: the
+        regions' volumes are not fused but go into the one boolean together with all the planes,
+        which shares what the arguments have in common, so the curve two regions' faces share on
+        a plane (a fitting's surface in a tube's bore) is one curve, meshed once — the regions'
+        polygons meet on the same vertices, as a composite section mesh needs.
 
     Raises
     ------
@@ -252,9 +261,16 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
             occ.synchronize()
             feats = _features(gmsh, build.link)
             xs = [float(x) for x in np.atleast_1d(plan(feats))]
-            vols = [(3, t) for t in build.link]
-            if len(vols) > 1:
-                vols, _ = occ.fuse(vols[:1], vols[1:])
+            groups: list[tuple[str | None, list]] = []   # (region, its volumes)
+            if by_region:
+                names = region_names(fam, params)
+                regions = dict(build.regions) or {names[0]: tuple(build.link)}
+                groups = [(name, [(3, t) for t in regions[name]]) for name in names if regions.get(name)]
+            else:
+                vols = [(3, t) for t in build.link]
+                if len(vols) > 1:
+                    vols, _ = occ.fuse(vols[:1], vols[1:])
+                groups = [(None, vols)]
             occ.synchronize()
             xmin, ymin, zmin, xmax, ymax, zmax = gmsh.model.getBoundingBox(-1, -1)
             pad = 0.1 * max(ymax - ymin, zmax - zmin) + 1.0
@@ -266,11 +282,23 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
                 occ.rotate([(2, rect)], 0, 0, 0, 1, 1, 1, 2 * np.pi / 3)
                 occ.translate([(2, rect)], x, 0, 0)
                 rects.append((2, rect))
-            if rects:
-                _, parts = occ.intersect(vols, rects, removeObject=True, removeTool=True)
-                faces_at = [[t for d, t in m if d == 2] for m in parts[len(vols):]]  # per tool, in order
-            else:
-                faces_at = []
+            # faces[g][k]: the faces group g gives on plane k (one boolean per group, all planes)
+            faces: list[list[list[int]]] = []
+            for g, (_, vols) in enumerate(groups):
+                if not rects:
+                    faces.append([])
+                    continue
+                tools = rects if g == len(groups) - 1 else occ.copy(rects)
+                _, parts = occ.intersect(vols, tools, removeObject=True, removeTool=True)
+                faces.append([[t for d, t in m if d == 2] for m in parts[len(vols):]])  # per tool, in order
+            flat = [(g, k, f) for g, fg in enumerate(faces) for k, fk in enumerate(fg) for f in fk]
+            if len(groups) > 1 and len(flat) > 1:
+                # one fragment of all the regions' faces: a curve two regions share becomes one
+                dts = [(2, f) for _, _, f in flat]
+                _, parts = occ.fragment(dts[:1], dts[1:])
+                faces = [[[] for _ in xs] for _ in groups]
+                for (g, k, _), m in zip(flat, parts[:len(flat)]):
+                    faces[g][k].extend(t for d, t in m if d == 2)
             occ.synchronize()
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", segments)
             gmsh.option.setNumber("Mesh.MeshSizeMax", scale)
@@ -280,23 +308,56 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
                 index = np.full(int(np.max(tags)) + 1, -1)
                 index[np.asarray(tags, dtype=int)] = np.arange(len(tags))
                 yz = np.asarray(coords).reshape(-1, 3)[:, 1:]
-            out = []
-            for x, faces in zip(xs, faces_at):
-                if not faces:
-                    raise GeometryError(f"the plane x = {x:g} mm does not cut the {fam.NAME!r} link "
-                                        f"(its x range is {xmin:g} to {xmax:g} mm)")
-                # The combined boundary of the cut's faces: a curve shared by two faces (a fused
-                # multi-volume link) is interior and drops out.
+
+            def polygon(faces, x):
+                # The combined boundary of the faces: a curve shared by two of them (a fused
+                # multi-volume link; two volumes of one region) is interior and drops out.
                 edges = []
                 for _, c in gmsh.model.getBoundary([(2, f) for f in faces], combined=True, oriented=False):
                     _, _, nodes = gmsh.model.mesh.getElements(1, abs(c))
                     edges.append(np.asarray(nodes[0], dtype=int).reshape(-1, 2))
-                out.append(_polygon_from_segments(yz[index[np.vstack(edges)]], scale, x))
+                return _polygon_from_segments(yz[index[np.vstack(edges)]], scale, x)
+
+            out = []
+            for k, x in enumerate(xs):
+                if not any(fg[k] for fg in faces):
+                    raise GeometryError(f"the plane x = {x:g} mm does not cut the {fam.NAME!r} link "
+                                        f"(its x range is {xmin:g} to {xmax:g} mm)")
+                if not by_region:
+                    out.append(polygon(faces[0][k], x))
+                else:
+                    out.append({name: polygon(sorted(set(fg[k])), x)
+                                for (name, _), fg in zip(groups, faces) if fg[k]})
         except GeometryError:
             raise
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not cut the {fam.NAME!r} link: {exc}") from exc
     return LinkCut(features=feats, xs=tuple(xs), polygons=tuple(out))
+
+
+def link_region_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: int = 128) -> list:
+    """Cross-sections of ``fam``'s link by the planes ``x = xs[i]``, one polygon per material region.
+
+    As :func:`link_sections`, but each region's volumes (:attr:`linkfea.shapes.ShapeBuild.regions`,
+    names from :func:`linkfea.shapes.region_names`) are cut on their own, in the same one boolean
+    with all the planes (:func:`link_cut` with ``by_region``), so that the curve a region shares
+    with another (a fitting's surface in a tube's bore) is meshed once: the polygons of two
+    regions meet on the same vertices, as a composite section mesh needs.  (The earlier route cut
+    each region and plane in a boolean of its own, fragmented each plane's faces and meshed them
+    in 2-D; tests/test_composite_beams.py compares the two.)
+
+    Returns
+    -------
+    list of dict
+        One per plane: region name → shapely (Multi)Polygon, for the regions the plane cuts (in
+        :func:`linkfea.shapes.region_names` order).
+
+    Raises
+    ------
+    GeometryError
+        If gmsh fails or a plane misses the solid.
+    """
+    return list(link_cut(fam, params, lambda features: xs, segments=segments, by_region=True).polygons)
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,12 @@ fine level
     nodes dropped, nodes renumbered for locality (reverse Cuthill–McKee of the vertex graph, each
     mid-edge node after its first vertex) so that the block product streams through memory; the
     six right-hand sides are multiplied together by a compiled kernel (numba, both cores).
+general materials
+    ``matrix=`` (anisotropic, several regions, a user's form: :func:`linkfea.solve.forms.assemble_regions`)
+    replaces the kernel's fine level by the assembled matrix, restricted and renumbered the same way
+    (:func:`blocks_from_matrix`); ``coarse_matrix=`` assembles the same laws on the P1 mesh of the
+    vertices for the P1 coarse level, while smoothed aggregation (``coarse="sa"``) needs only the
+    matrix (tests/test_general_iterative.py: both equal a direct solve to 1e-6 of each term).
 coarse level
     the P1 stiffness of the same tetrahedra on their vertices, factorised once by the direct
     backend.  On straight-sided elements P1 ⊂ P2 and the prolongation (vertex values copied,
@@ -64,6 +70,12 @@ DEFAULT_MAXITER = 200
 CHEB_DEGREE = 4
 CHEB_INTERVAL = (0.1, 1.1)
 POWER_ITERATIONS = 10
+#: Power iterations for λ_max with a general matrix (``solve(matrix=...)``).  Strongly anisotropic laws
+#: make 10 underestimate λ_max by more than the interval's 10 % margin, and the Chebyshev smoother then
+#: amplifies the top modes: the CFRP wound tube (cylindrical axes) 300×20×16 with its block, 198 k DOF,
+#: ``amg`` did not converge in 200 iterations (residual 0.15) with 10 and took 29 with 40 (the
+#: isotropic tube: 28).  40 products cost about two and a half CG iterations.
+POWER_ITERATIONS_GENERAL = 40
 #: Strength-of-connection threshold of the smoothed-aggregation coarse level (``solver="amg"``).
 #: Measured on the Delta forearm (36 k DOF): 0 → 37 CG iterations (coarse 2.2 k DOF), 0.02 → 24
 #: (coarse 3.6 k DOF); 0.08 left rank-deficient aggregates (singular coarse matrix).
@@ -247,14 +259,15 @@ class _Preconditioner:
     with K per application.
     """
 
-    def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0):
+    def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0,
+                 power_iterations=POWER_ITERATIONS):
         self.K, self.P, self.PT, self.coarse_solve = K, P, P.T.tocsr(), coarse_solve
         self.dinv = 1.0 / K.diagonal()
         if not np.all(np.isfinite(self.dinv)) or np.any(self.dinv <= 0):
             raise SolverError("the stiffness matrix has a non-positive diagonal entry")
         v = np.random.default_rng(seed).random((K.shape[0], WIDTH))
         lam = 0.0
-        for _ in range(POWER_ITERATIONS):
+        for _ in range(power_iterations):
             w = self.dinv[:, None] * block_matmul(K, v)
             nw = np.linalg.norm(w, axis=0)
             lam = float(np.max(nw / np.linalg.norm(v, axis=0)))
@@ -347,6 +360,20 @@ def rigid_modes(points) -> np.ndarray:
     return R.reshape(-1, 6)
 
 
+def blocks_from_matrix(U, order) -> sp.bsr_matrix:
+    """The full matrix of ``U`` (its upper triangle, or itself if full; DOF ``3 p + i``) restricted to
+    the nodes ``order`` (new → old; clamped nodes left out) in that order, as 3×3 node blocks (BSR,
+    sorted indices) for :func:`block_matmul`."""
+    U = sp.csr_matrix(U)
+    if sp.tril(U, -1).nnz == 0:
+        U = (U + sp.triu(U, 1, format="csr").T).tocsr()
+    fd = (3 * np.asarray(order, np.int64)[:, None] + np.arange(3)).ravel()
+    K = U[fd][:, fd].tobsr(blocksize=(3, 3))
+    K.sort_indices()
+    K.data = np.ascontiguousarray(K.data, dtype=np.float64)
+    return K
+
+
 def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
     """Smoothed-aggregation coarse level of ``K`` with the rigid-body modes as near-null space.
 
@@ -381,7 +408,8 @@ def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
 
 
 def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coarse: str = "p1",
-          rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None):
+          rtol: float = DEFAULT_RTOL, maxiter: int = DEFAULT_MAXITER, progress=None, matrix=None,
+          coarse_matrix=None):
     """Displacements of a P2 mesh with clamped nodes under up to six load columns.
 
     Parameters
@@ -406,6 +434,14 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         Stopping rule of :func:`pcg`.
     progress
         ``progress(stage)`` as each of ``assemble``, ``constrain``, ``factorise``, ``solve`` starts.
+    matrix : (3N, 3N) sparse, optional
+        A general material's assembled stiffness (upper triangle or full, DOF ``3 p + i``, e.g.
+        :func:`linkfea.solve.forms.assemble_regions`): the fine operator instead of the isotropic
+        kernel's ``E``, ``nu`` (which are then ignored).
+    coarse_matrix : callable, optional
+        With ``matrix`` and ``coarse="p1"``: ``coarse_matrix(vertices (n, 3), p1_elements (M, 4))``
+        returns the upper triangle of the same material law on the P1 mesh of the vertices (DOF
+        ``3 v + i``).  ``coarse="sa"`` needs none (smoothed aggregation works on the matrix).
 
     Returns
     -------
@@ -436,12 +472,20 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     fine[order] = np.arange(len(order))
     timings["constrain"] = time.perf_counter() - t
     t = time.perf_counter()
-    K = assemble_blocks(X, el, E, nu, numbering=fine)
+    if matrix is None:
+        K = assemble_blocks(X, el, E, nu, numbering=fine)
+    else:
+        K = blocks_from_matrix(matrix, order)
     if coarse == "p1":
         vert = np.unique(el[:, :4])
         vmap = np.full(nn, -1, np.int64)
         vmap[vert] = np.arange(len(vert))
-        Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
+        if matrix is None:
+            Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
+        elif coarse_matrix is None:
+            raise ValueError("a general matrix with coarse='p1' needs coarse_matrix (the law on P1)")
+        else:
+            Uc = sp.csr_matrix(coarse_matrix(X[vert], vmap[el[:, :4]]))
     timings["assemble"] = time.perf_counter() - t
     if np.any(np.diff(K.indptr) == 0):
         raise SolverError("the stiffness matrix has empty rows (nodes attached to no element)")
@@ -468,7 +512,8 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     t = time.perf_counter()
     coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse == "p1")
     try:
-        M = _Preconditioner(K, P, coarse_solve)
+        M = _Preconditioner(K, P, coarse_solve, power_iterations=POWER_ITERATIONS if matrix is None
+                            else POWER_ITERATIONS_GENERAL)
         timings["factorise"] = time.perf_counter() - t
 
         say("solve")
