@@ -386,3 +386,39 @@ def test_region_cuts_equal_the_old_route(path):
         assert list(a) == list(b), f"{path}: x = {x:g}"
         for k in a:
             assert a[k].normalize().wkb == b[k].normalize().wkb, f"{path}: region {k} at x = {x:g} mm differs"
+
+
+def test_cfrp_forearm_composite_multibeam_equals_the_old_path(monkeypatch):
+    """The merged fast path (one build, vectorised composite, shape/moduli keys) gives the numbers of
+    the composite path before it (per-plane region cuts, sectionproperties' Section per section):
+    the same polygons and meshes, so round-off only — 1e-9 of sqrt(C_ii C_jj)."""
+    from linkfea.models import cuts
+    from linkfea.models.sections import _single_sectionproperties
+    from linkfea.spec import load_link
+
+    class _Cut:
+        def __init__(self, features, xs, polygons):
+            self.features, self.xs, self.polygons = features, tuple(xs), tuple(polygons)
+
+    def old_link_cut(fam, params, plan, *, segments=128, by_region=False):
+        assert by_region
+        f = link_features(fam, params)
+        xs = [float(x) for x in np.atleast_1d(plan(f))]
+        return _Cut(f, xs, _old_region_sections(fam, params, xs, segments=segments))
+
+    spec = load_link("geometry/delta_forearm_cfrp.toml")
+    laws = spec.region_laws()
+    E, G, nu, _ = beam_moduli(laws)
+    regions = {k: PartModuli(*v) for k, v in region_beam_moduli(laws).items()}
+    secs.clear_cache()
+    new = models.multibeam(TUBE, dict(spec.params), E, nu, G=G, regions=regions)
+    with monkeypatch.context() as m:
+        m.setattr(cuts, "link_cut", old_link_cut)
+        m.setattr(secs, "_composite_fast", reference_composite_section)
+        m.setattr(secs, "_single", _single_sectionproperties)
+        secs.clear_cache()
+        old = models.multibeam(TUBE, dict(spec.params), E, nu, G=G, regions=regions)
+    secs.clear_cache()
+    assert new.breaks == pytest.approx(old.breaks, abs=1e-9)
+    d = np.sqrt(np.outer(np.diag(old.matrix), np.diag(old.matrix)))
+    assert float(np.max(np.abs(new.matrix - old.matrix) / d)) <= 1e-9
