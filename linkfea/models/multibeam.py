@@ -111,7 +111,11 @@ is a composite section of the regions it crosses, in transformed form with the r
 compliance, the break placement and the opening term all work on the transformed rigidities).  A
 region's faces are features, so a step in material (an insert's end, a fitting's end) is a piece
 boundary like a step in shape.  Measured on the CFRP Delta forearm (tube + bonded plugs): within
-0.35 % of the FEA on every term (tests/test_composite_beams.py).
+0.35 % of the FEA on every term (tests/test_composite_beams.py).  The regions are cut in the same
+one build of the solid as the features (:meth:`linkfea.models.cuts.SectionCutter.plan_and_cut`) and
+the composite pieces solved vectorised and stored by their parts' shapes and moduli
+(:func:`linkfea.models.sections.composite_section`): the forearm's composite multi-beam costs
+0.35 s CPU cold (benchmarks/bench_beam.py).
 
 Cost: the solid is built once for its features and all cuts (one OpenCASCADE boolean, a 1-D
 mesh of the cut faces' boundaries, :func:`linkfea.models.surface.link_cut`); one section (FE
