@@ -109,8 +109,9 @@ warping solution, :mod:`linkfea.models.warping`, ~15 ms CPU at 300 triangles) pe
 cut; identical cuts (prismatic stretches) are computed once
 (:func:`linkfea.models.sections.section_properties` keys by normalised polygon) and, in the
 pipeline, stored on disk by shape (:mod:`linkfea.models.section_cache`).  Measured
-(benchmarks/bench_beam.py, 2-core machine at load 7-8): the foot at N = 4 (49 distinct cuts) in
-1.1 s CPU cold and 0.4 s CPU with the sections stored; the other parametric links 0.2-0.7 s CPU.
+(benchmarks/bench_beam.py, 2-core machine at load 7-25): the foot at N = 4 (49 distinct cuts) in
+0.95-1.6 s CPU cold and 0.3-0.7 s CPU with the sections stored; the other parametric links
+0.2-0.75 s CPU; the STEP foot 3.3-3.9 s (its cut).
 """
 
 from __future__ import annotations
