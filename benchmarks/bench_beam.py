@@ -10,8 +10,10 @@ the default four segments of effective sections), with the in-memory section cac
 * ``warm``: the same call again in a fresh in-memory state, the sections read from the store.
 
 Stages (wall and CPU seconds): ``cut`` (build the solid, its features and the planar cuts, gmsh),
-``sections`` (mesh + warping analysis of the distinct sections, or their store reads), ``rest``
-(keys, averaging, break placement, chain).  ``uptime``'s load is printed before and after: the
+``sections`` (mesh + warping analysis of the distinct sections, composite pieces included, or their
+store reads), ``rest``
+(keys, averaging, break placement, chain).  A link of several materials of different beam
+moduli (the CFRP forearm) runs with its composite sections, as the pipeline's beam stage does.  ``uptime``'s load is printed before and after: the
 machine is shared, read the CPU seconds when the load is high.  The beam-model store of the
 pipeline (whole models, keyed on linkfea's source) is not involved here.
 
@@ -79,19 +81,20 @@ def main() -> None:
 
     import gmsh  # noqa: F401
 
-    from linkfea.materials import beam_moduli
-    from linkfea.models import multibeam, single_beam
+    from linkfea.materials import beam_moduli, region_beam_moduli
+    from linkfea.models import PartModuli, multibeam, single_beam
     from linkfea.models.section_cache import using_store
     from linkfea.shapes import family
     from linkfea.spec import load_link
     print(f"imports: {time.perf_counter() - w:.2f} s wall, {time.process_time() - c:.2f} s CPU (once per process)")
 
-    mb = importlib.import_module("linkfea.models.multibeam")
+    cuts = importlib.import_module("linkfea.models.cuts")
     secs = importlib.import_module("linkfea.models.sections")
     st = Stages()
-    st.wrap(mb, "link_cut", "cut")
-    st.wrap(mb, "link_sections", "cut")
+    st.wrap(cuts, "link_cut", "cut")
+    st.wrap(cuts, "link_region_sections", "cut")
     stored = st.wrap(secs, "_stored", "sections")   # the memoised original (clear it, count its misses)
+    composite = st.wrap(secs, "_composite_cached", "sections")   # composite pieces of several materials
 
     files = args.geometry or sorted(glob.glob("geometry/*.toml"))
     if args.mesh_study:
@@ -102,25 +105,29 @@ def main() -> None:
           f"{'cut':>11s} {'sections':>11s} {'rest':>11s} (wall/CPU s)  distinct sections")
     for path in files:
         spec = load_link(path)
-        E, G, nu, _ = beam_moduli(spec.region_laws())
+        laws = spec.region_laws()
+        E, G, nu, _ = beam_moduli(laws)
+        per = region_beam_moduli(laws)   # as the pipeline: composite sections when the regions differ
+        regions = {k: PartModuli(*v) for k, v in per.items()} if len(set(per.values())) > 1 else None
         fam = family(spec.family)
         params = dict(spec.params)
-        name = os.path.basename(path)[:-5]
+        name = os.path.basename(path)[:-5] + (" (composite)" if regions else "")
         for model in ("beam", "multibeam"):
             with tempfile.TemporaryDirectory() as root:
                 for state in ("cold", "warm"):
                     stored.cache_clear()
+                    composite.cache_clear()
                     secs._cached.cache_clear()
                     st.wall.clear()
                     st.cpu.clear()
                     w, c = time.perf_counter(), time.process_time()
                     with using_store(root):
                         if model == "beam":
-                            single_beam(fam, params, E, nu, G=G)
+                            single_beam(fam, params, E, nu, G=G, regions=regions)
                         else:
-                            multibeam(fam, params, E, nu, G=G, n=args.segments)
+                            multibeam(fam, params, E, nu, G=G, n=args.segments, regions=regions)
                     tw, tc = time.perf_counter() - w, time.process_time() - c
-                    n = stored.cache_info().misses
+                    n = stored.cache_info().misses + composite.cache_info().misses
                     rw = tw - st.wall["cut"] - st.wall["sections"]
                     rc = tc - st.cpu["cut"] - st.cpu["sections"]
                     print(f"{name:28s} {model:9s} {state:5s} {tw:10.2f} {tc:6.2f} | "
@@ -133,15 +140,15 @@ def _mesh_study(files, n, levels=(40, 80, 150, 300, 600), ref=1200):
     import importlib
 
     import numpy as np
+    from shapely import wkb
 
     from linkfea.materials import beam_moduli
     from linkfea.models import multibeam, single_beam
     from linkfea.models.sections import _cached, shape_key
     from linkfea.shapes import family
     from linkfea.spec import load_link
-    from shapely import wkb
 
-    mb = importlib.import_module("linkfea.models.multibeam")
+    mb = importlib.import_module("linkfea.models.cuts")   # the beam models' cutter solves the sections
     seen = {}
     orig = mb.section_properties
 

@@ -60,6 +60,7 @@ from linkfea.shapes import family
 from linkfea.spec import load_link
 
 mb = importlib.import_module("linkfea.models.multibeam")
+cuts = importlib.import_module("linkfea.models.cuts")   # the SectionCutter cuts for the beam models
 secs = importlib.import_module("linkfea.models.sections")
 
 SAME = 1e-9
@@ -111,7 +112,8 @@ class _LinkCut:
         self.features, self.xs, self.polygons = features, tuple(xs), tuple(polygons)
 
 
-def _old_link_cut(fam, params, plan, *, segments=128):
+def _old_link_cut(fam, params, plan, *, segments=128, by_region=False):
+    assert not by_region, "the old route cut one-material links only"
     feats = link_features(fam, params)
     xs = [float(x) for x in np.atleast_1d(plan(feats))]
     return _LinkCut(feats, xs, _old_sections(fam, params, xs, segments=segments))
@@ -120,8 +122,7 @@ def _old_link_cut(fam, params, plan, *, segments=128):
 @pytest.fixture
 def old_path(monkeypatch):
     """The beam models as they were computed before: old cuts, sectionproperties per section."""
-    monkeypatch.setattr(mb, "link_cut", _old_link_cut)
-    monkeypatch.setattr(mb, "link_sections", _old_sections)
+    monkeypatch.setattr(cuts, "link_cut", _old_link_cut)
     monkeypatch.setattr(secs, "_single", _single_sectionproperties)
     clear_cache()
     yield
@@ -231,7 +232,7 @@ def test_single_beam_equals_the_old_path(path, monkeypatch):
     clear_cache()
     new = single_beam(fam, params, E, nu, G=G).matrix
     with monkeypatch.context() as m:
-        m.setattr(mb, "link_sections", _old_sections)
+        m.setattr(cuts, "link_cut", _old_link_cut)
         m.setattr(secs, "_single", _single_sectionproperties)
         clear_cache()
         old = single_beam(fam, params, E, nu, G=G).matrix
@@ -250,8 +251,7 @@ def test_multibeam_equals_the_old_path(path, monkeypatch):
     clear_cache()
     new = multibeam(fam, params, E, nu, G=G, n=4)
     with monkeypatch.context() as m:
-        m.setattr(mb, "link_cut", _old_link_cut)
-        m.setattr(mb, "link_sections", _old_sections)
+        m.setattr(cuts, "link_cut", _old_link_cut)
         m.setattr(secs, "_single", _single_sectionproperties)
         clear_cache()
         old = multibeam(fam, params, E, nu, G=G, n=4)

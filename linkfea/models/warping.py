@@ -88,19 +88,8 @@ def _shape(gp: np.ndarray):
     return n, b_iso
 
 
-def warping_analysis(nodes: np.ndarray, tri6: np.ndarray, nu: float) -> WarpingResult:
-    """Section constants of a 6-node triangle mesh of one homogeneous, connected section.
-
-    Parameters
-    ----------
-    nodes : (M, 2) ndarray
-        Node coordinates, mm.
-    tri6 : (E, 6) int ndarray
-        Corner nodes, then the mid-nodes of edges 0-1, 1-2, 2-0 (sectionproperties' ``Tri6``
-        order, after its mid-node swap of the mesher's output).
-    nu : float
-        Poisson's ratio (for the shear functions).
-    """
+def _setup(nodes: np.ndarray, tri6: np.ndarray, weights=None):
+    """Shape functions, their x-y derivatives, Gauss points and weights (times the element moduli)."""
     nodes = np.asarray(nodes, dtype=float)
     tri6 = np.asarray(tri6, dtype=int)
     n, b_iso = _shape(GAUSS4)
@@ -115,7 +104,12 @@ def warping_analysis(nodes: np.ndarray, tri6: np.ndarray, nu: float) -> WarpingR
     dn = np.einsum("egij,gjk->egik", inv[..., 1:, :], b_iso)     # (E, G, 2, 6)
     pts = np.einsum("gn,end->egd", n, xy)                         # (E, G, 2)
     wt = w[None, :] * jac                                         # (E, G)
+    if weights is not None:
+        wt = wt * np.asarray(weights, dtype=float)[:, None]
+    return nodes, tri6, n, dn, pts, wt
 
+
+def _geometry(pts, wt):
     area = float(wt.sum())
     qx = float(np.sum(wt * pts[..., 1]))
     qy = float(np.sum(wt * pts[..., 0]))
@@ -123,6 +117,44 @@ def warping_analysis(nodes: np.ndarray, tri6: np.ndarray, nu: float) -> WarpingR
     ixx = float(np.sum(wt * pts[..., 1] ** 2)) - qx * qx / area
     iyy = float(np.sum(wt * pts[..., 0] ** 2)) - qy * qy / area
     ixy = float(np.sum(wt * pts[..., 0] * pts[..., 1])) - qx * qy / area
+    return area, cx, cy, ixx, iyy, ixy
+
+
+def weighted_geometry(nodes: np.ndarray, tri6: np.ndarray, weights) -> tuple[float, ...]:
+    """``(EA, cx, cy, EIxx, EIyy, EIxy)``: the modulus-weighted area, centroid and second moments.
+
+    ``weights`` (E,) is each element's modulus (MPa): sectionproperties' composite geometric
+    analysis (``ea``, the elastic centroid, ``get_eic``) on the same mesh.
+    """
+    _, _, _, _, pts, wt = _setup(nodes, tri6, weights)
+    return _geometry(pts, wt)
+
+
+def element_areas(nodes: np.ndarray, tri6: np.ndarray) -> np.ndarray:
+    """Each element's area by the 4-point rule (exact on straight-sided 6-node triangles), mm²."""
+    return _setup(nodes, tri6)[-1].sum(axis=1)
+
+
+def warping_analysis(nodes: np.ndarray, tri6: np.ndarray, nu: float, weights=None) -> WarpingResult:
+    """Section constants of a 6-node triangle mesh of one homogeneous, connected section.
+
+    Parameters
+    ----------
+    nodes : (M, 2) ndarray
+        Node coordinates, mm.
+    tri6 : (E, 6) int ndarray
+        Corner nodes, then the mid-nodes of edges 0-1, 1-2, 2-0 (sectionproperties' ``Tri6``
+        order, after its mid-node swap of the mesher's output).
+    nu : float
+        Poisson's ratio (for the shear functions); for a composite section sectionproperties'
+        effective one (``nu_eff``).
+    weights : (E,) array, optional
+        Each element's modulus, MPa: every integral is weighted by it, as in sectionproperties'
+        composite analysis (then ``area`` is ``Σ w A``, the second moments, torsion constant and
+        shear areas are weighted, the centroid is the weighted one).  ``None``: 1 everywhere.
+    """
+    nodes, tri6, n, dn, pts, wt = _setup(nodes, tri6, weights)
+    area, cx, cy, ixx, iyy, ixy = _geometry(pts, wt)
 
     x, y = pts[..., 0] - cx, pts[..., 1] - cy
     m = len(nodes)
