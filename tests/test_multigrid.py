@@ -129,16 +129,22 @@ def test_pmg_equals_direct_on_a_curved_tube():
     assert _scaled(Cp, Cd) < 1e-8
 
 
+def _block_unit_loads(mesh):
+    """The block reference's element moduli (1e4-stiff block), its DOFs ``d``, the wrench-to-load
+    operator ``G`` and the six unit loads ``F = Gᵀ`` on those DOFs (one column per wrench)."""
+    Ee = np.where(mesh.region == 1, E * 1e4, E)
+    ids, G = reference_operator(mesh, "block")
+    d = (3 * ids[:, None] + np.arange(3)).ravel()
+    F = np.zeros((3 * len(mesh.nodes), 6))
+    F[d] = G.T
+    return Ee, d, G, F
+
+
 def test_compliance_settles_long_before_the_default_tolerance(boxb):
     """The default rtol is safe: C at rtol = 1e-4 already agrees with C at 1e-11 to 3e-8 of each
     term, and at the default to 1e-10 (the compliance error is quadratic in the energy-norm error of
     the solution); both far below the 1e-3 discretisation error of a practical mesh."""
-    nn = len(boxb.nodes)
-    Ee = np.where(boxb.region == 1, E * 1e4, E)
-    ids, G = reference_operator(boxb, "block")
-    d = (3 * ids[:, None] + np.arange(3)).ravel()
-    F = np.zeros((3 * nn, 6))
-    F[d] = G.T
+    Ee, d, G, F = _block_unit_loads(boxb)
     Cs = {}
     for rtol in (1e-4, multigrid.DEFAULT_RTOL, 1e-11):
         u, info = multigrid.solve(boxb.nodes, boxb.elements, Ee, NU, boxb.clamp_nodes, F,
@@ -157,12 +163,7 @@ def test_single_precision_v_cycle_keeps_the_double_answer(boxb):
     cycle is not exactly symmetric, so CG stops with the accuracy of a double CG at rtol ~1e-4,
     whose C error is 3e-8 by the next test); the block product in single precision matches scipy's double product to
     float32 round-off (1e-6 of the result's scale)."""
-    nn = len(boxb.nodes)
-    Ee = np.where(boxb.region == 1, E * 1e4, E)
-    ids, G = reference_operator(boxb, "block")
-    d = (3 * ids[:, None] + np.arange(3)).ravel()
-    F = np.zeros((3 * nn, 6))
-    F[d] = G.T
+    Ee, d, G, F = _block_unit_loads(boxb)
     C = {}
     for dt in (np.float64, np.float32):
         u, info = multigrid.solve(boxb.nodes, boxb.elements, Ee, NU, boxb.clamp_nodes, F,
