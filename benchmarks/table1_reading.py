@@ -8,9 +8,9 @@ EIGENVALUE beside the paper's ratio.  Run: python benchmarks/table1_reading.py  
 """
 import numpy as np, warnings, time
 from linkfea.assemble.manipulators import build
-from linkfea.assemble.manipulators._common import rot3
 from linkfea.calibrate.closedform import link_compliance
 from linkfea.assemble.workspace import evaluate_fast
+from linkfea.conventions import rotation_matrix
 warnings.simplefilter("ignore")
 FF = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 P = np.array([[0,0,0],[-73.65]*3,[126.35]*3])
@@ -25,7 +25,7 @@ for s in range(300):
     limb = link_compliance("puu_limb", dict(length=L, bar_width=bb, bar_height=bh, area_factor=a), 7e4, .33)
     row = []
     for kind, leg, ex in (("puu", limb, {}), ("orthoglide", bar, {"parallelogram_width": d})):
-        m = build(kind, foot_compliance=foot, leg_compliance=leg, actuator_stiffness=K, geometry=dict(foot_frame=FF @ rot3("x", phi), tool_offset=[tool,0,0], leg_length=L, **ex))
+        m = build(kind, foot_compliance=foot, leg_compliance=leg, actuator_stiffness=K, geometry=dict(foot_frame=FF @ rotation_matrix([1.0, 0.0, 0.0], phi), tool_offset=[tool,0,0], leg_length=L, **ex))
         C = evaluate_fast(m, P, engine="numpy").C
         for blk in (slice(0,3), slice(3,6)):
             B = C[:, blk, blk]
