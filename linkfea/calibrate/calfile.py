@@ -18,7 +18,8 @@
                       kind = "deflection": wrench = [6 numbers], component = "dx".."rz"
     [[free]]        name, path = "dotted.path" or paths = [...] (tied: one value), bounds = [lo, hi],
                     start (default: the study's value), scale = "log" (default) | "linear";
-                    besides the study's numbers: manipulators.NAME.geometry.foot_angle (rad) and
+                    besides the study's numbers: manipulators.NAME.geometry.foot_angle,
+                    foot_tilt_z, foot_tilt_y (rad) and
                     manipulators.NAME.mounting.{foot_base,joint1,joint2}.{dx..rz} (joint mounting
                     compliances, 0 = rigid by default: give a start inside the bounds)
 
@@ -118,7 +119,8 @@ def expand(study) -> dict[str, Any]:
     ``links.NAME.link.*`` / ``links.NAME.material.{E,nu}``: the link's geometry file (parameters with
     defaults filled in, the material's E and nu); ``manipulators.NAME.actuator_stiffness`` and
     ``manipulators.NAME.geometry.*``: the machine's values, defaults of its type filled in, plus the
-    virtual ``foot_angle`` (rad, 0: the study's ``foot_frame``) of machines with a foot frame;
+    virtual ``foot_angle``, ``foot_tilt_z``, ``foot_tilt_y`` (rad, 0: the study's ``foot_frame``;
+    :data:`FOOT_TILT_Z`) of machines with a foot frame;
     ``manipulators.NAME.mounting.WHERE.C``: virtual joint mounting compliances (:data:`MOUNTINGS`,
     ``C`` one of dx..rz; 0 = rigid).
     """
@@ -146,6 +148,7 @@ def expand(study) -> dict[str, Any]:
                 g[f.name] = v.tolist() if isinstance(v, np.ndarray) else v
         if "foot_frame" in g:
             g[FOOT_ANGLE] = 0.0  # virtual: the foot frame turned about its own x axis (rad), see model.py
+            g[FOOT_TILT_Z] = g[FOOT_TILT_Y] = 0.0  # virtual: the foot's axis inclined to the actuator (rad)
         # virtual: joint mounting compliances (0 = rigid mounting), see model.py and MOUNTINGS
         foot = doc["links"].get(m.links.get("foot"), {})
         t[MOUNTING] = {where: {c: 0.0 for c in TWIST} for where in MOUNTINGS
@@ -155,6 +158,10 @@ def expand(study) -> dict[str, Any]:
 
 #: The virtual geometry key of a foot's mounting angle (rad, about the foot's x axis, from ``foot_frame``).
 FOOT_ANGLE = "foot_angle"
+#: The virtual geometry keys of a foot's axis inclination (rad): the foot frame turned, about the joint
+#: centre, by ``foot_tilt_y`` about the chain's local y axis and then by ``foot_tilt_z`` about its local z
+#: axis (``R_z(tz) R_y(ty) · foot_frame · R_x(foot_angle)``): a bracket whose beam is not along its actuator.
+FOOT_TILT_Z, FOOT_TILT_Y = "foot_tilt_z", "foot_tilt_y"
 #: The virtual table of joint mounting compliances of a machine (``manipulators.NAME.mounting.WHERE.C``).
 MOUNTING = "mounting"
 #: Where a mounting spring sits (each a diagonal 6-dof spring ``dx dy dz`` mm/N, ``rx ry rz``

@@ -23,7 +23,7 @@ from ..conventions import TWIST, rotation_matrix, transform_compliance
 from ..dotted import assign
 from ..dotted import get as get_path
 from ..errors import SingularityWarning
-from .calfile import FOOT_ANGLE, MOUNTING, Calibration, Target
+from .calfile import FOOT_ANGLE, FOOT_TILT_Y, FOOT_TILT_Z, MOUNTING, Calibration, Target
 from .closedform import link_compliance
 
 _BLK = {"translational": slice(0, 3), "rotational": slice(3, 6)}
@@ -119,9 +119,9 @@ class Model:
         entry = self.cal.study.manipulators[name]
         t = doc["manipulators"][name]
         geom = dict(t.get("geometry") or {})
-        angle = float(geom.pop(FOOT_ANGLE, 0.0))
-        if angle:
-            geom["foot_frame"] = np.asarray(geom["foot_frame"], float) @ rotation_matrix([1.0, 0.0, 0.0], angle)
+        angle, tz, ty = (float(geom.pop(k, 0.0)) for k in (FOOT_ANGLE, FOOT_TILT_Z, FOOT_TILT_Y))
+        if angle or tz or ty:
+            geom["foot_frame"] = foot_frame(geom["foot_frame"], angle=angle, tilt_z=tz, tilt_y=ty)
         foot, leg = mounted(links[entry.links["foot"]], links[entry.links["leg"]], t.get(MOUNTING) or {},
                             foot_length=_length(doc, entry.links["foot"]))
         return build(entry.type, foot_compliance=foot,
@@ -152,6 +152,19 @@ class Model:
         v = np.array([statistic(C[t.manipulator][t.posture], t, statistic_override=so.get(t.label))
                       for t in self.cal.targets])
         return Prediction(v, C, links)
+
+
+def foot_frame(frame, *, angle: float = 0.0, tilt_z: float = 0.0, tilt_y: float = 0.0) -> np.ndarray:
+    """``R_z(tilt_z) R_y(tilt_y) · frame · R_x(angle)``: a foot frame (columns in chain axes) turned by
+    ``angle`` about its own x axis and inclined by ``tilt_y``, then ``tilt_z`` about the chain's local
+    y and z axes through the joint centre (rad).
+
+    >>> F = foot_frame(np.eye(3), tilt_z=np.pi / 2)       # the foot's axis turned onto the chain's y
+    >>> bool(np.allclose(F[:, 0], [0.0, 1.0, 0.0]))
+    True
+    """
+    R = rotation_matrix([0.0, 0.0, 1.0], tilt_z) @ rotation_matrix([0.0, 1.0, 0.0], tilt_y)
+    return R @ np.asarray(frame, float) @ rotation_matrix([1.0, 0.0, 0.0], angle)
 
 
 def _length(doc, link) -> float | None:
