@@ -6,7 +6,7 @@ the tool offset, the leg length 270-450 mm and the foot's mounting angle about i
 prints for each machine and block the range of Q1/Q0 and Q2/Q0 of the DIAGONAL ENTRY and of the LARGEST
 EIGENVALUE beside the paper's ratio.  Run: python benchmarks/table1_reading.py  (a few minutes).
 """
-import numpy as np, warnings, time
+import numpy as np, warnings
 from linkfea.assemble.manipulators import build
 from linkfea.calibrate.closedform import link_compliance
 from linkfea.assemble.workspace import evaluate_fast
