@@ -10,9 +10,27 @@ from __future__ import annotations
 
 from .beam import BeamModel, beam_compliance, section_compliance, segment_compliance
 from .cuts import SectionCutter
-from .multibeam import chain_compliance, frame_torsion, mean_compliance_section, multibeam, single_beam
-from .sections import PartModuli, SectionProperties, composite_section, section_properties
-from .surface import link_features, link_region_sections, link_sections, link_surface, slice_section
+from .multibeam import (
+    beam_models,
+    chain_compliance,
+    frame_torsion,
+    mean_compliance_section,
+    multibeam,
+    single_beam,
+)
+from .sections import (
+    PartModuli,
+    SectionProperties,
+    composite_section,
+    section_properties,
+)
+from .surface import (
+    link_features,
+    link_region_sections,
+    link_sections,
+    link_surface,
+    slice_section,
+)
 
 __all__ = [
     "BeamModel",
@@ -20,6 +38,7 @@ __all__ = [
     "SectionCutter",
     "SectionProperties",
     "beam_compliance",
+    "beam_models",
     "chain_compliance",
     "composite_section",
     "link_sections",

@@ -26,7 +26,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .sections import PartModuli, SectionProperties, composite_section, section_properties
+from .sections import (
+    PartModuli,
+    SectionProperties,
+    composite_section,
+    section_properties,
+)
 from .surface import link_cut, link_region_sections
 
 logger = logging.getLogger(__name__)

@@ -218,6 +218,14 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     InputError
         Bad ``n``, ``breaks``, ``stations``, ``cuts``, ``placement`` or ``theory``.
     """
+    return _multibeam(fam, params, E, nu, n=n, breaks=breaks, stations=stations, theory=theory,
+                      segments=segments, elements=elements, cuts=cuts, openings=openings, placement=placement,
+                      G=G, regions=regions)[0]
+
+
+def _multibeam(fam, params, E, nu, *, n, breaks, stations, theory, segments, elements, cuts, openings,
+               placement, G, regions, also_at=()) -> tuple[BeamModel, list, SectionCutter]:
+    """:func:`multibeam`, and the cuts at ``also_at`` (mm) from the same build: ``(model, cuts, cutter)``."""
     _check_theory(theory)
     if placement not in PLACEMENTS:
         raise InputError(f"placement = {placement!r}: must be one of {', '.join(PLACEMENTS)}",
@@ -244,19 +252,26 @@ def multibeam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: fl
     if stations is None:
         if isinstance(cuts, bool) or int(cuts) != cuts or cuts < 1:
             raise InputError(f"cuts = {cuts!r}: must be a whole number >= 1", field="model.cuts")
-        return _effective(cutter, b, E, nu, theory=theory, cuts=int(cuts), openings=openings, auto=auto, G=G)
+        model, also_polys = _effective(cutter, b, E, nu, theory=theory, cuts=int(cuts), openings=openings,
+                                       auto=auto, G=G, also_at=also_at)
+        return model, also_polys, cutter
     st = np.asarray(stations, dtype=float)
     if st.shape != (len(b) - 1,) or np.any(st <= b[:-1]) or np.any(st >= b[1:]):
         raise InputError(f"stations = {list(map(float, np.atleast_1d(st)))}: need one inside each "
                          f"segment of {list(map(float, b))}", field="model.stations")
-    polys = cutter.cut(st)
+    polys = cutter.cut(list(st) + list(also_at))
+    return _one_cut(cutter, b, st, polys[:len(st)], E, nu, theory=theory, G=G), polys[len(st):], cutter
+
+
+def _one_cut(cutter: SectionCutter, b, st, polys, E, nu, *, theory, G) -> BeamModel:
+    """The one-cut scheme: segment ``[b[i], b[i+1]]`` takes the section of ``polys[i]``, cut at ``st[i]``."""
     for x, q in zip(st, polys):
         if cutter.is_multi(q):
             logger.info("%s: the cut at x = %g mm has %d disconnected parts; their torsion constants "
-                        "and shear areas are added", fam.NAME, x, len(cutter.shape(q).geoms))
+                        "and shear areas are added", cutter.fam.NAME, x, len(cutter.shape(q).geoms))
     secs = tuple(cutter.props(p) for p in polys)
     C = chain_compliance(b, secs, E, nu, theory=theory, G=G)
-    logger.info("%s multi-beam, %d segment(s), %s", fam.NAME, len(secs), theory)
+    logger.info("%s multi-beam, %d segment(s), %s", cutter.fam.NAME, len(secs), theory)
     return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)), stations=tuple(map(float, st)),
                      sections=secs)
 
@@ -281,7 +296,9 @@ def _pieces(b: np.ndarray, features) -> tuple[list, list]:
     return pieces(ins), pieces(left) + pieces(right)
 
 
-def _effective(cutter: SectionCutter, b, E, nu, *, theory, cuts, openings, auto=None, G=None) -> BeamModel:
+def _effective(cutter: SectionCutter, b, E, nu, *, theory, cuts, openings, auto=None, G=None, also_at=()):
+    """The effective-section multi-beam; with ``also_at`` planes (mm), also their cuts, from the same build:
+    ``(model, polygons)``."""
     fam = cutter.fam
     g, gw = np.polynomial.legendre.leggauss(cuts)
     plan = {}
@@ -289,14 +306,33 @@ def _effective(cutter: SectionCutter, b, E, nu, *, theory, cuts, openings, auto=
     def cuts_at(features):   # the Gauss cuts of the feature pieces, and the mid cuts outside the span
         plan["inside"], plan["outside"] = _pieces(b, features)
         plan["xs"] = [0.5 * (x0 + x1) + 0.5 * (x1 - x0) * g for x0, x1 in plan["inside"]]
-        return np.concatenate(plan["xs"] + [[0.5 * (x0 + x1)] for x0, x1 in plan["outside"]])
+        # a prismatic piece is cut once (its middle Gauss cut): every cut of it is that polygon
+        plan["once"] = [features.prismatic(x0, x1) for x0, x1 in plan["inside"]]
+        planes = [x[cuts // 2:cuts // 2 + 1] if one else x for x, one in zip(plan["xs"], plan["once"])]
+        own = np.concatenate(planes + [[0.5 * (x0 + x1)] for x0, x1 in plan["outside"]])
+        # the caller's planes: a plane (within 1e-9 of the solid's length) of the model's own is reused
+        tol = 1e-9 * max(features.xmax - features.xmin, 1.0)
+        plan["also"], more = [], []
+        for x in also_at:
+            near = np.flatnonzero(np.abs(own - x) <= tol)
+            plan["also"].append(int(near[0]) if len(near) else len(own) + len(more))
+            if not len(near):
+                more.append(float(x))
+        plan["own"] = len(own)
+        return np.concatenate([own, more])
 
     feats, polys = cutter.plan_and_cut(cuts_at)   # one build of the solid for both
     inside, outside, xs = plan["inside"], plan["outside"], plan["xs"]
+    also_polys = [polys[k] for k in plan["also"]]
+    polys = polys[:plan["own"]]
     ws = [0.5 * (x1 - x0) * gw for x0, x1 in inside]
     n_in = len(inside) * cuts
-    cut_polys = [polys[k * cuts:(k + 1) * cuts] for k in range(len(inside))]
-    mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[n_in:]))
+    cut_polys, k = [], 0
+    for one in plan["once"]:
+        cut_polys.append(polys[k:k + 1] * cuts if one else polys[k:k + cuts])
+        k += 1 if one else cuts
+    n_planes = k
+    mid_poly = dict(zip(inside + outside, [q[cuts // 2] for q in cut_polys] + polys[k:]))
     extra = _opening_torsion(fam.NAME, sorted(inside + outside), mid_poly, feats, E, nu, cutter, G) \
         if openings else {}
     if auto is not None:
@@ -313,10 +349,11 @@ def _effective(cutter: SectionCutter, b, E, nu, *, theory, cuts, openings, auto=
                 add += [extra.get((p0, p1), 0.0)] * cuts
         secs.append(mean_compliance_section(group, weights, extra_j=add))
     C = chain_compliance(b, secs, E, nu, theory=theory, G=G)
-    logger.info("%s multi-beam, %d segment(s) of effective sections from %d cuts, %s", fam.NAME,
-                len(secs), n_in, theory)
-    return BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)),
-                     stations=tuple(float(x) for x in np.concatenate(xs)), sections=tuple(secs))
+    logger.info("%s multi-beam, %d segment(s) of effective sections from %d cuts (%d planes, %d pieces "
+                "prismatic), %s", fam.NAME, len(secs), n_in, n_planes, sum(plan["once"]), theory)
+    model = BeamModel(matrix=C, theory=theory, breaks=tuple(map(float, b)),
+                      stations=tuple(float(x) for x in np.concatenate(xs)), sections=tuple(secs))
+    return model, also_polys
 
 
 def place_breaks(pieces, xs, ws, props, n: int) -> np.ndarray:
@@ -495,11 +532,47 @@ def single_beam(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: 
     """
     fam, params = resolve_family(fam, params)
     L = _length(fam, params)
-    if at == "mid":
-        x = -L / 2.0
-    elif isinstance(at, (int, float)) and not isinstance(at, bool) and -L < at < 0:
-        x = float(at)
-    else:
-        raise InputError(f"at = {at!r}: must be 'mid' or a position x in (-{L:g}, 0) mm", field="model.at")
+    x = _single_at(at, L)
     return multibeam(fam, params, E, nu, breaks=(-L, 0.0), stations=(x,), theory=theory,
                      segments=segments, elements=elements, G=G, regions=regions)
+
+
+def _single_at(at, L: float) -> float:
+    """The single beam's cut position, mm, from ``at`` (``"mid"`` or a position in ``(−L, 0)``)."""
+    if at == "mid":
+        return -L / 2.0
+    if isinstance(at, (int, float)) and not isinstance(at, bool) and -L < at < 0:
+        return float(at)
+    raise InputError(f"at = {at!r}: must be 'mid' or a position x in (-{L:g}, 0) mm", field="model.at")
+
+
+def beam_models(fam: ModuleType | str, params: Mapping[str, Any], E: float, nu: float, *,
+                single: Sequence[str] = ("timoshenko",), at: str | float = "mid", n: int = 4,
+                theory: str = "timoshenko", segments: int = 128, elements: int = 300, cuts: int = 3,
+                openings: bool = True, placement: str = "features", G: float | None = None,
+                regions: Mapping[str, PartModuli] | None = None) -> tuple[dict[str, BeamModel], BeamModel]:
+    """The single beam (one per theory in ``single``) and the multi-beam of one link from ONE build.
+
+    The same models as :func:`single_beam` (``theory`` each of ``single``, ``at``) and
+    :func:`multibeam` (``n``, ``theory``, ``cuts``, ``openings``, ``placement``, effective
+    sections) with the same ``segments``, ``elements``, ``G`` and ``regions``; but the solid is
+    built (a STEP part read and matched) and cut once: the single beam's plane joins the
+    multi-beam's planes in its one boolean (or is one of them).  The sections of equal cuts are
+    shared by the section memory and store anyway.
+
+    Returns
+    -------
+    (dict, BeamModel)
+        Theory → single beam, and the multi-beam.
+    """
+    for t in single:
+        _check_theory(t)
+    fam, params = resolve_family(fam, params)
+    L = _length(fam, params)
+    x = _single_at(at, L)
+    multi, (poly,), cutter = _multibeam(fam, params, E, nu, n=n, breaks=None, stations=None, theory=theory,
+                                        segments=segments, elements=elements, cuts=cuts, openings=openings,
+                                        placement=placement, G=G, regions=regions, also_at=(x,))
+    singles = {t: _one_cut(cutter, np.array([-L, 0.0]), np.array([x]), [poly], E, nu, theory=t, G=G)
+               for t in dict.fromkeys(single)}
+    return singles, multi

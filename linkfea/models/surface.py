@@ -370,11 +370,39 @@ class LinkFeatures:
         The solid's extent along x, mm (it may reach beyond ``[-length, 0]``, e.g. an eye).
     xs : tuple of float
         Increasing, distinct x of the faces' extremes (includes ``xmin`` and ``xmax``), mm.
+    faces : tuple of (float, float, bool)
+        Every boundary face: its x range (each end one of ``xs``), mm, and whether it is
+        *x-extruded* (its normal is normal to x at every sample point, :data:`EXTRUDED_NX`: a
+        plane parallel to x, a cylinder along x, any surface made of lines along x).  Empty when
+        unknown (then :meth:`prismatic` is ``False``).
     """
 
     xmin: float
     xmax: float
     xs: tuple[float, ...]
+    faces: tuple[tuple[float, float, bool], ...] = ()
+
+    def prismatic(self, x0: float, x1: float) -> bool:
+        """Whether the section is the same at every ``x`` in ``(x0, x1)`` (mm).
+
+        True when every face that meets the open slab is x-extruded: no face begins or ends
+        inside a feature piece, so within it the boundary is a set of lines along x over one
+        fixed planar curve set, and every cut of the slab is the same polygon.  ``(x0, x1)``
+        must lie between two consecutive features (a piece of :attr:`xs`).
+        """
+        tol = 1e-7 * max(self.xmax - self.xmin, 1.0)
+        meets = [e for lo, hi, e in self.faces if lo < x1 - tol and hi > x0 + tol]
+        return bool(meets) and all(meets)
+
+
+#: Largest ``|n_x|`` (of a unit normal) at which a face counts as x-extruded: a tilt that moves the
+#: boundary by 1e-9 of a piece's length, far below the section mesh error.
+EXTRUDED_NX = 1e-9
+#: Samples per parameter direction of a face's normals (the x-extrusion test) and per curve of its
+#: x values (the coarse search before the exact extremes).
+_FACE_SAMPLES = 7
+_CURVE_SAMPLES = 33
+_ZOOMS = 4
 
 
 def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
@@ -385,6 +413,11 @@ def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
     integrate section properties piece by piece between these positions.  OpenCASCADE's
     face bounding boxes are exact for planes and cylinders (the families' faces) up to its
     tolerance padding, which is removed (values within 1e-6 of the link size are merged).
+    Boxes from a triangulation (a STEP part's B-spline faces, ``Geometry.OCCBoundsUseStl``) fall
+    short of the true extremes by the triangulation's chord error (1.6e-3 mm on the bundled STEP
+    foot's Ø36 boss); each face's range is therefore widened to the exact x extremes of its
+    boundary curves (found on the curves' parametrisation), both being inner bounds of the face's
+    true range.
 
     Raises
     ------
@@ -402,23 +435,74 @@ def link_features(fam: ModuleType, params: Mapping[str, Any]) -> LinkFeatures:
             raise GeometryError(f"gmsh could not build the {fam.NAME!r} link: {exc}") from exc
 
 
+def _curve_x_range(gmsh, c: int) -> tuple[float, float]:
+    """Exact ``(min x, max x)`` of curve ``c`` on its parametrisation: a coarse sampling, then
+    :data:`_ZOOMS` rounds of sampling the brackets around the best points (each shrinks them
+    16×, to ~1e-6 of the range: ~1e-10 of the curve's size in x at a smooth extreme)."""
+    (t0,), (t1,) = gmsh.model.getParametrizationBounds(1, c)
+    m = _CURVE_SAMPLES
+    s = np.linspace(0.0, 1.0, m)
+    lo = np.array([t0, t0])          # brackets of the min and of the max
+    hi = np.array([t1, t1])
+    best = np.array([np.inf, np.inf])
+    sign = np.array([1.0, -1.0])
+    for _ in range(_ZOOMS + 1):
+        t = (lo[:, None] + (hi - lo)[:, None] * s).ravel()
+        x = sign[:, None] * np.asarray(gmsh.model.getValue(1, c, list(t)), float).reshape(2, m, 3)[:, :, 0]
+        k = np.argmin(x, axis=1)
+        best = np.minimum(best, x[[0, 1], k])
+        tt = t.reshape(2, m)
+        lo, hi = tt[[0, 1], np.maximum(k - 1, 0)], tt[[0, 1], np.minimum(k + 1, m - 1)]
+    return float(best[0]), float(-best[1])
+
+
+def _extruded(gmsh, f: int) -> bool:
+    """Whether face ``f``'s normal is normal to x (:data:`EXTRUDED_NX`) on a grid over its parameters."""
+    lo, hi = gmsh.model.getParametrizationBounds(2, f)
+    u, v = np.linspace(lo[0], hi[0], _FACE_SAMPLES), np.linspace(lo[1], hi[1], _FACE_SAMPLES)
+    uv = np.column_stack([np.repeat(u, len(v)), np.tile(v, len(u))]).ravel()
+    n = np.asarray(gmsh.model.getNormal(f, list(uv)), float).reshape(-1, 3)
+    size = np.linalg.norm(n, axis=1)
+    return bool(np.all(size > 0.5) and np.all(np.abs(n[:, 0]) <= EXTRUDED_NX * size))
+
+
 def _features(gmsh, link) -> LinkFeatures:
     """:class:`LinkFeatures` of the volumes ``link`` of the current (synchronised) gmsh model."""
     boxes = [gmsh.model.getBoundingBox(3, t) for t in link]
-    xs = [v for _, t in gmsh.model.getBoundary([(3, t) for t in link], combined=False, oriented=False)
-          for v in gmsh.model.getBoundingBox(2, abs(t))[0::3]]
+    faces = sorted({abs(t) for _, t in gmsh.model.getBoundary([(3, t) for t in link], combined=False,
+                                                               oriented=False)})
+    # Boxes from a triangulation are inner bounds (the triangles' nodes lie on the surface), so
+    # widen them to the exact extremes of the face's curves; OpenCASCADE's own boxes are outer
+    # bounds (padded), which the curves cannot widen.
+    stl = gmsh.option.getNumber("Geometry.OCCBoundsUseStl") == 1
+    curves: dict[int, tuple[float, float]] = {}
+    ranges = []
+    for f in faces:
+        b = gmsh.model.getBoundingBox(2, f)
+        lo, hi = b[0], b[3]
+        for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False) if stl else ():
+            if abs(c) not in curves:
+                curves[abs(c)] = _curve_x_range(gmsh, abs(c))
+            clo, chi = curves[abs(c)]
+            lo, hi = min(lo, clo), max(hi, chi)
+        ranges.append((lo, hi, _extruded(gmsh, f)))
     # OpenCASCADE pads every box by the shape tolerance (1e-7 mm here): a face ending at x
     # gives x ± pad from its two sides, so cluster the values and take each cluster's midpoint.
-    lo, hi = min(b[0] for b in boxes), max(b[3] for b in boxes)
+    lo = min([b[0] for b in boxes] + [r[0] for r in ranges])
+    hi = max([b[3] for b in boxes] + [r[1] for r in ranges])
     tol = 1e-6 * max(hi - lo, 1.0)
     clusters: list[list[float]] = []
-    for x in sorted(xs + [lo, hi]):
+    for x in sorted([v for r in ranges for v in r[:2]] + [lo, hi]):
         if clusters and x - clusters[-1][-1] <= tol:
             clusters[-1].append(x)
         else:
             clusters.append([x])
     out = tuple(float(0.5 * (c[0] + c[-1])) for c in clusters)
-    return LinkFeatures(out[0], out[-1], out)
+    starts = np.array([c[0] for c in clusters])
+
+    def snap(x: float) -> float:   # the feature of x's cluster
+        return out[int(np.searchsorted(starts, x, side="right")) - 1]
+    return LinkFeatures(out[0], out[-1], out, tuple((snap(a), snap(b), e) for a, b, e in ranges))
 
 
 def _boundary_edges(tri: np.ndarray) -> np.ndarray:
