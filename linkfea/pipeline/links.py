@@ -111,7 +111,26 @@ def _beam_material(spec, model: str, settings: Mapping[str, Any]) -> dict[str, A
             "versions": vers}
 
 
-def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
+#: The link models built from the link's own cut sections (:mod:`linkfea.models`).
+BEAM_MODELS = ("beam", "beam_euler", "multibeam")
+
+
+def _beam_settings(entry: LinkEntry, model: str) -> dict[str, Any]:
+    if model == "multibeam":
+        return {"segments": entry.multibeam_segments, "theory": "timoshenko", "placement": "features",
+                "cuts": 3, "openings": True}
+    return {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
+
+
+def _beam(entry: LinkEntry, model: str, cache=None, shared: dict | None = None) -> LinkModelResult:
+    """One beam model of a link, through the beam-model store.
+
+    ``shared`` (one dict per :func:`resolve_links` call) lets the beam models of one link come from
+    one build: when this model must be computed and the link asks for the multi-beam and a single
+    beam, every one of them that is not in the store is computed now by
+    :func:`linkfea.models.beam_models` (one build and cut of the solid, e.g. one read of a STEP part),
+    and the others' payloads wait in ``shared`` for their own call.
+    """
     spec = _link_spec(entry)
     t0 = time.perf_counter()
     laws = spec.region_laws()
@@ -119,42 +138,61 @@ def _beam(entry: LinkEntry, model: str, cache=None) -> LinkModelResult:
     per_region = region_beam_moduli(laws)
     regions = {k: models.PartModuli(*v) for k, v in per_region.items()} if len(set(per_region.values())) > 1 \
         else None
-    if model == "multibeam":
-        settings = {"segments": entry.multibeam_segments, "theory": "timoshenko", "placement": "features",
-                    "cuts": 3, "openings": True}
-    else:
-        settings = {"theory": "euler" if model == "beam_euler" else "timoshenko", "section_at": "mid-length"}
+    settings = _beam_settings(entry, model)
     store = _beam_store(cache)
     material = _beam_material(spec, model, settings)
     key = key_of(material)
 
+    def payload(m: str, bm) -> dict[str, Any]:
+        C = np.asarray(bm.matrix, float)
+        if not np.all(np.isfinite(C)):  # never stored (linkfea.bounds keeps it from happening)
+            raise SolverError(f"{entry.geometry}: the {m} model gave a non-finite compliance; not cached")
+        st = _beam_settings(entry, m)
+        return {"compliance": C.tolist(), "stations": list(bm.stations),
+                "spec": spec.to_dict(), "model": m, "settings": st, "key_material": _beam_material(spec, m, st)}
+
+    def together() -> list[str]:
+        """This link's beam models to compute with this one (those not in the store), or []."""
+        mine = [m for m in entry.models if m in BEAM_MODELS]
+        if "multibeam" not in mine or len(mine) < 2:
+            return []
+        return [m for m in mine if m == model or store is None
+                or store.get(key_of(_beam_material(spec, m, _beam_settings(entry, m)))) is None]
+
     def compute() -> dict[str, Any]:
+        if shared is not None and (entry.name, model) in shared:
+            return shared.pop((entry.name, model))
         fam = family(spec.family)
         # section constants by shape in <root>/sections (models.section_cache), beside the model store
         with using_store(None if store is None else store.root.parent):
-            return _compute(fam)
+            group = together() if shared is not None else []
+            if len(group) > 1:
+                ms = _beam_settings(entry, "multibeam")
+                singles, multi = models.beam_models(
+                    fam, dict(spec.params), E, nu, G=G, regions=regions, n=ms["segments"], theory=ms["theory"],
+                    placement=ms["placement"], cuts=ms["cuts"], openings=ms["openings"],
+                    single=[_beam_settings(entry, m)["theory"] for m in group if m != "multibeam"])
+                built = {m: multi if m == "multibeam" else singles[_beam_settings(entry, m)["theory"]]
+                         for m in group}
+                out = {m: payload(m, bm) for m, bm in built.items()}
+                shared.update({(entry.name, m): p for m, p in out.items() if m != model})
+                return out[model]
+            if model == "multibeam":
+                bm = models.multibeam(fam, dict(spec.params), E, nu, G=G, n=settings["segments"],
+                                      theory=settings["theory"], placement=settings["placement"],
+                                      cuts=settings["cuts"], openings=settings["openings"], regions=regions)
+            else:
+                bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"], G=G,
+                                        regions=regions)
+            return payload(model, bm)
 
-    def _compute(fam) -> dict[str, Any]:
-        if model == "multibeam":
-            bm = models.multibeam(fam, dict(spec.params), E, nu, G=G, n=settings["segments"], theory=settings["theory"],
-                                  placement=settings["placement"], cuts=settings["cuts"],
-                                  openings=settings["openings"], regions=regions)
-        else:
-            bm = models.single_beam(fam, dict(spec.params), E, nu, theory=settings["theory"], G=G,
-                                    regions=regions)
-        C = np.asarray(bm.matrix, float)
-        if not np.all(np.isfinite(C)):  # never stored (linkfea.bounds keeps it from happening)
-            raise SolverError(f"{entry.geometry}: the {model} model gave a non-finite compliance; not cached")
-        return {"compliance": C.tolist(), "stations": list(bm.stations),
-                "spec": spec.to_dict(), "model": model, "settings": settings, "key_material": material}
-
-    payload, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
-    if nonfinite(payload.get("compliance")) is not None or np.shape(payload.get("compliance")) != (6, 6):
+    payload_, cached = store.get_or_compute(key, compute) if store is not None else (compute(), False)
+    if nonfinite(payload_.get("compliance")) is not None or np.shape(payload_.get("compliance")) != (6, 6):
         raise CacheError(f"{entry.geometry}: beam-model entry {key[:12]} holds no finite 6x6 compliance: corrupt")
-    prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload["stations"]), "E": E,
+    prov = {"source": str(entry.geometry), "settings": dict(settings, stations=payload_["stations"]), "E": E,
             "nu": nu, "G": G, **({"regions": {k: {"E": v[0], "G": v[1], "nu": v[2]} for k, v in per_region.items()}}
                                 if regions else {}), **({"material_note": note} if note else {}), "cache_key": key, "cached": cached, "seconds": time.perf_counter() - t0}
-    return LinkModelResult(entry.name, model, np.asarray(payload["compliance"], float), MappingProxyType(prov))
+    return LinkModelResult(entry.name, model, np.asarray(payload_["compliance"], float), MappingProxyType(prov))
 
 
 def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = None, cache=None,
@@ -181,6 +219,7 @@ def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = Non
     fea.update({k: v for k, v in (fea_overrides or {}).items() if v is not None})
     jobs = [(e, m) for e in study.links.values() for m in e.models]
     out: dict[str, dict[str, LinkModelResult]] = {}
+    shared: dict = {}   # beam models computed together with another of their link (see _beam)
     for i, (e, m) in enumerate(jobs):
         _tick(progress, f"link {e.name}: {m}", i / max(len(jobs), 1))
         if m == "explicit":
@@ -188,7 +227,7 @@ def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = Non
         elif m == "fea":
             r = _fea(e, fea, cache, progress)
         else:
-            r = _beam(e, m, cache)
+            r = _beam(e, m, cache, shared)
         logger.info("link %s, model %s: C resolved (%.2f s)", e.name, m, r.provenance.get("seconds", 0.0))
         out.setdefault(e.name, {})[m] = r
     _tick(progress, "links", 1.0)
