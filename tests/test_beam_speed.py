@@ -103,6 +103,9 @@ class _Planes:
                 self.planes += len(xs)
                 return xs
             self.calls += 1
+            if not callable(plan):
+                self.planes += len(np.atleast_1d(plan))
+                return real(fam, params, plan, **kw)
             return real(fam, params, counted, **kw)
         monkeypatch.setattr(cuts_mod, "link_cut", spy)
 

@@ -402,8 +402,8 @@ def test_cfrp_forearm_composite_multibeam_equals_the_old_path(monkeypatch):
 
     def old_link_cut(fam, params, plan, *, segments=128, by_region=False):
         assert by_region
-        f = link_features(fam, params)
-        xs = [float(x) for x in np.atleast_1d(plan(f))]
+        f = link_features(fam, params) if callable(plan) else None
+        xs = [float(x) for x in np.atleast_1d(plan(f) if callable(plan) else plan)]
         return _Cut(f, xs, _old_region_sections(fam, params, xs, segments=segments))
 
     spec = load_link("geometry/delta_forearm_cfrp.toml")

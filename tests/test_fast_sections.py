@@ -114,8 +114,8 @@ class _LinkCut:
 
 def _old_link_cut(fam, params, plan, *, segments=128, by_region=False):
     assert not by_region, "the old route cut one-material links only"
-    feats = link_features(fam, params)
-    xs = [float(x) for x in np.atleast_1d(plan(feats))]
+    feats = link_features(fam, params) if callable(plan) else None
+    xs = [float(x) for x in np.atleast_1d(plan(feats) if callable(plan) else plan)]
     return _LinkCut(feats, xs, _old_sections(fam, params, xs, segments=segments))
 
 

@@ -84,10 +84,11 @@ class SectionCutter:
         regions' faces on top of each other; it is taken :data:`INTERFACE_SHIFT` of the link's size
         towards the clamp instead (the clamp-side region's section).
         """
-        return self.plan_and_cut(lambda features: xs)[1]
+        return self.plan_and_cut(list(np.atleast_1d(xs)))[1]
 
     def plan_and_cut(self, plan) -> tuple:
-        """``(features, cuts)`` from one build of the solid: the cuts at ``plan(features)``, as :meth:`cut`.
+        """``(features, cuts)`` from one build of the solid: the cuts at ``plan(features)``, as :meth:`cut`
+        (``plan`` a sequence of positions: those, and ``features`` ``None``).
 
         The solid is built once for its features and all the planes (:func:`linkfea.models.surface.link_cut`,
         by region when :attr:`composite`); only cuts lying on a region interface are cut again.

@@ -204,7 +204,7 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
     GeometryError
         If gmsh fails or a plane misses the solid.
     """
-    return list(link_cut(fam, params, lambda features: xs, segments=segments).polygons)
+    return list(link_cut(fam, params, xs, segments=segments).polygons)
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,8 +213,8 @@ class LinkCut:
 
     Attributes
     ----------
-    features : LinkFeatures
-        See :func:`link_features`.
+    features : LinkFeatures or None
+        See :func:`link_features`; ``None`` when the planes were given (not planned from them).
     xs : tuple of float
         The cutting planes, mm.
     polygons : tuple
@@ -222,14 +222,14 @@ class LinkCut:
         (Multi)Polygon of the regions the plane cuts (in :func:`linkfea.shapes.region_names` order).
     """
 
-    features: "LinkFeatures"
+    features: "LinkFeatures | None"
     xs: tuple[float, ...]
     polygons: tuple
 
 
 def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int = 128,
              by_region: bool = False) -> LinkCut:
-    """Build ``fam``'s solid once, read its features, and cut it at ``plan(features)``.
+    """Build ``fam``'s solid once, read its features, and cut it at ``plan(features)`` (or at ``plan``).
 
     The multi-beam model places its cuts between the features; doing both in one gmsh session
     builds the solid (for a STEP part: reads and matches it) once instead of twice.
@@ -238,8 +238,9 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
     ----------
     fam, params
         Family module and its validated parameters.
-    plan : callable
-        ``plan(features) -> xs``, the plane positions along x, mm.
+    plan : callable or sequence of float
+        ``plan(features) -> xs``, the plane positions along x, mm; or those positions themselves
+        (then the features are not read: a STEP part's exact face extremes cost ~0.05 s).
     segments
         Polygon edges per full circle on curved section edges.
     by_region
@@ -259,8 +260,8 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
         try:
             build = fam.build(dict(params), block=None)
             occ.synchronize()
-            feats = _features(gmsh, build.link)
-            xs = [float(x) for x in np.atleast_1d(plan(feats))]
+            feats = _features(gmsh, build.link) if callable(plan) else None
+            xs = [float(x) for x in np.atleast_1d(plan(feats) if callable(plan) else plan)]
             groups: list[tuple[str | None, list]] = []   # (region, its volumes)
             if by_region:
                 names = region_names(fam, params)
@@ -357,7 +358,7 @@ def link_region_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segm
     GeometryError
         If gmsh fails or a plane misses the solid.
     """
-    return list(link_cut(fam, params, lambda features: xs, segments=segments, by_region=True).polygons)
+    return list(link_cut(fam, params, xs, segments=segments, by_region=True).polygons)
 
 
 @dataclass(frozen=True)
