@@ -39,7 +39,7 @@ length is the *mean compliance per length* over the segment:
   link_features`: the x extremes of its faces — flange/web, web/boss, eye/shank,
   hole and bore edges), between which the section varies smoothly, and each piece
   is cut at ``cuts`` Gauss-Legendre points (so no cut lies on a face where the
-  section jumps);
+  section jumps; a prismatic piece is cut once, every one of its cuts being the same);
 * ``1/EA``, the bending compliance matrix ``inv(E [[Iy, −Iyz], [−Iyz, Iz]])``,
   ``1/(k G A)`` and ``1/(G J)`` are averaged with the Gauss weights.  Why the
   compliances and not the stiffnesses: in the statically determinate cantilever
@@ -118,14 +118,19 @@ the composite pieces solved vectorised and stored by their parts' shapes and mod
 0.35 s CPU cold (benchmarks/bench_beam.py).
 
 Cost: the solid is built once for its features and all cuts (one OpenCASCADE boolean, a 1-D
-mesh of the cut faces' boundaries, :func:`linkfea.models.surface.link_cut`); one section (FE
-warping solution, :mod:`linkfea.models.warping`, ~15 ms CPU at 300 triangles) per distinct Gauss
-cut; identical cuts (prismatic stretches) are computed once
+mesh of the cut faces' boundaries, :func:`linkfea.models.surface.link_cut`); a feature piece
+whose faces are all x-extruded (planes parallel to x, cylinders along x: a flange plate and its
+bolt holes, a tube, a bar's shank) is the same polygon at every x, so it is cut once and its Gauss
+cuts take that polygon (:meth:`linkfea.models.surface.LinkFeatures.prismatic`; the same numbers,
+tests/test_beam_speed.py); one section (FE warping solution, :mod:`linkfea.models.warping`, ~9 ms
+CPU at 300 triangles) per distinct Gauss cut; identical cuts are computed once
 (:func:`linkfea.models.sections.section_properties` keys by normalised polygon) and, in the
-pipeline, stored on disk by shape (:mod:`linkfea.models.section_cache`).  Measured
-(benchmarks/bench_beam.py, 2-core machine at load 7-25): the foot at N = 4 (49 distinct cuts) in
-0.95-1.6 s CPU cold and 0.3-0.7 s CPU with the sections stored; the other parametric links
-0.2-0.75 s CPU; the STEP foot 3.3-3.9 s (its cut).
+pipeline, stored on disk by shape (:mod:`linkfea.models.section_cache`).  :func:`beam_models`
+gives the single beam(s) and the multi-beam from one build and one boolean (the pipeline uses it
+when a link asks for both).  Measured (benchmarks/bench_beam.py, README "Beam models"): the foot at
+N = 4 (49 distinct cuts, 48 planes) ~0.7 s CPU cold and ~0.25 s with the sections stored; the other
+parametric links 0.04-0.3 s CPU; the STEP foot ~1.6 s cold, ~1.2 s stored, at load ~3 (its
+B-spline faces make each plane ~5x dearer in the boolean: ~0.8 s of it).
 """
 
 from __future__ import annotations

@@ -21,7 +21,9 @@ networkx, which linkfea does not depend on; loops are closed here with shapely.)
 
 :func:`link_features` lists where the section can change abruptly: the x extremes
 of every face of the solid (a section's topology and shape change only where a
-face begins, ends or turns tangent to the cutting plane).
+face begins, ends or turns tangent to the cutting plane), and which faces are
+x-extruded, so that the beam models cut a prismatic piece once
+(:meth:`LinkFeatures.prismatic`).
 """
 
 from __future__ import annotations
