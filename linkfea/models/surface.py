@@ -485,7 +485,11 @@ def _features(gmsh, link) -> LinkFeatures:
         lo, hi = b[0], b[3]
         for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False) if stl else ():
             if abs(c) not in curves:
-                curves[abs(c)] = _curve_x_range(gmsh, abs(c))
+                try:
+                    curves[abs(c)] = _curve_x_range(gmsh, abs(c))
+                except Exception:  # gmsh raises plain Exception: keep the box for this curve
+                    logger.debug("curve %d: no parametric x range, its face's box is kept", abs(c))
+                    curves[abs(c)] = (np.inf, -np.inf)
             clo, chi = curves[abs(c)]
             lo, hi = min(lo, clo), max(hi, chi)
         ranges.append((lo, hi, _extruded(gmsh, f)))
