@@ -129,7 +129,8 @@ def _beam(entry: LinkEntry, model: str, cache=None, shared: dict | None = None) 
     one build: when this model must be computed and the link asks for the multi-beam and a single
     beam, every one of them that is not in the store is computed now by
     :func:`linkfea.models.beam_models` (one build and cut of the solid, e.g. one read of a STEP part),
-    and the others' payloads wait in ``shared`` for their own call.
+    and the others' payloads wait in ``shared`` for their own call (their provenance ``seconds`` is then
+    ~0, the first one's holds the whole build).
     """
     spec = _link_spec(entry)
     t0 = time.perf_counter()
