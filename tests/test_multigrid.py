@@ -181,6 +181,114 @@ def test_single_precision_v_cycle_keeps_the_double_answer(boxb):
     assert Y.dtype == np.float32 and np.abs(Y - ref).max() < 1e-6 * np.abs(ref).max()
 
 
+@pytest.fixture(scope="module")
+def pipeb():
+    """The 60×12×8 tube (2 mm wall) at 3 mm with its 1e4-stiff block: 14.7 k DOF, curved elements."""
+    return generate(TUBE, PIPE, MeshOptions(3.0), block=block_options(TUBE, PIPE, "block"))
+
+
+def _scaled_operator(mesh):
+    """The fine level of the blocked mesh as the solver builds it, ``D⁻¹`` and λ_max of ``D⁻¹K`` by
+    ARPACK (eigsh on the similar ``D^-1/2 K D^-1/2``, tol 1e-10) with its eigenvector of ``D⁻¹K``."""
+    import scipy.sparse.linalg as sla
+
+    Ee, *_ = _block_unit_loads(mesh)
+    free, order, fine = _numbering(mesh)
+    K = assemble_blocks(mesh.nodes, mesh.elements, Ee, NU, numbering=fine)
+    dinv = 1.0 / K.diagonal()
+    s, Kc = np.sqrt(dinv), K.tocsr()
+    op = sla.LinearOperator(K.shape, matvec=lambda v: s * (Kc @ (s * v)), dtype=float)
+    lam, y = sla.eigsh(op, k=1, which="LA", tol=1e-10)
+    return K, dinv, float(lam[0]), s * y[:, 0]
+
+
+def test_lanczos_bounds_lambda_max_where_ten_power_steps_fell_short(pipeb):
+    """The estimate the smoother is built on, against ARPACK's λ_max of D⁻¹K.  The former estimate
+    (10 power steps from a uniform random start, re-done here) is 0.89 of λ_max on this small
+    blocked tube (0.85 at 186 k DOF and 0.82 at 1.05 M on the 300×20×16 tube, where the degree-4
+    Chebyshev interval's top 1.1 × it fell below λ_max and the V-cycle went indefinite): its
+    interval misses the spectrum's top.  The Lanczos bound θ + r must reach λ_max·(1 − 1e-3)
+    (measured 1.006 λ_max; the interval keeps a contracting smoother down to 0.83 λ_max, so 1e-3
+    is a tight check that still fails the old estimate by 10 %) and not overshoot by more than 5 %
+    (a wider interval smooths less); the Ritz value θ itself never exceeds λ_max (interlacing:
+    1e-8, ARPACK's accuracy)."""
+    K, dinv, lam, _ = _scaled_operator(pipeb)
+    v = np.random.default_rng(0).random((K.shape[0], 6))
+    for _ in range(10):
+        w = dinv[:, None] * multigrid.block_matmul(K, v)
+        nw = np.linalg.norm(w, axis=0)
+        old = float(np.max(nw / np.linalg.norm(v, axis=0)))
+        v = w / nw
+    assert multigrid.CHEB_INTERVAL[1] * old < lam
+    theta, bound = multigrid.lambda_max_estimate(K, dinv)
+    assert theta <= lam * (1 + 1e-8)
+    assert lam * (1 - 1e-3) <= bound <= 1.05 * lam
+
+
+def _chebyshev_error(lam, est):
+    """Closed form of the Chebyshev smoother's error factor at eigenvalue ``lam`` of D⁻¹K, for the
+    interval [a, b] = CHEB_INTERVAL × est: T_k((a + b − 2λ)/(b − a)) / T_k((a + b)/(b − a))."""
+    a, b = (f * est for f in multigrid.CHEB_INTERVAL)
+    tk = np.polynomial.chebyshev.Chebyshev.basis(multigrid.CHEB_DEGREE)
+    return float(tk((a + b - 2 * lam) / (b - a)) / tk((a + b) / (b - a)))
+
+
+def test_smoother_amplifies_the_top_mode_only_when_the_interval_misses_it(pipeb):
+    """The real smoother applied to K v for the top eigenvector v of D⁻¹K leaves the error
+    (1 − λ p(λ)) v: its factor equals the closed-form Chebyshev value to 1e-6 (ARPACK's vector,
+    tol 1e-10), is below 1 with the Lanczos estimate, and above 1 with the interval built on
+    0.8 λ_max (the power estimate's ratio at 1 M DOF was 0.82; the closed form crosses 1 at 0.833)."""
+    K, dinv, lam, v = _scaled_operator(pipeb)
+    V = np.repeat(v[:, None], 6, axis=1)
+    theta, bound = multigrid.lambda_max_estimate(K, dinv)
+    for est, amplifies in ((bound, False), (0.8 * lam, True)):
+        M = multigrid._Preconditioner(K, multigrid.sp.identity(K.shape[0], format="csr"), None,
+                                      lambda_max=est)
+        x = np.zeros_like(V)
+        M._smooth(x, multigrid.block_matmul(K, V), residual=False)
+        factor = float(np.linalg.norm(V[:, 0] - x[:, 0]) / np.linalg.norm(v))
+        assert abs(factor - abs(_chebyshev_error(lam, est))) < 1e-6
+        assert (factor > 1.0) == amplifies
+
+
+def test_pmg_with_the_stiff_block_equals_direct_on_a_thin_tube(pipeb):
+    """Curved 2 mm wall, one or two elements through it, 1e4-stiff block: each compliance term within
+    1e-6 of its scale of SuperLU's (measured 6e-9; 1e-6 is the direct solve's own round-off floor
+    with the block, as on the box above)."""
+    pm, Cp = _C(pipeb, SolveOptions(solver="pmg"))
+    _, Cd = _C(pipeb, SolveOptions(solver="scipy"))
+    assert pm.solver == "pmg" and 0 < pm.iterations < 60
+    assert _scaled(Cp, Cd) < 1e-6
+
+
+def test_cg_stops_at_once_on_an_indefinite_v_cycle(pipeb, monkeypatch):
+    """An interval built on 0.5 λ_max (on purpose) makes the smoother, hence the V-cycle,
+    indefinite: pcg raises at the first rᵀM r ≤ 0 (measured: iteration 1) naming the solver and
+    the alternatives, long before maxiter; ``auto`` then warns and solves directly.  A plain
+    residual threshold would be wrong: healthy blocked runs pass residuals of 1e3–1e4 early
+    (checked here on the same mesh with the Lanczos estimate: > 1e2)."""
+    from linkfea import solve
+    from linkfea.solve import SolverWarning
+
+    true = multigrid.lambda_max_estimate
+    Ee, d, G, F = _block_unit_loads(pipeb)
+    _, info = multigrid.solve(pipeb.nodes, pipeb.elements, Ee, NU, pipeb.clamp_nodes, F, coarse_solver="scipy")
+    assert max(info.history) > 1e2 and info.history[-1] < multigrid.DEFAULT_RTOL
+    monkeypatch.setattr(multigrid, "lambda_max_estimate",
+                        lambda K, dinv, **kw: tuple(0.5 * t for t in true(K, dinv, **kw)))
+    with pytest.raises(SolverError, match=r"pmg CG broke down at iteration \d+: r'Mr .* not positive "
+                       r"definite.*--solver amg") as ei:
+        multigrid.solve(pipeb.nodes, pipeb.elements, Ee, NU, pipeb.clamp_nodes, F, coarse_solver="scipy")
+    assert int(str(ei.value).split("iteration ")[1].split(":")[0]) < 10
+    monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
+    monkeypatch.setattr(solve, "AMG_AUTO_ACROSS", 0.0)
+    with pytest.warns(SolverWarning, match="broke down.*solving directly"):
+        cases = solve_unit_loads(pipeb, E, NU, SolveOptions())
+    assert cases.solver not in ("pmg", "amg") and cases.iterations == 0
+    _, Cd = _C(pipeb, SolveOptions(solver="scipy"))
+    assert _scaled(compliance_from_cases(pipeb, cases).raw, Cd) < 1e-6
+
+
 def test_non_convergence_is_an_error(boxb):
     nn = len(boxb.nodes)
     F = np.zeros((3 * nn, 6))

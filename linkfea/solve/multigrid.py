@@ -21,8 +21,10 @@ coarse level
     mid-edge values the mean of their two vertices) makes it exactly the Galerkin product PᵀKP.
 smoother
     Chebyshev polynomial of the Jacobi-scaled matrix, degree :data:`CHEB_DEGREE`, on
-    [0.1, 1.1]·λ_max with λ_max from 10 power iterations (PETSc GAMG's interval), before and
-    after the coarse correction: a symmetric V-cycle, so CG may use it.
+    [0.1, 1.1]·λ_max (PETSc GAMG's interval) with λ_max bounded by 20 Lanczos steps
+    (:func:`lambda_max_estimate`), before and after the coarse correction: a symmetric V-cycle,
+    positive definite as long as the interval covers the spectrum's top (an underestimate makes
+    the smoother amplify the top modes; :func:`pcg` stops when rᵀM r ≤ 0 shows that).
 
 Convergence depends on how well P1 on the same tetrahedra represents the part's bending: on the
 300×20×10 mm bar with its 1e4-stiffer block (benchmarks/bench_link.py) the residual reaches 1e-6 in
@@ -43,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import eigh_tridiagonal
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import SolverError
@@ -69,13 +72,18 @@ DEFAULT_MAXITER = 200
 #: costs ~15 % on the well-resolved bar (12 iterations instead of 16 at 1 M DOF).
 CHEB_DEGREE = 4
 CHEB_INTERVAL = (0.1, 1.1)
-POWER_ITERATIONS = 10
-#: Power iterations for λ_max with a general matrix (``solve(matrix=...)``).  Strongly anisotropic laws
-#: make 10 underestimate λ_max by more than the interval's 10 % margin, and the Chebyshev smoother then
-#: amplifies the top modes: the CFRP wound tube (cylindrical axes) 300×20×16 with its block, 198 k DOF,
-#: ``amg`` did not converge in 200 iterations (residual 0.15) with 10 and took 29 with 40 (the
-#: isotropic tube: 28).  40 products cost about two and a half CG iterations.
-POWER_ITERATIONS_GENERAL = 40
+#: Lanczos steps of the λ_max estimate of ``D⁻¹K`` (:func:`lambda_max_estimate`; the smoother's interval
+#: top is CHEB_INTERVAL[1] × its bound θ + r).  Until session 6 this was 10 power iterations, which
+#: underestimate λ_max on large thin-walled meshes (the top of the spectrum is clustered): on the
+#: tube 300×20×16 with its block the 10-step estimate was 0.849 of eigsh's λ_max at 186 k DOF and
+#: 0.819 at 1.05 M, where 1.1 × it lies below λ_max, the degree-4 Chebyshev error polynomial
+#: reaches +1.28 there (> 1: the smoother amplifies those modes), the V-cycle is indefinite and
+#: rᵀM r < 0 appeared in CG (pcg now stops on that).  Lanczos from Gaussian starts, same products:
+#: 10 steps 0.98, 15 steps 0.998, 20 steps 0.9997 of λ_max at 186 k, the bound θ + r ≥ λ_max from
+#: 8 steps on (benchmarks/bench_lambda.py).  20 steps cost as many block products as two CG
+#: iterations' worth of a half V-cycle.  One rule for isotropic and general materials (it replaced
+#: the 40 power steps added for the CFRP wound tube, whose top modes the 10 steps missed).
+LANCZOS_STEPS = 20
 #: Strength-of-connection threshold of the smoothed-aggregation coarse level (``solver="amg"``).
 #: Measured on the Delta forearm (36 k DOF): 0 → 37 CG iterations (coarse 2.2 k DOF), 0.02 → 24
 #: (coarse 3.6 k DOF); 0.08 left rank-deficient aggregates (singular coarse matrix).
@@ -107,7 +115,8 @@ class PMGInfo:
     coarse_dofs : int
         Unknowns of the P1 coarse level.
     lambda_max : float
-        Estimated largest eigenvalue of ``D⁻¹K`` (Jacobi-scaled).
+        Estimated largest eigenvalue of ``D⁻¹K`` (Jacobi-scaled): the Lanczos bound θ + r the
+        smoother's interval is built on (:func:`lambda_max_estimate`).
     history : tuple of float
         Largest relative residual after each iteration (of the recurrence).
     timings : dict
@@ -210,6 +219,53 @@ def block_matmul(K: sp.bsr_matrix, X: np.ndarray) -> np.ndarray:
     return Y
 
 
+def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None = None,
+                        seed: int = 0) -> tuple[float, float]:
+    """Largest eigenvalue of the Jacobi-scaled matrix ``D⁻¹K`` by Lanczos.
+
+    ``steps`` Lanczos steps (default :data:`LANCZOS_STEPS`) on the symmetric ``D^-1/2 K D^-1/2``
+    (same eigenvalues), from :data:`WIDTH` independent Gaussian starts advanced together by the
+    block product (one product per step, as one power step).  For each start the largest Ritz
+    value θ of the tridiagonal ``T`` and its residual norm ``r = β_k |y_k|`` (the last component of
+    its eigenvector times the next off-diagonal: ``‖A y − θ y‖``, Paige) are formed; an eigenvalue
+    of ``D⁻¹K`` lies in ``[θ − r, θ + r]``, and θ ≤ λ_max (interlacing).  No re-orthogonalisation:
+    lost orthogonality duplicates converged Ritz values, it does not move them outside the spectrum.
+
+    Returns
+    -------
+    theta : float
+        Largest Ritz value over the starts (a lower bound of λ_max).
+    bound : float
+        ``max(θ + r)`` over the starts: the estimate the smoother uses (:class:`_Preconditioner`).
+    """
+    steps = LANCZOS_STEPS if steps is None else int(steps)
+    n = K.shape[0]
+    s = np.sqrt(np.asarray(dinv, np.float64))[:, None]
+    V = np.random.default_rng(seed).standard_normal((n, WIDTH))
+    V /= np.linalg.norm(V, axis=0)
+    Vold = np.zeros_like(V)
+    beta = np.zeros(WIDTH)
+    alphas, betas = [], []
+    for _ in range(max(steps, 1)):
+        W = s * block_matmul(K, s * V)
+        a = _coldot(V, W) if AVAILABLE else np.einsum("ij,ij->j", V, W)
+        W -= a * V + beta * Vold
+        beta = np.linalg.norm(W, axis=0)
+        alphas.append(a)
+        betas.append(beta)
+        if np.any(beta <= 1e-14 * np.abs(a)):  # an invariant subspace: T's eigenvalues are exact
+            break
+        Vold, V = V, W / beta
+    A, Bt = np.array(alphas), np.array(betas)
+    theta, bound = 0.0, 0.0
+    for j in range(WIDTH):
+        ev, Y = eigh_tridiagonal(A[:, j], Bt[:-1, j])
+        i = int(np.argmax(ev))
+        theta = max(theta, float(ev[i]))
+        bound = max(bound, float(ev[i] + Bt[-1, j] * abs(Y[-1, i])))
+    return theta, bound
+
+
 # --- set-up --------------------------------------------------------------------------------------
 
 def _vertex_edges(elements):
@@ -271,7 +327,7 @@ class _Preconditioner:
     """
 
     def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0,
-                 dtype=None, power_iterations=POWER_ITERATIONS):
+                 dtype=None, lanczos_steps=None, lambda_max=None):
         self.dtype = np.dtype(PRECONDITIONER_DTYPE if dtype is None else dtype)
         if self.dtype == np.float64:
             self.K = K
@@ -286,13 +342,10 @@ class _Preconditioner:
         if not np.all(np.isfinite(diag)) or np.any(diag <= 0):
             raise SolverError("the stiffness matrix has a non-positive diagonal entry")
         self.dinv = (1.0 / diag).astype(self.dtype)
-        v = np.random.default_rng(seed).random((K.shape[0], WIDTH)).astype(self.dtype)
-        lam = 0.0
-        for _ in range(power_iterations):
-            w = self.dinv[:, None] * block_matmul(self.K, v)
-            nw = np.linalg.norm(w, axis=0)
-            lam = float(np.max(nw / np.linalg.norm(v, axis=0)))
-            v = w / nw
+        if lambda_max is None:  # the Lanczos bound θ + r (on the double K)
+            self.ritz, lam = lambda_max_estimate(K, 1.0 / diag, steps=lanczos_steps, seed=seed)
+        else:  # given (tests: a deliberately wrong interval)
+            self.ritz, lam = float(lambda_max), float(lambda_max)
         self.lambda_max = lam
         lo, hi = interval[0] * lam, interval[1] * lam
         # Chebyshev recurrence d_0 = D⁻¹r/θ, d_i = a_i d_(i−1) + c_i D⁻¹ r_i (Saad, Alg. 12.1)
@@ -327,25 +380,47 @@ class _Preconditioner:
         return x.astype(np.float64)
 
 
-def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None):
+def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, name="pmg"):
     """Preconditioned CG on the (n, 6) columns of ``B`` together (each with its own step lengths).
 
-    Returns ``(X, iterations, history)``; raises :class:`SolverError` when a column has not
-    reached ``rtol`` after ``maxiter`` iterations.
+    Returns ``(X, iterations, history)``.  Raises :class:`SolverError` when a column has not
+    reached ``rtol`` after ``maxiter`` iterations, and at once when the preconditioner or the
+    matrix shows itself not positive definite: with both SPD every column's ``rᵀM r`` and ``pᵀK p``
+    are positive (the step lengths α and β are the entries of a positive definite Lanczos
+    tridiagonal), so a value ≤ 0 in a column with a non-zero load means the V-cycle is indefinite
+    (e.g. its smoother's eigenvalue interval is too narrow) and CG's convergence is no longer
+    guaranteed.  A residual threshold would not do: healthy runs with the stiff block pass through
+    relative residuals of 1e3–1e4 in their first iterations.  ``name`` (``"pmg"``, ``"amg"``)
+    names the solver in the messages.
     """
     B = np.ascontiguousarray(B, dtype=np.float64)
     nb = np.sqrt(_coldot(B, B))
-    nb = np.where(nb > 0, nb, 1.0)
+    loaded = nb > 0
+    nb = np.where(loaded, nb, 1.0)
     X = np.zeros_like(B)
     R = B.copy()
     Z = M(R)
     Pd = Z.copy()
     rz = _coldot(R, Z)
     history = []
+    other = ("a direct solver (--solver pardiso, cholmod or scipy)" if name == "amg" else
+             "--solver amg or a direct solver (pardiso, cholmod or scipy)")
+
+    def _indefinite(what, values, it):
+        bad = np.flatnonzero(loaded & ~(values > 0))
+        return SolverError(
+            f"the {name} CG broke down at iteration {it}: {what} = {values[bad[0]]:.2e} <= 0 in load "
+            f"column {bad[0] + 1} (the {'preconditioner' if what.startswith('r') else 'matrix'} is not "
+            f"positive definite); use {other}")
+
+    if np.any(loaded & ~(rz > 0)):
+        raise _indefinite("r'Mr", rz, 0)
     for it in range(1, maxiter + 1):
         Q = block_matmul(K, Pd)
         pq = _coldot(Pd, Q)
-        alpha = np.divide(rz, pq, out=np.zeros_like(rz), where=pq > 0)
+        if np.any(loaded & ~(pq > 0)):
+            raise _indefinite("p'Kp", pq, it)
+        alpha = np.divide(rz, pq, out=np.zeros_like(rz), where=loaded)
         _axpy(X, alpha, Pd)
         _axpy(R, -alpha, Q)
         res = float(np.max(np.sqrt(_coldot(R, R)) / nb))
@@ -358,12 +433,13 @@ def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None):
             break
         Z = M(R)
         rz_new = _coldot(R, Z)
-        beta = np.divide(rz_new, rz, out=np.zeros_like(rz), where=rz > 0)
+        if np.any(loaded & ~(rz_new > 0)):
+            raise _indefinite("r'Mr", rz_new, it)
+        beta = np.divide(rz_new, rz, out=np.zeros_like(rz), where=loaded)
         _xpby(Z, beta, Pd)
         rz = rz_new
-    raise SolverError(f"the multigrid CG did not converge: relative residual {history[-1]:.2e} after "
-                      f"{len(history)} iterations (tolerance {rtol:.0e}); use a direct solver "
-                      "(--solver pardiso, cholmod or scipy)")
+    raise SolverError(f"the {name} CG did not converge: relative residual {history[-1]:.2e} after "
+                      f"{len(history)} iterations (tolerance {rtol:.0e}); use {other}")
 
 
 def rigid_modes(points) -> np.ndarray:
@@ -537,8 +613,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     t = time.perf_counter()
     coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse == "p1")
     try:
-        M = _Preconditioner(K, P, coarse_solve, dtype=dtype,
-                            power_iterations=POWER_ITERATIONS if matrix is None else POWER_ITERATIONS_GENERAL)
+        M = _Preconditioner(K, P, coarse_solve, dtype=dtype)
         timings["factorise"] = time.perf_counter() - t
 
         say("solve")
@@ -546,7 +621,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         fdofs = (3 * order[:, None] + np.arange(3)).ravel()
         B = np.zeros((len(fdofs), WIDTH))
         B[:, :k] = rhs[fdofs]
-        Xs, its, hist = pcg(K, B, M, rtol=rtol, maxiter=maxiter)
+        Xs, its, hist = pcg(K, B, M, rtol=rtol, maxiter=maxiter, name="amg" if coarse == "sa" else "pmg")
     finally:
         if hasattr(coarse_solve, "release"):
             coarse_solve.release()
