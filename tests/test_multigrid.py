@@ -206,10 +206,10 @@ def test_lanczos_bounds_lambda_max_where_ten_power_steps_fell_short(pipeb):
     """The estimate the smoother is built on, against ARPACK's λ_max of D⁻¹K.  The former estimate
     (10 power steps from a uniform random start, re-done here) is 0.89 of λ_max on this small
     blocked tube (0.85 at 186 k DOF and 0.82 at 1.05 M on the 300×20×16 tube, where the degree-4
-    Chebyshev interval's top 1.1 × it fell below λ_max and the V-cycle went indefinite): its
-    interval misses the spectrum's top.  The Lanczos bound θ + r must reach λ_max·(1 − 1e-3)
-    (measured 1.006 λ_max; the interval keeps a contracting smoother down to 0.83 λ_max, so 1e-3
-    is a tight check that still fails the old estimate by 10 %) and not overshoot by more than 5 %
+    Chebyshev interval's top, then 1.1 × it, fell below λ_max and the V-cycle went indefinite):
+    that interval missed the spectrum's top.  The Lanczos bound θ + r must reach λ_max·(1 − 1e-3)
+    (measured 1.006 λ_max; the smoother keeps contracting for estimates down to 0.885 λ_max, so
+    1e-3 is a tight check that the old estimate fails by 10 %) and not overshoot by more than 5 %
     (a wider interval smooths less); the Ritz value θ itself never exceeds λ_max (interlacing:
     1e-8, ARPACK's accuracy)."""
     K, dinv, lam, _ = _scaled_operator(pipeb)
@@ -219,7 +219,7 @@ def test_lanczos_bounds_lambda_max_where_ten_power_steps_fell_short(pipeb):
         nw = np.linalg.norm(w, axis=0)
         old = float(np.max(nw / np.linalg.norm(v, axis=0)))
         v = w / nw
-    assert multigrid.CHEB_INTERVAL[1] * old < lam
+    assert 1.1 * old < lam
     theta, bound = multigrid.lambda_max_estimate(K, dinv)
     assert theta <= lam * (1 + 1e-8)
     assert lam * (1 - 1e-3) <= bound <= 1.05 * lam
@@ -237,7 +237,8 @@ def test_smoother_amplifies_the_top_mode_only_when_the_interval_misses_it(pipeb)
     """The real smoother applied to K v for the top eigenvector v of D⁻¹K leaves the error
     (1 − λ p(λ)) v: its factor equals the closed-form Chebyshev value to 1e-6 (ARPACK's vector,
     tol 1e-10), is below 1 with the Lanczos estimate, and above 1 with the interval built on
-    0.8 λ_max (the power estimate's ratio at 1 M DOF was 0.82; the closed form crosses 1 at 0.833)."""
+    0.8 λ_max (the power estimate's ratio at 1 M DOF was 0.82; with CHEB_INTERVAL the closed form
+    crosses 1 at an estimate of 1/1.13 = 0.885 λ_max)."""
     K, dinv, lam, v = _scaled_operator(pipeb)
     V = np.repeat(v[:, None], 6, axis=1)
     theta, bound = multigrid.lambda_max_estimate(K, dinv)
@@ -251,6 +252,7 @@ def test_smoother_amplifies_the_top_mode_only_when_the_interval_misses_it(pipeb)
         assert (factor > 1.0) == amplifies
 
 
+@pytest.mark.slow
 def test_pmg_with_the_stiff_block_equals_direct_on_a_thin_tube(pipeb):
     """Curved 2 mm wall, one or two elements through it, 1e4-stiff block: each compliance term within
     1e-6 of its scale of SuperLU's (measured 6e-9; 1e-6 is the direct solve's own round-off floor
@@ -261,32 +263,33 @@ def test_pmg_with_the_stiff_block_equals_direct_on_a_thin_tube(pipeb):
     assert _scaled(Cp, Cd) < 1e-6
 
 
-def test_cg_stops_at_once_on_an_indefinite_v_cycle(pipeb, monkeypatch):
+def test_cg_stops_at_once_on_an_indefinite_v_cycle(boxb, monkeypatch):
     """An interval built on 0.5 λ_max (on purpose) makes the smoother, hence the V-cycle,
-    indefinite: pcg raises at the first rᵀM r ≤ 0 (measured: iteration 1) naming the solver and
-    the alternatives, long before maxiter; ``auto`` then warns and solves directly.  A plain
-    residual threshold would be wrong: healthy blocked runs pass residuals of 1e3–1e4 early
-    (checked here on the same mesh with the Lanczos estimate: > 1e2)."""
+    indefinite: pcg raises at the first rᵀM r ≤ 0 (measured: iteration 1; at 0.8 λ_max iteration 2)
+    naming the solver and the alternatives, long before maxiter; ``auto`` then warns and solves
+    directly (the answer: a direct one's, within the block's 1e-6 round-off floor of SuperLU's).  A plain residual threshold would be wrong: the healthy
+    run on this mesh passes a relative residual of 31 after its first iteration (the 190 k-DOF bar
+    1.7e3–1.1e4), checked here with the Lanczos estimate (> 10)."""
     from linkfea import solve
     from linkfea.solve import SolverWarning
 
     true = multigrid.lambda_max_estimate
-    Ee, d, G, F = _block_unit_loads(pipeb)
-    _, info = multigrid.solve(pipeb.nodes, pipeb.elements, Ee, NU, pipeb.clamp_nodes, F, coarse_solver="scipy")
-    assert max(info.history) > 1e2 and info.history[-1] < multigrid.DEFAULT_RTOL
+    Ee, d, G, F = _block_unit_loads(boxb)
+    _, info = multigrid.solve(boxb.nodes, boxb.elements, Ee, NU, boxb.clamp_nodes, F, coarse_solver="scipy")
+    assert max(info.history) > 10 and info.history[-1] < multigrid.DEFAULT_RTOL
     monkeypatch.setattr(multigrid, "lambda_max_estimate",
                         lambda K, dinv, **kw: tuple(0.5 * t for t in true(K, dinv, **kw)))
     with pytest.raises(SolverError, match=r"pmg CG broke down at iteration \d+: r'Mr .* not positive "
                        r"definite.*--solver amg") as ei:
-        multigrid.solve(pipeb.nodes, pipeb.elements, Ee, NU, pipeb.clamp_nodes, F, coarse_solver="scipy")
+        multigrid.solve(boxb.nodes, boxb.elements, Ee, NU, boxb.clamp_nodes, F, coarse_solver="scipy")
     assert int(str(ei.value).split("iteration ")[1].split(":")[0]) < 10
     monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
     monkeypatch.setattr(solve, "AMG_AUTO_ACROSS", 0.0)
     with pytest.warns(SolverWarning, match="broke down.*solving directly"):
-        cases = solve_unit_loads(pipeb, E, NU, SolveOptions())
+        cases = solve_unit_loads(boxb, E, NU, SolveOptions())
     assert cases.solver not in ("pmg", "amg") and cases.iterations == 0
-    _, Cd = _C(pipeb, SolveOptions(solver="scipy"))
-    assert _scaled(compliance_from_cases(pipeb, cases).raw, Cd) < 1e-6
+    _, Cd = _C(boxb, SolveOptions(solver="scipy"))
+    assert _scaled(compliance_from_cases(boxb, cases).raw, Cd) < 1e-6  # PARDISO vs SuperLU: the block's floor
 
 
 def test_non_convergence_is_an_error(boxb):

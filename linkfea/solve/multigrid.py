@@ -66,24 +66,33 @@ except Exception:  # noqa: BLE001
 #: ~3 iterations and make the displacement fields (--vtu) as good as a direct solve's.
 DEFAULT_RTOL = 1e-6
 DEFAULT_MAXITER = 200
-#: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of λ_max.  Degree 4
-#: halves the iterations of degree 2 on thin or coarsely resolved parts (tube 300×20×16 at 0.8 M DOF:
-#: 65 → 31; Delta forearm at 37 k: 186 → 101), where the P1 coarse level is stiff in bending, and
-#: costs ~15 % on the well-resolved bar (12 iterations instead of 16 at 1 M DOF).
+#: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of the λ_max
+#: estimate.  Degree 4 halves the iterations of degree 2 on thin or coarsely resolved parts (tube
+#: 300×20×16 at 0.8 M DOF: 65 → 31; Delta forearm at 37 k: 186 → 101), where the P1 coarse level is
+#: stiff in bending, and costs ~15 % on the well-resolved bar (12 iterations instead of 16 at 1 M DOF).
+#: The top, 1.03, is a margin over a bound (θ + r, measured 1.005–1.035 λ_max), not over an
+#: underestimate: PETSc's 1.1 covered 10 power steps' shortfall, and does not here (below).  With
+#: the bound, measured at ~190 k DOF (session 6): tube 300×20×16 47 iterations at 1.1, 40 at 1.03
+#: and 1.0, 41 at (0.15, 1.02); bar 12 either way; Delta forearm 99 → 95; a lower end of 0.05 or
+#: 0.3 costs iterations (tube 60, 55).  The error factor crosses 1 at λ = (0.1 + 1.03) × the estimate:
+#: the V-cycle stays positive definite for any estimate above 0.885 λ_max.
 CHEB_DEGREE = 4
-CHEB_INTERVAL = (0.1, 1.1)
+CHEB_INTERVAL = (0.1, 1.03)
 #: Lanczos steps of the λ_max estimate of ``D⁻¹K`` (:func:`lambda_max_estimate`; the smoother's interval
-#: top is CHEB_INTERVAL[1] × its bound θ + r).  Until session 6 this was 10 power iterations, which
-#: underestimate λ_max on large thin-walled meshes (the top of the spectrum is clustered): on the
-#: tube 300×20×16 with its block the 10-step estimate was 0.849 of eigsh's λ_max at 186 k DOF and
-#: 0.819 at 1.05 M, where 1.1 × it lies below λ_max, the degree-4 Chebyshev error polynomial
-#: reaches +1.28 there (> 1: the smoother amplifies those modes), the V-cycle is indefinite and
-#: rᵀM r < 0 appeared in CG (pcg now stops on that).  Lanczos from Gaussian starts, same products:
-#: 10 steps 0.98, 15 steps 0.998, 20 steps 0.9997 of λ_max at 186 k, the bound θ + r ≥ λ_max from
-#: 8 steps on (benchmarks/bench_lambda.py).  20 steps cost as many block products as two CG
-#: iterations' worth of a half V-cycle.  One rule for isotropic and general materials (it replaced
-#: the 40 power steps added for the CFRP wound tube, whose top modes the 10 steps missed).
-LANCZOS_STEPS = 20
+#: is CHEB_INTERVAL × its bound θ + r).  Until session 6 this was 10 power steps (40 for general
+#: materials) on [0.1, 1.1] × the estimate; on large thin-walled meshes (the top of the spectrum is
+#: clustered) they underestimate: on the tube 300×20×16 with its block 0.88 of eigsh's λ_max at
+#: 82 k DOF, 0.84–0.85 at 186–192 k, 0.83 at 0.62 M and 1.07 M, 0.819 at 1.05 M, where 1.1 × it
+#: lies below λ_max, the degree-4 Chebyshev error factor there is +1.04 to +1.28 (> 1 from 0.833:
+#: the smoother amplifies those modes), the V-cycle is indefinite and rᵀM r < 0 appeared in CG
+#: (iterations 4–8 and 22–29 of a run that converged anyway; pcg now stops on it).  Lanczos from
+#: Gaussian starts, one block product per step like a power step, on the tube, bar and forearm from
+#: 36 k to 1.07 M DOF (benchmarks/bench_lambda.py): θ ≥ 0.947 λ_max at 10 steps, ≥ 0.990 at 15,
+#: ≥ 0.996 at 20; the bound θ + r ≥ 1.005 λ_max at 10, 15 and 20 steps.  15 steps cost 6.2 s wall
+#: (4.4 s CPU) at 1.07 M DOF under load 3 against 2.8 s (2.2 s) for the 10 power steps: one to two
+#: CG iterations' time.  One rule for isotropic and general materials (the CFRP wound tube's top modes, which 10
+#: power steps missed, are found too: tests/test_general_iterative.py).
+LANCZOS_STEPS = 15
 #: Strength-of-connection threshold of the smoothed-aggregation coarse level (``solver="amg"``).
 #: Measured on the Delta forearm (36 k DOF): 0 → 37 CG iterations (coarse 2.2 k DOF), 0.02 → 24
 #: (coarse 3.6 k DOF); 0.08 left rank-deficient aggregates (singular coarse matrix).
