@@ -75,7 +75,10 @@ PMG_AUTO_DOFS = 150_000
 #: thick (:func:`elements_across`).  Measured CG iterations, pmg / amg (benchmarks/bench_link.py,
 #: tests): with the 1e4-stiff block, 300×20×10 bar (2.6–4.3 across) 12 / 21; tube 300×20×16 at 2 mm
 #: (0.94 across, 189 k DOF) 49 / 28, at 1.06 M DOF (1.74 across) 33 / 26 but slower (set-up);
-#: tube 60×12×8 at 2 mm (0.93) 37 / 25; Delta forearm (1.25) 106 / 26.
+#: tube 60×12×8 at 2 mm (0.93) 37 / 25; Delta forearm (1.25) 106 / 26.  Session 6, with the Lanczos
+#: λ_max bound (multigrid.LANCZOS_STEPS): bar at 187 k 13 / 21, tube at 193 k (0.95) 46 / 29, at
+#: 1.08 M (1.75) pmg 27; Delta forearm at 177 k (2.09 across: auto takes pmg) 84 / 23 — the rule
+#: misjudges the forearm at that size (README, Known limits).
 #: Without the block (``distributing``) pmg wins even on the thin walls: tube 60×12×8 (0.92) 13 / 21,
 #: forearm 18 / 26 — it is the stiff block seen through a wall one or two elements thick, not P1
 #: locking, that spoils pmg's coarse level.

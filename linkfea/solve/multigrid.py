@@ -70,7 +70,7 @@ DEFAULT_MAXITER = 200
 #: estimate.  Degree 4 halves the iterations of degree 2 on thin or coarsely resolved parts (tube
 #: 300×20×16 at 0.8 M DOF: 65 → 31; Delta forearm at 37 k: 186 → 101), where the P1 coarse level is
 #: stiff in bending, and costs ~15 % on the well-resolved bar (12 iterations instead of 16 at 1 M DOF).
-#: The top, 1.03, is a margin over a bound (θ + r, measured 1.005–1.035 λ_max), not over an
+#: The top, 1.03, is a margin over a bound (θ + r, measured 1.011–1.035 λ_max at 15 steps), not over an
 #: underestimate: PETSc's 1.1 covered 10 power steps' shortfall, and does not here (below).  With
 #: the bound, measured at ~190 k DOF (session 6): tube 300×20×16 47 iterations at 1.1, 40 at 1.03
 #: and 1.0, 41 at (0.15, 1.02); bar 12 either way; Delta forearm 99 → 95; a lower end of 0.05 or
