@@ -89,6 +89,28 @@ def test_prolongation_interpolates_linear_fields_and_is_galerkin(boxb):
     K1 = K1[cd][:, cd]
     G = (P.T @ K2 @ P).tocsr()
     assert abs(G - K1).max() < 1e-11 * abs(K1).max()
+    # with the coordinates (as the solver builds it): the same matrix on straight edges, exactly
+    assert abs(multigrid.prolongation(el, fine, coarse, nodes=X) - P).max() == 0.0
+
+
+def test_prolongation_reproduces_linear_fields_on_curved_edges(pipeb):
+    """On the tube (mid-edge nodes moved onto the cylinders) the prolongation with coordinates
+    reproduces a linear field at every node to round-off (measured 6e-13 of its scale, bound 1e-11:
+    the barycentric solve's round-off), as it must to carry the rigid-body motions of the stiff
+    block; the plain edge mean misses by the sagitta times the gradient (measured 4e-3 of the
+    field's scale, bound 1e-4: the check that the curved case is exercised)."""
+    el, X = pipeb.elements, pipeb.nodes
+    nn = len(X)
+    vert = np.unique(el[:, :4])
+    vall = np.full(nn, -1)
+    vall[vert] = np.arange(len(vert))
+    A = np.array([[1.0, 2.0, -0.5], [0.3, -1.0, 0.7], [2.0, 0.1, 0.4]])
+    u = X @ A.T + [0.2, -3.0, 1.0]
+    scale = np.abs(u).max()
+    Pc = multigrid.prolongation(el, np.arange(nn), vall, nodes=X)
+    Pm = multigrid.prolongation(el, np.arange(nn), vall)
+    assert np.abs(Pc @ u[vert].ravel() - u.ravel()).max() < 1e-11 * scale
+    assert np.abs(Pm @ u[vert].ravel() - u.ravel()).max() > 1e-4 * scale
 
 
 def test_node_order_is_a_permutation(boxb):
@@ -255,11 +277,12 @@ def test_smoother_amplifies_the_top_mode_only_when_the_interval_misses_it(pipeb)
 @pytest.mark.slow
 def test_pmg_with_the_stiff_block_equals_direct_on_a_thin_tube(pipeb):
     """Curved 2 mm wall, one or two elements through it, 1e4-stiff block: each compliance term within
-    1e-6 of its scale of SuperLU's (measured 6e-9; 1e-6 is the direct solve's own round-off floor
-    with the block, as on the box above)."""
+    1e-6 of its scale of SuperLU's (measured 3e-8; 1e-6 is the direct solve's own round-off floor
+    with the block, as on the box above).  Iterations: 22 measured (45 with the edge-mean
+    prolongation, which loses the block's rigid motions on curved edges); bound 30."""
     pm, Cp = _C(pipeb, SolveOptions(solver="pmg"))
     _, Cd = _C(pipeb, SolveOptions(solver="scipy"))
-    assert pm.solver == "pmg" and 0 < pm.iterations < 60
+    assert pm.solver == "pmg" and 0 < pm.iterations < 30
     assert _scaled(Cp, Cd) < 1e-6
 
 

@@ -304,21 +304,46 @@ def node_order(elements, n_nodes: int) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
-def prolongation(elements, fine: np.ndarray, coarse: np.ndarray) -> sp.csr_matrix:
+def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None) -> sp.csr_matrix:
     """P1 → P2 interpolation between the numbered DOFs of two levels (CSR).
 
     ``fine[node]`` and ``coarse[node]`` are the unknown-node indices of each level (−1: not an
-    unknown, e.g. clamped).  A vertex copies its value; a mid-edge node takes the mean of its
-    edge's two vertices.
+    unknown, e.g. clamped).  A vertex copies its value.  A mid-edge node takes the mean of its
+    edge's two vertices, or, given the coordinates ``nodes``, the value at its own position of the
+    linear field of a tetrahedron holding the edge (its barycentric coordinates there): the same
+    on a straight edge, but on a curved one (mid-edge node moved onto a cylinder) it reproduces
+    linear fields, hence the rigid-body motions, exactly, where the mean is off by the edge's
+    sagitta times the gradient.  With the 1e4-stiff block those few-percent errors gave the block's
+    coarse rigid motions fine-level energy (generalised eigenvalues of PᵀKP against the P1 matrix
+    up to 1.8e3 on the 300×20×16 tube): measured at ~190 k DOF, pmg iterations tube 46 → 20,
+    Delta forearm 84 → 41, bar 12 (straight) unchanged (session 6).
     """
     a, b, mid = _vertex_edges(elements)
+    owner = np.repeat(np.arange(len(elements)), 6)
     mid, first = np.unique(mid, return_index=True)
-    a, b = a[first], b[first]
+    a, b, owner = a[first], b[first], owner[first]
     vert = np.unique(elements[:, :4])
-    r = np.concatenate([fine[vert], fine[mid], fine[mid]])
-    c = np.concatenate([coarse[vert], coarse[a], coarse[b]])
-    w = np.concatenate([np.ones(len(vert)), np.full(2 * len(mid), 0.5)])
-    keep = (r >= 0) & (c >= 0)
+    r = [fine[vert], fine[mid], fine[mid]]
+    c = [coarse[vert], coarse[a], coarse[b]]
+    w = [np.ones(len(vert)), np.full(len(mid), 0.5), np.full(len(mid), 0.5)]
+    if nodes is not None:
+        X = np.asarray(nodes, float)
+        tet = elements[owner, :4]
+        T = X[tet]
+        J = np.transpose(T[:, 1:] - T[:, :1], (0, 2, 1))
+        lam = np.linalg.solve(J, (X[mid] - T[:, 0])[:, :, None])[:, :, 0]
+        lam = np.column_stack([1.0 - lam.sum(axis=1), lam])
+        # the edge's own two vertices get ~0.5 each; a curved edge puts a few % on the other two
+        on_edge = (tet == a[:, None]) | (tet == b[:, None])
+        curved = np.abs(np.where(on_edge, lam - 0.5, lam)).max(axis=1) > 1e-10
+        cm = np.flatnonzero(curved)
+        w[1][cm] = w[2][cm] = 0.0
+        for k in range(4):
+            r.append(fine[mid[cm]])
+            c.append(coarse[tet[cm, k]])
+            w.append(lam[cm, k])
+    r, c, w = np.concatenate(r), np.concatenate(c), np.concatenate(w)
+    keep = (r >= 0) & (c >= 0) & (w != 0)
     r, c, w = r[keep], c[keep], w[keep]
     R = (3 * r[:, None] + np.arange(3)).ravel()
     Cc = (3 * c[:, None] + np.arange(3)).ravel()
@@ -606,7 +631,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         vfree = vert[free[vert]]
         cnum = np.full(nn, -1, np.int64)
         cnum[vfree] = np.arange(len(vfree))
-        P = prolongation(el, fine, cnum)
+        P = prolongation(el, fine, cnum, nodes=X)
         cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
         Uc = Uc[cd][:, cd].tocsr()
     elif coarse == "sa":
