@@ -17,8 +17,15 @@ from linkfea.errors import InputError
 from linkfea.fit import compliance_from_cases
 from linkfea.mesh import MeshOptions, generate
 from linkfea.reference import block_options, element_moduli
-from linkfea.solve import SolveOptions, choose_solver, elements_across, memory, multigrid, solve_unit_loads
-from linkfea.solve import elasticity
+from linkfea.solve import (
+    SolveOptions,
+    choose_solver,
+    elasticity,
+    elements_across,
+    memory,
+    multigrid,
+    solve_unit_loads,
+)
 
 pytestmark = pytest.mark.skipif(not multigrid.AVAILABLE, reason="numba is not importable")
 
@@ -171,12 +178,14 @@ def test_memory_guard_before_factorising_refuses_or_switches(monkeypatch):
 
 def test_auto_choice_is_recorded_in_the_json(monkeypatch, tmp_path):
     """Thresholds lowered so that this small thin tube with its stiff block runs iteratively (amg by
-    the rule): the rule, the thickness figure and the memory figures reach the strict JSON."""
+    the thickness rule, set to 1.7 here; the default, 0, takes pmg): the rule, the thickness figure
+    and the memory figures reach the strict JSON."""
     from linkfea import solve
     from linkfea.characterise import characterise
     from linkfea.spec import spec_from_dict
 
     monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
+    monkeypatch.setattr(solve, "AMG_AUTO_ACROSS", 1.7)
     spec = spec_from_dict({"link": {"family": "tube", **PIPE}, "material": {"name": "steel"},
                            "mesh": {"size": 2.5, "order": 2}, "reference": {"model": "block"}},
                           source="pipe.toml")
@@ -186,3 +195,15 @@ def test_auto_choice_is_recorded_in_the_json(monkeypatch, tmp_path):
     assert choice["requested"] == "auto" and choice["rule"].startswith("amg:")
     assert choice["elements_across"] < solve.AMG_AUTO_ACROSS
     assert choice["memory_estimate_gib"] < choice["memory_available_gib"]
+
+
+def test_auto_takes_pmg_on_a_thin_blocked_tube(monkeypatch):
+    """Since the curved-edge prolongation pmg beats amg on the thin tube (300×20×16 at 193 k DOF:
+    19 against 29 iterations, 8.6 against 12.3 CPU s), so ``auto`` takes pmg there and says why."""
+    from linkfea import solve
+
+    monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
+    mesh = generate(TUBE, PIPE, MeshOptions(2.5), block=block_options(TUBE, PIPE, "block"))
+    name, why = choose_solver(mesh, SolveOptions())
+    assert elements_across(mesh) < 1.7
+    assert name == why["solver"] == "pmg" and why["rule"].startswith("pmg:")

@@ -72,17 +72,20 @@ from .elasticity import assemble_upper, full_from_upper
 #: every bundled link (benchmarks/bench_link.py prints both).
 PMG_AUTO_DOFS = 150_000
 #: ``"auto"`` takes ``"amg"`` rather than ``"pmg"`` for a ``block`` link fewer than this many elements
-#: thick (:func:`elements_across`).  Measured CG iterations, pmg / amg (benchmarks/bench_link.py,
-#: tests): with the 1e4-stiff block, 300×20×10 bar (2.6–4.3 across) 12 / 21; tube 300×20×16 at 2 mm
-#: (0.94 across, 189 k DOF) 49 / 28, at 1.06 M DOF (1.74 across) 33 / 26 but slower (set-up);
-#: tube 60×12×8 at 2 mm (0.93) 37 / 25; Delta forearm (1.25) 106 / 26.  Session 6, with the Lanczos
-#: λ_max bound (multigrid.LANCZOS_STEPS): bar at 187 k 13 / 21, tube at 193 k (0.95) 46 / 29, at
-#: 1.08 M (1.75) pmg 27; Delta forearm at 177 k (2.09 across: auto takes pmg) 84 / 23 — the rule
-#: misjudges the forearm at that size (README, Known limits).
-#: Without the block (``distributing``) pmg wins even on the thin walls: tube 60×12×8 (0.92) 13 / 21,
-#: forearm 18 / 26 — it is the stiff block seen through a wall one or two elements thick, not P1
-#: locking, that spoils pmg's coarse level.
-AMG_AUTO_ACROSS = 1.7
+#: thick (:func:`elements_across`); 0 (since session 6): never, pmg from PMG_AUTO_DOFS on.  Until
+#: session 6 it was 1.7, for pmg's 49 / 106 iterations on the thin tube / forearm against amg's
+#: 28 / 26.  The cause was pmg's prolongation on curved edges (the stiff block's rigid motions not
+#: in its coarse space; :func:`linkfea.solve.multigrid.prolongation`), not the thickness.  Measured
+#: after that fix at ~160–193 k DOF (benchmarks/bench_link.py, load 1–3), CG iterations and CPU s,
+#: pmg / amg: tube 300×20×16 (0.95 across) 19 / 29 and 8.6 / 12.3 s; its CFRP wound version 17 / 29,
+#: 17.9 / 23.9 s; bar 300×20×10 (2.73) 13 / 21, 7.1 / 13.9 s; L bracket (3.67) 11 / 19, 7.6 / 13.5 s;
+#: rod 300×20 (3.53) 11 / 19, 8.0 / 14.1 s; parallelogram bar (2.64) 32 / 22, 12.6 / 14.4 s; but
+#: Delta forearm (2.09) 40 / 23, 12.8 / 10.9 s; Delta arm (2.82) 49 / 23, 19.4 / 11.9 s; 3-PUU limb
+#: (2.91) 38 / 25, 18.1 / 16.3 s; Orthoglide foot (150 k) 34 / 20, 15.5 / 12.8 s.  No thickness
+#: separates the links where amg wins (by 1.1–1.6×) from those where pmg does (1.4–1.8×), and at
+#: 1.08 M DOF the tube takes pmg 12 iterations (42 CPU s, 2.1 GiB) against amg's 26 (92 CPU s,
+#: 3.7 GiB): pmg for all; ``--solver amg`` remains.
+AMG_AUTO_ACROSS = 0.0
 
 logger = logging.getLogger(__name__)
 
@@ -366,7 +369,7 @@ def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[s
 
     ``"auto"``: a direct backend (the first available) below :data:`PMG_AUTO_DOFS` free DOFs, for
     ``rigid`` links and P1 meshes; else ``"amg"`` for a ``block`` link fewer than
-    :data:`AMG_AUTO_ACROSS` elements thick (:func:`elements_across`), else ``"pmg"``.  A direct
+    :data:`AMG_AUTO_ACROSS` elements thick (:func:`elements_across`; 0 now: never), else ``"pmg"``.  A direct
     solve whose memory estimate (:mod:`linkfea.solve.memory`) exceeds the memory available
     switches to the iterative solver; one that does not fit either raises :class:`InputError`.
     ``general``: anisotropic or several materials (:mod:`linkfea.solve.forms`); the same rule (the
@@ -400,7 +403,8 @@ def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[s
             else:
                 solver = "pmg"
                 why = ("no stiff block" if options.reference != "block" else
-                       f"{across:.2f} elements across >= {AMG_AUTO_ACROSS}")
+                       f"{across:.2f} elements across >= {AMG_AUTO_ACROSS}" if AMG_AUTO_ACROSS > 0 else
+                       "the measured better iterative solver on most bundled links")
                 choice["rule"] = f"pmg: {free} free DOFs >= {PMG_AUTO_DOFS}, {why}{gen}"
     est = memory.estimate_gib(free, solver)
     avail = memory.available_gib()
