@@ -17,21 +17,22 @@ general materials
     matrix (tests/test_general_iterative.py: both equal a direct solve to 1e-6 of each term).
 coarse level
     the P1 stiffness of the same tetrahedra on their vertices, factorised once by the direct
-    backend.  On straight-sided elements P1 ⊂ P2 and the prolongation (vertex values copied,
-    mid-edge values the mean of their two vertices) makes it exactly the Galerkin product PᵀKP.
+    backend.  The prolongation copies vertex values and gives a mid-edge node the mean of its two
+    vertices on a straight edge, on a curved one its value in the linear field of a tetrahedron
+    holding the edge (:func:`prolongation`: rigid motions reproduced exactly).  On straight-sided
+    elements P1 ⊂ P2 and this coarse level is exactly the Galerkin product PᵀKP.
 smoother
     Chebyshev polynomial of the Jacobi-scaled matrix, degree :data:`CHEB_DEGREE`, on
-    [0.1, 1.1]·λ_max (PETSc GAMG's interval) with λ_max bounded by 20 Lanczos steps
+    [0.1, 1.03]·λ_max (:data:`CHEB_INTERVAL`) with λ_max bounded by 15 Lanczos steps
     (:func:`lambda_max_estimate`), before and after the coarse correction: a symmetric V-cycle,
     positive definite as long as the interval covers the spectrum's top (an underestimate makes
     the smoother amplify the top modes; :func:`pcg` stops when rᵀM r ≤ 0 shows that).
 
-Convergence depends on how well P1 on the same tetrahedra represents the part's bending: on the
-300×20×10 mm bar with its 1e4-stiffer block (benchmarks/bench_link.py) the residual reaches 1e-6 in
-12–17 iterations at every size from 30 k to 1 M DOF; with the stiff block seen through walls one
-or two elements thick (tubes, the Delta forearm at its default mesh) P1 takes 30–100 (without the
-block 13–18).  ``coarse="sa"`` (``solver="amg"``, :func:`sa_coarse`) replaces the P1 level by
-smoothed aggregation with the rigid-body modes: 19–28 iterations on every bundled link.  The compliance settles long before the default tolerance
+Iterations to 1e-6 (session 6, ~190 k DOF, the 1e4-stiff block): 12–13 on the 300×20×10 bar at
+every size from 30 k to 1 M DOF, 19 on the thin tube 300×20×16 (12 at 1.08 M), 11 on the L bracket
+and the rod, 32–49 on the links with eyes (Delta forearm 40, Delta arm 49), where ``coarse="sa"``
+(``solver="amg"``, :func:`sa_coarse`: smoothed aggregation with the rigid-body modes instead of the
+P1 level) takes 20–25.  The compliance settles long before the default tolerance
 (tests/test_multigrid.py).
 
 The kernels compile on their first call on a machine (~5 s) and are cached on disk by numba.
