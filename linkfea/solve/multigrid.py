@@ -316,8 +316,8 @@ def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None) -> 
     linear fields, hence the rigid-body motions, exactly, where the mean is off by the edge's
     sagitta times the gradient.  With the 1e4-stiff block those few-percent errors gave the block's
     coarse rigid motions fine-level energy (generalised eigenvalues of PᵀKP against the P1 matrix
-    up to 1.8e3 on the 300×20×16 tube): measured at ~190 k DOF, pmg iterations tube 46 → 20,
-    Delta forearm 84 → 41, bar 12 (straight) unchanged (session 6).
+    up to 1.8e3 on the 300×20×16 tube): measured at ~190 k DOF, pmg iterations tube 46 → 19,
+    Delta forearm 84 → 40, bar 13 (straight edges) unchanged (session 6, benchmarks/bench_link.py).
     """
     a, b, mid = _vertex_edges(elements)
     owner = np.repeat(np.arange(len(elements)), 6)
