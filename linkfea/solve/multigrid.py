@@ -17,19 +17,22 @@ general materials
     matrix (tests/test_general_iterative.py: both equal a direct solve to 1e-6 of each term).
 coarse level
     the P1 stiffness of the same tetrahedra on their vertices, factorised once by the direct
-    backend.  On straight-sided elements P1 ⊂ P2 and the prolongation (vertex values copied,
-    mid-edge values the mean of their two vertices) makes it exactly the Galerkin product PᵀKP.
+    backend.  The prolongation copies vertex values and gives a mid-edge node the mean of its two
+    vertices on a straight edge, on a curved one its value in the linear field of a tetrahedron
+    holding the edge (:func:`prolongation`: rigid motions reproduced exactly).  On straight-sided
+    elements P1 ⊂ P2 and this coarse level is exactly the Galerkin product PᵀKP.
 smoother
     Chebyshev polynomial of the Jacobi-scaled matrix, degree :data:`CHEB_DEGREE`, on
-    [0.1, 1.1]·λ_max with λ_max from 10 power iterations (PETSc GAMG's interval), before and
-    after the coarse correction: a symmetric V-cycle, so CG may use it.
+    [0.1, 1.03]·λ_max (:data:`CHEB_INTERVAL`) with λ_max bounded by 15 Lanczos steps
+    (:func:`lambda_max_estimate`), before and after the coarse correction: a symmetric V-cycle,
+    positive definite as long as the interval covers the spectrum's top (an underestimate makes
+    the smoother amplify the top modes; :func:`pcg` stops when rᵀM r ≤ 0 shows that).
 
-Convergence depends on how well P1 on the same tetrahedra represents the part's bending: on the
-300×20×10 mm bar with its 1e4-stiffer block (benchmarks/bench_link.py) the residual reaches 1e-6 in
-12–17 iterations at every size from 30 k to 1 M DOF; with the stiff block seen through walls one
-or two elements thick (tubes, the Delta forearm at its default mesh) P1 takes 30–100 (without the
-block 13–18).  ``coarse="sa"`` (``solver="amg"``, :func:`sa_coarse`) replaces the P1 level by
-smoothed aggregation with the rigid-body modes: 19–28 iterations on every bundled link.  The compliance settles long before the default tolerance
+Iterations to 1e-6 (session 6, ~190 k DOF, the 1e4-stiff block): 12–13 on the 300×20×10 bar at
+every size from 30 k to 1 M DOF, 19 on the thin tube 300×20×16 (12 at 1.08 M), 11 on the L bracket
+and the rod, 32–49 on the links with eyes (Delta forearm 40, Delta arm 49), where ``coarse="sa"``
+(``solver="amg"``, :func:`sa_coarse`: smoothed aggregation with the rigid-body modes instead of the
+P1 level) takes 20–25.  The compliance settles long before the default tolerance
 (tests/test_multigrid.py).
 
 The kernels compile on their first call on a machine (~5 s) and are cached on disk by numba.
@@ -43,6 +46,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import eigh_tridiagonal
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import SolverError
@@ -63,19 +67,33 @@ except Exception:  # noqa: BLE001
 #: ~3 iterations and make the displacement fields (--vtu) as good as a direct solve's.
 DEFAULT_RTOL = 1e-6
 DEFAULT_MAXITER = 200
-#: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of λ_max.  Degree 4
-#: halves the iterations of degree 2 on thin or coarsely resolved parts (tube 300×20×16 at 0.8 M DOF:
-#: 65 → 31; Delta forearm at 37 k: 186 → 101), where the P1 coarse level is stiff in bending, and
-#: costs ~15 % on the well-resolved bar (12 iterations instead of 16 at 1 M DOF).
+#: Chebyshev smoother: polynomial degree and the eigenvalue interval as fractions of the λ_max
+#: estimate.  Degree 4 halves the iterations of degree 2 on thin or coarsely resolved parts (tube
+#: 300×20×16 at 0.8 M DOF: 65 → 31; Delta forearm at 37 k: 186 → 101), where the P1 coarse level is
+#: stiff in bending, and costs ~15 % on the well-resolved bar (12 iterations instead of 16 at 1 M DOF).
+#: The top, 1.03, is a margin over a bound (θ + r, measured 1.011–1.035 λ_max at 15 steps), not over an
+#: underestimate: PETSc's 1.1 covered 10 power steps' shortfall, and does not here (below).  With
+#: the bound, measured at ~190 k DOF (session 6): tube 300×20×16 47 iterations at 1.1, 40 at 1.03
+#: and 1.0, 41 at (0.15, 1.02); bar 12 either way; Delta forearm 99 → 95; a lower end of 0.05 or
+#: 0.3 costs iterations (tube 60, 55).  The error factor crosses 1 at λ = (0.1 + 1.03) × the estimate:
+#: the V-cycle stays positive definite for any estimate above 0.885 λ_max.
 CHEB_DEGREE = 4
-CHEB_INTERVAL = (0.1, 1.1)
-POWER_ITERATIONS = 10
-#: Power iterations for λ_max with a general matrix (``solve(matrix=...)``).  Strongly anisotropic laws
-#: make 10 underestimate λ_max by more than the interval's 10 % margin, and the Chebyshev smoother then
-#: amplifies the top modes: the CFRP wound tube (cylindrical axes) 300×20×16 with its block, 198 k DOF,
-#: ``amg`` did not converge in 200 iterations (residual 0.15) with 10 and took 29 with 40 (the
-#: isotropic tube: 28).  40 products cost about two and a half CG iterations.
-POWER_ITERATIONS_GENERAL = 40
+CHEB_INTERVAL = (0.1, 1.03)
+#: Lanczos steps of the λ_max estimate of ``D⁻¹K`` (:func:`lambda_max_estimate`; the smoother's interval
+#: is CHEB_INTERVAL × its bound θ + r).  Until session 6 this was 10 power steps (40 for general
+#: materials) on [0.1, 1.1] × the estimate; on large thin-walled meshes (the top of the spectrum is
+#: clustered) they underestimate: on the tube 300×20×16 with its block 0.88 of eigsh's λ_max at
+#: 82 k DOF, 0.84–0.85 at 186–192 k, 0.83 at 0.62 M and 1.07 M, 0.819 at 1.05 M, where 1.1 × it
+#: lies below λ_max, the degree-4 Chebyshev error factor there is +1.04 to +1.28 (> 1 from 0.833:
+#: the smoother amplifies those modes), the V-cycle is indefinite and rᵀM r < 0 appeared in CG
+#: (iterations 4–8 and 22–29 of a run that converged anyway; pcg now stops on it).  Lanczos from
+#: Gaussian starts, one block product per step like a power step, on the tube, bar and forearm from
+#: 36 k to 1.07 M DOF (benchmarks/bench_lambda.py): θ ≥ 0.947 λ_max at 10 steps, ≥ 0.990 at 15,
+#: ≥ 0.996 at 20; the bound θ + r ≥ 1.005 λ_max at 10, 15 and 20 steps.  15 steps cost 6.2 s wall
+#: (4.4 s CPU) at 1.07 M DOF under load 3 against 2.8 s (2.2 s) for the 10 power steps: one to two
+#: CG iterations' time.  One rule for isotropic and general materials (the CFRP wound tube's top modes, which 10
+#: power steps missed, are found too: tests/test_general_iterative.py).
+LANCZOS_STEPS = 15
 #: Strength-of-connection threshold of the smoothed-aggregation coarse level (``solver="amg"``).
 #: Measured on the Delta forearm (36 k DOF): 0 → 37 CG iterations (coarse 2.2 k DOF), 0.02 → 24
 #: (coarse 3.6 k DOF); 0.08 left rank-deficient aggregates (singular coarse matrix).
@@ -107,7 +125,8 @@ class PMGInfo:
     coarse_dofs : int
         Unknowns of the P1 coarse level.
     lambda_max : float
-        Estimated largest eigenvalue of ``D⁻¹K`` (Jacobi-scaled).
+        Estimated largest eigenvalue of ``D⁻¹K`` (Jacobi-scaled): the Lanczos bound θ + r the
+        smoother's interval is built on (:func:`lambda_max_estimate`).
     history : tuple of float
         Largest relative residual after each iteration (of the recurrence).
     timings : dict
@@ -210,6 +229,53 @@ def block_matmul(K: sp.bsr_matrix, X: np.ndarray) -> np.ndarray:
     return Y
 
 
+def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None = None,
+                        seed: int = 0) -> tuple[float, float]:
+    """Largest eigenvalue of the Jacobi-scaled matrix ``D⁻¹K`` by Lanczos.
+
+    ``steps`` Lanczos steps (default :data:`LANCZOS_STEPS`) on the symmetric ``D^-1/2 K D^-1/2``
+    (same eigenvalues), from :data:`WIDTH` independent Gaussian starts advanced together by the
+    block product (one product per step, as one power step).  For each start the largest Ritz
+    value θ of the tridiagonal ``T`` and its residual norm ``r = β_k |y_k|`` (the last component of
+    its eigenvector times the next off-diagonal: ``‖A y − θ y‖``, Paige) are formed; an eigenvalue
+    of ``D⁻¹K`` lies in ``[θ − r, θ + r]``, and θ ≤ λ_max (interlacing).  No re-orthogonalisation:
+    lost orthogonality duplicates converged Ritz values, it does not move them outside the spectrum.
+
+    Returns
+    -------
+    theta : float
+        Largest Ritz value over the starts (a lower bound of λ_max).
+    bound : float
+        ``max(θ + r)`` over the starts: the estimate the smoother uses (:class:`_Preconditioner`).
+    """
+    steps = LANCZOS_STEPS if steps is None else int(steps)
+    n = K.shape[0]
+    s = np.sqrt(np.asarray(dinv, np.float64))[:, None]
+    V = np.random.default_rng(seed).standard_normal((n, WIDTH))
+    V /= np.linalg.norm(V, axis=0)
+    Vold = np.zeros_like(V)
+    beta = np.zeros(WIDTH)
+    alphas, betas = [], []
+    for _ in range(max(steps, 1)):
+        W = s * block_matmul(K, s * V)
+        a = _coldot(V, W) if AVAILABLE else np.einsum("ij,ij->j", V, W)
+        W -= a * V + beta * Vold
+        beta = np.linalg.norm(W, axis=0)
+        alphas.append(a)
+        betas.append(beta)
+        if np.any(beta <= 1e-14 * np.abs(a)):  # an invariant subspace: T's eigenvalues are exact
+            break
+        Vold, V = V, W / beta
+    A, Bt = np.array(alphas), np.array(betas)
+    theta, bound = 0.0, 0.0
+    for j in range(WIDTH):
+        ev, Y = eigh_tridiagonal(A[:, j], Bt[:-1, j])
+        i = int(np.argmax(ev))
+        theta = max(theta, float(ev[i]))
+        bound = max(bound, float(ev[i] + Bt[-1, j] * abs(Y[-1, i])))
+    return theta, bound
+
+
 # --- set-up --------------------------------------------------------------------------------------
 
 def _vertex_edges(elements):
@@ -239,21 +305,46 @@ def node_order(elements, n_nodes: int) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
-def prolongation(elements, fine: np.ndarray, coarse: np.ndarray) -> sp.csr_matrix:
+def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None) -> sp.csr_matrix:
     """P1 → P2 interpolation between the numbered DOFs of two levels (CSR).
 
     ``fine[node]`` and ``coarse[node]`` are the unknown-node indices of each level (−1: not an
-    unknown, e.g. clamped).  A vertex copies its value; a mid-edge node takes the mean of its
-    edge's two vertices.
+    unknown, e.g. clamped).  A vertex copies its value.  A mid-edge node takes the mean of its
+    edge's two vertices, or, given the coordinates ``nodes``, the value at its own position of the
+    linear field of a tetrahedron holding the edge (its barycentric coordinates there): the same
+    on a straight edge, but on a curved one (mid-edge node moved onto a cylinder) it reproduces
+    linear fields, hence the rigid-body motions, exactly, where the mean is off by the edge's
+    sagitta times the gradient.  With the 1e4-stiff block those few-percent errors gave the block's
+    coarse rigid motions fine-level energy (generalised eigenvalues of PᵀKP against the P1 matrix
+    up to 1.8e3 on the 300×20×16 tube): measured at ~190 k DOF, pmg iterations tube 46 → 19,
+    Delta forearm 84 → 40, bar 13 (straight edges) unchanged (session 6, benchmarks/bench_link.py).
     """
     a, b, mid = _vertex_edges(elements)
+    owner = np.repeat(np.arange(len(elements)), 6)
     mid, first = np.unique(mid, return_index=True)
-    a, b = a[first], b[first]
+    a, b, owner = a[first], b[first], owner[first]
     vert = np.unique(elements[:, :4])
-    r = np.concatenate([fine[vert], fine[mid], fine[mid]])
-    c = np.concatenate([coarse[vert], coarse[a], coarse[b]])
-    w = np.concatenate([np.ones(len(vert)), np.full(2 * len(mid), 0.5)])
-    keep = (r >= 0) & (c >= 0)
+    r = [fine[vert], fine[mid], fine[mid]]
+    c = [coarse[vert], coarse[a], coarse[b]]
+    w = [np.ones(len(vert)), np.full(len(mid), 0.5), np.full(len(mid), 0.5)]
+    if nodes is not None:
+        X = np.asarray(nodes, float)
+        tet = elements[owner, :4]
+        T = X[tet]
+        J = np.transpose(T[:, 1:] - T[:, :1], (0, 2, 1))
+        lam = np.linalg.solve(J, (X[mid] - T[:, 0])[:, :, None])[:, :, 0]
+        lam = np.column_stack([1.0 - lam.sum(axis=1), lam])
+        # the edge's own two vertices get ~0.5 each; a curved edge puts a few % on the other two
+        on_edge = (tet == a[:, None]) | (tet == b[:, None])
+        curved = np.abs(np.where(on_edge, lam - 0.5, lam)).max(axis=1) > 1e-10
+        cm = np.flatnonzero(curved)
+        w[1][cm] = w[2][cm] = 0.0
+        for k in range(4):
+            r.append(fine[mid[cm]])
+            c.append(coarse[tet[cm, k]])
+            w.append(lam[cm, k])
+    r, c, w = np.concatenate(r), np.concatenate(c), np.concatenate(w)
+    keep = (r >= 0) & (c >= 0) & (w != 0)
     r, c, w = r[keep], c[keep], w[keep]
     R = (3 * r[:, None] + np.arange(3)).ravel()
     Cc = (3 * c[:, None] + np.arange(3)).ravel()
@@ -271,7 +362,7 @@ class _Preconditioner:
     """
 
     def __init__(self, K, P, coarse_solve, *, degree=CHEB_DEGREE, interval=CHEB_INTERVAL, seed=0,
-                 dtype=None, power_iterations=POWER_ITERATIONS):
+                 dtype=None, lanczos_steps=None, lambda_max=None):
         self.dtype = np.dtype(PRECONDITIONER_DTYPE if dtype is None else dtype)
         if self.dtype == np.float64:
             self.K = K
@@ -286,13 +377,10 @@ class _Preconditioner:
         if not np.all(np.isfinite(diag)) or np.any(diag <= 0):
             raise SolverError("the stiffness matrix has a non-positive diagonal entry")
         self.dinv = (1.0 / diag).astype(self.dtype)
-        v = np.random.default_rng(seed).random((K.shape[0], WIDTH)).astype(self.dtype)
-        lam = 0.0
-        for _ in range(power_iterations):
-            w = self.dinv[:, None] * block_matmul(self.K, v)
-            nw = np.linalg.norm(w, axis=0)
-            lam = float(np.max(nw / np.linalg.norm(v, axis=0)))
-            v = w / nw
+        if lambda_max is None:  # the Lanczos bound θ + r (on the double K)
+            self.ritz, lam = lambda_max_estimate(K, 1.0 / diag, steps=lanczos_steps, seed=seed)
+        else:  # given (tests: a deliberately wrong interval)
+            self.ritz, lam = float(lambda_max), float(lambda_max)
         self.lambda_max = lam
         lo, hi = interval[0] * lam, interval[1] * lam
         # Chebyshev recurrence d_0 = D⁻¹r/θ, d_i = a_i d_(i−1) + c_i D⁻¹ r_i (Saad, Alg. 12.1)
@@ -327,25 +415,47 @@ class _Preconditioner:
         return x.astype(np.float64)
 
 
-def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None):
+def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, name="pmg"):
     """Preconditioned CG on the (n, 6) columns of ``B`` together (each with its own step lengths).
 
-    Returns ``(X, iterations, history)``; raises :class:`SolverError` when a column has not
-    reached ``rtol`` after ``maxiter`` iterations.
+    Returns ``(X, iterations, history)``.  Raises :class:`SolverError` when a column has not
+    reached ``rtol`` after ``maxiter`` iterations, and at once when the preconditioner or the
+    matrix shows itself not positive definite: with both SPD every column's ``rᵀM r`` and ``pᵀK p``
+    are positive (the step lengths α and β are the entries of a positive definite Lanczos
+    tridiagonal), so a value ≤ 0 in a column with a non-zero load means the V-cycle is indefinite
+    (e.g. its smoother's eigenvalue interval is too narrow) and CG's convergence is no longer
+    guaranteed.  A residual threshold would not do: healthy runs with the stiff block pass through
+    relative residuals of 1e3–1e4 in their first iterations.  ``name`` (``"pmg"``, ``"amg"``)
+    names the solver in the messages.
     """
     B = np.ascontiguousarray(B, dtype=np.float64)
     nb = np.sqrt(_coldot(B, B))
-    nb = np.where(nb > 0, nb, 1.0)
+    loaded = nb > 0
+    nb = np.where(loaded, nb, 1.0)
     X = np.zeros_like(B)
     R = B.copy()
     Z = M(R)
     Pd = Z.copy()
     rz = _coldot(R, Z)
     history = []
+    other = ("a direct solver (--solver pardiso, cholmod or scipy)" if name == "amg" else
+             "--solver amg or a direct solver (pardiso, cholmod or scipy)")
+
+    def _indefinite(what, values, it):
+        bad = np.flatnonzero(loaded & ~(values > 0))
+        return SolverError(
+            f"the {name} CG broke down at iteration {it}: {what} = {values[bad[0]]:.2e} <= 0 in load "
+            f"column {bad[0] + 1} (the {'preconditioner' if what.startswith('r') else 'matrix'} is not "
+            f"positive definite); use {other}")
+
+    if np.any(loaded & ~(rz > 0)):
+        raise _indefinite("r'Mr", rz, 0)
     for it in range(1, maxiter + 1):
         Q = block_matmul(K, Pd)
         pq = _coldot(Pd, Q)
-        alpha = np.divide(rz, pq, out=np.zeros_like(rz), where=pq > 0)
+        if np.any(loaded & ~(pq > 0)):
+            raise _indefinite("p'Kp", pq, it)
+        alpha = np.divide(rz, pq, out=np.zeros_like(rz), where=loaded)
         _axpy(X, alpha, Pd)
         _axpy(R, -alpha, Q)
         res = float(np.max(np.sqrt(_coldot(R, R)) / nb))
@@ -358,12 +468,13 @@ def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None):
             break
         Z = M(R)
         rz_new = _coldot(R, Z)
-        beta = np.divide(rz_new, rz, out=np.zeros_like(rz), where=rz > 0)
+        if np.any(loaded & ~(rz_new > 0)):
+            raise _indefinite("r'Mr", rz_new, it)
+        beta = np.divide(rz_new, rz, out=np.zeros_like(rz), where=loaded)
         _xpby(Z, beta, Pd)
         rz = rz_new
-    raise SolverError(f"the multigrid CG did not converge: relative residual {history[-1]:.2e} after "
-                      f"{len(history)} iterations (tolerance {rtol:.0e}); use a direct solver "
-                      "(--solver pardiso, cholmod or scipy)")
+    raise SolverError(f"the {name} CG did not converge: relative residual {history[-1]:.2e} after "
+                      f"{len(history)} iterations (tolerance {rtol:.0e}); use {other}")
 
 
 def rigid_modes(points) -> np.ndarray:
@@ -521,7 +632,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         vfree = vert[free[vert]]
         cnum = np.full(nn, -1, np.int64)
         cnum[vfree] = np.arange(len(vfree))
-        P = prolongation(el, fine, cnum)
+        P = prolongation(el, fine, cnum, nodes=X)
         cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
         Uc = Uc[cd][:, cd].tocsr()
     elif coarse == "sa":
@@ -537,8 +648,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     t = time.perf_counter()
     coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse == "p1")
     try:
-        M = _Preconditioner(K, P, coarse_solve, dtype=dtype,
-                            power_iterations=POWER_ITERATIONS if matrix is None else POWER_ITERATIONS_GENERAL)
+        M = _Preconditioner(K, P, coarse_solve, dtype=dtype)
         timings["factorise"] = time.perf_counter() - t
 
         say("solve")
@@ -546,7 +656,7 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         fdofs = (3 * order[:, None] + np.arange(3)).ravel()
         B = np.zeros((len(fdofs), WIDTH))
         B[:, :k] = rhs[fdofs]
-        Xs, its, hist = pcg(K, B, M, rtol=rtol, maxiter=maxiter)
+        Xs, its, hist = pcg(K, B, M, rtol=rtol, maxiter=maxiter, name="amg" if coarse == "sa" else "pmg")
     finally:
         if hasattr(coarse_solve, "release"):
             coarse_solve.release()
