@@ -8,8 +8,11 @@ elements (the coarse level is the P1 stiffness), and a direct factorisation of t
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from linkfea import shapes
 from linkfea.errors import InputError, SolverError
@@ -18,6 +21,7 @@ from linkfea.mesh import MeshOptions, generate
 from linkfea.reference import block_options, reference_operator
 from linkfea.solve import SolveOptions, multigrid, solve_unit_loads
 from linkfea.solve.elasticity import assemble_blocks, assemble_upper, full_from_upper
+from linkfea.spec import load_link
 
 pytestmark = pytest.mark.skipif(not multigrid.AVAILABLE, reason="numba is not importable")
 
@@ -91,6 +95,56 @@ def test_prolongation_interpolates_linear_fields_and_is_galerkin(boxb):
     assert abs(G - K1).max() < 1e-11 * abs(K1).max()
     # with the coordinates (as the solver builds it): the same matrix on straight edges, exactly
     assert abs(multigrid.prolongation(el, fine, coarse, nodes=X) - P).max() == 0.0
+
+
+def test_galerkin_coarse_level_is_p1_on_straight_edges(boxb):
+    """``coarse="galerkin"``'s matrix (:func:`multigrid.galerkin_upper`, the product PᵀKP of the
+    solver's own prolongation) equals the independently assembled P1 stiffness of the vertices on
+    straight-sided elements (P1 ⊂ P2; round-off: 1e-11 of the largest entry), upper triangle only."""
+    el, X = boxb.elements, boxb.nodes
+    nn = len(X)
+    free, order, fine = _numbering(boxb)
+    vert = np.unique(el[:, :4])
+    vfree = vert[free[vert]]
+    cnum = np.full(nn, -1)
+    cnum[vfree] = np.arange(len(vfree))
+    Ee, *_ = _block_unit_loads(boxb)
+    K2 = assemble_blocks(X, el, Ee, NU, numbering=fine)
+    Ug = multigrid.galerkin_upper(K2, multigrid.prolongation(el, fine, cnum, nodes=X))
+    vmap = np.full(nn, -1)
+    vmap[vert] = np.arange(len(vert))
+    cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
+    U1 = assemble_upper(X[vert], vmap[el[:, :4]], Ee, NU).tocsr()[cd][:, cd]
+    assert sp.tril(Ug, -1).nnz == 0
+    assert abs(Ug - sp.triu(U1)).max() < 1e-11 * abs(U1).max()
+
+
+def test_galerkin_coarse_level_has_the_curved_p2_energy_of_linear_fields():
+    """On curved elements (the 60×12×8 tube, mid-edge nodes on the cylinders) the Galerkin coarse
+    matrix gives a uniform strain ε (u = A x) the energy of the curved P2 body: cᵀ(PᵀKP)c with c
+    the field at the vertices against the closed form ∫σ:ε dV = σ:ε · π(R² − r²)L (measured
+    −5.9e-5: the P2 arcs' volume error; bound 5e-4), where the rediscretised P1 matrix
+    (``coarse="p1"``, straight-sided tets) has the polygonal cross-section's (measured −2.7e-2;
+    checked > 1e-2, which is what makes the two coarse levels differ on eyes and bores)."""
+    mesh = generate(TUBE, PIPE, MeshOptions(3.0))
+    el, X = mesh.elements, mesh.nodes
+    nn = len(X)
+    vert = np.unique(el[:, :4])
+    vall = np.full(nn, -1)
+    vall[vert] = np.arange(len(vert))
+    K = assemble_blocks(X, el, E, NU, numbering=np.arange(nn))
+    P = multigrid.prolongation(el, np.arange(nn), vall, nodes=X)
+    G = full_from_upper(multigrid.galerkin_upper(K, P))
+    K1 = full_from_upper(assemble_upper(X[vert], vall[el[:, :4]], E, NU))
+    A = 1e-3 * np.array([[1.0, 2.0, -0.5], [0.3, -1.0, 0.7], [2.0, 0.1, 0.4]])
+    eps = 0.5 * (A + A.T)
+    lam, mu = E * NU / ((1 + NU) * (1 - 2 * NU)), E / (2 * (1 + NU))
+    sig = lam * np.trace(eps) * np.eye(3) + 2 * mu * eps
+    R, r, L = PIPE["outer_diameter"] / 2, PIPE["inner_diameter"] / 2, PIPE["length"]
+    ref = float(np.sum(sig * eps)) * np.pi * (R**2 - r**2) * L
+    c = (X[vert] @ A.T).ravel()
+    assert abs(c @ (G @ c) / ref - 1.0) < 5e-4
+    assert abs(c @ (K1 @ c) / ref - 1.0) > 1e-2
 
 
 def test_prolongation_reproduces_linear_fields_on_curved_edges(pipeb):
@@ -378,3 +432,78 @@ def test_characterise_records_the_multigrid_solve(tmp_path):
     assert json.loads(res.to_json())["provenance"]["iterations"] == res.provenance["iterations"]
     again = characterise(spec, solver="pmg", cache=tmp_path)
     assert again.cached and np.array_equal(again.compliance, res.compliance)
+
+
+@pytest.fixture(scope="module")
+def forearm():
+    """The bundled Delta forearm bar (geometry/delta_forearm.toml: 500 mm, 10×10 section, eyes with
+    8 mm bores, curved elements around them) at its own 4 mm mesh with the 1e4-stiff block in the
+    far eye: 37 k DOF."""
+    spec = load_link(Path(__file__).resolve().parents[1] / "geometry" / "delta_forearm.toml")
+    fam = shapes.family(spec.family)
+    return generate(fam, dict(spec.params), spec.mesh,
+                    block=block_options(fam, spec.params, "block", spec.reference.block_thickness))
+
+
+def _refined_direct(mesh, Ee, F, steps=3):
+    """A direct solve polished by ``steps`` rounds of iterative refinement with the residual formed
+    in extended precision (``np.longdouble``, 64-bit mantissa on x86-64) and the solution kept in
+    it (Wilkinson's mixed-precision refinement).  With the 1e4-stiff block a plain double solve's
+    compliance is off by up to 2.7e-5 of a term (PARDISO; SuperLU 6.9e-6), and a residual formed
+    in double cannot do better (its own round-off, eps·|K||x|, is ~5e-3 of ‖b‖ here); refined this
+    way PARDISO and SuperLU agree to 9.5e-9.  Returns the displacements and the extended-precision
+    relative residual."""
+    from linkfea.solve.direct import factorise, pick_solver
+
+    nn = len(mesh.nodes)
+    keep = np.ones(nn, bool)
+    keep[mesh.clamp_nodes] = False
+    numbering = np.where(keep, np.cumsum(keep) - 1, -1)
+    U = assemble_upper(mesh.nodes, mesh.elements, Ee, NU, numbering=numbering).tocsr()
+    U.sort_indices()
+    K = full_from_upper(U).tocsr()
+    K.sort_indices()
+    free = (3 * np.flatnonzero(keep)[:, None] + np.arange(3)).ravel()
+    b = F[free]
+    ld = np.longdouble
+    Kd = K.data.astype(ld)
+
+    def residual(x):
+        R = np.empty(x.shape, ld)
+        for j in range(x.shape[1]):
+            R[:, j] = b[:, j].astype(ld) - np.add.reduceat(Kd * x[K.indices, j], K.indptr[:-1])
+        return R
+
+    solve = factorise(U, pick_solver("auto"))
+    x = np.asarray(solve(b)).reshape(b.shape).astype(ld)
+    for _ in range(steps):
+        x += np.asarray(solve(residual(x).astype(np.float64))).reshape(b.shape)
+    res = float(np.abs(residual(x)).max() / np.abs(b).max())
+    if hasattr(solve, "release"):
+        solve.release()
+    u = np.zeros_like(F)
+    u[free] = x.astype(np.float64)
+    return u, res
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason="no extended precision here")
+def test_pmg_equals_a_refined_direct_solve_on_the_forearm(forearm):
+    """The eyed link that needed the most iterations (46 at this size with the former single-tet
+    prolongation; 177 k DOF: 41, against the bar's 12).  Reference: the refined direct solve above
+    (its extended-precision residual checked < 1e-5 of ‖b‖, measured 1e-6).  pmg's default (P1
+    coarse level, stiffness-weighted prolongation) and ``coarse="galerkin"`` both match it to 5e-5
+    of each term's scale (measured 7.5e-6 and 9.2e-6; the bound is the double-precision floor
+    shared with the direct solvers above, 6.9e-6–2.7e-5, not the CG tolerance: CG's recurrence
+    residual keeps falling while the true one stays at that floor, rtol 1e-11 gives the same C).
+    Iterations: 17 measured for both (bound 22, +30 %: the smoother's interval comes from a
+    random-start Lanczos bound; the bar takes 12–13)."""
+    Ee, d, G, F = _block_unit_loads(forearm)
+    ur, res = _refined_direct(forearm, Ee, F)
+    assert res < 1e-5
+    Cr = G @ ur[d]
+    for coarse in ("p1", "galerkin"):
+        u, info = multigrid.solve(forearm.nodes, forearm.elements, Ee, NU, forearm.clamp_nodes, F,
+                                  coarse_solver="scipy", coarse=coarse)
+        assert _scaled(G @ u[d], Cr) < 5e-5, coarse
+        assert info.iterations <= 22, coarse

@@ -86,6 +86,10 @@ PMG_AUTO_DOFS = 150_000
 #: 1.08 M DOF the tube takes pmg 12 iterations (42 CPU s, 2.1 GiB) against amg's 26 (92 CPU s,
 #: 3.7 GiB): pmg for all; ``--solver amg`` remains.
 AMG_AUTO_ACROSS = 0.0
+#: Coarse level of ``pmg`` (:data:`linkfea.solve.multigrid.COARSE_LEVELS`): ``"p1"``, the P1 stiffness
+#: of the vertices rediscretised, or ``"galerkin"``, ``PᵀKP`` of the prolongation
+#: (:func:`linkfea.solve.multigrid.galerkin_upper`).
+PMG_COARSE = "p1"
 
 logger = logging.getLogger(__name__)
 
@@ -490,13 +494,13 @@ def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choic
         used = which >= 0
         els, Ee, nu = np.asarray(mesh.elements)[used], 1.0, 0.0
         kw["matrix"] = forms.assemble_regions(X, els, which[used], all_laws)
-        if solver == "pmg":
+        if solver == "pmg" and PMG_COARSE == "p1":
             kw["coarse_matrix"] = lambda Xv, ev: forms.assemble_regions(Xv, ev, which[used], all_laws)
         t_general = time.perf_counter() - t0
     u, info = multigrid.solve(X, els, Ee, nu, mesh.clamp_nodes,
                               unit_wrench_loads(mesh, options.reference),
                               coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
-                              coarse="sa" if solver == "amg" else "p1", progress=say, **kw)
+                              coarse="sa" if solver == "amg" else PMG_COARSE, progress=say, **kw)
     timings = dict(info.timings)
     if laws is not None:
         timings["assemble"] = timings.get("assemble", 0.0) + t_general
@@ -504,7 +508,8 @@ def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choic
                 ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
     return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), solver,
                      timings, info.residual, info.iterations,
-                     choice=dict(choice, coarse_dofs=info.coarse_dofs))
+                     choice=dict(choice, coarse_dofs=info.coarse_dofs,
+                                 coarse="sa" if solver == "amg" else PMG_COARSE))
 
 
 def _residual(U, X, B) -> float:

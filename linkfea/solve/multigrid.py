@@ -108,6 +108,10 @@ SA_WEIGHTING = "local"
 #: entries by 6e-8 breaks the stiff block's rigid-body null space by ~6e-8 × 1e4 of the link's
 #: stiffness, as large as the bar's lowest bending eigenvalues.  Net: no gain, so double stays.
 PRECONDITIONER_DTYPE = np.float64
+#: Coarse levels of :func:`solve`: ``"p1"`` (the P1 stiffness of the vertices, rediscretised),
+#: ``"galerkin"`` (``Pᵀ K P`` with the same prolongation: :func:`galerkin_upper`), ``"sa"``
+#: (smoothed aggregation, :func:`sa_coarse`).
+COARSE_LEVELS = ("p1", "galerkin", "sa")
 #: Columns handled by the compiled kernel at once (the six unit loads).
 WIDTH = 6
 
@@ -305,7 +309,8 @@ def node_order(elements, n_nodes: int) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
-def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None) -> sp.csr_matrix:
+def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None,
+                 element_weight=None) -> sp.csr_matrix:
     """P1 → P2 interpolation between the numbered DOFs of two levels (CSR).
 
     ``fine[node]`` and ``coarse[node]`` are the unknown-node indices of each level (−1: not an
@@ -318,6 +323,19 @@ def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None) -> 
     coarse rigid motions fine-level energy (generalised eigenvalues of PᵀKP against the P1 matrix
     up to 1.8e3 on the 300×20×16 tube): measured at ~190 k DOF, pmg iterations tube 46 → 19,
     Delta forearm 84 → 40, bar 13 (straight edges) unchanged (session 6, benchmarks/bench_link.py).
+
+    Which tetrahedron: each one holding a curved edge has its own linear field, and they differ at
+    the mid-edge node (it lies off the straight edge), so the interpolated coarse function has a
+    kink in every other tet around the edge.  Inside the 1e4-stiff block (whose faces on an eye's
+    bore are curved) that kink costs 1e4 times the link's energy.  So the node takes the mean of the
+    fields of all the tets holding the edge, weighted by ``element_weight`` (the element moduli
+    from :func:`solve`; uniform if None): on the bore the block's tets dominate.  Still exact on
+    linear fields (a convex combination of exact interpolants).  Measured (session 6, ~180 k DOF,
+    1e4 block, CG iterations): Delta forearm 41 with a single tet → 14, Orthoglide foot 32 → 12,
+    bar 12 and tube 15 unchanged; at 61 k on the forearm a uniform mean gives 24, the weighted 14.
+    The cause was found by straightening the block's curved edges (mid-edge nodes moved to the
+    chord): 45 → 14 at 61 k, as the weighted mean gives without moving them; with no block
+    (``distributing``) 14 already, and with a block 1e2 / 1e3 / 1e4 stiffer 16 / 20 / 45.
     """
     a, b, mid = _vertex_edges(elements)
     owner = np.repeat(np.arange(len(elements)), 6)
@@ -337,12 +355,26 @@ def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None) -> 
         # the edge's own two vertices get ~0.5 each; a curved edge puts a few % on the other two
         on_edge = (tet == a[:, None]) | (tet == b[:, None])
         curved = np.abs(np.where(on_edge, lam - 0.5, lam)).max(axis=1) > 1e-10
-        cm = np.flatnonzero(curved)
-        w[1][cm] = w[2][cm] = 0.0
+        w[1][curved] = w[2][curved] = 0.0
+        # the weighted mean of the linear fields of every tet holding the edge (each exact on
+        # linear fields, so their convex combination is too)
+        _, _, mall = _vertex_edges(elements)
+        oall = np.repeat(np.arange(len(elements)), 6)
+        is_c = np.zeros(len(X), bool)
+        is_c[mid[curved]] = True
+        sel = np.flatnonzero(is_c[mall])
+        ms, ts = mall[sel], elements[oall[sel], :4]
+        T = X[ts]
+        J = np.transpose(T[:, 1:] - T[:, :1], (0, 2, 1))
+        la = np.linalg.solve(J, (X[ms] - T[:, 0])[:, :, None])[:, :, 0]
+        la = np.column_stack([1.0 - la.sum(axis=1), la])
+        ew = 1.0 if element_weight is None else element_weight
+        ew = np.broadcast_to(np.asarray(ew, float), (len(elements),))[oall[sel]]
+        tot = np.bincount(ms, weights=ew, minlength=len(X))[ms]
         for k in range(4):
-            r.append(fine[mid[cm]])
-            c.append(coarse[tet[cm, k]])
-            w.append(lam[cm, k])
+            r.append(fine[ms])
+            c.append(coarse[ts[:, k]])
+            w.append(la[:, k] * ew / tot)
     r, c, w = np.concatenate(r), np.concatenate(c), np.concatenate(w)
     keep = (r >= 0) & (c >= 0) & (w != 0)
     r, c, w = r[keep], c[keep], w[keep]
@@ -350,6 +382,18 @@ def prolongation(elements, fine: np.ndarray, coarse: np.ndarray, nodes=None) -> 
     Cc = (3 * c[:, None] + np.arange(3)).ravel()
     nf, nc = 3 * (int(fine.max()) + 1), 3 * (int(coarse.max()) + 1)
     return sp.csr_matrix((np.repeat(w, 3), (R, Cc)), shape=(nf, nc))
+
+
+def element_stiffness_proxy(K: sp.bsr_matrix, elements, fine: np.ndarray) -> np.ndarray:
+    """A stiffness scale of each element from the assembled matrix alone (general materials, whose
+    moduli the solver is not given): the smallest trace of a 3×3 diagonal node block of ``K``
+    over the element's unknown nodes (``fine`` ≥ 0).  A node's diagonal sums the elements around it,
+    so a soft element touching the stiff block still gets its own (soft) scale from its nodes off
+    the interface; an element whose nodes are all clamped gets 1."""
+    tr = K.diagonal().reshape(-1, 3).sum(axis=1)
+    f = fine[np.asarray(elements)]
+    vals = np.where(f >= 0, tr[np.maximum(f, 0)], np.inf).min(axis=1)
+    return np.where(np.isfinite(vals), vals, 1.0)
 
 
 class _Preconditioner:
@@ -507,6 +551,22 @@ def blocks_from_matrix(U, order) -> sp.bsr_matrix:
     return K
 
 
+def galerkin_upper(K: sp.bsr_matrix, P: sp.csr_matrix) -> sp.csr_matrix:
+    """Upper triangle of the Galerkin coarse matrix ``Pᵀ K P`` (CSR, sorted indices).
+
+    ``K`` the fine level's full matrix (3×3 node blocks), ``P`` the prolongation
+    (:func:`prolongation`).  On straight-sided elements this is the P1 stiffness of the vertices
+    exactly; on curved ones it is the P2 energy of the interpolated P1 fields, which the
+    rediscretised P1 matrix (``coarse="p1"``) only approximates.
+    """
+    KP = K.tocsr() @ P
+    A = (P.T.tocsr() @ KP).tocsr()
+    del KP
+    U = sp.triu(A, format="csr")
+    U.sort_indices()
+    return U
+
+
 def sa_coarse(K: sp.bsr_matrix, points, *, theta: float = SA_THETA):
     """Smoothed-aggregation coarse level of ``K`` with the rigid-body modes as near-null space.
 
@@ -561,8 +621,11 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     coarse_solver
         Direct backend of the coarse level (:data:`linkfea.solve.direct.SOLVERS`, not ``"auto"``).
     coarse
-        ``"p1"``: the P1 problem on the vertices (``solver="pmg"``); ``"sa"``: smoothed
-        aggregation with the rigid-body modes (:func:`sa_coarse`, ``solver="amg"``).
+        ``"p1"``: the P1 problem on the vertices (``solver="pmg"``); ``"galerkin"``: ``PᵀKP``
+        with the same prolongation (:func:`galerkin_upper`; no ``coarse_matrix`` needed, a sparse
+        product more: ~1 s and +3–15 % memory at 180–220 k DOF for 0–2 iterations fewer since the
+        weighted prolongation); ``"sa"``: smoothed aggregation with the rigid-body modes
+        (:func:`sa_coarse`, ``solver="amg"``).
     rtol, maxiter
         Stopping rule of :func:`pcg`.
     progress
@@ -612,10 +675,13 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
         K = assemble_blocks(X, el, E, nu, numbering=fine)
     else:
         K = blocks_from_matrix(matrix, order)
-    if coarse == "p1":
+    if coarse not in COARSE_LEVELS:
+        raise ValueError(f"coarse={coarse!r}: must be one of {', '.join(map(repr, COARSE_LEVELS))}")
+    if coarse in ("p1", "galerkin"):
         vert = np.unique(el[:, :4])
         vmap = np.full(nn, -1, np.int64)
         vmap[vert] = np.arange(len(vert))
+    if coarse == "p1":
         if matrix is None:
             Uc = assemble_upper(X[vert], vmap[el[:, :4]], E, nu)
         elif coarse_matrix is None:
@@ -628,25 +694,27 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
 
     say("constrain")
     t = time.perf_counter()
-    if coarse == "p1":
+    if coarse in ("p1", "galerkin"):
         vfree = vert[free[vert]]
         cnum = np.full(nn, -1, np.int64)
         cnum[vfree] = np.arange(len(vfree))
-        P = prolongation(el, fine, cnum, nodes=X)
-        cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
-        Uc = Uc[cd][:, cd].tocsr()
-    elif coarse == "sa":
+        P = prolongation(el, fine, cnum, nodes=X, element_weight=(
+            E if matrix is None else element_stiffness_proxy(K, el, fine)))
+        if coarse == "p1":
+            cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
+            Uc = Uc[cd][:, cd].tocsr()
+        else:
+            Uc = galerkin_upper(K, P)
+    else:
         P, Ac = sa_coarse(K, X[order])
         Uc = sp.triu(Ac, format="csr")
         del Ac
-    else:
-        raise ValueError(f"coarse={coarse!r}: must be 'p1' or 'sa'")
     Uc.sort_indices()
     timings["constrain"] += time.perf_counter() - t
 
     say("factorise")
     t = time.perf_counter()
-    coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse == "p1")
+    coarse_solve = factorise(Uc, coarse_solver, node_blocks=coarse != "sa")
     try:
         M = _Preconditioner(K, P, coarse_solve, dtype=dtype)
         timings["factorise"] = time.perf_counter() - t
