@@ -192,7 +192,7 @@ def test_auto_choice_is_recorded_in_the_json(monkeypatch, tmp_path):
     res = characterise(spec, cache=tmp_path)
     choice = json.loads(res.to_json())["provenance"]["solver_choice"]
     assert choice["solver"] == res.provenance["solver"] == "amg"
-    assert choice["requested"] == "auto" and choice["rule"].startswith("amg:")
+    assert choice["requested"] == "auto" and choice["rule"].startswith("amg:") and choice["coarse"] == "sa"
     assert choice["elements_across"] < solve.AMG_AUTO_ACROSS
     assert choice["memory_estimate_gib"] < choice["memory_available_gib"]
 

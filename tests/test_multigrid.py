@@ -384,7 +384,9 @@ def test_auto_takes_pmg_above_the_threshold(boxb, monkeypatch):
     assert solve_unit_loads(boxb, E, NU, SolveOptions()).solver != "pmg"  # small: direct
     monkeypatch.setattr(solve, "PMG_AUTO_DOFS", 0)
     monkeypatch.setattr(solve, "AMG_AUTO_ACROSS", 0.0)  # never "too thin": pmg
-    assert solve_unit_loads(boxb, E, NU, SolveOptions()).solver == "pmg"
+    cases = solve_unit_loads(boxb, E, NU, SolveOptions())
+    assert cases.solver == "pmg" and cases.choice["rule"].startswith("pmg: ")
+    assert cases.choice["coarse"] == solve.PMG_COARSE == "p1"  # the default coarse level, recorded
     assert solve_unit_loads(boxb, E, NU, SolveOptions(reference="rigid")).solver not in ("pmg", "amg")
 
 
