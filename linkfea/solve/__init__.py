@@ -84,11 +84,19 @@ PMG_AUTO_DOFS = 150_000
 #: (2.91) 38 / 25, 18.1 / 16.3 s; Orthoglide foot (150 k) 34 / 20, 15.5 / 12.8 s.  No thickness
 #: separates the links where amg wins (by 1.1–1.6×) from those where pmg does (1.4–1.8×), and at
 #: 1.08 M DOF the tube takes pmg 12 iterations (42 CPU s, 2.1 GiB) against amg's 26 (92 CPU s,
-#: 3.7 GiB): pmg for all; ``--solver amg`` remains.
+#: 3.7 GiB): pmg for all; ``--solver amg`` remains.  Since the stiffness-weighted curved-edge
+#: prolongation (the block's curved faces on the eyes' bores; :func:`linkfea.solve.multigrid.prolongation`)
+#: pmg wins on the eyed links too, measured at 168–184 k DOF (load 4–6): Delta forearm 14 iterations,
+#: 7.7 CPU s (41, 17.5 s before); Delta arm 13, 8.1 s (49); 3-PUU limb 12, 7.7 s (38, 17.1 s);
+#: Orthoglide foot 12, 7.5 s (32, 12.8 s), against amg's 20–25 iterations and 10.9–16.3 s above.
 AMG_AUTO_ACROSS = 0.0
 #: Coarse level of ``pmg`` (:data:`linkfea.solve.multigrid.COARSE_LEVELS`): ``"p1"``, the P1 stiffness
 #: of the vertices rediscretised, or ``"galerkin"``, ``PᵀKP`` of the prolongation
-#: (:func:`linkfea.solve.multigrid.galerkin_upper`).
+#: (:func:`linkfea.solve.multigrid.galerkin_upper`).  Measured at 168–221 k DOF (session 6, load
+#: 4–6, with the weighted prolongation), iterations p1 / galerkin: bar 12 / 12, tube 15 / 15, Delta
+#: forearm 14 / 14, Delta arm 13 / 13, 3-PUU limb 12 / 12, Orthoglide foot 12 / 12; the product
+#: costs 0.5–1.5 s and 0.03–0.08 GiB more, so "p1" stays.  Before that prolongation galerkin had
+#: helped (forearm 41 → 29, foot 32 → 25) without reaching the bar's count.
 PMG_COARSE = "p1"
 
 logger = logging.getLogger(__name__)
@@ -408,7 +416,7 @@ def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[s
                 solver = "pmg"
                 why = ("no stiff block" if options.reference != "block" else
                        f"{across:.2f} elements across >= {AMG_AUTO_ACROSS}" if AMG_AUTO_ACROSS > 0 else
-                       "the measured better iterative solver on most bundled links")
+                       "the measured better iterative solver on every bundled link")
                 choice["rule"] = f"pmg: {free} free DOFs >= {PMG_AUTO_DOFS}, {why}{gen}"
     est = memory.estimate_gib(free, solver)
     avail = memory.available_gib()

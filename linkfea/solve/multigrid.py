@@ -18,9 +18,11 @@ general materials
 coarse level
     the P1 stiffness of the same tetrahedra on their vertices, factorised once by the direct
     backend.  The prolongation copies vertex values and gives a mid-edge node the mean of its two
-    vertices on a straight edge, on a curved one its value in the linear field of a tetrahedron
-    holding the edge (:func:`prolongation`: rigid motions reproduced exactly).  On straight-sided
-    elements P1 ⊂ P2 and this coarse level is exactly the Galerkin product PᵀKP.
+    vertices on a straight edge, on a curved one its value in the linear fields of the tetrahedra
+    holding the edge, their mean weighted by the element moduli (:func:`prolongation`: rigid
+    motions reproduced exactly, no kink inside the stiff block).  On straight-sided elements
+    P1 ⊂ P2 and this coarse level is exactly the Galerkin product PᵀKP; ``coarse="galerkin"``
+    forms that product on curved ones too (:func:`galerkin_upper`).
 smoother
     Chebyshev polynomial of the Jacobi-scaled matrix, degree :data:`CHEB_DEGREE`, on
     [0.1, 1.03]·λ_max (:data:`CHEB_INTERVAL`) with λ_max bounded by 15 Lanczos steps
@@ -28,9 +30,10 @@ smoother
     positive definite as long as the interval covers the spectrum's top (an underestimate makes
     the smoother amplify the top modes; :func:`pcg` stops when rᵀM r ≤ 0 shows that).
 
-Iterations to 1e-6 (session 6, ~190 k DOF, the 1e4-stiff block): 12–13 on the 300×20×10 bar at
-every size from 30 k to 1 M DOF, 19 on the thin tube 300×20×16 (12 at 1.08 M), 11 on the L bracket
-and the rod, 32–49 on the links with eyes (Delta forearm 40, Delta arm 49), where ``coarse="sa"``
+Iterations to 1e-6 (session 6, ~170–220 k DOF, the 1e4-stiff block): 12–13 on the 300×20×10 bar at
+every size from 30 k to 1 M DOF, 15 on the thin tube 300×20×16 (221 k; 12 at 1.08 M), 11 on the L
+bracket and the rod, and since the weighted prolongation 12–14 on the links with eyes (Delta forearm
+14, Delta arm 13, 3-PUU limb 12, Orthoglide foot 12; 32–49 before), where ``coarse="sa"``
 (``solver="amg"``, :func:`sa_coarse`: smoothed aggregation with the rigid-body modes instead of the
 P1 level) takes 20–25.  The compliance settles long before the default tolerance
 (tests/test_multigrid.py).
