@@ -167,6 +167,24 @@ def test_prolongation_reproduces_linear_fields_on_curved_edges(pipeb):
     assert np.abs(Pm @ u[vert].ravel() - u.ravel()).max() > 1e-4 * scale
 
 
+@pytest.mark.parametrize("name", ["boxb", "pipeb"])
+def test_stiffness_proxy_separates_the_block_from_the_link(name, request):
+    """General materials weight the curved-edge prolongation by
+    :func:`multigrid.element_stiffness_proxy` (the smallest diagonal node block of K over an
+    element's nodes).  With the 1e4-stiff block every block element must outweigh every link
+    element by far, the link elements touching the block included (measured: the weakest block
+    element 920× the strongest link element on the box, 3200× on the tube; bound 300×), while the
+    link's own elements stay within a mesh-size factor of each other (measured 6.3, 1.6; bound 20)."""
+    mesh = request.getfixturevalue(name)
+    Ee, *_ = _block_unit_loads(mesh)
+    free, order, fine = _numbering(mesh)
+    K = assemble_blocks(mesh.nodes, mesh.elements, Ee, NU, numbering=fine)
+    w = multigrid.element_stiffness_proxy(K, mesh.elements, fine)
+    blk = mesh.region == 1
+    assert w[blk].min() > 300 * w[~blk].max()
+    assert w[~blk].max() < 20 * w[~blk].min()
+
+
 def test_node_order_is_a_permutation(boxb):
     p = multigrid.node_order(boxb.elements, len(boxb.nodes))
     assert np.array_equal(np.sort(p), np.arange(len(boxb.nodes)))
