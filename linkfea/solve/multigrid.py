@@ -626,8 +626,8 @@ def solve(nodes, elements, E, nu, fixed_nodes, rhs, *, coarse_solver: str, coars
     coarse
         ``"p1"``: the P1 problem on the vertices (``solver="pmg"``); ``"galerkin"``: ``PᵀKP``
         with the same prolongation (:func:`galerkin_upper`; no ``coarse_matrix`` needed, a sparse
-        product more: ~1 s and +3–15 % memory at 180–220 k DOF for 0–2 iterations fewer since the
-        weighted prolongation); ``"sa"``: smoothed aggregation with the rigid-body modes
+        product more: 0.4–1.4 s and +3–20 % memory at 170–220 k DOF, and no iteration fewer on the
+        bundled links since the weighted prolongation); ``"sa"``: smoothed aggregation with the rigid-body modes
         (:func:`sa_coarse`, ``solver="amg"``).
     rtol, maxiter
         Stopping rule of :func:`pcg`.
