@@ -84,8 +84,20 @@ PMG_AUTO_DOFS = 150_000
 #: (2.91) 38 / 25, 18.1 / 16.3 s; Orthoglide foot (150 k) 34 / 20, 15.5 / 12.8 s.  No thickness
 #: separates the links where amg wins (by 1.1–1.6×) from those where pmg does (1.4–1.8×), and at
 #: 1.08 M DOF the tube takes pmg 12 iterations (42 CPU s, 2.1 GiB) against amg's 26 (92 CPU s,
-#: 3.7 GiB): pmg for all; ``--solver amg`` remains.
+#: 3.7 GiB): pmg for all; ``--solver amg`` remains.  Since the stiffness-weighted curved-edge
+#: prolongation (the block's curved faces on the eyes' bores; :func:`linkfea.solve.multigrid.prolongation`)
+#: pmg wins on the eyed links too, measured at 168–184 k DOF (load 4–6): Delta forearm 14 iterations,
+#: 7.7 CPU s (41, 17.5 s before); Delta arm 13, 8.1 s (49); 3-PUU limb 12, 7.7 s (38, 17.1 s);
+#: Orthoglide foot 12, 7.5 s (32, 12.8 s), against amg's 20–25 iterations and 10.9–16.3 s above.
 AMG_AUTO_ACROSS = 0.0
+#: Coarse level of ``pmg`` (:data:`linkfea.solve.multigrid.COARSE_LEVELS`): ``"p1"``, the P1 stiffness
+#: of the vertices rediscretised, or ``"galerkin"``, ``PᵀKP`` of the prolongation
+#: (:func:`linkfea.solve.multigrid.galerkin_upper`).  Measured at 168–221 k DOF (session 6, load
+#: 4–6, with the weighted prolongation), iterations p1 / galerkin: bar 12 / 12, tube 15 / 15, Delta
+#: forearm 14 / 14, Delta arm 13 / 13, 3-PUU limb 12 / 12, Orthoglide foot 12 / 12; the product
+#: costs 0.5–1.5 s and 0.03–0.08 GiB more, so "p1" stays.  Before that prolongation galerkin had
+#: helped (forearm 41 → 29, foot 32 → 25) without reaching the bar's count.
+PMG_COARSE = "p1"
 
 logger = logging.getLogger(__name__)
 
@@ -404,7 +416,7 @@ def choose_solver(mesh, options: SolveOptions, general: bool = False) -> tuple[s
                 solver = "pmg"
                 why = ("no stiff block" if options.reference != "block" else
                        f"{across:.2f} elements across >= {AMG_AUTO_ACROSS}" if AMG_AUTO_ACROSS > 0 else
-                       "the measured better iterative solver on most bundled links")
+                       "the measured better iterative solver on every bundled link")
                 choice["rule"] = f"pmg: {free} free DOFs >= {PMG_AUTO_DOFS}, {why}{gen}"
     est = memory.estimate_gib(free, solver)
     avail = memory.available_gib()
@@ -490,13 +502,13 @@ def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choic
         used = which >= 0
         els, Ee, nu = np.asarray(mesh.elements)[used], 1.0, 0.0
         kw["matrix"] = forms.assemble_regions(X, els, which[used], all_laws)
-        if solver == "pmg":
+        if solver == "pmg" and PMG_COARSE == "p1":
             kw["coarse_matrix"] = lambda Xv, ev: forms.assemble_regions(Xv, ev, which[used], all_laws)
         t_general = time.perf_counter() - t0
     u, info = multigrid.solve(X, els, Ee, nu, mesh.clamp_nodes,
                               unit_wrench_loads(mesh, options.reference),
                               coarse_solver=pick_solver("auto"), maxiter=multigrid.DEFAULT_MAXITER,
-                              coarse="sa" if solver == "amg" else "p1", progress=say, **kw)
+                              coarse="sa" if solver == "amg" else PMG_COARSE, progress=say, **kw)
     timings = dict(info.timings)
     if laws is not None:
         timings["assemble"] = timings.get("assemble", 0.0) + t_general
@@ -504,7 +516,8 @@ def _solve_iterative(mesh, E, nu, options: SolveOptions, say, solver: str, choic
                 ", ".join(f"{k} {v:.2f} s" for k, v in info.timings.items()))
     return LoadCases(u.T.reshape(6, nn, 3), None, options, _free_dofs(mesh), solver,
                      timings, info.residual, info.iterations,
-                     choice=dict(choice, coarse_dofs=info.coarse_dofs))
+                     choice=dict(choice, coarse_dofs=info.coarse_dofs,
+                                 coarse="sa" if solver == "amg" else PMG_COARSE))
 
 
 def _residual(U, X, B) -> float:
