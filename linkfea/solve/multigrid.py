@@ -172,11 +172,15 @@ if AVAILABLE:
             y[i, 2, 0] = a20; y[i, 2, 1] = a21; y[i, 2, 2] = a22; y[i, 2, 3] = a23; y[i, 2, 4] = a24; y[i, 2, 5] = a25  # noqa: E702,E501
 
 
-    @njit(parallel=True, fastmath=True, cache=True)
+    # The column kernels below stream (n, 6) arrays once and run serially: one core reads them at
+    # ~13 GB/s (1.4 ms per dot product at 197 k DOF), while the two-thread versions (prange) took
+    # 6–12 ms per call with the two cores shared by other jobs (load 3: the threads wait on each
+    # other at every call; ~180 such calls per bar solve at 12 iterations).  Session 6, bench_link.
+    @njit(fastmath=True, cache=True)
     def _cheb_step(x, d, r, t, dinv, a, c):  # pragma: no cover - compiled
         """``r −= t`` (unless ``t`` is empty), ``d = a d + c D⁻¹ r``, ``x += d``; in place."""
         sub = t.shape[0] > 0
-        for i in prange(x.shape[0]):
+        for i in range(x.shape[0]):
             ci = c * dinv[i]
             for j in range(x.shape[1]):
                 if sub:
@@ -185,11 +189,11 @@ if AVAILABLE:
                 d[i, j] = v
                 x[i, j] += v
 
-    @njit(parallel=True, fastmath=True, cache=True)
+    @njit(fastmath=True, cache=True)
     def _coldot(A, B):  # pragma: no cover - compiled
         """Column dot products of two (n, 6) arrays."""
         s0 = s1 = s2 = s3 = s4 = s5 = 0.0
-        for i in prange(A.shape[0]):
+        for i in range(A.shape[0]):
             s0 += A[i, 0] * B[i, 0]
             s1 += A[i, 1] * B[i, 1]
             s2 += A[i, 2] * B[i, 2]
@@ -198,17 +202,17 @@ if AVAILABLE:
             s5 += A[i, 5] * B[i, 5]
         return np.array([s0, s1, s2, s3, s4, s5])
 
-    @njit(parallel=True, fastmath=True, cache=True)
+    @njit(fastmath=True, cache=True)
     def _axpy(y, a, x):  # pragma: no cover - compiled
         """``y += a x`` for (n, 6) arrays, ``a`` a scalar per column; in place."""
-        for i in prange(y.shape[0]):
+        for i in range(y.shape[0]):
             for j in range(y.shape[1]):
                 y[i, j] += a[j] * x[i, j]
 
-    @njit(parallel=True, fastmath=True, cache=True)
+    @njit(fastmath=True, cache=True)
     def _xpby(x, b, y):  # pragma: no cover - compiled
         """``y = x + b y`` for (n, 6) arrays, ``b`` a scalar per column; in place."""
-        for i in prange(y.shape[0]):
+        for i in range(y.shape[0]):
             for j in range(y.shape[1]):
                 y[i, j] = x[i, j] + b[j] * y[i, j]
 
@@ -235,7 +239,8 @@ def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None
 
     ``steps`` Lanczos steps (default :data:`LANCZOS_STEPS`) on the symmetric ``D^-1/2 K D^-1/2``
     (same eigenvalues), from :data:`WIDTH` independent Gaussian starts advanced together by the
-    block product (one product per step, as one power step).  For each start the largest Ritz
+    block product (one product per step, as one power step; the vector updates in place by the
+    compiled column kernels).  For each start the largest Ritz
     value θ of the tridiagonal ``T`` and its residual norm ``r = β_k |y_k|`` (the last component of
     its eigenvector times the next off-diagonal: ``‖A y − θ y‖``, Paige) are formed; an eigenvalue
     of ``D⁻¹K`` lies in ``[θ − r, θ + r]``, and θ ≤ λ_max (interlacing).  No re-orthogonalisation:
@@ -251,21 +256,28 @@ def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None
     steps = LANCZOS_STEPS if steps is None else int(steps)
     n = K.shape[0]
     s = np.sqrt(np.asarray(dinv, np.float64))[:, None]
+    dot = _coldot if AVAILABLE else (lambda A, B: np.einsum("ij,ij->j", A, B))
+    axpy = _axpy if AVAILABLE else (lambda y, a, x: y.__iadd__(a * x))
     V = np.random.default_rng(seed).standard_normal((n, WIDTH))
-    V /= np.linalg.norm(V, axis=0)
+    V /= np.sqrt(dot(V, V))
     Vold = np.zeros_like(V)
+    U = np.empty_like(V)
     beta = np.zeros(WIDTH)
     alphas, betas = [], []
     for _ in range(max(steps, 1)):
-        W = s * block_matmul(K, s * V)
-        a = _coldot(V, W) if AVAILABLE else np.einsum("ij,ij->j", V, W)
-        W -= a * V + beta * Vold
-        beta = np.linalg.norm(W, axis=0)
+        np.multiply(s, V, out=U)
+        W = block_matmul(K, U)
+        np.multiply(W, s, out=W)
+        a = dot(V, W)
+        axpy(W, -a, V)
+        axpy(W, -beta, Vold)
+        beta = np.sqrt(dot(W, W))
         alphas.append(a)
         betas.append(beta)
         if np.any(beta <= 1e-14 * np.abs(a)):  # an invariant subspace: T's eigenvalues are exact
             break
-        Vold, V = V, W / beta
+        np.multiply(W, 1.0 / beta, out=W)
+        Vold, V = V, W
     A, Bt = np.array(alphas), np.array(betas)
     theta, bound = 0.0, 0.0
     for j in range(WIDTH):
