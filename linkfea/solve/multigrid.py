@@ -76,7 +76,11 @@ DEFAULT_MAXITER = 200
 #: the bound, measured at ~190 k DOF (session 6): tube 300×20×16 47 iterations at 1.1, 40 at 1.03
 #: and 1.0, 41 at (0.15, 1.02); bar 12 either way; Delta forearm 99 → 95; a lower end of 0.05 or
 #: 0.3 costs iterations (tube 60, 55).  The error factor crosses 1 at λ = (0.1 + 1.03) × the estimate:
-#: the V-cycle stays positive definite for any estimate above 0.885 λ_max.
+#: the V-cycle stays positive definite for any estimate above 0.885 λ_max.  Degree 3 against 4
+#: (2·degree + 1 products with K per iteration; benchmarks/bench_degree.py, session 6, ~190 k DOF):
+#: bar 14 iterations / 98 products against 13 / 117, tube 20 / 140 against 19 / 171, Delta forearm
+#: 60 / 420 against 41 / 369: 15–20 % fewer products on the bar and the tube, 14 % more on the
+#: forearm; 4 stays (no rule tells the links apart before the solve).
 CHEB_DEGREE = 4
 CHEB_INTERVAL = (0.1, 1.03)
 #: Lanczos steps of the λ_max estimate of ``D⁻¹K`` (:func:`lambda_max_estimate`; the smoother's interval
