@@ -221,18 +221,22 @@ if AVAILABLE:
                 y[i, j] = x[i, j] + b[j] * y[i, j]
 
 
-def block_matmul(K: sp.bsr_matrix, X: np.ndarray) -> np.ndarray:
+def block_matmul(K: sp.bsr_matrix, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """``K @ X`` for a BSR matrix with 3×3 blocks and ``X`` of shape (n, WIDTH).
 
     In ``K``'s precision (float32 or float64; the sums in double).  The compiled kernel when numba is importable, else scipy's BSR product (same numbers to
-    round-off, ~5× slower).
+    round-off, ~5× slower).  ``out`` (C-contiguous, ``X``'s shape and type, not ``X``) receives the
+    kernel's product and is returned: a buffer reused across calls spares a fresh allocation (at
+    1 M DOF a 48 MB array, above glibc's mmap threshold: its pages are faulted in and zeroed anew).
     """
     X = np.ascontiguousarray(X)
     if X.dtype not in (np.float32, np.float64):
         X = X.astype(np.float64)
     if not AVAILABLE or X.ndim != 2 or X.shape[1] != WIDTH or K.blocksize != (3, 3):
         return K @ X
-    Y = np.empty_like(X)
+    ok = (out is not None and out.shape == X.shape and out.dtype == X.dtype and out.flags.c_contiguous
+          and out is not X)
+    Y = out if ok else np.empty_like(X)
     _bsr_mm6(K.indptr, K.indices, K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
     return Y
 
@@ -265,12 +269,12 @@ def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None
     V = np.random.default_rng(seed).standard_normal((n, WIDTH))
     V /= np.sqrt(dot(V, V))
     Vold = np.zeros_like(V)
-    U = np.empty_like(V)
+    U, W = np.empty_like(V), np.empty_like(V)
     beta = np.zeros(WIDTH)
     alphas, betas = [], []
     for _ in range(max(steps, 1)):
         np.multiply(s, V, out=U)
-        W = block_matmul(K, U)
+        W = block_matmul(K, U, out=W)
         np.multiply(W, s, out=W)
         a = dot(V, W)
         axpy(W, -a, V)
@@ -281,7 +285,7 @@ def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None
         if np.any(beta <= 1e-14 * np.abs(a)):  # an invariant subspace: T's eigenvalues are exact
             break
         np.multiply(W, 1.0 / beta, out=W)
-        Vold, V = V, W
+        Vold, V, W = V, W, Vold
     A, Bt = np.array(alphas), np.array(betas)
     theta, bound = 0.0, 0.0
     for j in range(WIDTH):
@@ -409,26 +413,36 @@ class _Preconditioner:
             self.coef.append((rho_new * rho, 2.0 * rho_new / delta))
             rho = rho_new
         self._empty = np.empty((0, WIDTH), self.dtype)
+        self._buffers = [None, None, None]
 
     def _smooth(self, x, w, *, residual: bool):
         """Chebyshev steps on K e = w added to ``x`` (in place); ``w``, the residual, is updated in
         place to the one after the last step if ``residual`` (one more product), else spoiled."""
-        d = np.zeros_like(x)
+        d, t = self._work(x.shape, 0), self._work(x.shape, 1)
+        d.fill(0.0)
         for i, (a, c) in enumerate(self.coef):
-            _cheb_step(x, d, w, self._empty if i == 0 else block_matmul(self.K, d), self.dinv, a, c)
+            _cheb_step(x, d, w, self._empty if i == 0 else block_matmul(self.K, d, out=t), self.dinv, a, c)
         if residual:
-            w -= block_matmul(self.K, d)
+            w -= block_matmul(self.K, d, out=t)
         return w
+
+    def _work(self, shape, k):
+        """Work array ``k`` (0: direction, 1: product, 2: residual) of ``shape``, kept between calls."""
+        if self._buffers[k] is None or self._buffers[k].shape != shape:
+            self._buffers[k] = np.empty(shape, self.dtype)
+        return self._buffers[k]
 
     def __call__(self, r):
         x = np.zeros(r.shape, self.dtype)
-        w = self._smooth(x, r.astype(self.dtype), residual=True)
+        w = self._work(r.shape, 2)
+        np.copyto(w, r, casting="unsafe")
+        w = self._smooth(x, w, residual=True)
         c = np.asarray(self.coarse_solve(self.PT @ w))
         e = self.P @ c.astype(self.dtype, copy=False)
         x += e
-        w -= block_matmul(self.K, e)
+        w -= block_matmul(self.K, e, out=self._work(r.shape, 1))
         self._smooth(x, w, residual=False)
-        return x.astype(np.float64)
+        return x.astype(np.float64, copy=False)
 
 
 def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, name="pmg"):
@@ -450,6 +464,7 @@ def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, n
     nb = np.where(loaded, nb, 1.0)
     X = np.zeros_like(B)
     R = B.copy()
+    Q = np.empty_like(B)
     Z = M(R)
     Pd = Z.copy()
     rz = _coldot(R, Z)
@@ -467,7 +482,7 @@ def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, n
     if np.any(loaded & ~(rz > 0)):
         raise _indefinite("r'Mr", rz, 0)
     for it in range(1, maxiter + 1):
-        Q = block_matmul(K, Pd)
+        Q = block_matmul(K, Pd, out=Q)
         pq = _coldot(Pd, Q)
         if np.any(loaded & ~(pq > 0)):
             raise _indefinite("p'Kp", pq, it)
