@@ -176,15 +176,16 @@ if AVAILABLE:
             y[i, 2, 0] = a20; y[i, 2, 1] = a21; y[i, 2, 2] = a22; y[i, 2, 3] = a23; y[i, 2, 4] = a24; y[i, 2, 5] = a25  # noqa: E702,E501
 
 
-    # The column kernels below stream (n, 6) arrays once and run serially: one core reads them at
-    # ~13 GB/s (1.4 ms per dot product at 197 k DOF), while the two-thread versions (prange) took
-    # 6–12 ms per call with the two cores shared by other jobs (load 3: the threads wait on each
-    # other at every call; ~180 such calls per bar solve at 12 iterations).  Session 6, bench_link.
-    @njit(fastmath=True, cache=True)
+    # The column kernels below stream (n, 6) arrays once (memory-bound).  Measured serial (session 6,
+    # bench_link, the bar at 195 k DOF, 12 iterations, ~180 calls): 1.4–2.4 ms a call against 6–12 ms
+    # for these two-thread versions with the two cores shared by other jobs (load 3–4: the threads
+    # wait on each other at every call), but on a quiet machine (load ~2) the CG stage took
+    # 2.9–3.2 s serial against 2.2–2.9 s threaded; threaded stays (a user's machine is quiet).
+    @njit(parallel=True, fastmath=True, cache=True)
     def _cheb_step(x, d, r, t, dinv, a, c):  # pragma: no cover - compiled
         """``r −= t`` (unless ``t`` is empty), ``d = a d + c D⁻¹ r``, ``x += d``; in place."""
         sub = t.shape[0] > 0
-        for i in range(x.shape[0]):
+        for i in prange(x.shape[0]):
             ci = c * dinv[i]
             for j in range(x.shape[1]):
                 if sub:
@@ -193,11 +194,11 @@ if AVAILABLE:
                 d[i, j] = v
                 x[i, j] += v
 
-    @njit(fastmath=True, cache=True)
+    @njit(parallel=True, fastmath=True, cache=True)
     def _coldot(A, B):  # pragma: no cover - compiled
         """Column dot products of two (n, 6) arrays."""
         s0 = s1 = s2 = s3 = s4 = s5 = 0.0
-        for i in range(A.shape[0]):
+        for i in prange(A.shape[0]):
             s0 += A[i, 0] * B[i, 0]
             s1 += A[i, 1] * B[i, 1]
             s2 += A[i, 2] * B[i, 2]
@@ -206,17 +207,17 @@ if AVAILABLE:
             s5 += A[i, 5] * B[i, 5]
         return np.array([s0, s1, s2, s3, s4, s5])
 
-    @njit(fastmath=True, cache=True)
+    @njit(parallel=True, fastmath=True, cache=True)
     def _axpy(y, a, x):  # pragma: no cover - compiled
         """``y += a x`` for (n, 6) arrays, ``a`` a scalar per column; in place."""
-        for i in range(y.shape[0]):
+        for i in prange(y.shape[0]):
             for j in range(y.shape[1]):
                 y[i, j] += a[j] * x[i, j]
 
-    @njit(fastmath=True, cache=True)
+    @njit(parallel=True, fastmath=True, cache=True)
     def _xpby(x, b, y):  # pragma: no cover - compiled
         """``y = x + b y`` for (n, 6) arrays, ``b`` a scalar per column; in place."""
-        for i in range(y.shape[0]):
+        for i in prange(y.shape[0]):
             for j in range(y.shape[1]):
                 y[i, j] = x[i, j] + b[j] * y[i, j]
 
