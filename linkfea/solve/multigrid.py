@@ -228,7 +228,8 @@ def block_matmul(K: sp.bsr_matrix, X: np.ndarray, out: np.ndarray | None = None)
     In ``K``'s precision (float32 or float64; the sums in double).  The compiled kernel when numba is importable, else scipy's BSR product (same numbers to
     round-off, ~5× slower).  ``out`` (C-contiguous, ``X``'s shape and type, not ``X``) receives the
     kernel's product and is returned: a buffer reused across calls spares a fresh allocation (at
-    1 M DOF a 48 MB array, above glibc's mmap threshold: its pages are faulted in and zeroed anew).
+    1 M DOF a 48 MB array, above glibc's 32 MB ceiling for reusing freed blocks: mapped, faulted in
+    and zeroed anew; with reuse the 1 M bar's CG and estimate took ~25 % less, session 6).
     """
     X = np.ascontiguousarray(X)
     if X.dtype not in (np.float32, np.float64):
