@@ -79,7 +79,11 @@ DEFAULT_MAXITER = 200
 #: the bound, measured at ~190 k DOF (session 6): tube 300×20×16 47 iterations at 1.1, 40 at 1.03
 #: and 1.0, 41 at (0.15, 1.02); bar 12 either way; Delta forearm 99 → 95; a lower end of 0.05 or
 #: 0.3 costs iterations (tube 60, 55).  The error factor crosses 1 at λ = (0.1 + 1.03) × the estimate:
-#: the V-cycle stays positive definite for any estimate above 0.885 λ_max.
+#: the V-cycle stays positive definite for any estimate above 0.885 λ_max.  Degree 3 against 4
+#: (2·degree + 1 products with K per iteration; benchmarks/bench_degree.py, session 6, ~190 k DOF):
+#: bar 14 iterations / 98 products against 13 / 117, tube 20 / 140 against 19 / 171, Delta forearm
+#: 60 / 420 against 41 / 369: 15–20 % fewer products on the bar and the tube, 14 % more on the
+#: forearm; 4 stays (no rule tells the links apart before the solve).
 CHEB_DEGREE = 4
 CHEB_INTERVAL = (0.1, 1.03)
 #: Lanczos steps of the λ_max estimate of ``D⁻¹K`` (:func:`lambda_max_estimate`; the smoother's interval
@@ -179,6 +183,11 @@ if AVAILABLE:
             y[i, 2, 0] = a20; y[i, 2, 1] = a21; y[i, 2, 2] = a22; y[i, 2, 3] = a23; y[i, 2, 4] = a24; y[i, 2, 5] = a25  # noqa: E702,E501
 
 
+    # The column kernels below stream (n, 6) arrays once (memory-bound).  Measured serial (session 6,
+    # bench_link, the bar at 195 k DOF, 12 iterations, ~180 calls): 1.4–2.4 ms a call against 6–12 ms
+    # for these two-thread versions with the two cores shared by other jobs (load 3–4: the threads
+    # wait on each other at every call), but on a quiet machine (load ~2) the CG stage took
+    # 2.9–3.2 s serial against 2.2–2.9 s threaded; threaded stays (a user's machine is quiet).
     @njit(parallel=True, fastmath=True, cache=True)
     def _cheb_step(x, d, r, t, dinv, a, c):  # pragma: no cover - compiled
         """``r −= t`` (unless ``t`` is empty), ``d = a d + c D⁻¹ r``, ``x += d``; in place."""
@@ -220,18 +229,23 @@ if AVAILABLE:
                 y[i, j] = x[i, j] + b[j] * y[i, j]
 
 
-def block_matmul(K: sp.bsr_matrix, X: np.ndarray) -> np.ndarray:
+def block_matmul(K: sp.bsr_matrix, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """``K @ X`` for a BSR matrix with 3×3 blocks and ``X`` of shape (n, WIDTH).
 
     In ``K``'s precision (float32 or float64; the sums in double).  The compiled kernel when numba is importable, else scipy's BSR product (same numbers to
-    round-off, ~5× slower).
+    round-off, ~5× slower).  ``out`` (C-contiguous, ``X``'s shape and type, not ``X``) receives the
+    kernel's product and is returned: a buffer reused across calls spares a fresh allocation (at
+    1 M DOF a 48 MB array, above glibc's 32 MB ceiling for reusing freed blocks: mapped, faulted in
+    and zeroed anew; with reuse the 1 M bar's CG and estimate took ~25 % less, session 6).
     """
     X = np.ascontiguousarray(X)
     if X.dtype not in (np.float32, np.float64):
         X = X.astype(np.float64)
     if not AVAILABLE or X.ndim != 2 or X.shape[1] != WIDTH or K.blocksize != (3, 3):
         return K @ X
-    Y = np.empty_like(X)
+    ok = (out is not None and out.shape == X.shape and out.dtype == X.dtype and out.flags.c_contiguous
+          and out is not X)
+    Y = out if ok else np.empty_like(X)
     _bsr_mm6(K.indptr, K.indices, K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
     return Y
 
@@ -242,7 +256,8 @@ def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None
 
     ``steps`` Lanczos steps (default :data:`LANCZOS_STEPS`) on the symmetric ``D^-1/2 K D^-1/2``
     (same eigenvalues), from :data:`WIDTH` independent Gaussian starts advanced together by the
-    block product (one product per step, as one power step).  For each start the largest Ritz
+    block product (one product per step, as one power step; the vector updates in place by the
+    compiled column kernels).  For each start the largest Ritz
     value θ of the tridiagonal ``T`` and its residual norm ``r = β_k |y_k|`` (the last component of
     its eigenvector times the next off-diagonal: ``‖A y − θ y‖``, Paige) are formed; an eigenvalue
     of ``D⁻¹K`` lies in ``[θ − r, θ + r]``, and θ ≤ λ_max (interlacing).  No re-orthogonalisation:
@@ -258,21 +273,28 @@ def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None
     steps = LANCZOS_STEPS if steps is None else int(steps)
     n = K.shape[0]
     s = np.sqrt(np.asarray(dinv, np.float64))[:, None]
+    dot = _coldot if AVAILABLE else (lambda A, B: np.einsum("ij,ij->j", A, B))
+    axpy = _axpy if AVAILABLE else (lambda y, a, x: y.__iadd__(a * x))
     V = np.random.default_rng(seed).standard_normal((n, WIDTH))
-    V /= np.linalg.norm(V, axis=0)
+    V /= np.sqrt(dot(V, V))
     Vold = np.zeros_like(V)
+    U, W = np.empty_like(V), np.empty_like(V)
     beta = np.zeros(WIDTH)
     alphas, betas = [], []
     for _ in range(max(steps, 1)):
-        W = s * block_matmul(K, s * V)
-        a = _coldot(V, W) if AVAILABLE else np.einsum("ij,ij->j", V, W)
-        W -= a * V + beta * Vold
-        beta = np.linalg.norm(W, axis=0)
+        np.multiply(s, V, out=U)
+        W = block_matmul(K, U, out=W)
+        np.multiply(W, s, out=W)
+        a = dot(V, W)
+        axpy(W, -a, V)
+        axpy(W, -beta, Vold)
+        beta = np.sqrt(dot(W, W))
         alphas.append(a)
         betas.append(beta)
         if np.any(beta <= 1e-14 * np.abs(a)):  # an invariant subspace: T's eigenvalues are exact
             break
-        Vold, V = V, W / beta
+        np.multiply(W, 1.0 / beta, out=W)
+        Vold, V, W = V, W, Vold
     A, Bt = np.array(alphas), np.array(betas)
     theta, bound = 0.0, 0.0
     for j in range(WIDTH):
@@ -440,26 +462,36 @@ class _Preconditioner:
             self.coef.append((rho_new * rho, 2.0 * rho_new / delta))
             rho = rho_new
         self._empty = np.empty((0, WIDTH), self.dtype)
+        self._buffers = [None, None, None]
 
     def _smooth(self, x, w, *, residual: bool):
         """Chebyshev steps on K e = w added to ``x`` (in place); ``w``, the residual, is updated in
         place to the one after the last step if ``residual`` (one more product), else spoiled."""
-        d = np.zeros_like(x)
+        d, t = self._work(x.shape, 0), self._work(x.shape, 1)
+        d.fill(0.0)
         for i, (a, c) in enumerate(self.coef):
-            _cheb_step(x, d, w, self._empty if i == 0 else block_matmul(self.K, d), self.dinv, a, c)
+            _cheb_step(x, d, w, self._empty if i == 0 else block_matmul(self.K, d, out=t), self.dinv, a, c)
         if residual:
-            w -= block_matmul(self.K, d)
+            w -= block_matmul(self.K, d, out=t)
         return w
+
+    def _work(self, shape, k):
+        """Work array ``k`` (0: direction, 1: product, 2: residual) of ``shape``, kept between calls."""
+        if self._buffers[k] is None or self._buffers[k].shape != shape:
+            self._buffers[k] = np.empty(shape, self.dtype)
+        return self._buffers[k]
 
     def __call__(self, r):
         x = np.zeros(r.shape, self.dtype)
-        w = self._smooth(x, r.astype(self.dtype), residual=True)
+        w = self._work(r.shape, 2)
+        np.copyto(w, r, casting="unsafe")
+        w = self._smooth(x, w, residual=True)
         c = np.asarray(self.coarse_solve(self.PT @ w))
         e = self.P @ c.astype(self.dtype, copy=False)
         x += e
-        w -= block_matmul(self.K, e)
+        w -= block_matmul(self.K, e, out=self._work(r.shape, 1))
         self._smooth(x, w, residual=False)
-        return x.astype(np.float64)
+        return x.astype(np.float64, copy=False)
 
 
 def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, name="pmg"):
@@ -481,6 +513,7 @@ def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, n
     nb = np.where(loaded, nb, 1.0)
     X = np.zeros_like(B)
     R = B.copy()
+    Q = np.empty_like(B)
     Z = M(R)
     Pd = Z.copy()
     rz = _coldot(R, Z)
@@ -498,7 +531,7 @@ def pcg(K, B, M, *, rtol=DEFAULT_RTOL, maxiter=DEFAULT_MAXITER, progress=None, n
     if np.any(loaded & ~(rz > 0)):
         raise _indefinite("r'Mr", rz, 0)
     for it in range(1, maxiter + 1):
-        Q = block_matmul(K, Pd)
+        Q = block_matmul(K, Pd, out=Q)
         pq = _coldot(Pd, Q)
         if np.any(loaded & ~(pq > 0)):
             raise _indefinite("p'Kp", pq, it)
