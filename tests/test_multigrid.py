@@ -48,6 +48,20 @@ def _numbering(mesh):
     return free, order, fine
 
 
+def _vertex_numbering(mesh):
+    """The P1 level's numbering: ``(fine, vert, vfree, coarse, vmap)`` — the fine free-DOF node
+    numbering, the vertices, the free vertices, their coarse numbers and every vertex's index."""
+    nn = len(mesh.nodes)
+    free, _, fine = _numbering(mesh)
+    vert = np.unique(mesh.elements[:, :4])
+    vfree = vert[free[vert]]
+    coarse = np.full(nn, -1)
+    coarse[vfree] = np.arange(len(vfree))
+    vmap = np.full(nn, -1)
+    vmap[vert] = np.arange(len(vert))
+    return fine, vert, vfree, coarse, vmap
+
+
 def test_block_kernel_matches_scipy(boxb):
     """The compiled BSR × (n, 6) product equals scipy's (round-off: 1e-13 of the result's scale)."""
     K = assemble_blocks(boxb.nodes, boxb.elements, E, NU)
@@ -71,23 +85,15 @@ def test_prolongation_interpolates_linear_fields_and_is_galerkin(boxb):
     straight edges): both exact up to round-off (1e-12 relative)."""
     el, X = boxb.elements, boxb.nodes
     nn = len(X)
-    free, order, fine = _numbering(boxb)
-    vert = np.unique(el[:, :4])
-    vfree = vert[free[vert]]
-    coarse = np.full(nn, -1)
-    coarse[vfree] = np.arange(len(vfree))
+    fine, vert, vfree, coarse, vmap = _vertex_numbering(boxb)
     # interpolation, with every node an unknown (a clamped vertex contributes nothing otherwise)
     every = np.arange(nn)
-    vall = np.full(nn, -1)
-    vall[vert] = np.arange(len(vert))
     A = np.array([[1.0, 2.0, -0.5], [0.3, -1.0, 0.7], [2.0, 0.1, 0.4]])
     u = X @ A.T + [0.2, -3.0, 1.0]
-    Pall = multigrid.prolongation(el, every, vall)
+    Pall = multigrid.prolongation(el, every, vmap)
     assert np.abs(Pall @ u[vert].ravel() - u.ravel()).max() < 1e-12 * np.abs(u).max()
     P = multigrid.prolongation(el, fine, coarse)
     K2 = assemble_blocks(X, el, E, NU, numbering=fine).tocsr()
-    vmap = np.full(nn, -1)
-    vmap[vert] = np.arange(len(vert))
     K1 = full_from_upper(assemble_upper(X[vert], vmap[el[:, :4]], E, NU))
     cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
     K1 = K1[cd][:, cd]
@@ -102,17 +108,10 @@ def test_galerkin_coarse_level_is_p1_on_straight_edges(boxb):
     solver's own prolongation) equals the independently assembled P1 stiffness of the vertices on
     straight-sided elements (P1 ⊂ P2; round-off: 1e-11 of the largest entry), upper triangle only."""
     el, X = boxb.elements, boxb.nodes
-    nn = len(X)
-    free, order, fine = _numbering(boxb)
-    vert = np.unique(el[:, :4])
-    vfree = vert[free[vert]]
-    cnum = np.full(nn, -1)
-    cnum[vfree] = np.arange(len(vfree))
+    fine, vert, vfree, cnum, vmap = _vertex_numbering(boxb)
     Ee, *_ = _block_unit_loads(boxb)
     K2 = assemble_blocks(X, el, Ee, NU, numbering=fine)
     Ug = multigrid.galerkin_upper(K2, multigrid.prolongation(el, fine, cnum, nodes=X))
-    vmap = np.full(nn, -1)
-    vmap[vert] = np.arange(len(vert))
     cd = (3 * vmap[vfree][:, None] + np.arange(3)).ravel()
     U1 = assemble_upper(X[vert], vmap[el[:, :4]], Ee, NU).tocsr()[cd][:, cd]
     assert sp.tril(Ug, -1).nnz == 0
