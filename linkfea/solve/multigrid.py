@@ -59,7 +59,9 @@ from .elasticity import TET10_EDGES, assemble_blocks, assemble_upper
 logger = logging.getLogger(__name__)
 
 try:  # pragma: no cover - depends on the environment
+    import numba
     from numba import njit, prange
+    from numba.core.compiler_lock import global_compiler_lock
     AVAILABLE = True
 except Exception:  # noqa: BLE001
     AVAILABLE = False
@@ -156,9 +158,21 @@ class PMGInfo:
 # --- the compiled block product ----------------------------------------------------------------
 
 if AVAILABLE:
+    # The block product is compiled with LLVM's loop vectoriser off and its SLP (straight-line)
+    # vectoriser on, i.e. vectorised across the six columns (the 18 accumulators packed four and
+    # two to a register) instead of across four blocks of a row: numba's default (loop vectoriser
+    # on, SLP off) vectorises the j loop, emulates the gather of x one lane at a time and keeps
+    # 18 vector accumulators, which spill to the stack.  Measured (session 7, idle, the 1 M bar's
+    # 9.1 M blocks, benchmarks/bench_product.py): 57–66 ms a product by default, 40–44 ms so (a
+    # bandwidth floor of ~25 ms: 0.66 GB at 28 GB/s), and the pmg solve of the 1 M bar 24.8 →
+    # 16.3 s.  The flags are numba's global codegen switches (read when a kernel is compiled), so
+    # :func:`_compiled_product` sets them only around this kernel's compilation, under numba's
+    # compiler lock; its cached machine code (cache=True) is code compiled that way.
     @njit(parallel=True, fastmath=True, cache=True)
     def _bsr_mm6(indptr, indices, data, x, y):  # pragma: no cover - compiled
-        """``y = K x`` for BSR ``K`` (3×3 blocks) and ``x`` of shape (nodes, 3, 6)."""
+        """``y = K x`` for BSR ``K`` (3×3 blocks) and ``x`` of shape (nodes, 3, 6).
+
+        Call it through :func:`_compiled_product` (which compiles it with the SLP codegen)."""
         for i in prange(len(indptr) - 1):
             a00 = a01 = a02 = a03 = a04 = a05 = 0.0
             a10 = a11 = a12 = a13 = a14 = a15 = 0.0
@@ -229,6 +243,27 @@ if AVAILABLE:
                 y[i, j] = x[i, j] + b[j] * y[i, j]
 
 
+_PRODUCTS: dict = {}
+
+
+def _compiled_product(args):
+    """:func:`_bsr_mm6`, its machine code for the types of ``args`` compiled (or loaded from
+    numba's cache) first with the loop vectoriser off and the SLP vectoriser on (see its comment);
+    the dispatcher then finds that exact signature and compiles nothing else."""
+    key = tuple((a.dtype.str, a.ndim, a.flags.c_contiguous) for a in args)
+    if key not in _PRODUCTS:
+        sig = tuple(numba.typeof(a) for a in args)
+        with global_compiler_lock:
+            old = numba.config.LOOP_VECTORIZE, numba.config.SLP_VECTORIZE
+            numba.config.LOOP_VECTORIZE, numba.config.SLP_VECTORIZE = 0, 1
+            try:
+                _bsr_mm6.compile(sig)
+            finally:
+                numba.config.LOOP_VECTORIZE, numba.config.SLP_VECTORIZE = old
+        _PRODUCTS[key] = sig
+    return _bsr_mm6
+
+
 def block_matmul(K: sp.bsr_matrix, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """``K @ X`` for a BSR matrix with 3×3 blocks and ``X`` of shape (n, WIDTH).
 
@@ -246,7 +281,8 @@ def block_matmul(K: sp.bsr_matrix, X: np.ndarray, out: np.ndarray | None = None)
     ok = (out is not None and out.shape == X.shape and out.dtype == X.dtype and out.flags.c_contiguous
           and out is not X)
     Y = out if ok else np.empty_like(X)
-    _bsr_mm6(K.indptr, K.indices, K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
+    args = (K.indptr, K.indices, K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
+    _compiled_product(args)(*args)
     return Y
 
 
