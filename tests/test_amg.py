@@ -197,6 +197,22 @@ def test_auto_choice_is_recorded_in_the_json(monkeypatch, tmp_path):
     assert choice["memory_estimate_gib"] < choice["memory_available_gib"]
 
 
+def test_boundary_faces_cover_the_box_surface_by_either_route():
+    """``elements_across``' boundary faces: the packed-key route (node numbers < 2²¹) and the row
+    sort give the same faces, and their area is the box's surface, 2 (L b + L h + b h) (flat faces:
+    exact to round-off)."""
+    from linkfea.solve import _boundary_faces
+
+    mesh = generate(BOX, SMALL, MeshOptions(3.0))
+    X, el = mesh.nodes, np.asarray(mesh.elements)[:, :4]
+    faces = np.sort(el[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]].reshape(-1, 3), axis=1)
+    packed, rows = _boundary_faces(faces, len(X)), _boundary_faces(faces, 2**21)
+    assert np.array_equal(packed, rows) and len(rows) > 0
+    area = 0.5 * np.linalg.norm(np.cross(X[rows[:, 1]] - X[rows[:, 0]], X[rows[:, 2]] - X[rows[:, 0]]), axis=1).sum()
+    L, b, h = SMALL["length"], SMALL["width"], SMALL["height"]
+    assert area == pytest.approx(2 * (L * b + L * h + b * h), rel=1e-12)
+
+
 def test_auto_takes_pmg_on_a_thin_blocked_tube(monkeypatch):
     """Since the curved-edge prolongation pmg beats amg on the thin tube (300×20×16 at 193 k DOF:
     19 against 29 iterations, 8.6 against 12.3 CPU s), so ``auto`` takes pmg there and says why."""
