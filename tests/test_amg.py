@@ -110,6 +110,10 @@ def test_compiled_assembly_equals_numpy(kind):
         mesh = generate(BOX, SMALL, MeshOptions(3.0), block=block_options(BOX, SMALL, "block"))
     else:
         mesh = generate(BOX, SMALL, MeshOptions(3.0))
+    if mesh.order == 2:  # the compiled straight-sided test is the numpy one (all curved: tube; none: box)
+        el = np.ascontiguousarray(mesh.elements, np.int64)
+        assert np.array_equal(assembly._affine(np.asarray(mesh.nodes, float), el, 1e-9),
+                              elasticity.affine_elements(mesh.nodes, mesh.elements))
     els, Ee = element_moduli(mesh, E, "block" if kind == "block-numbered" else "distributing", 1e4)
     X = mesh.nodes
     numbering = None

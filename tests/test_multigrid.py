@@ -70,6 +70,20 @@ def test_block_kernel_matches_scipy(boxb):
     assert np.abs(multigrid.block_matmul(K, X) - ref).max() < 1e-13 * np.abs(ref).max()
 
 
+def test_prolongation_kernel_matches_scipy(boxb):
+    """The compiled CSR × (n, 6) product (the prolongation P and Pᵀ of the V-cycle) equals scipy's
+    to round-off (1e-14 of the result's scale); other widths fall back to scipy itself."""
+    fine, vert, vfree, coarse, vmap = _vertex_numbering(boxb)
+    P = multigrid.prolongation(boxb.elements, fine, coarse, nodes=boxb.nodes)
+    rng = np.random.default_rng(1)
+    for A in (P, P.T.tocsr()):
+        X = rng.standard_normal((A.shape[1], 6))
+        ref = A.toarray() @ X
+        assert np.abs(multigrid._sparse_mm(A, X) - ref).max() < 1e-14 * np.abs(ref).max()
+    X3 = rng.standard_normal((P.shape[1], 3))
+    assert np.array_equal(multigrid._sparse_mm(P, X3), P @ X3)
+
+
 def test_full_blocks_equal_the_upper_assembly(boxb):
     """assemble_blocks is assemble_upper's matrix, renumbered and with dropped nodes removed."""
     free, order, fine = _numbering(boxb)

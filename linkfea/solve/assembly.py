@@ -25,11 +25,20 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit, prange
 
-from .tet import _TET_Q1, _TET_Q4, _TET_Q14, _shape_derivatives, affine_elements, lame
+from .tet import (
+    _TET_Q1,
+    _TET_Q4,
+    _TET_Q14,
+    AFFINE_RTOL,
+    TET10_EDGES,
+    _shape_derivatives,
+    lame,
+)
 
 _DN2_Q4, _W_Q4 = _shape_derivatives(2, _TET_Q4)
 _DN2_Q14, _W_Q14 = _shape_derivatives(2, _TET_Q14)
 _DN1, _W1 = _shape_derivatives(1, _TET_Q1)
+_EDGE_A, _EDGE_B = (np.array(v, np.int64) for v in zip(*TET10_EDGES))
 
 
 @njit(cache=True)
@@ -56,47 +65,39 @@ def _incidence(el, nn):  # pragma: no cover - compiled
 
 
 @njit(parallel=True, cache=True)
-def _row_counts(el, iptr, ielem, nn, nkeep):  # pragma: no cover - compiled
+def _row_pattern(el, iptr, ielem, nn, nkeep):  # pragma: no cover - compiled
+    """Each kept row's distinct neighbours (kept nodes of its elements), sorted, written into a
+    scratch array at the row's upper-bound offset ``iptr[p] * n``; returns (counts, scratch).
+    One sort per row (a count pass and a fill pass sorted every row twice: 0.8 s at 1 M DOF)."""
     n = el.shape[1]
     cnt = np.zeros(nn, np.int64)
+    scratch = np.empty(iptr[nkeep] * n, el.dtype)
     for p in prange(nkeep):
-        buf = np.empty((iptr[p + 1] - iptr[p]) * n, np.int64)
+        o = iptr[p] * n
         k = 0
         for j in range(iptr[p], iptr[p + 1]):
             e = ielem[j]
             for b in range(n):
                 q = el[e, b]
                 if q < nkeep:
-                    buf[k] = q
+                    scratch[o + k] = q
                     k += 1
-        s = np.sort(buf[:k])
+        s = np.sort(scratch[o:o + k])
         u = 0
         for i in range(k):
             if i == 0 or s[i] != s[i - 1]:
+                scratch[o + u] = s[i]
                 u += 1
         cnt[p] = u
-    return cnt
+    return cnt, scratch
 
 
 @njit(parallel=True, cache=True)
-def _row_fill(el, iptr, ielem, nkeep, indptr, indices):  # pragma: no cover - compiled
-    n = el.shape[1]
+def _row_fill(scratch, iptr, n, nkeep, indptr, indices):  # pragma: no cover - compiled
     for p in prange(nkeep):
-        buf = np.empty((iptr[p + 1] - iptr[p]) * n, np.int64)
-        k = 0
-        for j in range(iptr[p], iptr[p + 1]):
-            e = ielem[j]
-            for b in range(n):
-                q = el[e, b]
-                if q < nkeep:
-                    buf[k] = q
-                    k += 1
-        s = np.sort(buf[:k])
-        o = indptr[p]
-        for i in range(k):
-            if i == 0 or s[i] != s[i - 1]:
-                indices[o] = s[i]
-                o += 1
+        o = iptr[p] * n
+        for i in range(indptr[p + 1] - indptr[p]):
+            indices[indptr[p] + i] = scratch[o + i]
 
 
 @njit(parallel=True, fastmath=False, cache=True)
@@ -244,6 +245,25 @@ def _prepare(nodes, elements, numbering):
     return Xn, np.ascontiguousarray(new[el]), nn, nkeep
 
 
+@njit(parallel=True, cache=True)
+def _affine(X, el, rtol):  # pragma: no cover - compiled
+    """:func:`linkfea.solve.tet.affine_elements` of tet10 on both cores (0.23 s → 0.02 s at 1 M DOF)."""
+    M = el.shape[0]
+    out = np.empty(M, np.bool_)
+    for e in prange(M):
+        h = 0.0
+        for k in range(1, 4):
+            for i in range(3):
+                h = max(h, abs(X[el[e, k], i] - X[el[e, 0], i]))
+        dev = 0.0
+        for k in range(6):
+            a, b = _EDGE_A[k], _EDGE_B[k]
+            for i in range(3):
+                dev = max(dev, abs(X[el[e, 4 + k], i] - 0.5 * (X[el[e, a], i] + X[el[e, b], i])))
+        out[e] = dev <= rtol * h
+    return out
+
+
 def element_blocks_jit(X, el, E, nu) -> np.ndarray:
     """Upper node-pair blocks (M, n(n+1)/2, 3, 3) of every element (compiled, both cores)."""
     M, n = el.shape
@@ -251,7 +271,7 @@ def element_blocks_jit(X, el, E, nu) -> np.ndarray:
     lam, mu = np.ascontiguousarray(lam), np.ascontiguousarray(mu)
     out = np.empty((M, n * (n + 1) // 2, 3, 3))
     if n == 10:
-        curved = ~affine_elements(X, el)
+        curved = ~_affine(X, el, AFFINE_RTOL)
         _blocks(X, el, lam, mu, curved, _DN2_Q4, _W_Q4, _DN2_Q14, _W_Q14, out)
     else:
         curved = np.zeros(M, np.bool_)
@@ -266,11 +286,12 @@ def assemble_bsr(nodes, elements, E, nu, *, numbering=None) -> sp.bsr_matrix:
     """
     X, el, nn, nkeep = _prepare(nodes, elements, numbering)
     iptr, ielem, iloc = _incidence(el, nn)
-    cnt = _row_counts(el, iptr, ielem, nn, nkeep)
+    cnt, scratch = _row_pattern(el, iptr, ielem, nn, nkeep)
     indptr = np.zeros(nkeep + 1, np.int64)
     np.cumsum(cnt[:nkeep], out=indptr[1:])
     indices = np.empty(indptr[-1], np.int64)
-    _row_fill(el, iptr, ielem, nkeep, indptr, indices)
+    _row_fill(scratch, iptr, el.shape[1], nkeep, indptr, indices)
+    del scratch
     blocks = element_blocks_jit(X, el, E, nu)
     data = np.empty((indptr[-1], 3, 3))
     _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data)

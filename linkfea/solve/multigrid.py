@@ -216,6 +216,19 @@ if AVAILABLE:
                 x[i, j] += v
 
     @njit(parallel=True, fastmath=True, cache=True)
+    def _csr_mm6(indptr, indices, data, x, y):  # pragma: no cover - compiled
+        """``y = A x`` for scalar CSR ``A`` and ``x`` of shape (n, 6): the prolongation and its
+        transpose on both cores (1 M bar: 7 and 13 ms a call against scipy's serial 13 and 22)."""
+        for i in prange(len(indptr) - 1):
+            a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+            for j in range(indptr[i], indptr[i + 1]):
+                c = indices[j]
+                v = data[j]
+                a0 += v * x[c, 0]; a1 += v * x[c, 1]; a2 += v * x[c, 2]  # noqa: E702
+                a3 += v * x[c, 3]; a4 += v * x[c, 4]; a5 += v * x[c, 5]  # noqa: E702
+            y[i, 0] = a0; y[i, 1] = a1; y[i, 2] = a2; y[i, 3] = a3; y[i, 4] = a4; y[i, 5] = a5  # noqa: E702
+
+    @njit(parallel=True, fastmath=True, cache=True)
     def _coldot(A, B):  # pragma: no cover - compiled
         """Column dot products of two (n, 6) arrays."""
         s0 = s1 = s2 = s3 = s4 = s5 = 0.0
@@ -283,6 +296,16 @@ def block_matmul(K: sp.bsr_matrix, X: np.ndarray, out: np.ndarray | None = None)
     Y = out if ok else np.empty_like(X)
     args = (K.indptr, K.indices, K.data, X.reshape(-1, 3, WIDTH), Y.reshape(-1, 3, WIDTH))
     _compiled_product(args)(*args)
+    return Y
+
+
+def _sparse_mm(A: sp.csr_matrix, X: np.ndarray) -> np.ndarray:
+    """``A @ X`` for a CSR ``A`` and a C-contiguous (n, k) ``X`` of ``A``'s type: the compiled
+    kernel when numba imports, else scipy's."""
+    if not AVAILABLE or X.ndim != 2 or X.shape[1] != WIDTH or X.dtype != A.dtype or not X.flags.c_contiguous:
+        return A @ X
+    Y = np.empty((A.shape[0], WIDTH), X.dtype)
+    _csr_mm6(A.indptr, A.indices, A.data, X, Y)
     return Y
 
 
@@ -522,8 +545,8 @@ class _Preconditioner:
         w = self._work(r.shape, 2)
         np.copyto(w, r, casting="unsafe")
         w = self._smooth(x, w, residual=True)
-        c = np.asarray(self.coarse_solve(self.PT @ w))
-        e = self.P @ c.astype(self.dtype, copy=False)
+        c = np.asarray(self.coarse_solve(_sparse_mm(self.PT, w)))
+        e = _sparse_mm(self.P, np.ascontiguousarray(c, dtype=self.dtype))
         x += e
         w -= block_matmul(self.K, e, out=self._work(r.shape, 1))
         self._smooth(x, w, residual=False)

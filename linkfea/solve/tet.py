@@ -53,7 +53,12 @@ def _shape_derivatives(order: int, rule):
     return d, w
 
 
-def affine_elements(nodes, elements, *, rtol: float = 1e-9) -> np.ndarray:
+#: A tet10 is straight-sided when every mid-edge node is within this fraction of the element's
+#: size (largest vertex offset) of its edge's midpoint.
+AFFINE_RTOL = 1e-9
+
+
+def affine_elements(nodes, elements, *, rtol: float = AFFINE_RTOL) -> np.ndarray:
     """(M,) bool: straight-sided elements (tet4, or tet10 with every mid-edge node at its midpoint)."""
     E = np.asarray(elements)
     if E.shape[1] == 4:
