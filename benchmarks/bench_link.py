@@ -4,7 +4,9 @@ Each ladder point runs in its own subprocess (so its peak resident memory, ``ru_
 own) and prints DOFs, seconds per stage (mesh, assemble, constrain, factorise, solve, fit), the
 end-to-end time and the peak memory.  Where CalculiX (``ccx``) is on PATH, the same bare mesh with
 an exact rigid tie (*RIGID BODY) and six *STEPs is solved by ccx too, printing the time ratio and
-the compliance difference to linkfea's ``rigid`` model on that mesh.
+the compliance difference to linkfea's ``rigid`` model on that mesh, and linkfea as a user runs it
+(the link's reference body, ``solver="auto"``) at the same mesh size: its time per DOF against
+CalculiX's (meshing excluded from both).
 
 Usage::
 
@@ -161,6 +163,7 @@ def run_ccx(size: float, path: str = "bar") -> dict:
     t, c = time.perf_counter(), time.process_time()
     comp = compliance_from_cases(mesh, solve_unit_loads(mesh, e_mod, nu, SolveOptions(reference="rigid")))
     t_lf, c_lf = time.perf_counter() - t, time.process_time() - c
+    default = _default_solve(size, path)
     with tempfile.TemporaryDirectory() as d:
         deck = os.path.join(d, "bar")
         ref, rot = _ccx_input(mesh, deck + ".inp", e_mod, nu)
@@ -176,7 +179,37 @@ def run_ccx(size: float, path: str = "bar") -> dict:
     diff = np.linalg.norm(D @ (Cc - comp.matrix) @ D) / np.linalg.norm(D @ comp.matrix @ D)
     return {"dofs": mesh.dofs, "linkfea": t_lf, "linkfea_cpu": c_lf, "ccx": t_ccx,
             "ccx_cpu": ru.ru_utime + ru.ru_stime, "ratio": t_ccx / t_lf, "diff": diff,
-            "load": os.getloadavg()[0], "ccx_rss_gib": ru.ru_maxrss / 2**20}
+            "load": os.getloadavg()[0], "ccx_rss_gib": ru.ru_maxrss / 2**20, "default": default,
+            "ratio_default_per_dof": (t_ccx / mesh.dofs) / (default["time"] / default["dofs"])}
+
+
+def _default_solve(size: float, path: str) -> dict:
+    """linkfea as a user runs it at the same mesh size: the reference body of the link's file (the
+    bar: ``block``), ``solver="auto"``; seconds of the solve and fit (meshing excluded, as for ccx)."""
+    from linkfea import shapes
+    from linkfea.fit import compliance_from_cases
+    from linkfea.mesh import MeshOptions, generate
+    from linkfea.reference import block_options
+    from linkfea.solve import SolveOptions, solve_unit_loads
+
+    if path == "bar":
+        fam, params, e_mod, nu = shapes.family("box"), BAR, E, NU
+        opts, mopts = SolveOptions(), MeshOptions(size, max_dofs=10**8)
+        block = block_options(fam, params, opts.reference)
+    else:
+        from linkfea.spec import load_link, with_overrides
+
+        spec = with_overrides(load_link(path), size=size, max_dofs=10**8)
+        fam, params, e_mod, nu = shapes.family(spec.family), dict(spec.params), spec.material.E, spec.material.nu
+        opts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio)
+        mopts = dataclasses.replace(spec.mesh, force=True)
+        block = block_options(fam, params, opts.reference, spec.reference.block_thickness)
+    mesh = generate(fam, params, mopts, block=block)
+    t, c = time.perf_counter(), time.process_time()
+    cases = solve_unit_loads(mesh, e_mod, nu, opts)
+    compliance_from_cases(mesh, cases)
+    return {"dofs": mesh.dofs, "time": time.perf_counter() - t, "cpu": time.process_time() - c,
+            "solver": cases.solver, "iterations": cases.iterations, "reference": opts.reference}
 
 
 def run_link(path: str, size: float, solver: str) -> dict:
@@ -263,6 +296,11 @@ def _print_ccx(r: dict, name: str) -> None:
           f"{r['ccx']:.1f} s wall ({r['ccx_cpu']:.1f} s CPU), linkfea rigid {r['linkfea']:.2f} s "
           f"({r['linkfea_cpu']:.2f} s CPU): ratio {r['ratio']:.1f}x wall, {r['ccx_cpu'] / r['linkfea_cpu']:.1f}x CPU; "
           f"|dC|/|C| {r['diff']:.1e}; ccx {r['ccx_rss_gib']:.2f} GiB; load {r['load']:.1f}", flush=True)
+    d = r["default"]
+    its = f" {d['iterations']} it" if d["iterations"] else ""
+    print(f"{name}: linkfea as run ({d['reference']}, auto -> {d['solver']}{its}) "
+          f"on its {d['dofs']} DOF mesh of the same size: {d['time']:.2f} s wall ({d['cpu']:.2f} s CPU): "
+          f"{r['ratio_default_per_dof']:.1f}x CalculiX's wall per DOF", flush=True)
 
 
 def _child(kind: str, size: float, reference: str, solver: str = "auto", probe: bool = False) -> dict:
