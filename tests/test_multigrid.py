@@ -332,6 +332,16 @@ def test_lanczos_bounds_lambda_max_where_ten_power_steps_fell_short(pipeb):
     assert lam * (1 - 1e-3) <= bound <= 1.05 * lam
 
 
+def test_lanczos_compiled_steps_equal_the_numpy_ones(pipeb, monkeypatch):
+    """The fused compiled vector passes of a Lanczos step give the plain numpy and scipy
+    recurrence's θ and bound (same arithmetic, another summation order: 1e-10)."""
+    K, dinv, _, _ = _scaled_operator(pipeb)
+    fused = multigrid.lambda_max_estimate(K, dinv)
+    monkeypatch.setattr(multigrid, "AVAILABLE", False)  # numpy vectors, scipy's product
+    plain = multigrid.lambda_max_estimate(K, dinv)
+    assert np.allclose(fused, plain, rtol=1e-10, atol=0)
+
+
 def _chebyshev_error(lam, est):
     """Closed form of the Chebyshev smoother's error factor at eigenvalue ``lam`` of D⁻¹K, for the
     interval [a, b] = CHEB_INTERVAL × est: T_k((a + b − 2λ)/(b − a)) / T_k((a + b)/(b − a))."""

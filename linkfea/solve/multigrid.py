@@ -229,6 +229,45 @@ if AVAILABLE:
             y[i, 0] = a0; y[i, 1] = a1; y[i, 2] = a2; y[i, 3] = a3; y[i, 4] = a4; y[i, 5] = a5  # noqa: E702
 
     @njit(parallel=True, fastmath=True, cache=True)
+    def _lanczos_scale_dot(W, s, V):  # pragma: no cover - compiled
+        """``W *= s`` (row scale) in place; returns the column dot products of ``V`` and the new ``W``."""
+        a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+        for i in prange(W.shape[0]):
+            si = s[i]
+            w0 = W[i, 0] * si; w1 = W[i, 1] * si; w2 = W[i, 2] * si  # noqa: E702
+            w3 = W[i, 3] * si; w4 = W[i, 4] * si; w5 = W[i, 5] * si  # noqa: E702
+            W[i, 0] = w0; W[i, 1] = w1; W[i, 2] = w2; W[i, 3] = w3; W[i, 4] = w4; W[i, 5] = w5  # noqa: E702
+            a0 += V[i, 0] * w0; a1 += V[i, 1] * w1; a2 += V[i, 2] * w2  # noqa: E702
+            a3 += V[i, 3] * w3; a4 += V[i, 4] * w4; a5 += V[i, 5] * w5  # noqa: E702
+        return np.array([a0, a1, a2, a3, a4, a5])
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def _lanczos_orth(W, a, V, b, Vold):  # pragma: no cover - compiled
+        """``W -= a V + b Vold`` (a scalar per column) in place; returns the column norms² of ``W``."""
+        n0 = n1 = n2 = n3 = n4 = n5 = 0.0
+        for i in prange(W.shape[0]):
+            w0 = W[i, 0] - a[0] * V[i, 0] - b[0] * Vold[i, 0]
+            w1 = W[i, 1] - a[1] * V[i, 1] - b[1] * Vold[i, 1]
+            w2 = W[i, 2] - a[2] * V[i, 2] - b[2] * Vold[i, 2]
+            w3 = W[i, 3] - a[3] * V[i, 3] - b[3] * Vold[i, 3]
+            w4 = W[i, 4] - a[4] * V[i, 4] - b[4] * Vold[i, 4]
+            w5 = W[i, 5] - a[5] * V[i, 5] - b[5] * Vold[i, 5]
+            W[i, 0] = w0; W[i, 1] = w1; W[i, 2] = w2; W[i, 3] = w3; W[i, 4] = w4; W[i, 5] = w5  # noqa: E702
+            n0 += w0 * w0; n1 += w1 * w1; n2 += w2 * w2; n3 += w3 * w3; n4 += w4 * w4; n5 += w5 * w5  # noqa: E702
+        return np.array([n0, n1, n2, n3, n4, n5])
+
+    @njit(parallel=True, fastmath=True, cache=True)
+    def _lanczos_next(W, c, s, U):  # pragma: no cover - compiled
+        """``W *= c`` (a scalar per column) in place and ``U = s W`` (row scale): the next Lanczos
+        vector and the product's input."""
+        for i in prange(W.shape[0]):
+            si = s[i]
+            for j in range(6):
+                w = W[i, j] * c[j]
+                W[i, j] = w
+                U[i, j] = si * w
+
+    @njit(parallel=True, fastmath=True, cache=True)
     def _coldot(A, B):  # pragma: no cover - compiled
         """Column dot products of two (n, 6) arrays."""
         s0 = s1 = s2 = s3 = s4 = s5 = 0.0
@@ -337,22 +376,30 @@ def lambda_max_estimate(K: sp.bsr_matrix, dinv: np.ndarray, *, steps: int | None
     V = np.random.default_rng(seed).standard_normal((n, WIDTH))
     V /= np.sqrt(dot(V, V))
     Vold = np.zeros_like(V)
-    U, W = np.empty_like(V), np.empty_like(V)
+    U, W = s * V, np.empty_like(V)
     beta = np.zeros(WIDTH)
     alphas, betas = [], []
+    fused = AVAILABLE  # the three vector passes of a step in compiled kernels
     for _ in range(max(steps, 1)):
-        np.multiply(s, V, out=U)
         W = block_matmul(K, U, out=W)
-        np.multiply(W, s, out=W)
-        a = dot(V, W)
-        axpy(W, -a, V)
-        axpy(W, -beta, Vold)
-        beta = np.sqrt(dot(W, W))
+        if fused:
+            a = _lanczos_scale_dot(W, s[:, 0], V)
+            beta = np.sqrt(_lanczos_orth(W, a, V, beta, Vold))
+        else:
+            np.multiply(W, s, out=W)
+            a = dot(V, W)
+            axpy(W, -a, V)
+            axpy(W, -beta, Vold)
+            beta = np.sqrt(dot(W, W))
         alphas.append(a)
         betas.append(beta)
         if np.any(beta <= 1e-14 * np.abs(a)):  # an invariant subspace: T's eigenvalues are exact
             break
-        np.multiply(W, 1.0 / beta, out=W)
+        if fused:
+            _lanczos_next(W, 1.0 / beta, s[:, 0], U)
+        else:
+            np.multiply(W, 1.0 / beta, out=W)
+            np.multiply(s, W, out=U)
         Vold, V, W = V, W, Vold
     A, Bt = np.array(alphas), np.array(betas)
     theta, bound = 0.0, 0.0
