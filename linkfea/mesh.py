@@ -22,6 +22,7 @@ from .errors import GeometryError, InputError, LinkfeaError
 from .shapes import region_names
 from .shapes.selectors import select_surfaces
 from .solve.elasticity import TET10_EDGES, affine_elements, tet_gradients  # noqa: F401  (TET10_EDGES: LinkMesh's order)
+from .solve.tet import AFFINE_RTOL
 from .spec import ALGORITHMS, MeshOptions, check_mesh_options  # noqa: F401  (MeshOptions: the mesher's input)
 from .streams import c_stdout_to_log
 
@@ -363,6 +364,19 @@ def _second_order(gmsh, nodes, tets, tri, faces):
     return np.vstack([nodes, mids]), np.column_stack([tets, mid_ids]), out
 
 
+def _straight_sided(X: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """:func:`linkfea.solve.elasticity.affine_elements`, by the compiled kernel on large tet10 meshes
+    (0.24 → 0.02 s at 1 M DOF) when numba imports."""
+    if E.shape[1] == 10 and len(E) > 100_000:
+        try:
+            from .solve.assembly import _affine  # lazy: imports numba
+        except Exception:  # noqa: BLE001 - numba missing or broken: numpy below
+            pass
+        else:
+            return _affine(np.ascontiguousarray(X, np.float64), np.ascontiguousarray(E, np.int64), AFFINE_RTOL)
+    return affine_elements(X, E)
+
+
 def element_volumes(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
     """Volumes of tetrahedra (mm³): exact for straight-sided ones (vertex determinant / 6) and,
     for curved tet10, the isoparametric volume by the degree-5 rule (exact: det J is cubic)."""
@@ -371,7 +385,7 @@ def element_volumes(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
     E = np.asarray(elements)
     v = X[E[:, 1:4]] - X[E[:, :1]]
     vol = np.abs(np.linalg.det(v.transpose(0, 2, 1))) / 6.0
-    curved = ~affine_elements(X, E)
+    curved = ~_straight_sided(X, E)
     if curved.any():
         vol[curved] = tet_gradients(X, E[curved])[1].sum(axis=1)
     return vol
