@@ -238,7 +238,8 @@ def run_link(path: str, size: float, solver: str) -> dict:
         auto, why = choose_solver(mesh, dataclasses.replace(opts, solver="auto"))
     except Exception as exc:  # noqa: BLE001 - the memory guard refusing auto: say so, run the named one
         auto, why = "refused", {"rule": str(exc)}
-    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, opts)
+    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, opts,
+                             laws=spec.region_laws() if spec.regions else None)  # several materials: as characterise
     t = time.perf_counter()
     comp = compliance_from_cases(mesh, cases)
     t_fit = time.perf_counter() - t
