@@ -180,7 +180,8 @@ def run_ccx(size: float, path: str = "bar") -> dict:
     return {"dofs": mesh.dofs, "linkfea": t_lf, "linkfea_cpu": c_lf, "ccx": t_ccx,
             "ccx_cpu": ru.ru_utime + ru.ru_stime, "ratio": t_ccx / t_lf, "diff": diff,
             "load": os.getloadavg()[0], "ccx_rss_gib": ru.ru_maxrss / 2**20, "default": default,
-            "ratio_default_per_dof": (t_ccx / mesh.dofs) / (default["time"] / default["dofs"])}
+            "ratio_default_per_dof": (t_ccx / mesh.dofs) / (default["time"] / default["dofs"]),
+            "ratio_warm_per_dof": (t_ccx / mesh.dofs) / (default["warm"] / default["dofs"])}
 
 
 def _default_solve(size: float, path: str) -> dict:
@@ -205,10 +206,13 @@ def _default_solve(size: float, path: str) -> dict:
         mopts = dataclasses.replace(spec.mesh, force=True)
         block = block_options(fam, params, opts.reference, spec.reference.block_thickness)
     mesh = generate(fam, params, mopts, block=block)
-    t, c = time.perf_counter(), time.process_time()
-    cases = solve_unit_loads(mesh, e_mod, nu, opts)
-    compliance_from_cases(mesh, cases)
-    return {"dofs": mesh.dofs, "time": time.perf_counter() - t, "cpu": time.process_time() - c,
+    runs = []
+    for _ in range(2):  # the first loads the solver's compiled kernels from numba's cache; then warm
+        t, c = time.perf_counter(), time.process_time()
+        cases = solve_unit_loads(mesh, e_mod, nu, opts)
+        compliance_from_cases(mesh, cases)
+        runs.append((time.perf_counter() - t, time.process_time() - c))
+    return {"dofs": mesh.dofs, "time": runs[0][0], "cpu": runs[0][1], "warm": runs[1][0], "warm_cpu": runs[1][1],
             "solver": cases.solver, "iterations": cases.iterations, "reference": opts.reference}
 
 
@@ -300,8 +304,9 @@ def _print_ccx(r: dict, name: str) -> None:
     d = r["default"]
     its = f" {d['iterations']} it" if d["iterations"] else ""
     print(f"{name}: linkfea as run ({d['reference']}, auto -> {d['solver']}{its}) "
-          f"on its {d['dofs']} DOF mesh of the same size: {d['time']:.2f} s wall ({d['cpu']:.2f} s CPU): "
-          f"{r['ratio_default_per_dof']:.1f}x CalculiX's wall per DOF", flush=True)
+          f"on its {d['dofs']} DOF mesh of the same size: {d['time']:.2f} s wall ({d['cpu']:.2f} s CPU) with the "
+          f"kernels' cache load, {d['warm']:.2f} s ({d['warm_cpu']:.2f} s CPU) again in the same process: "
+          f"{r['ratio_default_per_dof']:.1f}x and {r['ratio_warm_per_dof']:.1f}x CalculiX's wall per DOF", flush=True)
 
 
 def _child(kind: str, size: float, reference: str, solver: str = "auto", probe: bool = False) -> dict:
