@@ -8,7 +8,9 @@ References and tolerances
   ``sqrt(Iy Iz)``, centroid and shear centre to 1e-9 of the section size).
 * Cuts: the one-boolean, 1-D-mesh cut (``link_cut``) against the route before it (one boolean
   and a 2-D mesh per plane, the triangles' boundary edges; reproduced here as ``_old_sections``):
-  the same polygons, compared as normalised WKB (bit for bit).
+  the same polygons, compared as normalised WKB (bit for bit).  (A STEP part of B-spline faces is
+  cut without the boolean since session 7; here the boolean route is forced, tests/test_planecut.py
+  compares the two.)
 * Beam models of every bundled link: today's fast path against the old fine-section path computed
   here (old cuts, sectionproperties ``Section`` per section, no store), within the documented
   section-mesh error ``SECTION_MESH_ERROR``: every compliance entry within that fraction of
@@ -62,6 +64,7 @@ from linkfea.spec import load_link
 mb = importlib.import_module("linkfea.models.multibeam")
 cuts = importlib.import_module("linkfea.models.cuts")   # the SectionCutter cuts for the beam models
 secs = importlib.import_module("linkfea.models.sections")
+surface = importlib.import_module("linkfea.models.surface")
 
 SAME = 1e-9
 #: Documented section-mesh error of the default mesh (measured worst case on the bundled sections).
@@ -217,8 +220,10 @@ def _planes(path, k=8):
 
 
 @pytest.mark.parametrize("path", QUICK + [pytest.param(g, marks=pytest.mark.slow) for g in STEP])
-def test_cuts_equal_the_old_route(path):
+def test_cuts_equal_the_old_route(path, monkeypatch):
     fam, params, xs = _planes(path)
+    # the boolean route (a STEP part of B-spline faces is cut without it: tests/test_planecut.py)
+    monkeypatch.setattr(surface, "free_form", lambda gmsh, faces: False)
     new = link_sections(fam, params, xs)
     old = _old_sections(fam, params, xs)
     for x, a, b in zip(xs, new, old):

@@ -38,6 +38,7 @@ import numpy as np
 from ..errors import GeometryError
 from ..mesh import gmsh_session
 from ..shapes import region_names
+from .planecut import NotExact, free_form, plane_sections
 
 logger = logging.getLogger(__name__)
 
@@ -150,8 +151,9 @@ def slice_section(surface, x: float):
     return _polygon_from_segments(np.asarray(lines)[:, :, 1:], float(np.ptp(mesh.bounds)), x)
 
 
-def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
-    """Closed loops of (n, 2, 2) segments in the plane → shapely (Multi)Polygon by the even-odd rule."""
+def _polygon_from_segments(yz: np.ndarray, scale: float, x: float, *, strict: bool = False):
+    """Closed loops of (n, 2, 2) segments in the plane → shapely (Multi)Polygon by the even-odd rule
+    (``strict``: :class:`~linkfea.models.planecut.NotExact` if any chain is left open)."""
     # lazy: only for cutting sections
     from shapely import MultiPolygon, Polygon, linestrings, multilinestrings
     from shapely.ops import linemerge  # lazy: only for cutting sections
@@ -164,6 +166,8 @@ def _polygon_from_segments(yz: np.ndarray, scale: float, x: float):
     keep = np.any(yz[:, 0] != yz[:, 1], axis=1)   # drop degenerate segments
     merged = linemerge(multilinestrings(linestrings(yz[keep])))
     rings = [g for g in getattr(merged, "geoms", [merged]) if g.is_ring]
+    if strict and len(rings) != len(getattr(merged, "geoms", [merged])):
+        raise NotExact(f"the section x = {x:g} mm has an open chain")
     if not rings:
         raise GeometryError(f"the section x = {x:g} mm of the link has no closed loop")
     # Even-odd rule: nested loops alternate between material and hole.
@@ -278,6 +282,10 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
             xmin, ymin, zmin, xmax, ymax, zmax = gmsh.model.getBoundingBox(-1, -1)
             pad = 0.1 * max(ymax - ymin, zmax - zmin) + 1.0
             scale = max(xmax - xmin, ymax - ymin, zmax - zmin)
+            if not by_region and len(groups[0][1]) == 1 and xs:
+                sliced = _sliced(gmsh, fam, groups[0][1], xs, segments, scale, (xmin, xmax))
+                if sliced is not None:
+                    return LinkCut(features=feats, xs=tuple(xs), polygons=tuple(sliced))
             rects = []
             for x in xs:
                 rect = occ.addRectangle(ymin - pad, zmin - pad, 0.0, ymax - ymin + 2 * pad, zmax - zmin + 2 * pad)
@@ -336,6 +344,28 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
         except Exception as exc:  # gmsh raises plain Exception
             raise GeometryError(f"gmsh could not cut the {fam.NAME!r} link: {exc}") from exc
     return LinkCut(features=feats, xs=tuple(xs), polygons=tuple(out))
+
+
+def _sliced(gmsh, fam, vols, xs, segments: int, scale: float, xrange) -> list | None:
+    """The sections of a one-volume solid with free-form faces by :func:`.planecut.plane_sections`
+    (its triangulation sliced, the points put on the CAD) instead of the boolean; ``None`` when its
+    faces are all analytic (the boolean is fast) or that route fails a check (logged)."""
+    faces = sorted({abs(t) for _, t in gmsh.model.getBoundary(vols, combined=True, oriented=False)})
+    if not free_form(gmsh, faces):
+        return None
+    try:
+        segs = plane_sections(gmsh, faces, xs, segments=segments, scale=scale)
+        out = []
+        for x, yz in zip(xs, segs):
+            if yz is None:
+                raise GeometryError(f"the plane x = {x:g} mm does not cut the {fam.NAME!r} link "
+                                    f"(its x range is {xrange[0]:g} to {xrange[1]:g} mm)")
+            out.append(_polygon_from_segments(yz, scale, x, strict=True))
+        return out
+    except NotExact as exc:
+        logger.info("%s: the sliced triangulation is not exact (%s); cut by the boolean", fam.NAME, exc)
+        gmsh.model.mesh.clear()
+        return None
 
 
 def link_region_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: int = 128) -> list:

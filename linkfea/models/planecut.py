@@ -1,0 +1,276 @@
+"""Plane sections of a solid with free-form faces: its triangulation sliced, the points put back on the CAD.
+
+OpenCASCADE's boolean of a solid whose faces are all B-spline surfaces (a STEP part written
+through ``convertToNURBS``, as the bundled ``geometry/cad/orthoglide_foot.step``) with the cutting
+planes is a general surface-surface intersection per face and plane: ~17 ms a plane on the bundled
+STEP foot against ~3 ms with its analytic faces, most of its multi-beam time.  :func:`plane_sections`
+finds the same section curves without a boolean:
+
+1. the triangulation OpenCASCADE already made of each face (``gmsh.model.mesh.importStl``; the
+   ``step`` family computes it for its tight bounding boxes) is sliced by each plane, face by face
+   (the faces' triangulations need not be conforming): each triangle edge that crosses the plane
+   gives one point, each crossed triangle one segment;
+2. each point is moved onto the exact curve: a point inside a face onto the face's surface in the
+   plane (Newton on the surface parameters ``(u, v)``: ``x(u, v) = x_plane`` and no move along the
+   curve), a point on the face's boundary onto the boundary curve of the B-rep it lies on (Newton on
+   the curve's parameter: ``x(t) = x_plane``), shared by the two faces meeting there;
+3. a segment whose ends' in-plane normals turn by more than ``2π/segments`` is split into as many
+   pieces, their points also moved onto the surface — the polygon of :func:`linkfea.models.surface.link_cut`'s
+   1-D mesh of the boolean's cut curves: vertices on the exact curves, ``segments`` per full circle.
+
+The loops are closed by :func:`linkfea.models.surface._polygon_from_segments` (even-odd rule), as
+for the boolean's curves.  Every step is checked (Newton converged to 1e-10 of the part's size, a
+point moved by less than :data:`MAX_MOVE` of it, every loop closed); a failed check raises
+:class:`NotExact` and the caller falls back on the boolean.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+logger = logging.getLogger(__name__)
+
+#: Largest move of a sliced point onto the CAD, fraction of the part's size (the triangulation's
+#: chord error is ~1e-3 of it: a larger move means a wrong curve or a lost Newton).
+MAX_MOVE = 1e-2
+_NEWTON = 16
+_GRID = 48
+_CURVE_GRID = 257
+
+
+class NotExact(Exception):
+    """The triangulation route could not give the exact section (the caller cuts by the boolean)."""
+
+
+def free_form(gmsh, faces) -> bool:
+    """Whether any of ``faces`` (surface tags) is a B-spline, Bezier or other non-analytic surface."""
+    analytic = {"Plane", "Cylinder", "Cone", "Sphere", "Torus", "Surface of Revolution"}
+    return any(gmsh.model.getType(2, f) not in analytic for f in faces)
+
+
+class _Face:
+    """One face's triangulation: vertices ``V`` (n, 3), its distinct edges ``(a, b)``, whether each
+    is on the triangulation's boundary (used by one triangle), and each triangle's three edges."""
+
+    def __init__(self, V: np.ndarray, T: np.ndarray):
+        self.V = V
+        e = np.sort(np.stack([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]], axis=1), axis=2)   # (m, 3, 2)
+        key = e[:, :, 0].astype(np.int64) * len(V) + e[:, :, 1]
+        uniq, inv, cnt = np.unique(key.ravel(), return_inverse=True, return_counts=True)
+        self.a, self.b = uniq // len(V), uniq % len(V)
+        self.boundary = cnt == 1
+        self.tri_edges = inv.reshape(-1, 3)
+
+    def slice(self, c: float):
+        """``(P, seg, on_bnd)`` at ``x = c``: one point per crossed edge, the segments (pairs of point
+        indices, one per crossed triangle), whether each point is on a boundary edge."""
+        up = self.V[:, 0] >= c                   # a vertex on the plane counts as above it
+        cross = up[self.a] != up[self.b]
+        crossed = cross[self.tri_edges]          # (m, 3)
+        hit = crossed.sum(axis=1) == 2
+        if not np.any(hit):
+            return np.empty((0, 3)), np.empty((0, 2), int), np.empty(0, bool)
+        ids = np.nonzero(cross)[0]
+        number = np.full(len(cross), -1)
+        number[ids] = np.arange(len(ids))
+        a, b = self.a[ids], self.b[ids]
+        s = (c - self.V[a, 0]) / (self.V[b, 0] - self.V[a, 0])
+        P = self.V[a] + s[:, None] * (self.V[b] - self.V[a])
+        P[:, 0] = c
+        te = self.tri_edges[hit][crossed[hit]].reshape(-1, 2)
+        return P, number[te], self.boundary[ids]
+
+
+class _Seeds:
+    """Start parameters for Newton: the nearest of a grid of :data:`_GRID` points per parameter
+    direction of each surface, and of :data:`_CURVE_GRID` points on each curve (gmsh's own
+    projection, ``getParametrization``, costs ~0.1 ms a point on a B-spline surface)."""
+
+    def __init__(self, gmsh):
+        self.gmsh = gmsh
+        self.trees: dict = {}
+
+    def _tree(self, dim: int, tag: int):
+        if (dim, tag) not in self.trees:
+            lo, hi = self.gmsh.model.getParametrizationBounds(dim, tag)
+            if dim == 1:
+                par = np.linspace(lo[0], hi[0], _CURVE_GRID)[:, None]
+            else:
+                u, v = np.linspace(lo[0], hi[0], _GRID), np.linspace(lo[1], hi[1], _GRID)
+                par = np.column_stack([np.repeat(u, len(v)), np.tile(v, len(u))])
+            xyz = np.asarray(self.gmsh.model.getValue(dim, tag, par.ravel().tolist()), float).reshape(-1, 3)
+            self.trees[dim, tag] = (cKDTree(xyz), par)
+        return self.trees[dim, tag]
+
+    def near(self, dim: int, tag: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(parameters, distances)`` of the nearest grid points to ``q``."""
+        tree, par = self._tree(dim, tag)
+        d, i = tree.query(q)
+        return par[i].copy(), d
+
+
+def _on_surface(gmsh, seeds: _Seeds, f: int, q: np.ndarray, c: np.ndarray, tol: float):
+    """Points ``q`` (k, 3) onto surface ``f`` in the planes ``x = c`` (k,), along the section curve's
+    in-plane normal; returns the points and the unit in-plane normals (k, 2) there."""
+    uv, _ = seeds.near(2, f, q)
+    for it in range(_NEWTON):
+        S = np.asarray(gmsh.model.getValue(2, f, uv.ravel().tolist()), float).reshape(-1, 3)
+        D = np.asarray(gmsh.model.getDerivative(2, f, uv.ravel().tolist()), float).reshape(-1, 2, 3)
+        n = np.cross(D[:, 0], D[:, 1])[:, 1:]
+        size = np.linalg.norm(n, axis=1)
+        if np.any(size == 0):
+            raise NotExact(f"surface {f}: degenerate parametrisation")
+        w = n / size[:, None]
+        tang = np.column_stack([-w[:, 1], w[:, 0]])
+        g = np.column_stack([S[:, 0] - c, np.einsum("ij,ij->i", S[:, 1:] - q[:, 1:], tang)])
+        if it and np.all(np.abs(g) <= tol):
+            return S, w
+        J = np.stack([D[:, :, 0], np.einsum("ikj,ij->ik", D[:, :, 1:], tang)], axis=1)
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        if np.any(det == 0):
+            raise NotExact(f"surface {f}: the plane is tangent to it")
+        du = (J[:, 1, 1] * g[:, 0] - J[:, 0, 1] * g[:, 1]) / det
+        dv = (J[:, 0, 0] * g[:, 1] - J[:, 1, 0] * g[:, 0]) / det
+        uv = uv - np.column_stack([du, dv])
+    raise NotExact(f"surface {f}: Newton did not converge (residual {np.abs(g).max():.3g} mm)")
+
+
+def _on_curve(gmsh, cv: int, q: np.ndarray, c: np.ndarray, t: np.ndarray, tol: float) -> np.ndarray:
+    """Points near ``q`` on curve ``cv`` (start parameters ``t``) with ``x = c``."""
+    for it in range(_NEWTON):
+        S = np.asarray(gmsh.model.getValue(1, cv, t.tolist()), float).reshape(-1, 3)
+        r = S[:, 0] - c
+        if it and np.all(np.abs(r) <= tol):
+            return S
+        d = np.asarray(gmsh.model.getDerivative(1, cv, t.tolist()), float).reshape(-1, 3)[:, 0]
+        if np.any(d == 0):
+            raise NotExact(f"curve {cv}: it lies in a cutting plane")
+        t = t - r / d
+    raise NotExact(f"curve {cv}: Newton did not converge (residual {np.abs(r).max():.3g} mm)")
+
+
+def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
+    """The sections of the closed surface ``faces`` (current gmsh model, OpenCASCADE) by ``x = xs[k]``.
+
+    Parameters
+    ----------
+    gmsh
+        The gmsh module, its model synchronised, with the faces' STL triangulation available.
+    faces : sequence of int
+        The boundary surfaces of the solid.
+    xs : sequence of float
+        Plane positions, mm.
+    segments
+        Polygon edges per full circle on curved section edges.
+    scale
+        The part's size, mm (tolerances).
+
+    Returns
+    -------
+    list
+        Per plane the (n, 2, 2) segments of the exact section curves in ``(y, z)`` (mm), ``None``
+        for a plane missing the part.
+
+    Raises
+    ------
+    NotExact
+        If the triangulation is missing or a point cannot be put on the CAD within the checks.
+    """
+    xs = np.asarray(xs, float)
+    tol = 1e-10 * scale
+    gmsh.model.mesh.importStl()
+    tags, coords, _ = gmsh.model.mesh.getNodes()
+    if len(tags) == 0:
+        raise NotExact("no STL triangulation of the part")
+    index = np.full(int(np.max(tags)) + 1, -1)
+    index[np.asarray(tags, dtype=int)] = np.arange(len(tags))
+    xyz = np.asarray(coords, float).reshape(-1, 3)
+    # per face: its points at every plane; segments refer to (face, point)
+    per_face = []
+    for f in faces:
+        types, _, nodes = gmsh.model.mesh.getElements(2, f)
+        tri = [np.asarray(n, dtype=int).reshape(-1, 3) for t, n in zip(types, nodes) if t == 2]
+        if not tri:
+            raise NotExact(f"surface {f} has no STL triangles")
+        T = index[np.vstack(tri)]
+        used, T = np.unique(T, return_inverse=True)
+        V, T = xyz[used], T.reshape(-1, 3)
+        pts, plane, bnd, segs = [], [], [], []
+        n0 = 0
+        face = _Face(V, T)
+        for k, c in enumerate(xs):
+            if not (V[:, 0].min() < c < V[:, 0].max()):
+                continue
+            P, seg, on_bnd = face.slice(c)
+            pts.append(P)
+            plane.append(np.full(len(P), k))
+            bnd.append(on_bnd)
+            segs.append(np.column_stack([np.full(len(seg), k), seg + n0]))
+            n0 += len(P)
+        if n0:
+            per_face.append((f, np.vstack(pts), np.concatenate(plane), np.concatenate(bnd), np.vstack(segs)))
+    seeds = _Seeds(gmsh)
+    # boundary points onto the B-rep curves (the nearest of the face's boundary curves)
+    exact = [P.copy() for _, P, _, _, _ in per_face]
+    corner = [np.zeros(len(P), bool) for _, P, _, _, _ in per_face]
+    curves_hits: dict[int, list] = {}    # curve -> [(face slot, point indices, start parameters)]
+    for slot, (f, P, k, bnd, _) in enumerate(per_face):
+        if not np.any(bnd):
+            continue
+        ib = np.nonzero(bnd)[0]
+        curves = sorted({abs(c) for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False)})
+        if not curves:
+            raise NotExact(f"surface {f}: no boundary curves")
+        near = [seeds.near(1, cv, P[ib]) for cv in curves]
+        best = np.argmin(np.array([d for _, d in near]), axis=0)
+        for j, cv in enumerate(curves):
+            sel = best == j
+            if np.any(sel):
+                curves_hits.setdefault(cv, []).append((slot, ib[sel], near[j][0][sel, 0]))
+        corner[slot][ib] = True
+    for cv, hits in curves_hits.items():
+        q = np.vstack([per_face[s][1][i] for s, i, _ in hits])
+        c = np.concatenate([xs[per_face[s][2][i]] for s, i, _ in hits])
+        t = np.concatenate([p for _, _, p in hits])
+        S = _on_curve(gmsh, cv, q, c, t, tol)
+        # the same crossing seen from the two faces of the curve: one point (the first found)
+        order = np.lexsort((S[:, 2], S[:, 1], c))
+        for a, b in zip(order[:-1], order[1:]):
+            if c[a] == c[b] and np.linalg.norm(S[a] - S[b]) <= 1e-8 * scale:
+                S[b] = S[a]
+        o = 0
+        for s, i, _ in hits:
+            exact[s][i] = S[o:o + len(i)]
+            o += len(i)
+    out_segs: list[list] = [[] for _ in xs]
+    for slot, (f, P, k, bnd, segs) in enumerate(per_face):
+        # every point onto the face (a boundary point, already on its curve, stays: its normal here)
+        E, w = _on_surface(gmsh, seeds, f, exact[slot], xs[k], tol)
+        E[corner[slot]] = exact[slot][corner[slot]]
+        moved = np.linalg.norm(E - P, axis=1)
+        if np.any(moved > MAX_MOVE * scale):
+            raise NotExact(f"surface {f}: a sliced point moved by {moved.max():.3g} mm onto the CAD")
+        kk, a, b = segs[:, 0], segs[:, 1], segs[:, 2]
+        cosang = np.clip(np.einsum("ij,ij->i", w[a], w[b]), -1.0, 1.0)
+        m = np.maximum(1, np.ceil(np.arccos(cosang) / (2 * np.pi / segments) - 1e-9).astype(int))
+        one = m == 1
+        if np.any(one):
+            yz = np.stack([E[a[one], 1:], E[b[one], 1:]], axis=1)
+            for kp in np.unique(kk[one]):
+                out_segs[kp].append(yz[kk[one] == kp])
+        split = np.nonzero(~one)[0]
+        if len(split):
+            s = [np.linspace(0.0, 1.0, m[j] + 1)[1:-1, None] for j in split]
+            mid = np.vstack([E[a[j]] + sj * (E[b[j]] - E[a[j]]) for j, sj in zip(split, s)])
+            cm = np.concatenate([np.full(m[j] - 1, xs[kk[j]]) for j in split])
+            mid[:, 0] = cm
+            mid, _ = _on_surface(gmsh, seeds, f, mid, cm, tol)
+            o = 0
+            for j in split:
+                chain = np.vstack([E[a[j]], mid[o:o + m[j] - 1], E[b[j]]])[:, 1:]
+                o += m[j] - 1
+                out_segs[kk[j]].append(np.stack([chain[:-1], chain[1:]], axis=1))
+    return [np.vstack(o) if o else None for o in out_segs]
