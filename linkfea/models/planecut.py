@@ -37,18 +37,21 @@ logger = logging.getLogger(__name__)
 #: chord error is ~1e-3 of it: a larger move means a wrong curve or a lost Newton).
 MAX_MOVE = 1e-2
 _NEWTON = 16
-_GRID = 48
-_CURVE_GRID = 257
+_GRID = 32
+_CURVE_GRID = 129
 
 
 class NotExact(Exception):
     """The triangulation route could not give the exact section (the caller cuts by the boolean)."""
 
 
+#: gmsh's names (``gmsh.model.getType``) of the surfaces whose plane intersections make the boolean dear.
+FREE_FORM = frozenset({"BSpline surface", "Bezier surface"})
+
+
 def free_form(gmsh, faces) -> bool:
-    """Whether any of ``faces`` (surface tags) is a B-spline, Bezier or other non-analytic surface."""
-    analytic = {"Plane", "Cylinder", "Cone", "Sphere", "Torus", "Surface of Revolution"}
-    return any(gmsh.model.getType(2, f) not in analytic for f in faces)
+    """Whether any of ``faces`` (surface tags) is a B-spline or Bezier surface (:data:`FREE_FORM`)."""
+    return any(gmsh.model.getType(2, f) in FREE_FORM for f in faces)
 
 
 class _Face:
@@ -224,12 +227,16 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
         curves = sorted({abs(c) for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False)})
         if not curves:
             raise NotExact(f"surface {f}: no boundary curves")
-        near = [seeds.near(1, cv, P[ib]) for cv in curves]
-        best = np.argmin(np.array([d for _, d in near]), axis=0)
+        # the nearest curve by OpenCASCADE's exact distance; Newton starts from its grid point
+        # nearest the closest point (gmsh returns no parameter with it)
+        closest = [np.asarray(gmsh.model.getClosestPoint(1, cv, P[ib].ravel().tolist())[0], float).reshape(-1, 3)
+                   for cv in curves]
+        best = np.argmin(np.array([np.linalg.norm(cp - P[ib], axis=1) for cp in closest]), axis=0)
         for j, cv in enumerate(curves):
             sel = best == j
             if np.any(sel):
-                curves_hits.setdefault(cv, []).append((slot, ib[sel], near[j][0][sel, 0]))
+                t0, _ = seeds.near(1, cv, closest[j][sel])
+                curves_hits.setdefault(cv, []).append((slot, ib[sel], t0[:, 0]))
         corner[slot][ib] = True
     for cv, hits in curves_hits.items():
         q = np.vstack([per_face[s][1][i] for s, i, _ in hits])
