@@ -19,8 +19,8 @@ it must be today's within the documented section-mesh error.  References and tol
   polygon vertex lies on a face of the part — the web's planes ``|y| = t/2``, ``|z| = h(x)/2``,
   the boss and bore cylinders ``z² + x² = R²``, the lightening holes ``z² + (x - x_c)² = r²``,
   the bolt holes ``(y - y_c)² + (z - z_c)² = r²``, the flange's edges — within ``ON_CAD`` (1e-9 mm:
-  Newton's tolerance is 1e-10 of the part's size, 1.5e-8 mm... the points converge quadratically
-  to ~1e-13).  The triangulation's own slice misses the curved faces by its chord error (~1e-3
+  Newton stops at 1e-12 of the part's size, 1.5e-10 mm, on ``x - x_plane`` and the move along the
+  curve; near a tangency, a plane 0.3 mm from a Ø14 hole's edge, that maps to a few 1e-10 mm).  The triangulation's own slice misses the curved faces by its chord error (~1e-3
   mm): checked to fail this test with the projection switched off.
 * A tube written as an all-B-spline STEP (``convertToNURBS``): every vertex on ``r = 10`` or
   ``r = 8`` within ``ON_CAD``, the area of the annulus within ``π θ² R²/6`` of ``π (R² - r²)``
@@ -162,7 +162,8 @@ def test_step_foot_vertices_lie_on_its_faces(monkeypatch):
     assert max(worst.values()) <= ON_CAD, worst
     # the check can fail: the triangulation's own slice (no projection) is off the curved faces
     with monkeypatch.context() as m:
-        m.setattr(planecut, "_on_surface", lambda gmsh, seeds, f, q, c, tol: (q.copy(), _normals(q)))
+        m.setattr(planecut, "_on_surface", lambda gmsh, seeds, f, q, c, tol, uv=None:
+                  (q.copy(), _normals(q), np.zeros((len(q), 2))))
         m.setattr(planecut, "_on_curve", lambda gmsh, cv, q, c, t, tol: q.copy())
         with gmsh_session() as gmsh:
             build = fam.build(dict(params), block=None)

@@ -19,7 +19,7 @@ finds the same section curves without a boolean:
    1-D mesh of the boolean's cut curves: vertices on the exact curves, ``segments`` per full circle.
 
 The loops are closed by :func:`linkfea.models.surface._polygon_from_segments` (even-odd rule), as
-for the boolean's curves.  Every step is checked (Newton converged to 1e-10 of the part's size, a
+for the boolean's curves.  Every step is checked (Newton converged to 1e-12 of the part's size, a
 point moved by less than :data:`MAX_MOVE` of it, every loop closed); a failed check raises
 :class:`NotExact` and the caller falls back on the boolean.
 """
@@ -29,7 +29,6 @@ from __future__ import annotations
 import logging
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 logger = logging.getLogger(__name__)
 
@@ -37,7 +36,8 @@ logger = logging.getLogger(__name__)
 #: chord error is ~1e-3 of it: a larger move means a wrong curve or a lost Newton).
 MAX_MOVE = 1e-2
 _NEWTON = 16
-_GRID = 32
+_GRID = 16
+_FINE_GRID = 64
 _CURVE_GRID = 129
 
 
@@ -88,57 +88,75 @@ class _Face:
 
 
 class _Seeds:
-    """Start parameters for Newton: the nearest of a grid of :data:`_GRID` points per parameter
-    direction of each surface, and of :data:`_CURVE_GRID` points on each curve (gmsh's own
-    projection, ``getParametrization``, costs ~0.1 ms a point on a B-spline surface)."""
+    """Start parameters for Newton: the nearest of a grid of ``n × n`` points over each surface's
+    parameters (:data:`_GRID`; :data:`_FINE_GRID` for the points Newton did not converge from it)
+    and of :data:`_CURVE_GRID` points on each curve, by brute force (gmsh's own projection,
+    ``getParametrization``, costs ~0.1 ms a point on a B-spline surface; scipy.spatial's tree would
+    add 0.13 s of imports)."""
 
     def __init__(self, gmsh):
         self.gmsh = gmsh
-        self.trees: dict = {}
+        self.grids: dict = {}
 
-    def _tree(self, dim: int, tag: int):
-        if (dim, tag) not in self.trees:
+    def _grid(self, dim: int, tag: int, n: int):
+        if (dim, tag, n) not in self.grids:
             lo, hi = self.gmsh.model.getParametrizationBounds(dim, tag)
             if dim == 1:
-                par = np.linspace(lo[0], hi[0], _CURVE_GRID)[:, None]
+                par = np.linspace(lo[0], hi[0], n)[:, None]
             else:
-                u, v = np.linspace(lo[0], hi[0], _GRID), np.linspace(lo[1], hi[1], _GRID)
+                u, v = np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n)
                 par = np.column_stack([np.repeat(u, len(v)), np.tile(v, len(u))])
             xyz = np.asarray(self.gmsh.model.getValue(dim, tag, par.ravel().tolist()), float).reshape(-1, 3)
-            self.trees[dim, tag] = (cKDTree(xyz), par)
-        return self.trees[dim, tag]
+            self.grids[dim, tag, n] = (xyz, par)
+        return self.grids[dim, tag, n]
 
-    def near(self, dim: int, tag: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(parameters, distances)`` of the nearest grid points to ``q``."""
-        tree, par = self._tree(dim, tag)
-        d, i = tree.query(q)
-        return par[i].copy(), d
+    def near(self, dim: int, tag: int, q: np.ndarray, *, fine: bool = False) -> np.ndarray:
+        """The parameters of the grid points nearest to ``q`` (k, 3)."""
+        n = _CURVE_GRID if dim == 1 else _FINE_GRID if fine else _GRID
+        xyz, par = self._grid(dim, tag, n)
+        g2 = np.einsum("ij,ij->i", xyz, xyz)
+        # (einsum, not the BLAS product: one thread, on a machine shared by several jobs)
+        best = np.concatenate([np.argmin(g2[None, :] - 2.0 * np.einsum("ij,kj->ik", q[i:i + 256], xyz), axis=1)
+                               for i in range(0, len(q), 256)]) if len(q) else np.empty(0, int)
+        return par[best].copy()
 
 
-def _on_surface(gmsh, seeds: _Seeds, f: int, q: np.ndarray, c: np.ndarray, tol: float):
-    """Points ``q`` (k, 3) onto surface ``f`` in the planes ``x = c`` (k,), along the section curve's
-    in-plane normal; returns the points and the unit in-plane normals (k, 2) there."""
-    uv, _ = seeds.near(2, f, q)
+def _newton_surface(gmsh, f: int, q: np.ndarray, c: np.ndarray, tol: float, uv: np.ndarray):
+    """Newton on surface ``f``'s parameters from ``uv``: ``(S, w, uv, converged)`` (see :func:`_on_surface`)."""
+    ok = np.zeros(len(q), bool)
     for it in range(_NEWTON):
         S = np.asarray(gmsh.model.getValue(2, f, uv.ravel().tolist()), float).reshape(-1, 3)
         D = np.asarray(gmsh.model.getDerivative(2, f, uv.ravel().tolist()), float).reshape(-1, 2, 3)
         n = np.cross(D[:, 0], D[:, 1])[:, 1:]
         size = np.linalg.norm(n, axis=1)
-        if np.any(size == 0):
-            raise NotExact(f"surface {f}: degenerate parametrisation")
-        w = n / size[:, None]
+        w = n / np.where(size > 0, size, 1.0)[:, None]
         tang = np.column_stack([-w[:, 1], w[:, 0]])
         g = np.column_stack([S[:, 0] - c, np.einsum("ij,ij->i", S[:, 1:] - q[:, 1:], tang)])
-        if it and np.all(np.abs(g) <= tol):
-            return S, w
+        ok = (size > 0) & np.all(np.abs(g) <= tol, axis=1)
+        if it and np.all(ok):
+            break
         J = np.stack([D[:, :, 0], np.einsum("ikj,ij->ik", D[:, :, 1:], tang)], axis=1)
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-        if np.any(det == 0):
-            raise NotExact(f"surface {f}: the plane is tangent to it")
+        det = np.where(det == 0, np.inf, det)      # a degenerate point stays (and fails)
         du = (J[:, 1, 1] * g[:, 0] - J[:, 0, 1] * g[:, 1]) / det
         dv = (J[:, 0, 0] * g[:, 1] - J[:, 1, 0] * g[:, 0]) / det
         uv = uv - np.column_stack([du, dv])
-    raise NotExact(f"surface {f}: Newton did not converge (residual {np.abs(g).max():.3g} mm)")
+    return S, w, uv, ok & np.isfinite(S).all(axis=1)
+
+
+def _on_surface(gmsh, seeds: _Seeds, f: int, q: np.ndarray, c: np.ndarray, tol: float, uv=None):
+    """Points ``q`` (k, 3) onto surface ``f`` in the planes ``x = c`` (k,), along the section curve's
+    in-plane normal (``x(u, v) = c`` and no move along the curve's tangent), Newton from ``uv``
+    (k, 2) or the grid's nearest points, again from the fine grid's where it did not converge;
+    returns the points, the unit in-plane normals (k, 2) and the parameters there."""
+    S, w, uv, ok = _newton_surface(gmsh, f, q, c, tol, seeds.near(2, f, q) if uv is None else uv)
+    if not np.all(ok):
+        bad = ~ok
+        S[bad], w[bad], uv[bad], ok[bad] = _newton_surface(gmsh, f, q[bad], c[bad], tol,
+                                                           seeds.near(2, f, q[bad], fine=True))
+        if not np.all(ok):
+            raise NotExact(f"surface {f}: Newton did not converge at {int(np.sum(~ok))} point(s)")
+    return S, w, uv
 
 
 def _on_curve(gmsh, cv: int, q: np.ndarray, c: np.ndarray, t: np.ndarray, tol: float) -> np.ndarray:
@@ -183,7 +201,7 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
         If the triangulation is missing or a point cannot be put on the CAD within the checks.
     """
     xs = np.asarray(xs, float)
-    tol = 1e-10 * scale
+    tol = 1e-12 * scale
     gmsh.model.mesh.importStl()
     tags, coords, _ = gmsh.model.mesh.getNodes()
     if len(tags) == 0:
@@ -235,7 +253,7 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
         for j, cv in enumerate(curves):
             sel = best == j
             if np.any(sel):
-                t0, _ = seeds.near(1, cv, closest[j][sel])
+                t0 = seeds.near(1, cv, closest[j][sel])
                 curves_hits.setdefault(cv, []).append((slot, ib[sel], t0[:, 0]))
         corner[slot][ib] = True
     for cv, hits in curves_hits.items():
@@ -255,7 +273,7 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
     out_segs: list[list] = [[] for _ in xs]
     for slot, (f, P, k, bnd, segs) in enumerate(per_face):
         # every point onto the face (a boundary point, already on its curve, stays: its normal here)
-        E, w = _on_surface(gmsh, seeds, f, exact[slot], xs[k], tol)
+        E, w, uv = _on_surface(gmsh, seeds, f, exact[slot], xs[k], tol)
         E[corner[slot]] = exact[slot][corner[slot]]
         moved = np.linalg.norm(E - P, axis=1)
         if np.any(moved > MAX_MOVE * scale):
@@ -271,10 +289,20 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
         split = np.nonzero(~one)[0]
         if len(split):
             s = [np.linspace(0.0, 1.0, m[j] + 1)[1:-1, None] for j in split]
-            mid = np.vstack([E[a[j]] + sj * (E[b[j]] - E[a[j]]) for j, sj in zip(split, s)])
-            cm = np.concatenate([np.full(m[j] - 1, xs[kk[j]]) for j in split])
-            mid[:, 0] = cm
-            mid, _ = _on_surface(gmsh, seeds, f, mid, cm, tol)
+            line = np.vstack([E[a[j]] + sj * (E[b[j]] - E[a[j]]) for j, sj in zip(split, s)])
+            # Newton from the ends' parameters interpolated (the grid's where a segment crosses a
+            # periodic surface's seam: its ends' parameters a quarter of the range or more apart)
+            lo, hi = gmsh.model.getParametrizationBounds(2, f)
+            span = np.maximum(np.subtract(hi, lo), 1e-300)
+            uv0 = np.vstack([uv[a[j]] + sj * (uv[b[j]] - uv[a[j]]) for j, sj in zip(split, s)])
+            jump = np.concatenate([np.full(m[j] - 1, np.any(np.abs(uv[b[j]] - uv[a[j]]) > 0.25 * span))
+                                   for j in split])
+            if np.any(jump):
+                uv0[jump] = seeds.near(2, f, line[jump])
+            cm = line[:, 0].copy()
+            mid, _, _ = _on_surface(gmsh, seeds, f, line, cm, tol, uv=uv0)
+            if np.any(np.linalg.norm(mid - line, axis=1) > MAX_MOVE * scale):
+                raise NotExact(f"surface {f}: a split point moved off its chord onto the CAD")
             o = 0
             for j in split:
                 chain = np.vstack([E[a[j]], mid[o:o + m[j] - 1], E[b[j]]])[:, 1:]
