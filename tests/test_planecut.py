@@ -20,7 +20,8 @@ it must be today's within the documented section-mesh error.  References and tol
   the boss and bore cylinders ``z² + x² = R²``, the lightening holes ``z² + (x - x_c)² = r²``,
   the bolt holes ``(y - y_c)² + (z - z_c)² = r²``, the flange's edges — within ``ON_CAD`` (1e-9 mm:
   Newton stops at 1e-12 of the part's size, 1.5e-10 mm, on ``x - x_plane`` and the move along the
-  curve; near a tangency, a plane 0.3 mm from a Ø14 hole's edge, that maps to a few 1e-10 mm).  The triangulation's own slice misses the curved faces by its chord error (~1e-3
+  curve; measured: <= 8e-11 mm, also 0.13 mm from a Ø14 hole's edge, where the plane is nearly
+  tangent to the hole).  The triangulation's own slice misses the curved faces by its chord error (~1e-3
   mm): checked to fail this test with the projection switched off.
 * A tube written as an all-B-spline STEP (``convertToNURBS``): every vertex on ``r = 10`` or
   ``r = 8`` within ``ON_CAD``, the area of the annulus within ``π θ² R²/6`` of ``π (R² - r²)``
@@ -155,7 +156,7 @@ def test_step_foot_sections_equal_the_booleans(monkeypatch):
 
 def test_step_foot_vertices_lie_on_its_faces(monkeypatch):
     fam, params, *_ = _link(STEP)
-    xs = [-105.0, -96.0, -70.0, -66.0, -50.0, -40.0, -15.0, -5.0, 3.0, 12.0]
+    xs = [-105.0, -96.0, -70.0, -66.0, -65.8, -50.0, -40.0, -15.0, -5.0, 3.0, 12.0]
     worst = {}
     for x, poly in zip(xs, link_sections(fam, params, xs)):
         worst[x] = float(_foot_residual(_vertices(poly), x).max())
