@@ -29,8 +29,9 @@ it must be today's within the documented section-mesh error.  References and tol
   of the true tube's (the chord error, as tests/test_fast_sections.py's 128-gon annulus).  Not
   against the boolean's polygons: gmsh's 1-D mesh of the boolean's B-spline cut circles there has
   fewer than 128 segments per circle (its area is 4.5e-4 short), coarser than the new route's.
-* A failed check of the route (:class:`NotExact`) falls back on the boolean: bit-for-bit its
-  polygons; an analytic solid (a parametric family) never takes the route.
+* A failed check of the route (:class:`NotExact`; e.g. a plane within the triangulation's chord
+  error bound of a face's end) falls back on the boolean: bit-for-bit its polygons; an analytic
+  solid (a parametric family) never takes the route.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from linkfea.errors import GeometryError
 from linkfea.materials import beam_moduli
 from linkfea.mesh import gmsh_session
 from linkfea.models import (
+    beam_models,
     link_features,
     link_sections,
     multibeam,
@@ -60,6 +62,7 @@ from linkfea.spec import load_link
 
 surface = importlib.import_module("linkfea.models.surface")
 planecut = importlib.import_module("linkfea.models.planecut")
+cuts = importlib.import_module("linkfea.models.cuts")
 
 GEOM_TOL = 1e-4
 SECTION_MESH_ERROR = 5.6e-3
@@ -81,19 +84,49 @@ def _boolean(m):
 
 
 class _Spy:
+    """Counts the cuts by the triangulation route that came through (no fallback on the boolean)."""
+
     def __init__(self, m):
         self.calls = 0
         real = surface.plane_sections
+        polygon = surface._polygon_from_segments
 
         def spy(*a, **k):
+            out = real(*a, **k)
             self.calls += 1
-            return real(*a, **k)
+            return out
+
+        def closed(*a, **k):   # a strict (route) polygon that does not close undoes the count
+            try:
+                return polygon(*a, **k)
+            except planecut.NotExact:
+                self.calls -= 1 if k.get("strict") else 0
+                raise
         m.setattr(surface, "plane_sections", spy)
+        m.setattr(surface, "_polygon_from_segments", closed)
+
+
+def _model_planes(monkeypatch, fam, params, E, G, nu):
+    """The planes the single beam and the multi-beam (N = 4) cut, in one list."""
+    got = []
+    real = cuts.link_cut
+
+    def spy(fam, params, plan, **kw):
+        c = real(fam, params, plan, **kw)
+        got.extend(c.xs)
+        return c
+    with monkeypatch.context() as m:
+        m.setattr(cuts, "link_cut", spy)
+        beam_models(fam, params, E, nu, G=G, n=4)
+    clear_cache()
+    return got
 
 
 def _planes(fam, params, k=6):
+    """A grid of planes, one in every feature piece but the bore's (its mid plane x = 0 holds the
+    bore's seam line: the route falls back there, see test_a_plane_near_a_faces_end_or_on_an_edge_takes_the_boolean)."""
     f = link_features(fam, params)
-    inner = [0.5 * (a + b) for a, b in zip(f.xs[:-1], f.xs[1:])]          # one in every feature piece
+    inner = [0.5 * (a + b) for a, b in zip(f.xs[:-1], f.xs[1:]) if not a < 0.0 < b]
     return inner + list(np.linspace(f.xmin, f.xmax, k + 2)[1:-1])
 
 
@@ -135,8 +168,8 @@ def _foot_residual(v: np.ndarray, x: float) -> np.ndarray:
 
 # ------------------------------------------------------------------------ the bundled STEP foot
 def test_step_foot_sections_equal_the_booleans(monkeypatch):
-    fam, params, *_ = _link(STEP)
-    xs = _planes(fam, params)
+    fam, params, E, G, nu = _link(STEP)
+    xs = _model_planes(monkeypatch, fam, params, E, G, nu) + _planes(fam, params)
     with monkeypatch.context() as m:
         spy = _Spy(m)
         new = link_sections(fam, params, xs)
@@ -182,7 +215,10 @@ def _normals(q):
 def test_step_foot_beam_models_equal_the_boolean_route(monkeypatch):
     fam, params, E, G, nu = _link(STEP)
     clear_cache()
-    new_s, new_m = single_beam(fam, params, E, nu, G=G), multibeam(fam, params, E, nu, G=G, n=4)
+    with monkeypatch.context() as m:
+        spy = _Spy(m)
+        new_s, new_m = single_beam(fam, params, E, nu, G=G), multibeam(fam, params, E, nu, G=G, n=4)
+    assert spy.calls == 2
     with monkeypatch.context() as m:
         _boolean(m)
         clear_cache()
@@ -217,6 +253,20 @@ def test_a_failed_check_falls_back_on_the_boolean(monkeypatch, caplog):
     with monkeypatch.context() as m:
         _boolean(m)
         ref = link_sections(fam, params, xs)
+    for a, b in zip(got, ref):
+        assert a.normalize().wkb == b.normalize().wkb
+
+
+@pytest.mark.parametrize("x, why", [(17.99, "within"),     # 0.01 mm inside the Ø36 boss's end x = 18 mm
+                                    (0.0, "lies in a cutting plane")])   # the bore's seam line
+def test_a_plane_near_a_faces_end_or_on_an_edge_takes_the_boolean(x, why, monkeypatch, caplog):
+    fam, params, *_ = _link(STEP)
+    with caplog.at_level(logging.INFO, logger="linkfea.models.surface"):
+        got = link_sections(fam, params, [-60.0, x])
+    assert any(why in r.getMessage() and "cut by the boolean" in r.getMessage() for r in caplog.records)
+    with monkeypatch.context() as m:
+        _boolean(m)
+        ref = link_sections(fam, params, [-60.0, x])
     for a, b in zip(got, ref):
         assert a.normalize().wkb == b.normalize().wkb
 

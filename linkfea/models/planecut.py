@@ -20,7 +20,10 @@ finds the same section curves without a boolean:
 
 The loops are closed by :func:`linkfea.models.surface._polygon_from_segments` (even-odd rule), as
 for the boolean's curves.  Every step is checked (Newton converged to 1e-12 of the part's size, a
-point moved by less than :data:`MAX_MOVE` of it, every loop closed); a failed check raises
+point moved by less than :data:`MAX_MOVE` of it, every loop closed, no plane within twice the
+triangulation's chord error bound of a face's x extreme, where the triangles could miss or invent
+a sliver of the section: by default 2e-3 of the face's size, e.g. 0.07 mm on the bundled foot's
+Ø36 boss, whose triangles fall 1.6e-3 mm short of its extremes); a failed check raises
 :class:`NotExact` and the caller falls back on the boolean.
 """
 
@@ -202,6 +205,10 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
     """
     xs = np.asarray(xs, float)
     tol = 1e-12 * scale
+    # the triangulation's chord error bound: OpenCASCADE's linear deflection (relative to each edge's
+    # and face's size with Mesh.StlLinearDeflectionRelative, the default), twice over
+    lin = gmsh.option.getNumber("Mesh.StlLinearDeflection")
+    relative = gmsh.option.getNumber("Mesh.StlLinearDeflectionRelative") != 0
     gmsh.model.mesh.importStl()
     tags, coords, _ = gmsh.model.mesh.getNodes()
     if len(tags) == 0:
@@ -222,8 +229,14 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
         pts, plane, bnd, segs = [], [], [], []
         n0 = 0
         face = _Face(V, T)
+        lo, hi = float(V[:, 0].min()), float(V[:, 0].max())
+        reach = 2.0 * lin * (float(np.ptp(V, axis=0).max()) if relative else 1.0)
         for k, c in enumerate(xs):
-            if not (V[:, 0].min() < c < V[:, 0].max()):
+            if lo < hi and min(abs(c - lo), abs(c - hi)) <= reach:
+                # the face's true extreme lies within the chord error beyond its triangles': the
+                # triangulation may miss (or invent) a sliver of the section there
+                raise NotExact(f"the plane x = {c:g} mm is within {reach:.3g} mm of surface {f}'s end")
+            if not (lo < c < hi):
                 continue
             P, seg, on_bnd = face.slice(c)
             pts.append(P)
