@@ -124,7 +124,8 @@ def _model_planes(monkeypatch, fam, params, E, G, nu):
 
 def _planes(fam, params, k=6):
     """A grid of planes, one in every feature piece but the bore's (its mid plane x = 0 holds the
-    bore's seam line: the route falls back there, see test_a_plane_near_a_faces_end_or_on_an_edge_takes_the_boolean)."""
+    Ø36 boss cylinder's seam line: the route falls back there, see
+    test_a_plane_near_a_faces_end_or_on_an_edge_takes_the_boolean)."""
     f = link_features(fam, params)
     inner = [0.5 * (a + b) for a, b in zip(f.xs[:-1], f.xs[1:]) if not a < 0.0 < b]
     return inner + list(np.linspace(f.xmin, f.xmax, k + 2)[1:-1])
@@ -258,7 +259,7 @@ def test_a_failed_check_falls_back_on_the_boolean(monkeypatch, caplog):
 
 
 @pytest.mark.parametrize("x, why", [(17.99, "within"),     # 0.01 mm inside the Ø36 boss's end x = 18 mm
-                                    (0.0, "lies in a cutting plane")])   # the bore's seam line
+                                    (0.0, "lies in a cutting plane")])   # the boss's seam line
 def test_a_plane_near_a_faces_end_or_on_an_edge_takes_the_boolean(x, why, monkeypatch, caplog):
     fam, params, *_ = _link(STEP)
     with caplog.at_level(logging.INFO, logger="linkfea.models.surface"):

@@ -128,9 +128,10 @@ CPU at 300 triangles) per distinct Gauss cut; identical cuts are computed once
 pipeline, stored on disk by shape (:mod:`linkfea.models.section_cache`).  :func:`beam_models`
 gives the single beam(s) and the multi-beam from one build and one boolean (the pipeline uses it
 when a link asks for both).  Measured (benchmarks/bench_beam.py, README "Beam models"): the foot at
-N = 4 (49 distinct cuts, 48 planes) ~0.7 s CPU cold and ~0.25 s with the sections stored; the other
-parametric links 0.04-0.3 s CPU; the STEP foot ~1.6 s cold, ~1.2 s stored, at load ~3 (its
-B-spline faces make each plane ~5x dearer in the boolean: ~0.8 s of it).
+N = 4 (49 distinct cuts, 48 planes) ~0.7-0.9 s CPU cold and ~0.25 s with the sections stored; the
+other parametric links 0.04-0.3 s CPU; the STEP foot 0.9-1.1 s cold, 0.35-0.43 s stored, at load
+~1.8 (its B-spline faces made each plane ~6x dearer in the boolean, ~1 s of it: it is cut from its
+triangulation put back on the CAD instead, :mod:`linkfea.models.planecut`).
 """
 
 from __future__ import annotations

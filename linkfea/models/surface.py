@@ -15,8 +15,12 @@ isotropic, so a long curved link needs many triangles (a 300 mm Ø20 tube at
 128 segments: 444 k triangles, 28 s).
 
 :func:`link_sections` is the faster and exact route used by the beam models:
-it cuts the OpenCASCADE solid itself and meshes only the planar cut faces
-(about 0.05 s per cut).  (trimesh's own ``Path2D.polygons_full`` needs
+it cuts the OpenCASCADE solid itself and meshes only the boundaries of the
+planar cut faces (one boolean for all planes); a one-volume solid with B-spline
+or Bezier faces (a STEP part), where that boolean is a general surface-surface
+intersection per face and plane, is cut instead from its triangulation with the
+points put back on the CAD (:mod:`.planecut`), falling back on the boolean if
+any check fails.  (trimesh's own ``Path2D.polygons_full`` needs
 networkx, which linkfea does not depend on; loops are closed here with shapely.)
 
 :func:`link_features` lists where the section can change abruptly: the x extremes
@@ -185,7 +189,10 @@ def link_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: i
     All planes are intersected with the OpenCASCADE solid in one boolean operation (no volume
     mesh); the boundary curves of the resulting planar faces are meshed by gmsh in 1-D with
     ``segments`` elements per full circle on curved edges, and their loops become the polygon.
-    Straight edges are exact; circular arcs are inscribed polygons (vertices on the arc).  (The
+    Straight edges are exact; circular arcs are inscribed polygons (vertices on the arc).  A
+    one-volume solid with B-spline or Bezier faces is cut by :func:`.planecut.plane_sections`
+    instead (the same kind of polygon: vertices on the exact curves, ``segments`` per circle;
+    tests/test_planecut.py compares it with the boolean), unless one of its checks fails.  (The
     polygons are those of the earlier route, which meshed each cut face in 2-D after its own
     boolean and took the triangles' boundary edges: gmsh's 2-D mesh keeps the 1-D boundary
     nodes, tests/test_fast_sections.py compares the two on every bundled link; the one boolean and
@@ -238,7 +245,9 @@ def link_cut(fam: ModuleType, params: Mapping[str, Any], plan, *, segments: int 
     """Build ``fam``'s solid once, read its features, and cut it at ``plan(features)`` (or at ``plan``).
 
     The multi-beam model places its cuts between the features; doing both in one gmsh session
-    builds the solid (for a STEP part: reads and matches it) once instead of twice.
+    builds the solid (for a STEP part: reads and matches it) once instead of twice.  The planes
+    are cut by one boolean, or for a one-volume solid with B-spline or Bezier faces (not
+    ``by_region``) from its triangulation (:func:`_sliced`, :mod:`.planecut`).
 
     Parameters
     ----------
