@@ -11,7 +11,8 @@ in-memory section caches cleared:
   meshed and solved;
 * ``warm``: the same call again in a fresh in-memory state, the sections read from the store.
 
-Stages (wall and CPU seconds): ``cut`` (build the solid, its features and the planar cuts, gmsh),
+Stages (wall and CPU seconds): ``cut`` (build the solid, its features and the planar cuts, gmsh;
+for a part of B-spline faces, the STEP foot, the cuts from its triangulation: linkfea/models/planecut.py),
 ``sections`` (mesh + warping analysis of the distinct sections, composite pieces included, or their
 store reads), ``rest``
 (keys, averaging, break placement, chain); ``planes``: the cutting planes of the one boolean.  A link of several materials of different beam

@@ -305,14 +305,15 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
             line = np.vstack([E[a[j]] + sj * (E[b[j]] - E[a[j]]) for j, sj in zip(split, s)])
             # Newton from the ends' parameters interpolated (the grid's where a segment crosses a
             # periodic surface's seam: its ends' parameters a quarter of the range or more apart)
-            lo, hi = gmsh.model.getParametrizationBounds(2, f)
-            span = np.maximum(np.subtract(hi, lo), 1e-300)
+            plo, phi = gmsh.model.getParametrizationBounds(2, f)
+            span = np.maximum(np.subtract(phi, plo), 1e-300)
             uv0 = np.vstack([uv[a[j]] + sj * (uv[b[j]] - uv[a[j]]) for j, sj in zip(split, s)])
             jump = np.concatenate([np.full(m[j] - 1, np.any(np.abs(uv[b[j]] - uv[a[j]]) > 0.25 * span))
                                    for j in split])
             if np.any(jump):
                 uv0[jump] = seeds.near(2, f, line[jump])
-            cm = line[:, 0].copy()
+            cm = np.concatenate([np.full(m[j] - 1, xs[kk[j]]) for j in split])
+            line[:, 0] = cm
             mid, _, _ = _on_surface(gmsh, seeds, f, line, cm, tol, uv=uv0)
             if np.any(np.linalg.norm(mid - line, axis=1) > MAX_MOVE * scale):
                 raise NotExact(f"surface {f}: a split point moved off its chord onto the CAD")
