@@ -240,17 +240,19 @@ def test_a_plane_missing_the_step_part_is_an_error():
 
 
 # ------------------------------------------------------------------------ fallback, analytic solids
-def test_a_failed_check_falls_back_on_the_boolean(monkeypatch, caplog):
+@pytest.mark.parametrize("error, level", [(planecut.NotExact, logging.INFO),   # a failed check
+                                          (Exception, logging.WARNING)])       # gmsh's plain Exception
+def test_a_failed_check_falls_back_on_the_boolean(error, level, monkeypatch, caplog):
     fam, params, *_ = _link(STEP)
     xs = [-105.0, -60.0, 0.0]
 
     def fail(*a, **k):
-        raise planecut.NotExact("test")
+        raise error("test")
     with monkeypatch.context() as m:
         m.setattr(surface, "plane_sections", fail)
         with caplog.at_level(logging.INFO, logger="linkfea.models.surface"):
             got = link_sections(fam, params, xs)
-    assert any("cut by the boolean" in r.getMessage() for r in caplog.records)
+    assert any("cut by the boolean" in r.getMessage() and r.levelno == level for r in caplog.records)
     with monkeypatch.context() as m:
         _boolean(m)
         ref = link_sections(fam, params, xs)

@@ -373,8 +373,13 @@ def _sliced(gmsh, fam, vols, xs, segments: int, scale: float, xrange) -> list | 
         return out
     except NotExact as exc:
         logger.info("%s: the sliced triangulation is not exact (%s); cut by the boolean", fam.NAME, exc)
-        gmsh.model.mesh.clear()
-        return None
+    except GeometryError:
+        raise
+    except Exception as exc:  # gmsh raises plain Exception; the boolean still gives the cuts
+        logger.warning("%s: the triangulation route failed (%s: %s); cut by the boolean", fam.NAME,
+                       type(exc).__name__, exc)
+    gmsh.model.mesh.clear()
+    return None
 
 
 def link_region_sections(fam: ModuleType, params: Mapping[str, Any], xs, *, segments: int = 128) -> list:
