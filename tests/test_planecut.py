@@ -123,11 +123,10 @@ def _model_planes(monkeypatch, fam, params, E, G, nu):
 
 
 def _planes(fam, params, k=6):
-    """A grid of planes, one in every feature piece but the bore's (its mid plane x = 0 holds the
-    Ø36 boss cylinder's seam line: the route falls back there, see
-    test_a_plane_near_a_faces_end_or_on_an_edge_takes_the_boolean)."""
+    """A grid of planes and one in the middle of every feature piece (the bore's, x = 0, holds the
+    Ø36 boss cylinder's seam line: a B-rep edge in the plane)."""
     f = link_features(fam, params)
-    inner = [0.5 * (a + b) for a, b in zip(f.xs[:-1], f.xs[1:]) if not a < 0.0 < b]
+    inner = [0.5 * (a + b) for a, b in zip(f.xs[:-1], f.xs[1:])]
     return inner + list(np.linspace(f.xmin, f.xmax, k + 2)[1:-1])
 
 
@@ -190,7 +189,7 @@ def test_step_foot_sections_equal_the_booleans(monkeypatch):
 
 def test_step_foot_vertices_lie_on_its_faces(monkeypatch):
     fam, params, *_ = _link(STEP)
-    xs = [-105.0, -96.0, -70.0, -66.0, -65.8, -50.0, -40.0, -15.0, -5.0, 3.0, 12.0]
+    xs = [-105.0, -96.0, -70.0, -66.0, -65.8, -50.0, -40.0, -15.0, -5.0, 0.0, 3.0, 12.0]
     worst = {}
     for x, poly in zip(xs, link_sections(fam, params, xs)):
         worst[x] = float(_foot_residual(_vertices(poly), x).max())
@@ -199,7 +198,7 @@ def test_step_foot_vertices_lie_on_its_faces(monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(planecut, "_on_surface", lambda gmsh, seeds, f, q, c, tol, uv=None:
                   (q.copy(), _normals(q), np.zeros((len(q), 2))))
-        m.setattr(planecut, "_on_curve", lambda gmsh, cv, q, c, t, tol: q.copy())
+        m.setattr(planecut, "_on_curve", lambda gmsh, cv, q, c, t, tol, closest: q.copy())
         with gmsh_session() as gmsh:
             build = fam.build(dict(params), block=None)
             gmsh.model.occ.synchronize()
@@ -260,13 +259,12 @@ def test_a_failed_check_falls_back_on_the_boolean(error, level, monkeypatch, cap
         assert a.normalize().wkb == b.normalize().wkb
 
 
-@pytest.mark.parametrize("x, why", [(17.99, "within"),     # 0.01 mm inside the Ø36 boss's end x = 18 mm
-                                    (0.0, "lies in a cutting plane")])   # the boss's seam line
-def test_a_plane_near_a_faces_end_or_on_an_edge_takes_the_boolean(x, why, monkeypatch, caplog):
+def test_a_plane_near_a_faces_end_takes_the_boolean(monkeypatch, caplog):
+    x = 17.99   # 0.01 mm inside the Ø36 boss's end x = 18 mm (its triangles end 1.6e-3 mm short of it)
     fam, params, *_ = _link(STEP)
     with caplog.at_level(logging.INFO, logger="linkfea.models.surface"):
         got = link_sections(fam, params, [-60.0, x])
-    assert any(why in r.getMessage() and "cut by the boolean" in r.getMessage() for r in caplog.records)
+    assert any("within" in r.getMessage() and "cut by the boolean" in r.getMessage() for r in caplog.records)
     with monkeypatch.context() as m:
         _boolean(m)
         ref = link_sections(fam, params, [-60.0, x])

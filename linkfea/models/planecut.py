@@ -162,17 +162,27 @@ def _on_surface(gmsh, seeds: _Seeds, f: int, q: np.ndarray, c: np.ndarray, tol: 
     return S, w, uv
 
 
-def _on_curve(gmsh, cv: int, q: np.ndarray, c: np.ndarray, t: np.ndarray, tol: float) -> np.ndarray:
-    """Points near ``q`` on curve ``cv`` (start parameters ``t``) with ``x = c``."""
+def _on_curve(gmsh, cv: int, q: np.ndarray, c: np.ndarray, t: np.ndarray, tol: float,
+              closest: np.ndarray) -> np.ndarray:
+    """Points near ``q`` on curve ``cv`` (start parameters ``t``) with ``x = c``; a point whose curve
+    lies in its plane there (a seam line in a cylinder's mid plane) is the curve's point
+    ``closest`` to it (OpenCASCADE's projection) instead."""
+    d = np.asarray(gmsh.model.getDerivative(1, cv, t.tolist()), float).reshape(-1, 3)
+    flat = (np.abs(closest[:, 0] - c) <= tol) & (np.abs(d[:, 0]) <= 1e-9 * np.linalg.norm(d, axis=1))
+    out = closest.copy()
+    if np.all(flat):
+        return out
+    t, c = t[~flat], c[~flat]
     for it in range(_NEWTON):
         S = np.asarray(gmsh.model.getValue(1, cv, t.tolist()), float).reshape(-1, 3)
         r = S[:, 0] - c
         if it and np.all(np.abs(r) <= tol):
-            return S
-        d = np.asarray(gmsh.model.getDerivative(1, cv, t.tolist()), float).reshape(-1, 3)[:, 0]
-        if np.any(d == 0):
-            raise NotExact(f"curve {cv}: it lies in a cutting plane")
-        t = t - r / d
+            out[~flat] = S
+            return out
+        dx = np.asarray(gmsh.model.getDerivative(1, cv, t.tolist()), float).reshape(-1, 3)[:, 0]
+        if np.any(dx == 0):
+            raise NotExact(f"curve {cv}: it runs in a cutting plane near a crossing")
+        t = t - r / dx
     raise NotExact(f"curve {cv}: Newton did not converge (residual {np.abs(r).max():.3g} mm)")
 
 
@@ -250,7 +260,7 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
     # boundary points onto the B-rep curves (the nearest of the face's boundary curves)
     exact = [P.copy() for _, P, _, _, _ in per_face]
     corner = [np.zeros(len(P), bool) for _, P, _, _, _ in per_face]
-    curves_hits: dict[int, list] = {}    # curve -> [(face slot, point indices, start parameters)]
+    curves_hits: dict[int, list] = {}    # curve -> [(face slot, point indices, start parameters, closest points)]
     for slot, (f, P, k, bnd, _) in enumerate(per_face):
         if not np.any(bnd):
             continue
@@ -267,20 +277,20 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
             sel = best == j
             if np.any(sel):
                 t0 = seeds.near(1, cv, closest[j][sel])
-                curves_hits.setdefault(cv, []).append((slot, ib[sel], t0[:, 0]))
+                curves_hits.setdefault(cv, []).append((slot, ib[sel], t0[:, 0], closest[j][sel]))
         corner[slot][ib] = True
     for cv, hits in curves_hits.items():
-        q = np.vstack([per_face[s][1][i] for s, i, _ in hits])
-        c = np.concatenate([xs[per_face[s][2][i]] for s, i, _ in hits])
-        t = np.concatenate([p for _, _, p in hits])
-        S = _on_curve(gmsh, cv, q, c, t, tol)
+        q = np.vstack([per_face[s][1][i] for s, i, _, _ in hits])
+        c = np.concatenate([xs[per_face[s][2][i]] for s, i, _, _ in hits])
+        t = np.concatenate([p for _, _, p, _ in hits])
+        S = _on_curve(gmsh, cv, q, c, t, tol, np.vstack([cp for *_, cp in hits]))
         # the same crossing seen from the two faces of the curve: one point (the first found)
         order = np.lexsort((S[:, 2], S[:, 1], c))
         for a, b in zip(order[:-1], order[1:]):
             if c[a] == c[b] and np.linalg.norm(S[a] - S[b]) <= 1e-8 * scale:
                 S[b] = S[a]
         o = 0
-        for s, i, _ in hits:
+        for s, i, _, _ in hits:
             exact[s][i] = S[o:o + len(i)]
             o += len(i)
     out_segs: list[list] = [[] for _ in xs]
