@@ -324,3 +324,20 @@ def test_nurbs_tube_sections_are_on_its_circles(nurbs_tube, monkeypatch):
         counts.append((len(a.exterior.coords), len(b.exterior.coords)))
     assert min(n for n, _ in counts) >= min(n for _, n in counts)
     clear_cache()
+
+
+def test_a_plane_near_a_long_faces_end_is_checked_on_its_triangles(nurbs_tube, monkeypatch, caplog):
+    # The tube's faces are 300 mm long: OpenCASCADE's deflection bound (1e-3 of a face's size, twice)
+    # puts their ends' reach at 0.6 mm; the triangles there are measured instead (their chord error
+    # across the circles, measured 0.024 mm): a plane 0.5 mm from the end is cut by the route, one
+    # 0.01 mm from it not.
+    fam, params = nurbs_tube
+    with monkeypatch.context() as m:
+        spy = _Spy(m)
+        (near,) = link_sections(fam, params, [-0.5])
+    assert spy.calls == 1
+    r = np.hypot(*_vertices(near).T)
+    assert np.max(np.minimum(np.abs(r - R_OUT), np.abs(r - R_IN))) <= ON_CAD
+    with caplog.at_level(logging.INFO, logger="linkfea.models.surface"):
+        link_sections(fam, params, [-0.01])
+    assert any("within" in r.getMessage() and "cut by the boolean" in r.getMessage() for r in caplog.records)

@@ -186,6 +186,28 @@ def _on_curve(gmsh, cv: int, q: np.ndarray, c: np.ndarray, t: np.ndarray, tol: f
     raise NotExact(f"curve {cv}: Newton did not converge (residual {np.abs(r).max():.3g} mm)")
 
 
+def _end_error(gmsh, f: int, V: np.ndarray, T: np.ndarray, face: _Face, end: int, reach: float) -> float:
+    """How far face ``f``'s triangles near its x end (``end`` 0: min, 1: max; within ``reach``) are from
+    the CAD: the largest distance of their centroids and edge midpoints from the surface, and of its
+    boundary edges' midpoints from the face's boundary curves, mm."""
+    x = V[:, 0]
+    near = np.abs(x - (x.min() if end == 0 else x.max())) <= reach
+    tri = T[np.any(near[T], axis=1)]
+    e = np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    pts = np.vstack([V[tri].mean(axis=1), 0.5 * (V[e[:, 0]] + V[e[:, 1]])])
+    cp = np.asarray(gmsh.model.getClosestPoint(2, f, pts.ravel().tolist())[0], float).reshape(-1, 3)
+    err = float(np.max(np.linalg.norm(cp - pts, axis=1)))
+    bnd = np.stack([face.a[face.boundary], face.b[face.boundary]], axis=1)
+    bnd = bnd[np.any(near[bnd], axis=1)]
+    if len(bnd):
+        mid = 0.5 * (V[bnd[:, 0]] + V[bnd[:, 1]])
+        curves = sorted({abs(c) for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False)})
+        d = np.min([np.linalg.norm(np.asarray(gmsh.model.getClosestPoint(1, cv, mid.ravel().tolist())[0],
+                                              float).reshape(-1, 3) - mid, axis=1) for cv in curves], axis=0)
+        err = max(err, float(d.max()))
+    return err
+
+
 def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
     """The sections of the closed surface ``faces`` (current gmsh model, OpenCASCADE) by ``x = xs[k]``.
 
@@ -241,11 +263,17 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
         face = _Face(V, T)
         lo, hi = float(V[:, 0].min()), float(V[:, 0].max())
         reach = 2.0 * lin * (float(np.ptp(V, axis=0).max()) if relative else 1.0)
+        local: dict[int, float] = {}
         for k, c in enumerate(xs):
-            if lo < hi and min(abs(c - lo), abs(c - hi)) <= reach:
+            end = 0 if abs(c - lo) <= abs(c - hi) else 1
+            if lo < hi and abs(c - (lo, hi)[end]) <= reach:
                 # the face's true extreme lies within the chord error beyond its triangles': the
-                # triangulation may miss (or invent) a sliver of the section there
-                raise NotExact(f"the plane x = {c:g} mm is within {reach:.3g} mm of surface {f}'s end")
+                # triangulation may miss (or invent) a sliver of the section there; the bound from
+                # the deflection is loose on a long face, so measure the triangles' error there
+                if end not in local:
+                    local[end] = 2.0 * _end_error(gmsh, f, V, T, face, end, reach)
+                if abs(c - (lo, hi)[end]) <= local[end]:
+                    raise NotExact(f"the plane x = {c:g} mm is within {local[end]:.3g} mm of surface {f}'s end")
             if not (lo < c < hi):
                 continue
             P, seg, on_bnd = face.slice(c)
