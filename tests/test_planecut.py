@@ -166,19 +166,27 @@ def _foot_residual(v: np.ndarray, x: float) -> np.ndarray:
     return np.min(cand, axis=0)
 
 
-# ------------------------------------------------------------------------ the bundled STEP foot
-def test_step_foot_sections_equal_the_booleans(monkeypatch):
-    fam, params, E, G, nu = _link(STEP)
-    xs = _model_planes(monkeypatch, fam, params, E, G, nu) + _planes(fam, params)
+def _route_and_boolean(monkeypatch, fam, params, xs):
+    """The sections at ``xs`` by the default route and by the boolean forced, and how many times the
+    triangulation route succeeded in each (``_Spy``)."""
     with monkeypatch.context() as m:
         spy = _Spy(m)
         new = link_sections(fam, params, xs)
-    assert spy.calls == 1
+        n_new = spy.calls
     with monkeypatch.context() as m:
         _boolean(m)
         spy = _Spy(m)
         old = link_sections(fam, params, xs)
-    assert spy.calls == 0
+        n_old = spy.calls
+    return new, old, (n_new, n_old)
+
+
+# ------------------------------------------------------------------------ the bundled STEP foot
+def test_step_foot_sections_equal_the_booleans(monkeypatch):
+    fam, params, E, G, nu = _link(STEP)
+    xs = _model_planes(monkeypatch, fam, params, E, G, nu) + _planes(fam, params)
+    new, old, calls = _route_and_boolean(monkeypatch, fam, params, xs)
+    assert calls == (1, 0)
     clear_cache()
     for x, a, b in zip(xs, new, old):
         assert a.geom_type == b.geom_type and a.is_valid, f"x = {x:g} mm"
@@ -303,13 +311,8 @@ def nurbs_tube(tmp_path_factory):
 def test_nurbs_tube_sections_are_on_its_circles(nurbs_tube, monkeypatch):
     fam, params = nurbs_tube
     xs = [-250.0, -150.0, -10.0]
-    with monkeypatch.context() as m:
-        spy = _Spy(m)
-        new = link_sections(fam, params, xs)
-    assert spy.calls == 1
-    with monkeypatch.context() as m:
-        _boolean(m)
-        old = link_sections(fam, params, xs)
+    new, old, calls = _route_and_boolean(monkeypatch, fam, params, xs)
+    assert calls == (1, 0)
     exact = math.pi * (R_OUT**2 - R_IN**2)
     counts = []
     for x, a, b in zip(xs, new, old):
