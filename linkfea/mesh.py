@@ -21,8 +21,8 @@ import numpy as np
 from .errors import GeometryError, InputError, LinkfeaError
 from .shapes import region_names
 from .shapes.selectors import select_surfaces
-from .solve.elasticity import TET10_EDGES, affine_elements  # noqa: F401  (TET10_EDGES: LinkMesh's order)
-from .solve.tet import _TET_Q14, AFFINE_RTOL, _shape_derivatives
+from .solve.elasticity import TET10_EDGES, affine_elements, tet_jacobians  # noqa: F401  (TET10_EDGES: LinkMesh's order)
+from .solve.tet import AFFINE_RTOL
 from .spec import ALGORITHMS, MeshOptions, check_mesh_options  # noqa: F401  (MeshOptions: the mesher's input)
 from .streams import c_stdout_to_log
 
@@ -394,11 +394,9 @@ def element_volumes(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
 def _curved_volumes(X: np.ndarray, E: np.ndarray, chunk: int = 65536) -> np.ndarray:
     """Σ_q w_q |det J(ξ_q)| of tet10 elements by the 14-point rule (only the Jacobians: 1.2 s at the
     1 M-DOF tube's 0.76 M curved elements, where the full gradients took 3.7 s)."""
-    dN, w = _shape_derivatives(2, _TET_Q14)
     out = np.empty(len(E))
     for s in range(0, len(E), chunk):
-        Xt = X[E[s:s + chunk]].transpose(0, 2, 1)  # (m, 3, 10)
-        J = np.matmul(Xt[:, None], dN[None])  # (m, Q, 3, 3)
+        J, _, w = tet_jacobians(X, E[s:s + chunk])
         out[s:s + chunk] = np.abs(np.linalg.det(J)) @ w
     return out
 

@@ -30,16 +30,22 @@ def tet_gradients(nodes, elements, *, rule=None) -> tuple[np.ndarray, np.ndarray
     wdet : (M, Q)
         Quadrature weight × |det J|, mm³ (their sum over Q is the element volume).
     """
-    E = np.asarray(elements)
-    order = 2 if E.shape[1] == 10 else 1
-    dN, w = _shape_derivatives(order, rule or (_TET_Q14 if order == 2 else _TET_Q1))
-    Xt = np.asarray(nodes, float)[E].transpose(0, 2, 1)  # (M, 3, n)
-    J = np.matmul(Xt[:, None], dN[None])  # (M, Q, 3, 3), J[i, j] = ∂x_i/∂ξ_j
+    J, dN, w = tet_jacobians(nodes, elements, rule=rule)
     det = np.linalg.det(J)
     if np.any(det == 0):
         raise SolverError("degenerate tetrahedron (zero Jacobian) in the mesh")
     grad = np.matmul(dN[None], np.linalg.inv(J))  # ∂N/∂x_i = Σ_j ∂N/∂ξ_j ∂ξ_j/∂x_i
     return grad, np.abs(det) * w
+
+
+def tet_jacobians(nodes, elements, *, rule=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Isoparametric Jacobians ``J[m, q, i, j] = ∂x_i/∂ξ_j`` (M, Q, 3, 3) at the points of ``rule``
+    (default as :func:`tet_gradients`), with the reference gradients (Q, n, 3) and weights (Q,)."""
+    E = np.asarray(elements)
+    order = 2 if E.shape[1] == 10 else 1
+    dN, w = _shape_derivatives(order, rule or (_TET_Q14 if order == 2 else _TET_Q1))
+    Xt = np.asarray(nodes, float)[E].transpose(0, 2, 1)  # (M, 3, n)
+    return np.matmul(Xt[:, None], dN[None]), dN, w
 
 
 def _reference_products(order: int, pairs) -> np.ndarray:
