@@ -194,56 +194,60 @@ def _default_solve(size: float, path: str) -> dict:
     from linkfea.solve import SolveOptions, solve_unit_loads
 
     if path == "bar":
-        fam, params, e_mod, nu = shapes.family("box"), BAR, E, NU
-        opts, mopts = SolveOptions(), MeshOptions(size, max_dofs=10**8)
-        block = block_options(fam, params, opts.reference)
+        fam, opts, laws = shapes.family("box"), SolveOptions(), None
+        mesh = generate(fam, BAR, MeshOptions(size, max_dofs=10**8), block=block_options(fam, BAR, opts.reference))
+        e_mod, nu = E, NU
     else:
-        from linkfea.spec import load_link, with_overrides
-
-        spec = with_overrides(load_link(path), size=size, max_dofs=10**8)
-        fam, params, e_mod, nu = shapes.family(spec.family), dict(spec.params), spec.material.E, spec.material.nu
-        opts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio)
-        mopts = dataclasses.replace(spec.mesh, force=True)
-        block = block_options(fam, params, opts.reference, spec.reference.block_thickness)
-    mesh = generate(fam, params, mopts, block=block)
+        spec, mesh, opts = _link_problem(path, size)
+        e_mod, nu, laws = spec.material.E, spec.material.nu, _laws(spec)
     runs = []
     for _ in range(2):  # the first loads the solver's compiled kernels from numba's cache; then warm
         t, c = time.perf_counter(), time.process_time()
-        cases = solve_unit_loads(mesh, e_mod, nu, opts)
+        cases = solve_unit_loads(mesh, e_mod, nu, opts, laws=laws)
         compliance_from_cases(mesh, cases)
         runs.append((time.perf_counter() - t, time.process_time() - c))
     return {"dofs": mesh.dofs, "time": runs[0][0], "cpu": runs[0][1], "warm": runs[1][0], "warm_cpu": runs[1][1],
             "solver": cases.solver, "iterations": cases.iterations, "reference": opts.reference}
 
 
-def run_link(path: str, size: float, solver: str) -> dict:
-    """One bundled link (geometry TOML) at mesh ``size`` with ``solver``, in this process."""
-    import dataclasses
-
-    from linkfea.fit import compliance_from_cases
+def _link_problem(path: str, size: float, solver: str = "auto"):
+    """A bundled link's (geometry TOML) ``(spec, mesh, SolveOptions)`` at mesh ``size`` (mm; 0: its own)."""
     from linkfea.mesh import generate
     from linkfea.reference import block_options
     from linkfea.shapes import family
-    from linkfea.solve import SolveOptions, choose_solver, solve_unit_loads
+    from linkfea.solve import SolveOptions
     from linkfea.spec import load_link, with_overrides
 
     spec = load_link(path)
     if size > 0:
         spec = with_overrides(spec, size=size, max_dofs=10**8)
     fam = family(spec.family)
-    t0, c0 = time.perf_counter(), time.process_time()
     block = block_options(fam, spec.params, spec.reference.model, spec.reference.block_thickness)
     mesh = generate(fam, dict(spec.params), dataclasses.replace(spec.mesh, force=True), block=block,
                     source=spec.source)
-    t_mesh = time.perf_counter() - t0
     opts = SolveOptions(reference=spec.reference.model, stiffness_ratio=spec.reference.stiffness_ratio,
                         solver=solver)
+    return spec, mesh, opts
+
+
+def _laws(spec):
+    """The region laws of a link of several materials (as ``characterise`` passes them), else None."""
+    return spec.region_laws() if spec.regions else None
+
+
+def run_link(path: str, size: float, solver: str) -> dict:
+    """One bundled link (geometry TOML) at mesh ``size`` with ``solver``, in this process."""
+    from linkfea.fit import compliance_from_cases
+    from linkfea.solve import choose_solver, solve_unit_loads
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    spec, mesh, opts = _link_problem(path, size, solver)
+    t_mesh = time.perf_counter() - t0
     try:
         auto, why = choose_solver(mesh, dataclasses.replace(opts, solver="auto"))
     except Exception as exc:  # noqa: BLE001 - the memory guard refusing auto: say so, run the named one
         auto, why = "refused", {"rule": str(exc)}
-    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, opts,
-                             laws=spec.region_laws() if spec.regions else None)  # several materials: as characterise
+    cases = solve_unit_loads(mesh, spec.material.E, spec.material.nu, opts, laws=_laws(spec))
     t = time.perf_counter()
     comp = compliance_from_cases(mesh, cases)
     t_fit = time.perf_counter() - t

@@ -186,6 +186,11 @@ def _on_curve(gmsh, cv: int, q: np.ndarray, c: np.ndarray, t: np.ndarray, tol: f
     raise NotExact(f"curve {cv}: Newton did not converge (residual {np.abs(r).max():.3g} mm)")
 
 
+def _boundary_curves(gmsh, f: int) -> list:
+    """The B-rep curves bounding surface ``f`` (tags, sorted)."""
+    return sorted({abs(c) for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False)})
+
+
 def _end_error(gmsh, f: int, V: np.ndarray, T: np.ndarray, face: _Face, end: int, reach: float) -> float:
     """How far face ``f``'s triangles near its x end (``end`` 0: min, 1: max; within ``reach``) are from
     the CAD: the largest distance of their centroids and edge midpoints from the surface, and of its
@@ -201,7 +206,7 @@ def _end_error(gmsh, f: int, V: np.ndarray, T: np.ndarray, face: _Face, end: int
     bnd = bnd[np.any(near[bnd], axis=1)]
     if len(bnd):
         mid = 0.5 * (V[bnd[:, 0]] + V[bnd[:, 1]])
-        curves = sorted({abs(c) for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False)})
+        curves = _boundary_curves(gmsh, f)
         d = np.min([np.linalg.norm(np.asarray(gmsh.model.getClosestPoint(1, cv, mid.ravel().tolist())[0],
                                               float).reshape(-1, 3) - mid, axis=1) for cv in curves], axis=0)
         err = max(err, float(d.max()))
@@ -293,7 +298,7 @@ def plane_sections(gmsh, faces, xs, *, segments: int, scale: float):
         if not np.any(bnd):
             continue
         ib = np.nonzero(bnd)[0]
-        curves = sorted({abs(c) for _, c in gmsh.model.getBoundary([(2, f)], combined=False, oriented=False)})
+        curves = _boundary_curves(gmsh, f)
         if not curves:
             raise NotExact(f"surface {f}: no boundary curves")
         # the nearest curve by OpenCASCADE's exact distance; Newton starts from its grid point

@@ -295,7 +295,7 @@ if AVAILABLE:
                 y[i, j] = x[i, j] + b[j] * y[i, j]
 
 
-_PRODUCTS: dict = {}
+_PRODUCTS: set = set()  # the argument types _bsr_mm6 was compiled for here
 
 
 def _compiled_product(args):
@@ -312,7 +312,7 @@ def _compiled_product(args):
                 _bsr_mm6.compile(sig)
             finally:
                 numba.config.LOOP_VECTORIZE, numba.config.SLP_VECTORIZE = old
-        _PRODUCTS[key] = sig
+        _PRODUCTS.add(key)
     return _bsr_mm6
 
 
