@@ -84,7 +84,7 @@ CONTROL = """
 import sys, time
 sys.path.insert(0, {root!r})
 from linkfea.characterise import characterise
-from linkfea.sweep.tasks import pinned
+from linkfea.cluster import pinned
 g = {geom!r}
 characterise(g, size=6.0, cache=False)
 t = time.perf_counter()

@@ -4,7 +4,7 @@ Each geometry link of the model is written as its link file's document with the 
 parameters and material (:func:`fitted_document`) and characterised by the sweep engine's FEA task
 (:func:`linkfea.sweep.tasks.fea_task`: :func:`linkfea.characterise.characterise` through the
 compliance cache, native threads pinned to one), in this process or, given a Dask client
-(:func:`linkfea.sweep.execute.cluster_client`), one task per link on its workers — the same
+(:func:`linkfea.cluster.cluster_client`), one task per link on its workers — the same
 function either way, so the compliances are the same.  The compliance cache keys on the
 parameters, so a repeated confirmation is a cache hit.  The targets are then predicted with those
 FEA compliances in place of the closed forms (:class:`~.model.Model` ``link_override``).
@@ -19,9 +19,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..cache import Cache, default_cache
+from ..cluster import map_ordered
 from ..errors import LinkfeaError
 from ..spec import load_link, spec_from_dict
-from ..sweep.execute import map_ordered
 from ..sweep.tasks import fea_task
 from ..tomlio import read_toml
 from .model import Model

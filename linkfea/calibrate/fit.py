@@ -29,9 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..cluster import map_ordered, pinned
 from ..errors import KinematicsError
-from ..sweep.execute import map_ordered
-from ..sweep.tasks import pinned
 from .model import Model
 
 logger = logging.getLogger(__name__)
@@ -171,7 +170,7 @@ def start_task(model: Model, u0) -> StartResult:
 
     The task :func:`fit` runs for each start, in this process or on a Dask worker (the model is
     sent by cloudpickle); native thread pools are pinned to one thread
-    (:func:`linkfea.sweep.tasks.pinned`) in both cases, so a start gives the same numbers wherever
+    (:func:`linkfea.cluster.pinned`) in both cases, so a start gives the same numbers wherever
     it runs.
     """
     prob = _Problem(model)
@@ -198,7 +197,7 @@ def fit(model: Model, *, starts: int | None = None, seed: int | None = None, rto
     progress
         ``progress(stage, fraction)``.
     client
-        A :class:`distributed.Client` (:func:`linkfea.sweep.execute.cluster_client`): the starts run
+        A :class:`distributed.Client` (:func:`linkfea.cluster.cluster_client`): the starts run
         on its workers as tasks of :func:`start_task`; ``None``: one after the other in this process.
         The result is the same either way.
     """

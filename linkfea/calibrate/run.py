@@ -12,9 +12,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..bounds import MAX_WORKERS
-from ..errors import check_number
-from ..sweep.execute import cluster_client
+from ..cluster import check_workers, cluster_client
 from .calfile import Calibration, load_calibration
 from .closedform import correction
 from .confirm import fea_links
@@ -89,16 +87,9 @@ def confirm(cal: Calibration, res: FitResult, corrections, *, cache=None, progre
     return Confirmation(pred, fea, rf, {"size": conf.get("size"), "order": conf.get("order")})
 
 
-def check_workers(workers):
-    """``--workers`` through :func:`~linkfea.errors.check_number` (1 .. :data:`linkfea.bounds.MAX_WORKERS`)."""
-    if workers is None:
-        return None
-    return check_number(workers, field="--workers", minimum=1, exclusive=False, integer=True, maximum=MAX_WORKERS)
-
-
 @contextlib.contextmanager
 def _executor(workers, scheduler):
-    """``(client, info)``: the sweep engine's cluster (:func:`linkfea.sweep.execute.cluster_client`) when
+    """``(client, info)``: the sweep engine's cluster (:func:`linkfea.cluster.cluster_client`) when
     ``workers`` or ``scheduler`` is given, else ``(None, {"kind": "none"})`` (this process)."""
     if workers is None and scheduler is None:
         yield None, {"kind": "none", "workers": 0}

@@ -14,12 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..bounds import MAX_WORKERS
 from ..cache import library_versions
-from ..errors import check_number
+from ..cluster import check_workers, cluster_client, map_ordered
 from ..outputs import OutputFolder
 from . import report
-from .execute import Reporter, SweepRun, cluster_client, default_workers, map_ordered, run_plan
+from .execute import Reporter, SweepRun, default_workers, run_plan
 from .plan import Design, FeaTask, Plan, make_plan
 from .results import check_out_dir, sweep_document, table, to_json, write_outputs
 from .sweepfile import METHODS, Parameter, Sweep, load_sweep, sample
@@ -77,9 +76,7 @@ def run_sweep(path: str | os.PathLike, out_dir: str | os.PathLike | None = None,
     sweep = load_sweep(path)
     out = Path(out_dir) if out_dir is not None else default_out_dir(sweep)
     check_out_dir(out)  # refused before the sweep runs; checked again under the lock below
-    if workers is not None:  # a Dask worker process each (~0.3-2 GB with its FEA): linkfea.bounds.MAX_WORKERS
-        workers = check_number(workers, field="--workers", minimum=1, exclusive=False, integer=True,
-                               maximum=MAX_WORKERS)
+    workers = check_workers(workers)
     plan = make_plan(sweep)
     closing: list = []  # the local cluster shuts down while the outputs are written
     try:

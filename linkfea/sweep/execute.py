@@ -22,18 +22,16 @@ one valid entry per key.
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
-import threading
 import time
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from ..cache import Cache, CacheWarning, default_cache
-from ..errors import CacheError, InputError
+from ..cluster import default_workers as workers_for
+from ..cluster import start_client, stop
+from ..errors import CacheError
 from .plan import Design, Plan
 from .tasks import design_task, fea_task, link_row
 
@@ -41,14 +39,8 @@ logger = logging.getLogger(__name__)
 
 #: Sub-folder of the cache root holding finished design rows (resume; ``linkfea cache list`` skips it).
 DESIGN_STORE = "sweep-designs"
-#: Rough peak memory of one FEA task per DOF (PARDISO factor of a P2 tetra mesh), bytes, plus a base.
-BYTES_PER_DOF = 4000
-TASK_BASE_BYTES = 400e6
 #: DOFs assumed for a link whose DOF count is not known yet (not in the cache).
 DEFAULT_DOFS = 300_000
-#: Environment of the local cluster's worker processes (Dask already sets OMP/MKL/OPENBLAS to 1).
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-              "NUMBA_NUM_THREADS": "1"}
 
 
 class Reporter:
@@ -78,91 +70,14 @@ class SweepRun:
 
 
 def default_workers(plan: Plan, cache) -> int:
-    """The cores, capped by the available memory over a per-task estimate from the largest link's DOFs."""
-    import psutil  # lazy: only sizing a local cluster needs it
-
-    cores = os.cpu_count() or 1
+    """The cores, capped by the available memory over a per-task estimate from the largest link's DOFs
+    (:func:`linkfea.cluster.default_workers`)."""
     dofs = DEFAULT_DOFS
     known = [cache.get(k) for k in plan.tasks]
     known = [p.get("mesh", {}).get("dofs") for p in known if p]
     if known and len(known) == len(plan.tasks):
         dofs = max(int(d) for d in known if d) if any(known) else DEFAULT_DOFS
-    per = TASK_BASE_BYTES + BYTES_PER_DOF * dofs
-    by_mem = int(psutil.virtual_memory().available // per)
-    return max(1, min(cores, by_mem))
-
-
-def _client(workers: int | None, scheduler: str | None, dashboard: bool):
-    from distributed import Client, LocalCluster  # lazy: dask distributed starts only for a cluster run
-
-    if scheduler:
-        kw = {"scheduler_file": scheduler} if Path(scheduler).is_file() else {"address": scheduler}
-        if "address" in kw and "://" not in scheduler:
-            raise InputError(f"{scheduler!r}: give tcp://HOST:PORT or a scheduler file", field="--scheduler")
-        try:
-            client = Client(timeout="20s", **kw)
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"{scheduler!r}: cannot reach the scheduler ({' '.join(str(exc).split())})",
-                             field="--scheduler") from None
-        n = len(client.scheduler_info().get("workers", {}))
-        return client, None, {"kind": "scheduler", "address": client.scheduler.address, "workers": n,
-                              "dashboard": client.dashboard_link if dashboard else None}
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": bool(dashboard)},
-                           worker_dashboard_address=None, silence_logs=logging.ERROR, env=dict(WORKER_ENV))
-    client = Client(cluster)
-    return client, cluster, {"kind": "local", "address": cluster.scheduler_address, "workers": workers,
-                             "dashboard": client.dashboard_link if dashboard else None}
-
-
-@contextlib.contextmanager
-def cluster_client(workers: int | None = None, scheduler: str | None = None, *, dashboard: bool = False):
-    """The sweep's Dask client for other stages (``linkfea calibrate``): ``(client, executor info)``.
-
-    A :class:`distributed.LocalCluster` of ``workers`` single-threaded worker processes on
-    127.0.0.1 (default :data:`os.cpu_count`), or the existing cluster at ``scheduler``
-    (``tcp://HOST:PORT`` or a scheduler file).  On leaving, the client is closed and a local
-    cluster stopped (:func:`map_ordered` cancels its own pending tasks first).
-    """
-
-    client, cluster, info = _client(workers or os.cpu_count() or 1, scheduler, dashboard)
-    try:
-        yield client, info
-    finally:
-        try:
-            client.close()
-        finally:
-            if cluster is not None:
-                cluster.close()
-
-
-def map_ordered(client, fn: Callable, args: list[tuple], *, name: str, progress=None) -> list:
-    """``[fn(*a) for a in args]`` on ``client`` (``None``: in this process), results in argument order.
-
-    ``progress(stage, fraction)`` is called as tasks finish.  The task keys are
-    ``linkfea-<name>-<i>-<token>`` (unique per call, ``pure=False``: every call computes).
-    """
-
-    if client is None:
-        out = []
-        for i, a in enumerate(args):
-            if progress is not None:
-                progress(f"{name} {i + 1} of {len(args)}", i / max(len(args), 1))
-            out.append(fn(*a))
-        return out
-    from distributed import as_completed  # lazy: dask distributed starts only for a run on a cluster
-
-    token = os.urandom(6).hex()
-    futs = [client.submit(fn, *a, key=f"linkfea-{name}-{i}-{token}", pure=False) for i, a in enumerate(args)]
-    try:
-        for n, _ in enumerate(as_completed(futs)):
-            if progress is not None:
-                progress(f"{name}: {n + 1} of {len(args)} done", (n + 1) / max(len(args), 1))
-        return [f.result() for f in futs]
-    finally:
-        pending = [f for f in futs if not f.done()]
-        if pending:  # interrupted or failed: do not leave our tasks on a user's cluster
-            client.cancel(pending)
+    return workers_for(dofs)
 
 
 def _base_row(d: Design) -> dict[str, Any]:
@@ -259,7 +174,7 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
         if need_cluster:
             n = workers or default_workers(plan, store)
             t_start = time.perf_counter()
-            client, cluster, executor = _client(n, scheduler, dashboard)
+            client, cluster, executor = start_client(n, scheduler, dashboard)
             timing["start_seconds"] = time.perf_counter() - t_start
         rep.start(fea_tasks=len(to_run), designs=len(designs), resumed=resumed, executor=executor)
         for d in list(waiting):
@@ -341,15 +256,8 @@ def run_plan(plan: Plan, *, cache=None, workers: int | None = None, scheduler: s
                 pending = [f for f in submitted if not f.done()]
                 if pending:  # interrupted: do not leave our tasks on a user's cluster
                     client.cancel(pending)
-                client.close()
             finally:
-                if cluster is not None:
-                    if closing is None:
-                        cluster.close()
-                    else:
-                        closer = threading.Thread(target=cluster.close, name="linkfea-cluster-close", daemon=True)
-                        closer.start()
-                        closing.append(closer)
+                stop(client, cluster, closing)
 
 
 def _outcome(fut) -> dict[str, Any]:

@@ -12,7 +12,6 @@ worker count runs it.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import tempfile
@@ -24,36 +23,13 @@ import numpy as np
 
 from ..cache import Cache
 from ..characterise import characterise
+from ..cluster import pinned
 from ..jsonio import jsonable
 from ..conventions import TWIST, WRENCH, principal_compliances
 from ..errors import LinkfeaError
 from ..pipeline import assemble_study, resolve_links
 from ..spec import spec_from_dict
 from .plan import build_study
-
-#: Native threads per task (see the module docstring).
-TASK_THREADS = 1
-
-
-@contextlib.contextmanager
-def pinned(threads: int = TASK_THREADS):
-    """Limit BLAS/OpenMP/MKL and numba to ``threads`` inside the block."""
-    from threadpoolctl import threadpool_limits  # lazy: only a worker's task pins its threads
-
-    old = None
-    try:
-        import numba  # lazy: numba is heavy (~0.5 s)
-
-        old = numba.get_num_threads()
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-    except Exception:  # pragma: no cover - numba missing or not initialisable
-        numba = None
-    try:
-        with threadpool_limits(limits=threads):
-            yield
-    finally:
-        if numba is not None and old is not None:
-            numba.set_num_threads(old)
 
 
 def _one_line(exc: BaseException) -> str:
