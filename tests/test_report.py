@@ -163,6 +163,34 @@ def test_plots_are_pngs(drawn):
         assert img.shape[0] > 100 and img.shape[1] > 100
 
 
+def test_plots_keep_every_label_inside_the_canvas(study, tmp_path, monkeypatch):
+    """The heat maps, diagonal and slice plots are saved without a tight bounding box (one draw instead of
+    two: 30 % of their time), so their explicit layouts must hold every label: the drawn content's tight
+    box lies inside the figure, to 0.02 in (under two pixels at 90 dpi).  The layouts before this change
+    failed it (the diagonal plot's y labels reached 0.07 in past the left edge)."""
+    boxes = {}
+    orig = plots._save
+
+    def spy(fig, path, *, tight=False):
+        out = orig(fig, path, tight=tight)  # drawn: the renderer now knows every text's extent
+        boxes[Path(path).name] = (fig.get_tightbbox(fig.canvas.get_renderer()), fig.get_size_inches(), tight)
+        return out
+
+    monkeypatch.setattr(plots, "_save", spy)
+    res = synthetic_result(study)
+    jobs = [j for j in plots.plot_jobs(res) if j.figure.group in ("links", "workspace")]
+    for j in jobs:
+        j(tmp_path / j.figure.file)
+    diag = next(j for j in jobs if j.figure.file.endswith("_diagonal.png"))
+    for stat in ("max", "diagonal"):  # both label texts ("max ...", the longer "diagonal-entry ...")
+        dataclasses.replace(diag, figure=dataclasses.replace(diag.figure, file=f"d_{stat}.png"),
+                            kwargs={**diag.kwargs, "statistic": stat})(tmp_path / f"d_{stat}.png")
+    assert {"d_max.png", "d_diagonal.png"} <= set(boxes) and len(boxes) == len(jobs) + 2
+    outside = {name: (bb.extents, (w, h)) for name, (bb, (w, h), tight) in boxes.items()
+               if tight or not (bb.x0 >= -0.02 and bb.y0 >= -0.02 and bb.x1 <= w + 0.02 and bb.y1 <= h + 0.02)}
+    assert not outside, outside
+
+
 def test_markdown_and_html_hold_the_tables(drawn):
     res, figs, tmp_path = drawn
     blocks = build_document(res, figs)

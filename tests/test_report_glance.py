@@ -144,9 +144,9 @@ def test_error_heatmap_colour_bar_is_in_per_cent(tmp_path):
     captured = {}
     orig = plots._save
 
-    def grab(fig, path):
+    def grab(fig, path, **kw):
         captured["fig"] = fig
-        return orig(fig, path)
+        return orig(fig, path, **kw)
 
     plots._save = grab
     try:
@@ -457,9 +457,9 @@ def test_every_plot_axis_has_a_label_with_units(small, tmp_path, monkeypatch):
     for mod in (plots, pictures):
         orig = mod._save
 
-        def grab(fig, path, _orig=orig):
+        def grab(fig, path, _orig=orig, **kw):
             seen.append((Path(path).name, fig))
-            return _orig(fig, path)
+            return _orig(fig, path, **kw)
 
         monkeypatch.setattr(mod, "_save", grab)
     figs = plots.draw_all(run.result, tmp_path)

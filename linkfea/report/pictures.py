@@ -30,7 +30,7 @@ from ..assemble.chain import Fixed, Joint
 from ..conventions import WRENCH
 from ..linksurface import LABELS
 from ..pipeline.machines import build_machine
-from .canvas import DPI, Figure, new_figure
+from .canvas import DPI, Figure, Plot, new_figure
 from .deflection import representative_model
 
 
@@ -414,47 +414,46 @@ def ellipsoid_scale(lmax: float, size: float, fraction: float = 0.15) -> float:
     return _nice(fraction * size / lmax) if lmax > 0 and size > 0 else 1.0
 
 
-def draw_pictures(result, out_dir: Path) -> tuple[list, dict]:
-    """Link and machine pictures of a study; ``(figures, drawings)`` (``plots.Figure`` list, ``file -> drawing``)."""
-    out_dir = Path(out_dir)
-    figs, drawings = [], {}
+def picture_jobs(result) -> list[Plot]:
+    """The link and machine pictures of a study as :class:`~.canvas.Plot` jobs (nothing drawn yet)."""
+    jobs: list[Plot] = []
     for ln, per in result.links.items():
         fea = per.get("fea")
         if fea is None or getattr(fea, "surface", None) is None:
             continue
-        f = f"link_{ln}_picture.png"
-        drawings[f] = link_picture(ln, fea.surface, out_dir / f, compliance=fea.compliance)
         s = fea.surface
-        figs.append(Figure(f, f"Link {ln}: FEA mesh and deformed shapes",
-                           "Top: the link's meshed surface (grey), clamp (blue), reference body (orange), link frame "
-                           "axes x (red), y (green), z (blue) at the reference point. Below: the deformed shape under "
-                           "each unit load (1 N or 1 N·mm), displacements magnified by the factor in each panel"
-                           + (" (surface decimated for drawing)." if s.decimated else "."), "pictures-links"))
+        fig = Figure(f"link_{ln}_picture.png", f"Link {ln}: FEA mesh and deformed shapes",
+                     "Top: the link's meshed surface (grey), clamp (blue), reference body (orange), link frame "
+                     "axes x (red), y (green), z (blue) at the reference point. Below: the deformed shape under "
+                     "each unit load (1 N or 1 N·mm), displacements magnified by the factor in each panel"
+                     + (" (surface decimated for drawing)." if s.decimated else "."), "pictures-links")
+        jobs.append(Plot(fig, link_picture, (ln, s), {"compliance": fea.compliance}))
     st = result.study
-    jobs = []
     for mn, per in result.assembly.items():
         if not per:
             continue
         lm = representative_model(per)
         machine = build_machine(st, st.manipulators[mn], result.links, lm)
         pp = {pn: pr.point for pn, pr in per[lm].items()}
-        jobs.append((mn, lm, machine, pp, {pn: pr.C for pn, pr in per[lm].items()},
-                     {pn: pr.principal for pn, pr in per[lm].items()}))
-    if not jobs:
-        return figs, drawings
-    for mn, lm, machine, pp, comp, princ in jobs:
+        comp = {pn: pr.C for pn, pr in per[lm].items()}
+        princ = {pn: pr.principal for pn, pr in per[lm].items()}
         # one magnification per machine (its postures compare; stated in the figure), from the finite values
         finite = [v for pc in princ.values() for v in np.asarray(pc.translational, float) if np.isfinite(v)]
         lmax = max(finite, default=0.0)
         scale = ellipsoid_scale(lmax, _extent(machine, np.array(list(pp.values()))))
-        entry = st.manipulators[mn]
-        f = f"{mn}_machine.png"
-        drawings[f] = machine_picture(mn, machine, pp, comp, out_dir / f, scale=scale, title=f"{mn} ({entry.type})",
-                                      principal=princ)
-        figs.append(Figure(f, f"{mn}: the machine at the study's postures",
-                           f"Drawn from the chains the stiffness model uses ({lm} links for the ellipsoid): "
-                           f"actuator axes, actuated joints, legs, platform; the ellipsoid is the platform point's "
-                           f"deflection under a 1 N force in every direction (translational block of C_m), "
-                           f"magnified ×{scale:.0e} (one factor for the machine's postures).",
-                           "pictures-machines"))
-    return figs, drawings
+        fig = Figure(f"{mn}_machine.png", f"{mn}: the machine at the study's postures",
+                     f"Drawn from the chains the stiffness model uses ({lm} links for the ellipsoid): "
+                     f"actuator axes, actuated joints, legs, platform; the ellipsoid is the platform point's "
+                     f"deflection under a 1 N force in every direction (translational block of C_m), "
+                     f"magnified ×{scale:.0e} (one factor for the machine's postures).", "pictures-machines")
+        jobs.append(Plot(fig, machine_picture, (mn, machine, pp, comp),
+                         {"scale": scale, "title": f"{mn} ({st.manipulators[mn].type})", "principal": princ}))
+    return jobs
+
+
+def draw_pictures(result, out_dir: Path) -> tuple[list, dict]:
+    """Link and machine pictures of a study, drawn here; ``(figures, drawings)`` (``Figure`` list,
+    ``file -> drawing``)."""
+    out_dir = Path(out_dir)
+    jobs = picture_jobs(result)
+    return [j.figure for j in jobs], {j.figure.file: j(out_dir / j.figure.file) for j in jobs}

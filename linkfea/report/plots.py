@@ -9,29 +9,38 @@
 * :func:`slice_plot` — per manipulator, the same two figures over a plane slice of the
   workspace, one column per link model (filled contours; postures outside the workspace blank).
 
-:func:`draw_all` draws every plot of a :class:`linkfea.pipeline.StudyResult` into a folder
-and returns a list of :class:`Figure` (file name, title, caption) for the reports.
+:func:`plot_jobs` lists every plot of a :class:`linkfea.pipeline.StudyResult` as a :class:`Plot`
+(its :class:`Figure` record — file name, title, caption — and the call that draws it); :func:`draw_all`
+draws them into a folder, in this process or on a Dask client's workers (:mod:`linkfea.cluster`), and
+returns the figures for the reports.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from ..cluster import map_ordered
 from ..compare import table_statistic
 from ..conventions import TWIST, WRENCH
-from .canvas import DPI, Figure, new_figure
+from .canvas import DPI, Figure, Plot, new_figure, png_bytes
 from .deflection import share_plot_file, share_table
-from .pictures import draw_pictures
+from .pictures import picture_jobs
 
 logger = logging.getLogger(__name__)
 
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, format="png", dpi=DPI, bbox_inches="tight", pad_inches=0.08)  # keep axis labels whole
+def _save(fig, path: Path, *, tight: bool = False) -> Path:
+    """Write ``fig`` as PNG.  The heat maps, diagonal and slice plots have explicit layouts that keep every
+    label inside the canvas (``tests/test_report.py`` checks their tight boxes), so they are drawn once;
+    ``tight=True`` (the share plot, whose height follows its postures) crops to the drawn content, which
+    costs a second layout pass (about 0.4 s on a heat map)."""
+    if tight:
+        fig.savefig(path, format="png", dpi=DPI, bbox_inches="tight", pad_inches=0.08)
+    else:
+        fig.savefig(path, format="png", dpi=DPI)
     return path
 
 
@@ -49,9 +58,12 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
     """
     models = list(comparisons)
     n = max(len(models), 1)
-    fig = new_figure(3.6 * n + 1.0, 3.9)
+    w = 3.6 * n + 1.0
+    fig = new_figure(w, 3.9)
     axes = fig.subplots(1, n, squeeze=False)[0]
-    fig.subplots_adjust(left=0.07, right=0.86, bottom=0.12, top=0.84, wspace=0.3)
+    # margins in inches, whatever the number of models: 0.35 in of tick labels on the left; on the right the
+    # colour bar (0.07 in wide at 0.75 in from the edge) and its tick labels and label (~0.55 in)
+    fig.subplots_adjust(left=0.45 / w, right=1 - 0.95 / w, bottom=0.12, top=0.84, wspace=0.3)
     vmax = 100 * max([float(np.max(np.abs(c.normalised))) for c in comparisons.values()] + [1e-3])  # per cent
     im = None
     for ax, m in zip(axes, models):
@@ -68,8 +80,10 @@ def link_heatmap(link: str, comparisons: Mapping, path: Path) -> Path:
         ax.set_ylabel("twist: d in mm, r in rad", fontsize=7)
         ax.set_title(f"{m} vs {c.reference_model}: headline {100 * c.headline:.1f} %", fontsize=9)
     if im is not None:
-        cax = fig.add_axes([0.89, 0.15, 0.015, 0.66])
-        fig.colorbar(im, cax=cax).set_label("(C_model − C_fea)_ij / √(C_ii C_jj), per cent", fontsize=7)
+        cax = fig.add_axes([1 - 0.75 / w, 0.15, 0.07 / w, 0.66])
+        cb = fig.colorbar(im, cax=cax)
+        cb.set_label("(C_model − C_fea)_ij / √(C_ii C_jj), per cent", fontsize=7)
+        cb.ax.tick_params(labelsize=7)
     fig.suptitle(f"link {link}: element-wise error (per cent)", fontsize=10)
     return _save(fig, path)
 
@@ -104,7 +118,7 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
     """
     fig = new_figure(9.0, 3.6)
     ax_t, ax_r = fig.subplots(1, 2)
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.85, wspace=0.38)
+    fig.subplots_adjust(left=0.105, right=0.98, bottom=0.155, top=0.85, wspace=0.38)
     for model, wm in maps.items():
         s = wm.coordinate
         blank = ~np.asarray(wm.valid, bool) | wm.masked      # outside the workspace, or (near-)singular
@@ -128,14 +142,14 @@ def diagonal_plot(manipulator: str, maps: Mapping, path: Path, *, postures: Mapp
                 ax.axvline(p[0], color="0.6", lw=0.8, ls=":")
                 ax.text(p[0], 1.0, name, transform=ax.get_xaxis_transform(), fontsize=7, ha="center", va="bottom")
     what = "diagonal-entry" if statistic == "diagonal" else "max"
-    ax_t.set_ylabel(f"{what} translational compliance, mm/N")
-    ax_r.set_ylabel(f"{what} rotational compliance, rad/(N·mm)")
+    ax_t.set_ylabel(f"{what} translational compliance, mm/N", fontsize=9)
+    ax_r.set_ylabel(f"{what} rotational compliance, rad/(N·mm)", fontsize=9)
     for ax in (ax_t, ax_r):
         ax.set_xlabel("x = y = z, mm")
         ax.set_yscale("log")
         ax.grid(True, which="both", lw=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(f"{manipulator}: principal compliances along the workspace diagonal", fontsize=10)
+    fig.suptitle(f"{manipulator}: principal compliances along the workspace diagonal", fontsize=10, y=0.97)
     return _save(fig, path)
 
 
@@ -149,9 +163,12 @@ def slice_plot(manipulator: str, maps: Mapping, path: Path) -> Path:
     """
     models = list(maps)
     n = len(models)
-    fig = new_figure(3.0 * n + 1.2, 5.6)
+    w = 3.0 * n + 1.2
+    fig = new_figure(w, 5.6)
     axes = fig.subplots(2, n, squeeze=False)
-    fig.subplots_adjust(left=0.08, right=0.86, bottom=0.09, top=0.88, wspace=0.35, hspace=0.45)
+    # margins in inches, as in link_heatmap (the colour bars' tick labels, log10 to four decimals, and
+    # label need ~0.8 in right of the bars)
+    fig.subplots_adjust(left=0.45 / w, right=1 - 1.2 / w, bottom=0.09, top=0.88, wspace=0.35, hspace=0.45)
     first = maps[models[0]]
     other = [a for a in "xyz" if a != first.axis]
     for row, (attr, label) in enumerate((("translational", "log10 max translational compliance, mm/N"),
@@ -179,8 +196,10 @@ def slice_plot(manipulator: str, maps: Mapping, path: Path) -> Path:
             ax.tick_params(labelsize=7)
             ax.set_aspect("equal")
         if cs is not None:
-            cax = fig.add_axes([0.89, 0.55 - 0.47 * row, 0.02, 0.33])
-            fig.colorbar(cs, cax=cax).set_label(label, fontsize=7)
+            cax = fig.add_axes([1 - 1.0 / w, 0.55 - 0.47 * row, 0.08 / w, 0.33])
+            cb = fig.colorbar(cs, cax=cax)
+            cb.set_label(label, fontsize=7)
+            cb.ax.tick_params(labelsize=7)
     _masked_note(fig, maps)
     fig.suptitle(f"{manipulator}: workspace slice {first.axis} = {first.value:g} mm", fontsize=10)
     return _save(fig, path)
@@ -211,52 +230,79 @@ def share_plot(manipulator: str, link_model: str, shares: Mapping, path: Path) -
     ax.set_xlim(0, max(100.0, float(left.max()) if left.size else 100.0))
     ax.legend(fontsize=7, ncol=len(springs), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     ax.set_title(f"{manipulator} with {link_model} links: which spring deflects", fontsize=9, pad=18)
-    return _save(fig, path)
+    return _save(fig, path, tight=True)
 
 
-def draw_all(result, out_dir: Path) -> list[Figure]:
-    """Draw every plot of a study result into ``out_dir``; return the figures drawn."""
-    out_dir = Path(out_dir)
-    figs: list[Figure] = []
+def plot_jobs(result) -> list[Plot]:
+    """Every plot of a study result, in the reports' order (nothing drawn yet)."""
+    jobs: list[Plot] = []
     for link, comps in result.comparisons.items():
         if not comps:
             continue
-        f = f"link_{link}_errors.png"
-        link_heatmap(link, comps, out_dir / f)
-        figs.append(Figure(f, f"Link {link}: model vs FEA",
-                           "Element-wise error (C_model − C_fea)_ij / √(C_fea,ii C_fea,jj), per cent.", "links"))
+        jobs.append(Plot(Figure(f"link_{link}_errors.png", f"Link {link}: model vs FEA",
+                                "Element-wise error (C_model − C_fea)_ij / √(C_fea,ii C_fea,jj), per cent.", "links"),
+                         link_heatmap, (link, dict(comps))))
     for manip, per_model in result.workspace.items():
         diag = {m: maps["diagonal"] for m, maps in per_model.items() if "diagonal" in maps}
         if diag:
-            f = f"{manip}_diagonal.png"
             mtype = result.study.manipulators[manip].type
             ref = (result.study.reference or {}).get("values", {}).get(mtype)
-
             stat = table_statistic(result.study.reference or {})
-            diagonal_plot(manip, diag, out_dir / f, postures=result.study.postures, reference=ref, statistic=stat)
             solid, dashed = (("Diagonal entry (= mean principal compliance on this line)", "largest principal")
                              if stat == "diagonal" else ("Largest principal", "diagonal entry"))
-            figs.append(Figure(f, f"{manip}: along the workspace diagonal",
-                               f"{solid} translational and rotational compliance of C_m, per link model (solid; "
-                               f"the table's statistic); {dashed} dashed.", "workspace"))
+            fig = Figure(f"{manip}_diagonal.png", f"{manip}: along the workspace diagonal",
+                         f"{solid} translational and rotational compliance of C_m, per link model (solid; "
+                         f"the table's statistic); {dashed} dashed.", "workspace")
+            jobs.append(Plot(fig, diagonal_plot, (manip, diag),
+                             {"postures": result.study.postures, "reference": ref, "statistic": stat}))
         sl = {m: maps["slice"] for m, maps in per_model.items() if "slice" in maps}
         if sl:
-            f = f"{manip}_slice.png"
-            slice_plot(manip, sl, out_dir / f)
-            figs.append(Figure(f, f"{manip}: workspace slice",
-                               "Largest principal translational (top) and rotational (bottom) compliance over a "
-                               "plane slice, log10, per link model; blank: outside the workspace.", "workspace"))
+            jobs.append(Plot(Figure(f"{manip}_slice.png", f"{manip}: workspace slice",
+                                    "Largest principal translational (top) and rotational (bottom) compliance over "
+                                    "a plane slice, log10, per link model; blank: outside the workspace.",
+                                    "workspace"),
+                             slice_plot, (manip, sl)))
     if result.study.wrench is not None:
         for manip, per_model in result.assembly.items():
             if not per_model:
                 continue
             lm, shares = share_table(result, manip)
             if shares:
-                f = share_plot_file(manip)
-                share_plot(manip, lm, shares, out_dir / f)
-                figs.append(Figure(f, f"{manip}: spring shares under the load",
-                                   f"Share of each virtual spring (summed over the chains) in the work wᵀt of the "
-                                   f"study's load, {lm} links, per posture.", "deflection"))
-    figs += draw_pictures(result, out_dir)[0]
-    logger.info("drew %d plots into %s", len(figs), out_dir)
-    return figs
+                jobs.append(Plot(Figure(share_plot_file(manip), f"{manip}: spring shares under the load",
+                                        f"Share of each virtual spring (summed over the chains) in the work wᵀt of "
+                                        f"the study's load, {lm} links, per posture.", "deflection"),
+                                 share_plot, (manip, lm, shares)))
+    return jobs + picture_jobs(result)
+
+
+#: Relative drawing cost of a plot by its group (measured: a link picture ~1 s, a heat map ~0.4 s):
+#: on a cluster the costly ones are submitted first, so the last task to finish is a short one.
+_COST = {"pictures-links": 3, "pictures-machines": 3, "workspace": 2}
+
+
+def draw_all(result, out_dir: Path, *, client=None, progress=None) -> list[Figure]:
+    """Draw every plot of a study result into ``out_dir``; return the figures drawn.
+
+    Parameters
+    ----------
+    client
+        A :class:`distributed.Client` (:mod:`linkfea.cluster`): the plots are drawn on its workers,
+        costliest first, and their PNG bytes written here (the folder need not be shared); ``None``:
+        drawn in this process, one after another.
+    progress
+        ``progress(stage, fraction)``.
+    """
+    out_dir = Path(out_dir)
+    jobs = plot_jobs(result)
+    if client is None:
+        for i, job in enumerate(jobs):
+            if progress is not None:
+                progress(f"plot {job.figure.file}", i / max(len(jobs), 1))
+            job(out_dir / job.figure.file)
+    else:
+        order = sorted(range(len(jobs)), key=lambda i: -_COST.get(jobs[i].figure.group, 1))
+        pngs = map_ordered(client, png_bytes, [(jobs[i],) for i in order], name="plots", progress=progress)
+        for i, data in zip(order, pngs):
+            (out_dir / jobs[i].figure.file).write_bytes(data)
+    logger.info("drew %d plots into %s", len(jobs), out_dir)
+    return [job.figure for job in jobs]
