@@ -203,14 +203,9 @@ def characterise(spec: LinkSpec | str | Path, *, size: float | None = None, orde
     (6, 6)
     """
     t0 = time.perf_counter()
-    if not isinstance(spec, LinkSpec):
-        spec = load_link(spec)
-    spec = with_overrides(spec, size=size, order=order, reference=reference, stiffness_ratio=stiffness_ratio,
-                          block_thickness=block_thickness, max_dofs=max_dofs)
-    check_solver(solver)
+    spec, material, key = _keyed(spec, solver, size=size, order=order, reference=reference,
+                                 stiffness_ratio=stiffness_ratio, block_thickness=block_thickness, max_dofs=max_dofs)
     store = _resolve_cache(cache)
-    material = key_material(spec, solver=solver)
-    key = key_of(material)
     computed: list[LinkResult] = []
 
     def compute() -> dict[str, Any]:
@@ -260,6 +255,24 @@ def _cached_surface(store: Cache, key: str):
     except (ValueError, KeyError, OSError) as exc:  # an unknown layout: no picture, not an error
         logger.warning("%s: surface artifact unreadable (%s)", key[:12], exc)
         return None
+
+
+def _keyed(spec, solver: str, **overrides) -> tuple[LinkSpec, dict[str, Any], str]:
+    """``(spec with overrides, key material, cache key)`` of :func:`characterise`'s result."""
+    if not isinstance(spec, LinkSpec):
+        spec = load_link(spec)
+    spec = with_overrides(spec, **overrides)
+    check_solver(solver)
+    material = key_material(spec, solver=solver)
+    return spec, material, key_of(material)
+
+
+def is_cached(spec: LinkSpec | str | Path, *, solver: str = "auto", cache: Cache | str | Path | bool | None = None,
+              **overrides) -> bool:
+    """Whether :func:`characterise` with these arguments would be served from the cache (nothing is
+    meshed or solved; ``overrides`` as there: ``size``, ``order``, ``reference``...)."""
+    store = _resolve_cache(cache)
+    return store is not None and store.get(_keyed(spec, solver, **overrides)[2]) is not None
 
 
 def _resolve_cache(cache) -> Cache | None:

@@ -428,13 +428,20 @@ def run(pipeline: Optional[Path] = typer.Argument(None, help="Study file (defaul
         size: Optional[float] = typer.Option(None, "--size", help="Override every link's mesh size, mm."),
         order: Optional[int] = typer.Option(None, "--order", help="Override every link's mesh order."),
         reference: Optional[str] = typer.Option(None, "--reference", help="Override the reference body."),
+        workers: Optional[int] = typer.Option(None, "--workers",
+                                              help="Local Dask worker processes for the links and plots (default: "
+                                                   "the cores, capped by memory; 1: all in this process)."),
+        scheduler: Optional[str] = typer.Option(None, "--scheduler",
+                                                help="An existing Dask cluster: tcp://HOST:PORT or a scheduler file."),
         cache_dir: Optional[Path] = _CACHE_DIR, verbose: int = _VERBOSE, quiet: int = _QUIET):
     """Run a whole study: links, link models, manipulators, reports."""
     _setup_logging(verbose, quiet)
+    logging.getLogger("distributed").setLevel(logging.ERROR)
     overrides = {k: v for k, v in (("size", size), ("order", order), ("reference", reference)) if v is not None}
     con = _console()
     with _progress(con, enabled=quiet == 0) as progress:
-        result = run_study(pipeline, out, progress=progress, fea_overrides=overrides, cache=default_cache(cache_dir))
+        result = run_study(pipeline, out, progress=progress, fea_overrides=overrides, cache=default_cache(cache_dir),
+                           workers=workers, scheduler=scheduler)
     if quiet == 0:
         con.print(run_summary(result))
 

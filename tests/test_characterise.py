@@ -32,7 +32,7 @@ import pytest
 import closed_form as cf
 import linkfea
 from linkfea.cache import Cache, CacheWarning, cache_key
-from linkfea.characterise import LinkResult, characterise, load_compliance
+from linkfea.characterise import LinkResult, characterise, is_cached, load_compliance
 from linkfea.conventions import principal_compliances
 from linkfea.errors import GeometryError, InputError
 from linkfea.spec import spec_from_dict
@@ -138,6 +138,16 @@ def test_hit_served_without_fea_and_identical(bar, store, monkeypatch):
     assert characterise(p, size=6.0, reference="rigid", cache=store).cached
     with pytest.raises(InputError, match="cached result"):
         hit.write_vtu(store.root.parent / "x.vtu")
+
+
+def test_is_cached_agrees_with_characterise_and_computes_nothing(bar, store, tmp_path, monkeypatch):
+    # the question `linkfea run` asks before choosing its executor: exactly the hits of characterise
+    monkeypatch.setattr(char_mod, "_compute", lambda *a, **k: pytest.fail("is_cached meshed or solved"))
+    assert is_cached(_spec(BAR), cache=store)
+    assert not is_cached(_spec(BAR), size=7.5, cache=store)                # another mesh: another key
+    assert not is_cached(_spec(BAR), solver="scipy", cache=store)        # the solver keys the entry too
+    assert not is_cached(_spec(BAR), cache=Cache(tmp_path / "empty", bundled=()))
+    assert not is_cached(_spec(BAR), cache=False)                          # no cache: never a hit
 
 
 def test_miss_on_change(bar, store):

@@ -304,6 +304,60 @@ def test_quick_rerun_served_from_cache(quick, tmp_path):
         assert np.array_equal(per["fea"].compliance, quick.result.links[ln]["fea"].compliance)
 
 
+@pytest.mark.slow
+def test_quick_on_a_two_worker_cluster_gives_the_same_study(quick, tmp_path):
+    """``workers=2``: a real LocalCluster on 127.0.0.1 resolves the links (one task per link, its own cold
+    cache, so the workers mesh and solve) and draws the plots.  Against the in-process run: every link
+    model's compliance to 1e-7 of its largest entry, the same warnings, the same plot files at the same
+    pixel sizes, and the executor in the provenance.  The tolerance is round-off: the workers factorise
+    with one native thread, this process with two, and the direct solvers are not bitwise reproducible
+    across thread counts; the stiff reference block makes the systems ill-conditioned (the foot's
+    relative solver residual is ~7e-7, its measured difference 7.5e-9).  The same mesh is checked
+    exactly (its DOFs), so a mesh change, ~1e-3, cannot hide in the tolerance."""
+    from matplotlib.image import imread
+
+    two = pipeline.run(ROOT / "pipelines/quick.toml", tmp_path / "two", cache=tmp_path / "cache", workers=2)
+    prov = two.result.provenance
+    assert prov["executor"]["kind"] == "local" and prov["executor"]["workers"] == 2
+    assert prov["executor"]["address"].startswith("tcp://127.0.0.1:")
+    assert "executor_start" in prov["timings"]
+    assert list(two.result.links) == list(quick.result.links)
+    for ln, per in two.result.links.items():
+        assert set(per) == set(quick.result.links[ln])
+        if "fea" in per:
+            assert per["fea"].provenance["cached"] is False, ln  # computed on a worker, not read back
+            assert per["fea"].provenance["mesh"]["dofs"] == quick.result.links[ln]["fea"].provenance["mesh"]["dofs"]
+        for m, r in per.items():
+            ref = quick.result.links[ln][m].compliance
+            assert np.max(np.abs(r.compliance - ref)) <= 1e-7 * np.max(np.abs(ref)), (ln, m)
+    assert prov["warnings"] == quick.result.provenance["warnings"]
+    pngs = sorted(p.name for p in two.out_dir.glob("*.png"))
+    assert pngs and pngs == sorted(p.name for p in quick.out_dir.glob("*.png"))
+    for name in pngs:
+        assert imread(two.out_dir / name).shape == imread(quick.out_dir / name).shape, name
+    assert quick.result.provenance["executor"] == {"kind": "none", "workers": 0}
+
+
+@pytest.mark.slow
+def test_automatic_executor_counts_the_fea_links_to_compute(quick, tmp_path):
+    """``workers=None`` (the command line's default) starts a cluster only for two or more FEA links the
+    cache lacks (:data:`linkfea.pipeline.MIN_PARALLEL_FEA`, from the measurements beside it).  The count
+    is the cache's: all five of the quick study after its run, none in an empty cache, and a mesh
+    override changes the keys; a study of explicit links has none and runs here, saying why."""
+    from linkfea.pipeline.links import fea_to_compute
+
+    st = pipeline.load_study(ROOT / "pipelines/quick.toml")
+    n_fea = sum("fea" in e.models for e in st.links.values())
+    assert n_fea == 5
+    assert fea_to_compute(st) == 0                                   # the quick fixture filled the cache
+    assert fea_to_compute(st, cache=tmp_path / "empty") == n_fea
+    assert fea_to_compute(st, fea_overrides={"size": 7.5}) == n_fea
+    assert fea_to_compute(st, fea_overrides={"estimate": True}) == n_fea  # a ladder of meshes: counted as work
+    run = pipeline.run(explicit_study(tmp_path), tmp_path / "out", workers=None)
+    ex = run.result.provenance["executor"]
+    assert ex["kind"] == "none" and ex["chosen"].startswith("automatic: 0 FEA link(s) to compute"), ex
+
+
 def test_quick_study_is_the_default_study_coarsened():
     # the quick study tested above must be the bundled default study except for the documented
     # coarse settings (name/title, FEA element size, workspace map resolution)
@@ -424,3 +478,22 @@ def test_wrench_deflection_is_c_times_wrench(tmp_path):
             # independent product C w; the chains' wrenches add up to w (equilibrium of the platform)
             assert np.allclose(pr.deflection, pr.C @ w, rtol=1e-9, atol=1e-12)
             assert np.allclose(sum(c.wrench for c in pr.chains), w, rtol=1e-8, atol=1e-8 * np.abs(w).max())
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--workers", "0"], "--workers"),
+    (["--workers", "100000"], "--workers"),
+    (["--scheduler", "127.0.0.1:1"], "--scheduler"),            # no scheme
+    (["--scheduler", "tcp://127.0.0.1:1"], "cannot reach"),     # nothing listens on port 1
+])
+def test_run_bad_executor_one_line_exit_2_nothing_written(tmp_path, capsys, monkeypatch, args, fragment):
+    from linkfea import cluster
+    from linkfea.cli import main
+
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", "2s")  # the refusal, not the 20 s wait, is under test
+
+    out = tmp_path / "out"
+    assert main(["run", str(explicit_study(tmp_path)), "--out", str(out), "-q", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and fragment in err[0], err
+    assert not out.exists()

@@ -44,10 +44,11 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..cluster import check_workers, cluster_client, default_workers
 from ..outputs import MARKER, OutputFolder
 from ..paths import repo_root
 from ..report import build_document, html, jsonout, markdown, plots
-from .links import Progress, _tick, compare_links, resolve_links
+from .links import Progress, _tick, compare_links, fea_to_compute, resolve_links
 from .machines import assemble_study, build_machine, reference_rows, rotational_ratios, workspace_maps
 from .results import (ChainResponse, LinkModelResult, PostureResult, RatioRow, SpringShares, StudyResult,
                       WorkspaceMap)
@@ -58,6 +59,16 @@ from .studyfile import (DEFAULT_GEOMETRY_MODELS, DEFAULT_PIPELINE, DEFAULT_SEGME
 from .uncertainty import table1_uncertainty
 
 logger = logging.getLogger(__name__)
+
+#: DOFs of one link task assumed when sizing a local cluster (``workers=None``): the bundled links'
+#: default meshes are 37-190 k DOF; 300 k (~1.6 GB a task) leaves room for a finer ``--size``.
+DEFAULT_TASK_DOFS = 300_000
+#: ``workers=None`` starts a local cluster only when at least this many FEA links are not cached.
+#: Measured on the default study, 2 cores (``benchmarks/bench_run.py``, medians of interleaved runs):
+#: cold cache (5 links to compute) 0.89-0.93x the in-process wall time on a 2-worker cluster; warm
+#: cache (none to compute) 1.03x: the cluster's ~2 s start and worker imports outweigh the plots
+#: drawn in parallel.
+MIN_PARALLEL_FEA = 2
 
 __all__ = [
     "ChainResponse", "SpringShares", "spring_shares", "DEFAULT_GEOMETRY_MODELS", "DEFAULT_PIPELINE", "DEFAULT_SEGMENTS", "LINK_MODELS", "PARALLELOGRAM_MODELS",
@@ -79,7 +90,8 @@ def _versions() -> dict[str, str | None]:
     return out
 
 
-def write_outputs(result: StudyResult, out_dir: "str | os.PathLike | OutputFolder") -> list[Path]:
+def write_outputs(result: StudyResult, out_dir: "str | os.PathLike | OutputFolder", *, client=None,
+                  progress: Progress | None = None) -> list[Path]:
     """Write the reports into ``out_dir`` atomically (:mod:`linkfea.outputs`).
 
     Everything is written into a fresh temporary folder next to ``out_dir``, marked as a linkfea
@@ -87,13 +99,14 @@ def write_outputs(result: StudyResult, out_dir: "str | os.PathLike | OutputFolde
     atomic step; a file or a stranger's non-empty folder is refused with an
     :class:`~linkfea.errors.InputError`); on any error the temporary folder is removed and
     ``out_dir`` is left as it was.  ``out_dir`` may be an :class:`~linkfea.outputs.OutputFolder`
-    already entered (checked and locked before the computation, as :func:`run` does).
+    already entered (checked and locked before the computation, as :func:`run` does).  With a Dask
+    ``client`` the plots are drawn on its workers (:func:`linkfea.report.plots.draw_all`).
 
     Returns the paths of the files written (inside ``out_dir``).
     """
 
     def build(tmp: Path) -> None:
-        figs = plots.draw_all(result, tmp) if result.study.plots else []
+        figs = plots.draw_all(result, tmp, client=client, progress=progress) if result.study.plots else []
         blocks = build_document(result, figs)
         markdown.write(blocks, tmp / "report.md")
         html.write(blocks, tmp, tmp / "report.html")
@@ -126,7 +139,7 @@ def default_out_dir(study: Study) -> Path:
 
 def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None = None, *,
         progress: Progress | None = None, fea_overrides: Mapping[str, Any] | None = None,
-        cache=None) -> RunOutput:
+        cache=None, workers: int | None = 1, scheduler: str | None = None) -> RunOutput:
     """Run a study end to end and write its reports.
 
     Parameters
@@ -142,6 +155,17 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
         ``stiffness_ratio``, ``max_dofs``, ``force``, ``tolerance``, ``estimate``).
     cache
         The compliance cache for :func:`linkfea.characterise.characterise`.
+    workers
+        ``1`` (default): everything in this process.  ``N > 1``: a :class:`distributed.LocalCluster`
+        of N single-threaded worker processes on 127.0.0.1 (:mod:`linkfea.cluster`) resolves the links
+        (one task per link) and draws the plots; ``None`` (the command line's default): such a cluster
+        of :func:`linkfea.cluster.default_workers` processes (the cores, capped by memory) when at least
+        :data:`MIN_PARALLEL_FEA` FEA links are not in the cache, else this process (the choice and why
+        go into the provenance, ``executor.chosen``).  A link's numbers are the same either way to round-off (a worker factorises
+        with one native thread, and the direct solvers are not bitwise reproducible across thread
+        counts; the tests hold the two to 1e-7 of the largest entry).
+    scheduler
+        ``tcp://HOST:PORT`` or a scheduler file of an existing Dask cluster to use instead.
 
     Raises
     ------
@@ -152,6 +176,7 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
     """
     t0 = time.perf_counter()
     timings = {}
+    workers = check_workers(workers)
     path = Path(path) if path is not None else repo_root() / DEFAULT_PIPELINE
     study = load_study(path)
     if fea_overrides:  # validated before any computation, like the file's [fea]
@@ -159,16 +184,33 @@ def run(path: str | os.PathLike | None = None, out_dir: str | os.PathLike | None
                                   "command line")
     timings["load"] = time.perf_counter() - t0
     out = Path(out_dir) if out_dir is not None else default_out_dir(study)
+    chosen = {}
+    if workers is None and not scheduler:
+        pending = fea_to_compute(study, fea_overrides=fea_overrides, cache=cache)
+        cap = default_workers(DEFAULT_TASK_DOFS)
+        workers = cap if pending >= MIN_PARALLEL_FEA else 1
+        chosen = {"chosen": f"automatic: {pending} FEA link(s) to compute "
+                            f"({'at least' if pending >= MIN_PARALLEL_FEA else 'fewer than'} {MIN_PARALLEL_FEA}); "
+                            f"cores and memory allow {cap} worker(s): "
+                            + (f"a local cluster of {workers}" if workers > 1 else "this process")}
     with OutputFolder(out, "study") as folder:  # checked and locked before any computation
-        return _run(study, folder, t0, timings, progress=progress, fea_overrides=fea_overrides, cache=cache)
+        if workers == 1 and not scheduler:
+            return _run(study, folder, t0, timings, progress=progress, fea_overrides=fea_overrides, cache=cache,
+                        client=None, executor={"kind": "none", "workers": 0, **chosen})
+        t = time.perf_counter()
+        _tick(progress, "starting the Dask cluster", None)
+        with cluster_client(workers, scheduler) as (client, info):
+            timings["executor_start"] = time.perf_counter() - t
+            return _run(study, folder, t0, timings, progress=progress, fea_overrides=fea_overrides, cache=cache,
+                        client=client, executor={**info, **chosen})
 
 
 def _run(study: Study, folder: OutputFolder, t0: float, timings: dict, *, progress, fea_overrides,
-         cache) -> RunOutput:
+         cache, client, executor) -> RunOutput:
     with warnings.catch_warnings(record=True) as caught:  # recorded for the report, re-emitted below
         warnings.simplefilter("always")
         t = time.perf_counter()
-        links = resolve_links(study, fea_overrides=fea_overrides, cache=cache, progress=progress)
+        links = resolve_links(study, fea_overrides=fea_overrides, cache=cache, progress=progress, client=client)
         timings["links"] = time.perf_counter() - t
         t = time.perf_counter()
         comparisons = compare_links(links)
@@ -193,12 +235,15 @@ def _run(study: Study, folder: OutputFolder, t0: float, timings: dict, *, progre
         "cache_keys": {ln: per["fea"].provenance.get("cache_key") for ln, per in links.items() if "fea" in per},
         "mesh": {ln: dict(per["fea"].provenance.get("mesh", {})) for ln, per in links.items() if "fea" in per},
         "warnings": list(seen),
+        "executor": {k: v for k, v in executor.items() if k != "dashboard"},
     }
     result = StudyResult(study, links, comparisons, assembly, workspace, reference_rows(study, assembly),
                          rotational_ratios(study, assembly), prov, fea_uncertainty)
     _tick(progress, "reports", None)
     timings["total_before_reports"] = time.perf_counter() - t0
     prov["timings"] = timings
-    files = write_outputs(result, folder)
+    t = time.perf_counter()
+    files = write_outputs(result, folder, client=client, progress=progress)
+    logger.info("reports written in %.1f s", time.perf_counter() - t)
     logger.info("study %s written to %s in %.1f s", study.name, folder.path, time.perf_counter() - t0)
     return RunOutput(result, folder.path, tuple(files))

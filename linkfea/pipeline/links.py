@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import time
+import warnings
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from types import MappingProxyType
@@ -14,7 +15,8 @@ import numpy as np
 
 from .. import models
 from ..cache import Cache, default_cache, key_of, source_fingerprint
-from ..characterise import characterise
+from ..characterise import characterise, is_cached
+from ..cluster import map_ordered, pinned
 from ..compare import compare_link
 from ..convergence import converge, fea_error_record
 from ..errors import CacheError, SolverError, nonfinite
@@ -42,7 +44,7 @@ def _link_spec(entry: LinkEntry):
 
 
 def _fea(entry: LinkEntry, fea: Mapping[str, Any], cache, progress) -> LinkModelResult:
-    opts = {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
+    opts = _fea_options(fea)
     t0 = time.perf_counter()
     sub = None if progress is None else (lambda stage, frac: progress(f"fea {entry.name}: {stage}", frac))
     fea_error = None
@@ -196,8 +198,56 @@ def _beam(entry: LinkEntry, model: str, cache=None, shared: dict | None = None) 
     return LinkModelResult(entry.name, model, np.asarray(payload_["compliance"], float), MappingProxyType(prov))
 
 
+def _fea_options(fea: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
+
+
+def fea_to_compute(study: Study, *, fea_overrides: Mapping[str, Any] | None = None, cache=None) -> int:
+    """How many of the study's FEA links the cache does not hold yet (nothing is meshed; a link whose
+    mesh follows an error tolerance or estimate counts as one to compute)."""
+    fea = {**study.fea, **{k: v for k, v in (fea_overrides or {}).items() if v is not None}}
+    if fea.get("tolerance") is not None or fea.get("estimate"):
+        return sum("fea" in e.models for e in study.links.values())
+    opts = {k: v for k, v in _fea_options(fea).items() if k != "force"}
+    return sum(not is_cached(_link_spec(e), cache=cache, **opts) for e in study.links.values() if "fea" in e.models)
+
+
+def _resolve_link(entry: LinkEntry, fea: Mapping[str, Any], cache, source: str, progress=None,
+                  shared: dict | None = None, done: int = 0, total: int = 1) -> dict[str, LinkModelResult]:
+    """Every requested model of one link (see :func:`resolve_links`); ``source``: the study file (of an
+    ``explicit`` model); ``done`` of ``total`` models resolved before this link (progress)."""
+    shared = {} if shared is None else shared   # beam models computed together with another of the link
+    out: dict[str, LinkModelResult] = {}
+    for k, m in enumerate(entry.models):
+        _tick(progress, f"link {entry.name}: {m}", (done + k) / max(total, 1))
+        if m == "explicit":
+            r = LinkModelResult(entry.name, m, entry.explicit, MappingProxyType({"source": source}))
+        elif m == "fea":
+            r = _fea(entry, fea, cache, progress)
+        else:
+            r = _beam(entry, m, cache, shared)
+        logger.info("link %s, model %s: C resolved (%.2f s)", entry.name, m, r.provenance.get("seconds", 0.0))
+        out[m] = r
+    return out
+
+
+def link_task(entry: LinkEntry, fea: Mapping[str, Any], cache, source: str) -> tuple[dict[str, LinkModelResult],
+                                                                                   list]:
+    """:func:`_resolve_link` as a worker's task: one native thread (:func:`linkfea.cluster.pinned`),
+    the warnings returned as ``(message, category, filename, lineno)`` for the client to re-emit."""
+    with pinned(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = _resolve_link(entry, fea, cache, source)
+    return out, [(w.message, w.category, w.filename, w.lineno) for w in caught]
+
+
+#: Relative cost of a link task by its models (an FEA dominates): costly tasks go to the cluster first.
+def _task_cost(entry: LinkEntry) -> int:
+    return 10 * ("fea" in entry.models) + sum(m in BEAM_MODELS for m in entry.models)
+
+
 def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = None, cache=None,
-                  progress: Progress | None = None) -> dict[str, dict[str, LinkModelResult]]:
+                  progress: Progress | None = None, client=None) -> dict[str, dict[str, LinkModelResult]]:
     """Every link of the study with every requested model, as a 6×6 compliance.
 
     Parameters
@@ -210,27 +260,40 @@ def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = Non
         Passed to :func:`linkfea.characterise.characterise` (``None``: the default cache).
     progress
         ``progress(stage, fraction)``.
+    client
+        A :class:`distributed.Client` (:mod:`linkfea.cluster`): one task per link on its workers
+        (:func:`link_task`: the FEA and beam models of a link together, one native thread each, so a
+        link's numbers do not depend on how many workers run them; the workers write the cache
+        themselves, atomically); ``None``: in this process, link after link.
 
     Returns
     -------
     dict
-        ``links[link][model]`` -> :class:`LinkModelResult`.
+        ``links[link][model]`` -> :class:`LinkModelResult`, in the study's link order.
     """
     fea = dict(study.fea)
     fea.update({k: v for k, v in (fea_overrides or {}).items() if v is not None})
-    jobs = [(e, m) for e in study.links.values() for m in e.models]
-    out: dict[str, dict[str, LinkModelResult]] = {}
-    shared: dict = {}   # beam models computed together with another of their link (see _beam)
-    for i, (e, m) in enumerate(jobs):
-        _tick(progress, f"link {e.name}: {m}", i / max(len(jobs), 1))
-        if m == "explicit":
-            r = LinkModelResult(e.name, m, e.explicit, MappingProxyType({"source": str(study.source)}))
-        elif m == "fea":
-            r = _fea(e, fea, cache, progress)
-        else:
-            r = _beam(e, m, cache, shared)
-        logger.info("link %s, model %s: C resolved (%.2f s)", e.name, m, r.provenance.get("seconds", 0.0))
-        out.setdefault(e.name, {})[m] = r
+    entries = list(study.links.values())
+    if client is None:
+        n = sum(len(e.models) for e in entries)
+        out: dict[str, dict[str, LinkModelResult]] = {}
+        done = 0
+        for e in entries:
+            out[e.name] = _resolve_link(e, fea, cache, str(study.source), progress, done=done, total=n)
+            done += len(e.models)
+    else:
+        if cache is None:  # the workers use this process's cache (their environment may differ)
+            cache = default_cache()
+        order = sorted(range(len(entries)), key=lambda i: -_task_cost(entries[i]))
+        got = map_ordered(client, link_task, [(entries[i], fea, cache, str(study.source)) for i in order], name="links",
+                          progress=progress)
+        by_index = dict(zip(order, got))
+        out = {}
+        for i, e in enumerate(entries):
+            res, caught = by_index[i]
+            for message, category, filename, lineno in caught:   # into this process's warnings (the report's)
+                warnings.warn_explicit(message, category, filename, lineno)
+            out[e.name] = res
     _tick(progress, "links", 1.0)
     return out
 
