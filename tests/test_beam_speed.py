@@ -217,7 +217,7 @@ def test_beam_models_single_cut_on_a_multibeam_plane_is_reused(monkeypatch):
 
 def test_pipeline_builds_a_links_beam_models_once(tmp_path, monkeypatch):
     entry = LinkEntry("foot", ("beam", "beam_euler", "multibeam"), geometry=FOOT, multibeam_segments=4)
-    study = SimpleNamespace(fea={}, links={"foot": entry})
+    study = SimpleNamespace(fea={}, links={"foot": entry}, source=None)
     clear_cache()
     with monkeypatch.context() as m:
         spy = _Planes(m)

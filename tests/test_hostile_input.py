@@ -484,11 +484,11 @@ def test_singular_posture_unbounded_everywhere(tmp_path, capsys, monkeypatch):
     drawn = {}
     orig = plots._save
 
-    def save(fig, path):
+    def save(fig, path, **kw):
         if "diagonal" in str(path):
             drawn["y"] = fig.axes[0].lines[0].get_ydata().copy()
             drawn["note"] = " ".join(txt.get_text() for txt in fig.texts)
-        return orig(fig, path)
+        return orig(fig, path, **kw)
 
     monkeypatch.setattr(plots, "_save", save)
     from linkfea.report import pictures
