@@ -2,9 +2,9 @@
 
 1. Assembly seconds at ~190 k DOF (the 300×20×10 mm bar, P2, straight-sided elements): the fast
    kernel (``elasticity.assemble_upper``), the scikit-fem form on the same mesh with an isotropic C
-   (``forms.region_matrix``: meshio → MeshTet, the vector P2 basis, the batched evaluation of
-   ``anisotropic_elasticity`` and the DOF map), the same with an orthotropic C, and optionally
-   ``skfem.asm`` of the form itself (``--asm``; slow).
+   (``forms.region_matrix``: meshio → MeshTet, scikit-fem's scalar P2 basis and DOF map, the
+   compiled evaluation of ``anisotropic_elasticity`` and its gather), the same with an orthotropic
+   C, and optionally ``skfem.asm`` of the form itself (``--asm``; slow).
 2. End to end (mesh, assemble, constrain, factorise, solve, fit; no cache): an orthotropic link
    (the bar in cfrp_ud, axes link; and a CFRP tube with cylindrical axes) against the isotropic
    one on the same mesh, with the same direct solver (PARDISO where installed), and both with

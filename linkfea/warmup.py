@@ -8,7 +8,7 @@ pay that compilation inside the run (measured in the README).  :func:`warmup` tr
 once on tiny inputs, so that later runs load them from the cache in about a second.
 
 Groups, in order: ``assembly`` (the compiled stiffness assembly, :mod:`linkfea.solve.assembly`,
-through a direct solve of a small P2 bar), ``multigrid`` (the CG and V-cycle kernels,
+through a direct solve of a small P2 bar and the assembly of an orthotropic one), ``multigrid`` (the CG and V-cycle kernels,
 :mod:`linkfea.solve.multigrid`, through ``pmg`` and ``amg`` solves of the same bar) and
 ``workspace`` (the compiled VJM engine, :mod:`linkfea.assemble._engines.numba_kernel`, on a few
 postures of each bundled machine type).
@@ -26,6 +26,7 @@ from . import shapes
 from .assemble._engines import available as engine_available
 from .assemble.manipulators import MANIPULATORS
 from .assemble.workspace import evaluate_fast
+from .materials import RegionLaw, material_by_name
 from .mesh import MeshOptions, generate
 from .reference import block_options
 from .solve import SolveOptions, multigrid, solve_unit_loads
@@ -57,6 +58,15 @@ def _fea(solver: str) -> None:
     solve_unit_loads(mesh, 210000.0, 0.3, SolveOptions(solver=solver))
 
 
+def _general() -> None:
+    from .solve import forms  # lazy: scikit-fem's basis, only here
+
+    fam = shapes.family("box")
+    mesh = generate(fam, _BAR, MeshOptions(6.0))
+    law = RegionLaw(material_by_name("cfrp_ud"))
+    forms.assemble_regions(mesh.nodes, mesh.elements, np.zeros(len(mesh.elements), int), [law])
+
+
 def _workspace() -> None:
     pts = np.random.default_rng(0).uniform(-20.0, 20.0, (64, 3))
     for cls in MANIPULATORS.values():
@@ -77,7 +87,7 @@ def warmup(progress: Callable[[str, float | None], None] | None = None) -> Warmu
     """
     say = progress or (lambda group, seconds: None)
     seconds, skipped = {}, []
-    steps = {"assembly": (multigrid.AVAILABLE, lambda: _fea("scipy")),
+    steps = {"assembly": (multigrid.AVAILABLE, lambda: (_fea("scipy"), _general())),
              "multigrid": (multigrid.AVAILABLE, lambda: (_fea("pmg"), _fea("amg"))),
              "workspace": (engine_available("numba"), _workspace)}
     for group in GROUPS:

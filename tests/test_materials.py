@@ -181,6 +181,74 @@ def test_batched_evaluation_equals_skfem_asm(tube_p2):
     assert sorted(dof) == list(range(tube_p2.dofs))  # a permutation of linkfea's DOFs
 
 
+def test_cached_isoparametric_mapping_is_scikit_fems(tube_p2):
+    """The curved basis' mapping (one Jacobian per set of points, kept) against scikit-fem's own: the
+    weights and every basis gradient to 1e-12 (round-off of a different summation order)."""
+    from skfem import Basis, ElementTetP2, ElementVector
+    from skfem.mapping import MappingIsoparametric
+
+    m, _ = forms.skfem_mesh(tube_p2.nodes, tube_p2.elements)
+    sub = np.arange(0, m.nelements, 3)  # a subset, as a region's basis has
+    kw = dict(intorder=forms.INTORDER_CURVED, elements=sub)
+    ref = Basis(m, ElementVector(ElementTetP2()), mapping=MappingIsoparametric(m, m.elem(), m.bndelem), **kw)
+    new = Basis(m, ElementVector(ElementTetP2()), mapping=forms.CachedIsoparametric(m, m.elem(), m.bndelem), **kw)
+    assert np.abs(new.dx - ref.dx).max() <= 1e-12 * ref.dx.max()
+    g = max(np.abs(a[0].grad).max() for a in ref.basis)
+    assert max(np.abs(a[0].grad - b[0].grad).max() for a, b in zip(ref.basis, new.basis)) <= 1e-12 * g
+    x = np.asarray(new.mapping.F(new.X))
+    assert np.abs(x - np.asarray(ref.mapping.F(ref.X))).max() <= 1e-12 * np.abs(x).max()
+
+
+@pytest.mark.parametrize("case", ["tube-cylindrical", "bar-rotated"])
+def test_compiled_form_equals_skfem_asm(tube_p2, bar_p2, case):
+    """The compiled evaluation of the form (scalar basis' gradients, element blocks, the node-block
+    pattern) against ``skfem.asm`` of :data:`anisotropic_elasticity` on the vector basis with
+    scikit-fem's own mapping, in linkfea's numbering: 1e-12 of the largest entry.  Curved P2 elements
+    with a C per quadrature point (cylindrical axes) and straight ones with one rotated C, on a subset."""
+    from skfem import Basis
+
+    mesh = tube_p2 if case.startswith("tube") else bar_p2
+    from scipy.spatial.transform import Rotation
+
+    axes = "cylindrical" if case.startswith("tube") else Rotation.from_euler("xyz", [0.3, 0.2, 0.5]).as_matrix()
+    law = RegionLaw(ORTHO, axes=axes)
+    mo = forms.skfem_mesh(mesh.nodes, mesh.elements)
+    sub = np.arange(1, len(mesh.elements), 2)
+    U = forms.compiled_region_matrix(mesh.nodes, mesh.elements, law, mesh_and_order=mo, subset=sub)
+    b, dof = forms.basis(mesh.nodes, mesh.elements, subset=sub, mesh_and_order=mo)
+    m = mo[0]
+    ref_b = Basis(m, b.elem, elements=sub, quadrature=(b.X, b.W))  # scikit-fem's own mapping, same points
+    Ka = asm(forms.anisotropic_elasticity, ref_b, C=forms.stiffness_field(ref_b, law))
+    Ua = forms._to_linkfea_upper(Ka, dof, 3 * len(mesh.nodes))
+    assert U.shape == Ua.shape
+    assert abs(U - Ua).max() <= 1e-12 * abs(Ua).max()
+    assert (type(m).__name__ == "MeshTet2") == case.startswith("tube")
+
+
+def test_stiffness_field_on_a_subset_is_at_the_subsets_points(tube_p2):
+    # a region that is not the mesh's first elements: C at ITS quadrature points (the points' angle
+    # from scikit-fem's global coordinates of the subset; a field of the mesh's first elements failed)
+    sub = np.arange(len(tube_p2.elements) - 1, 0, -3)
+    b, _ = forms.basis(tube_p2.nodes, tube_p2.elements, subset=sub, vector=False)
+    x = np.asarray(b.global_coordinates())  # (3, elements, points)
+    C = forms.stiffness_field(b, RegionLaw(ORTHO, axes="cylindrical"))
+    assert C.shape == (6, 6, len(sub), b.X.shape[1])
+    want = rotate_stiffness(ORTHO.stiffness(), forms.cylindrical_axes(np.arctan2(x[2], x[1])))
+    assert np.abs(np.moveaxis(C, (0, 1), (-2, -1)) - want).max() <= 1e-12 * np.abs(want).max()
+
+
+def test_cylindrical_stiffness_is_the_rotation_at_every_angle():
+    """The degree-4 trigonometric interpolation of the rotated matrix against the Bond rotation
+    point by point: 1e-13 of the largest modulus at 200 random angles (it is exact but for round-off)."""
+    phi = np.random.default_rng(3).uniform(-np.pi, np.pi, 200)
+    C = ORTHO.stiffness()
+    fast = np.moveaxis(forms.cylindrical_stiffness(C, phi), (0, 1), (-2, -1))
+    slow = rotate_stiffness(C, forms.cylindrical_axes(phi))
+    assert np.abs(fast - slow).max() <= 1e-13 * np.abs(C).max()
+    R = forms.cylindrical_axes(phi)
+    assert np.allclose(np.cross(R[..., 0], R[..., 1]), R[..., 2])  # 1 × 2 = 3, right-handed
+
+
 def test_user_form_region(bar_p2):
     """A user's own scikit-fem form: here skfem's linear_elasticity, the isotropic law by another route."""
     from skfem.models.elasticity import lame_parameters, linear_elasticity

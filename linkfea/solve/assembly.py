@@ -1,6 +1,6 @@
 """Compiled assembly: element blocks in parallel, scattered into a precomputed node-block pattern.
 
-Three numba kernels, each parallel over elements or nodes (both cores), none sorting globally:
+Numba kernels, each parallel over elements or nodes (both cores), none sorting globally:
 
 ``pattern``
     the node graph of the mesh as a block CSR (rows sorted): node → element incidence by counting,
@@ -15,8 +15,12 @@ Three numba kernels, each parallel over elements or nodes (both cores), none sor
     row): rows are independent, so the threads never write the same entry.
 
 :func:`assemble_bsr` returns the full symmetric matrix (BSR 3×3, sorted), :func:`upper_csr` its
-upper triangle as scalar CSR.  ``tests/test_assembly.py`` checks both against the numpy
-assembly of :mod:`linkfea.solve.elasticity` (1e-12 relative).
+upper triangle as scalar CSR.  :func:`general_blocks` evaluates the elasticity form with any
+elasticity matrix per quadrature point on scikit-fem's basis gradients (the anisotropic regions of
+:mod:`linkfea.solve.forms`), and :func:`blocks_bsr` gathers such blocks through the same pattern.
+``tests/test_amg.py`` checks the isotropic assembly against the numpy one of
+:mod:`linkfea.solve.elasticity` (1e-12 relative), ``tests/test_materials.py`` the general one against
+``skfem.asm`` of the form (1e-12).
 """
 
 from __future__ import annotations
@@ -160,6 +164,50 @@ def _blocks(X, el, lam, mu, curved, dnA, wA, dnB, wB, out):  # pragma: no cover 
                     t += 1
 
 
+@njit(parallel=True, fastmath=False, cache=True)
+def _general_blocks(G, dx, C, out):  # pragma: no cover - compiled
+    """Upper node-pair blocks of ``ε(v) : C : ε(u)`` for any elasticity matrix: out[e, pair(a<=b), i, j].
+
+    ``G`` (M, Q, n, 3) are the basis functions' gradients and ``dx`` (M, Q) the quadrature weights
+    times |det J| at the points (scikit-fem's basis); ``C`` (Mc, Qc, 6, 6) the elasticity matrix
+    (Voigt 11, 22, 33, 23, 13, 12, engineering shear) per element and point, Mc in {1, M}, Qc in
+    {1, Q}.  Per point: S_b = C B_b (6×3) for every node b, then the block B_aᵀ S_b for a <= b,
+    with B_a's known zeros skipped (the strain of φ_a e_i has at most three non-zero entries).
+    """
+    M, Q, n, _ = G.shape
+    se = 1 if C.shape[0] > 1 else 0  # C per element, or one for all
+    sq = 1 if C.shape[1] > 1 else 0  # C per point, or one for all
+    for e in prange(M):
+        ec = e * se
+        S = np.empty((n, 6, 3))
+        for t in range(out.shape[1]):
+            for i in range(3):
+                for j in range(3):
+                    out[e, t, i, j] = 0.0
+        for q in range(Q):
+            qc = q * sq
+            w = dx[e, q]
+            for b in range(n):
+                g0 = G[e, q, b, 0]
+                g1 = G[e, q, b, 1]
+                g2 = G[e, q, b, 2]
+                for r in range(6):
+                    S[b, r, 0] = C[ec, qc, r, 0] * g0 + C[ec, qc, r, 4] * g2 + C[ec, qc, r, 5] * g1
+                    S[b, r, 1] = C[ec, qc, r, 1] * g1 + C[ec, qc, r, 3] * g2 + C[ec, qc, r, 5] * g0
+                    S[b, r, 2] = C[ec, qc, r, 2] * g2 + C[ec, qc, r, 3] * g1 + C[ec, qc, r, 4] * g0
+            t = 0
+            for a in range(n):
+                g0 = G[e, q, a, 0] * w
+                g1 = G[e, q, a, 1] * w
+                g2 = G[e, q, a, 2] * w
+                for b in range(a, n):
+                    for j in range(3):
+                        out[e, t, 0, j] += g0 * S[b, 0, j] + g2 * S[b, 4, j] + g1 * S[b, 5, j]
+                        out[e, t, 1, j] += g1 * S[b, 1, j] + g2 * S[b, 3, j] + g0 * S[b, 5, j]
+                        out[e, t, 2, j] += g2 * S[b, 2, j] + g1 * S[b, 3, j] + g0 * S[b, 4, j]
+                    t += 1
+
+
 @njit(cache=True)
 def _find(indices, lo, hi, q):  # pragma: no cover - compiled
     while lo < hi:
@@ -279,27 +327,55 @@ def element_blocks_jit(X, el, E, nu) -> np.ndarray:
     return out
 
 
-def assemble_bsr(nodes, elements, E, nu, *, numbering=None) -> sp.bsr_matrix:
-    """The full symmetric stiffness matrix (BSR 3×3, sorted indices), N/mm.
+def general_blocks(G, dx, C) -> np.ndarray:
+    """Upper node-pair blocks (M, n(n+1)/2, 3, 3) of the elasticity form with any ``C`` (compiled, both
+    cores; see :func:`_general_blocks` for the arrays), N/mm."""
+    G = np.ascontiguousarray(G, dtype=np.float64)
+    M, _, n, _ = G.shape
+    out = np.empty((M, n * (n + 1) // 2, 3, 3))
+    _general_blocks(G, np.ascontiguousarray(dx, dtype=np.float64), np.ascontiguousarray(C, dtype=np.float64), out)
+    return out
 
-    Same arguments and result as :func:`linkfea.solve.elasticity.assemble_blocks`.
-    """
-    X, el, nn, nkeep = _prepare(nodes, elements, numbering)
+
+def _pattern(el, nn, nkeep):
+    """``(incidence, indptr, indices)``: the node-block pattern of the kept rows (sorted)."""
     iptr, ielem, iloc = _incidence(el, nn)
     cnt, scratch = _row_pattern(el, iptr, ielem, nn, nkeep)
     indptr = np.zeros(nkeep + 1, np.int64)
     np.cumsum(cnt[:nkeep], out=indptr[1:])
     indices = np.empty(indptr[-1], np.int64)
     _row_fill(scratch, iptr, el.shape[1], nkeep, indptr, indices)
-    del scratch
-    blocks = element_blocks_jit(X, el, E, nu)
+    return (iptr, ielem, iloc), indptr, indices
+
+
+def _to_bsr(el, blocks, pattern, nkeep) -> sp.bsr_matrix:
+    (iptr, ielem, iloc), indptr, indices = pattern
     data = np.empty((indptr[-1], 3, 3))
     _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data)
-    del blocks
     idx = np.int32 if max(3 * nkeep, int(indptr[-1])) < 2**31 - 1 else np.int64
     K = sp.bsr_matrix((data, indices.astype(idx), indptr.astype(idx)), shape=(3 * nkeep, 3 * nkeep))
     K.has_sorted_indices = True
     return K
+
+
+def assemble_bsr(nodes, elements, E, nu, *, numbering=None) -> sp.bsr_matrix:
+    """The full symmetric stiffness matrix (BSR 3×3, sorted indices), N/mm.
+
+    Same arguments and result as :func:`linkfea.solve.elasticity.assemble_blocks`.
+    """
+    X, el, nn, nkeep = _prepare(nodes, elements, numbering)
+    pattern = _pattern(el, nn, nkeep)  # before the blocks: its scratch is freed first
+    blocks = element_blocks_jit(X, el, E, nu)
+    K = _to_bsr(el, blocks, pattern, nkeep)
+    del blocks
+    return K
+
+
+def blocks_bsr(elements, blocks, n_nodes: int) -> sp.bsr_matrix:
+    """The symmetric matrix (BSR 3×3, sorted, ``n_nodes`` block rows) of given upper node-pair element
+    blocks (M, n(n+1)/2, 3, 3), ``elements`` (M, n) naming each block's nodes in the same local order."""
+    el = np.ascontiguousarray(elements, dtype=np.int64)
+    return _to_bsr(el, np.ascontiguousarray(blocks, dtype=np.float64), _pattern(el, n_nodes, n_nodes), n_nodes)
 
 
 def upper_csr(K: sp.bsr_matrix) -> sp.csr_matrix:

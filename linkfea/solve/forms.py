@@ -12,10 +12,12 @@ of a linear elastic material is the scikit-fem ``BilinearForm`` :data:`anisotrop
 :func:`assemble_regions` builds the upper triangle of the global matrix in linkfea's DOF numbering
 (``3 p + i``), region by region: isotropic regions by the fast kernel
 (:func:`linkfea.solve.elasticity.assemble_upper`), anisotropic ones by
-:func:`assemble_elasticity` (the same form, evaluated for all local DOF pairs of a chunk of
-elements at once; tests check it equal to ``skfem.asm(anisotropic_elasticity, ...)``), and a
-user's own scikit-fem ``BilinearForm`` by ``skfem.asm``.  The direct solvers take the result as
-they take the fast kernel's.
+:func:`compiled_region_matrix` (the same form on scikit-fem's scalar basis: its quadrature, mapping
+and gradients, evaluated and gathered by compiled kernels of :mod:`linkfea.solve.assembly`; without
+numba by the batched numpy :func:`upper_in_linkfea_numbering`; tests check both equal to
+``skfem.asm(anisotropic_elasticity, ...)``), and a user's own scikit-fem ``BilinearForm`` by
+``skfem.asm``.  Curved elements get :class:`CachedIsoparametric`, scikit-fem's isoparametric mapping
+with its Jacobian evaluated once.  The direct solvers take the result as they take the fast kernel's.
 
 Units: mm, MPa; the matrix is N/mm.
 """
@@ -27,8 +29,10 @@ from typing import Sequence
 import numpy as np
 import scipy.sparse as sp
 from skfem import Basis, BilinearForm, ElementTetP1, ElementTetP2, ElementVector, MeshTet2, asm
+from skfem.generic_utils import hash_args
 from skfem.helpers import sym_grad
 from skfem.io.meshio import from_meshio
+from skfem.mapping import MappingIsoparametric
 
 from ..errors import InputError, SolverError
 from ..materials import RegionLaw, rotate_stiffness
@@ -68,9 +72,50 @@ def skfem_mesh(nodes, elements):
     return from_meshio(m), order
 
 
-def basis(nodes, elements, *, subset=None, mesh_and_order=None) -> tuple[Basis, np.ndarray]:
+class CachedIsoparametric(MappingIsoparametric):
+    """scikit-fem's isoparametric mapping, its Jacobian evaluated once per set of quadrature points.
+
+    :class:`skfem.mapping.MappingIsoparametric` computes each of the nine Jacobian entries by a loop
+    over the element's basis functions and recomputes ``invDF`` (nine products, a determinant) for
+    every basis function a :class:`~skfem.Basis` evaluates: 30 times for a vector P2 basis, ~85 % of
+    the basis' construction on a curved tube.  Here the 3×3 Jacobian is one ``einsum`` and ``J``,
+    ``detDF`` and ``invDF`` are kept for the reference points ``X`` of shape (3, points) and the
+    elements ``tind``; other calls (per-element points, as in ``invF``) are scikit-fem's own.  The
+    numbers are scikit-fem's to round-off (``tests/test_materials.py``: 1e-12).
+    """
+
+    def _kept(self, what: str, X, tind, compute):
+        store = self.__dict__.setdefault("_kept_arrays", {})
+        key = (what,) + hash_args(X, tind)
+        if key not in store:
+            store[key] = compute()
+        return store[key]
+
+    def _jacobian(self, X, tind) -> np.ndarray:
+        t = self.mesh.dofs.element_dofs if tind is None else self.mesh.dofs.element_dofs[:, tind]
+        dphi = np.array([self.elem.lbasis(X, k)[1] for k in range(t.shape[0])])  # (basis, 3, points)
+        return np.einsum("ike,kjq->ijeq", self.mesh.doflocs[:, t], dphi, optimize=True)  # (3, 3, e, q)
+
+    def J(self, i, j, X, tind=None):
+        if np.ndim(X) != 2:
+            return super().J(i, j, X, tind)
+        return self._kept("J", X, tind, lambda: self._jacobian(X, tind))[i, j]
+
+    def detDF(self, X, tind=None, J=None):
+        if J is not None or np.ndim(X) != 2:
+            return super().detDF(X, tind, J)
+        return self._kept("detDF", X, tind, lambda: super(CachedIsoparametric, self).detDF(X, tind))
+
+    def invDF(self, X, tind=None):
+        if np.ndim(X) != 2:
+            return super().invDF(X, tind)
+        return self._kept("invDF", X, tind, lambda: super(CachedIsoparametric, self).invDF(X, tind))
+
+
+def basis(nodes, elements, *, subset=None, mesh_and_order=None, vector: bool = True) -> tuple[Basis, np.ndarray]:
     """A vector P2 (or P1) :class:`skfem.Basis` of the mesh over the elements ``subset`` (default all)
-    and the map ``dof[k]`` from its DOF ``k`` to linkfea's DOF ``3 p + i``.
+    and the map ``dof[k]`` from its DOF ``k`` to linkfea's DOF ``3 p + i``; with ``vector=False`` the
+    scalar basis and the map from its DOF to linkfea's node ``p``.
 
     The DOFs are matched to linkfea's nodes by position (the basis' DOF locations; a curved
     ``MeshTet2`` keeps gmsh's mid-edge nodes), so the map does not depend on scikit-fem's numbering.
@@ -78,20 +123,23 @@ def basis(nodes, elements, *, subset=None, mesh_and_order=None) -> tuple[Basis, 
     from scipy.spatial import cKDTree  # lazy: only here
 
     m, order = mesh_and_order or skfem_mesh(nodes, elements)
-    elem = ElementVector(ElementTetP2() if order == 2 else ElementTetP1())
+    elem = ElementTetP2() if order == 2 else ElementTetP1()
+    elem = ElementVector(elem) if vector else elem
     intorder = INTORDER_CURVED if isinstance(m, MeshTet2) else INTORDER_AFFINE
     kw = {} if subset is None else {"elements": np.asarray(subset, np.int64)}
+    if isinstance(m, MeshTet2):  # curved: the isoparametric map, evaluated once (CachedIsoparametric)
+        kw["mapping"] = CachedIsoparametric(m, m.elem(), m.bndelem)
     b = Basis(m, elem, intorder=intorder, **kw)
     X = np.asarray(nodes, float)
     tree = cKDTree(X)
     dof = np.empty(b.N, np.int64)
     scale = np.abs(X).max() + 1.0
-    for i in range(3):
+    for i in range(3 if vector else 1):
         ks = np.concatenate([b.nodal_dofs[i], b.edge_dofs[i]] if order == 2 else [b.nodal_dofs[i]])
         dist, node = tree.query(b.doflocs[:, ks].T)
         if dist.max() > 1e-9 * scale:
             raise SolverError("the scikit-fem DOF locations do not match the mesh nodes")
-        dof[ks] = 3 * node + i
+        dof[ks] = 3 * node + i if vector else node
     return b, dof
 
 
@@ -127,18 +175,43 @@ def stiffness_field(b: Basis, law: RegionLaw) -> np.ndarray:
         return C[:, :, None, None]
     if not isinstance(axes, str):
         return rotate_stiffness(C, np.asarray(axes, float))[:, :, None, None]
-    x = b.mapping.F(b.X)  # (3, elements, points), mm
+    x = b.mapping.F(b.X, tind=b.tind)  # (3, elements, points), mm: the basis' own elements
     r = np.hypot(x[1], x[2])
     if np.any(r < 1e-9 * (np.abs(x).max() + 1.0)):
         raise InputError("cylindrical material axes need the region off the link's x axis (r > 0); "
                          "use axes = \"link\" for a solid rod", field="material.axes")
-    e1 = np.zeros(x.shape)
-    e1[0] = 1.0
-    e3 = np.stack([np.zeros_like(r), x[1] / r, x[2] / r])  # radial
-    e2 = np.cross(e3, e1, axis=0)  # hoop: e1 × e2 = e3
-    R = np.stack([e1, e2, e3], axis=1)  # (3 link, 3 material, elements, points)
-    Cq = rotate_stiffness(C, np.moveaxis(R, (0, 1), (-2, -1)))  # (elements, points, 6, 6)
-    return np.moveaxis(Cq, (-2, -1), (0, 1))
+    return cylindrical_stiffness(C, np.arctan2(x[2], x[1]))
+
+
+def cylindrical_axes(phi) -> np.ndarray:
+    """Material axes (..., 3 link, 3 material) at angles ``phi`` (rad) about the link's x axis: 1 = x,
+    3 = radial ``(0, cos φ, sin φ)``, 2 = hoop ``3 × 1``, so that ``1 × 2 = 3``."""
+    c, s = np.cos(phi), np.sin(phi)
+    z, o = np.zeros_like(c), np.ones_like(c)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, s, -c], -1), np.stack([z, c, s], -1)], -1)
+
+
+def cylindrical_stiffness(C, phi) -> np.ndarray:
+    """``C`` (material axes) rotated to the cylindrical axes at angles ``phi``: (6, 6) + phi.shape, MPa.
+
+    The Bond matrix is quadratic in the rotation, whose entries are 0, 1, cos φ or sin φ, so every
+    entry of the rotated matrix is a trigonometric polynomial of degree 4 in φ: nine rotations at
+    equally spaced angles determine it exactly (to round-off; ``tests/test_materials.py`` holds it to
+    the point-by-point rotation at 1e-13), and its value at every quadrature point is then one matrix
+    product instead of a 6×6 rotation per point.
+    """
+    phi = np.asarray(phi, float)
+    k = np.arange(1, 5)
+    s = 2 * np.pi * np.arange(9) / 9
+
+    def harmonics(a):
+        a = np.asarray(a, float)[..., None] * k
+        return np.concatenate([np.ones(a.shape[:-1] + (1,)), np.cos(a), np.sin(a)], -1)  # (..., 9)
+
+    samples = rotate_stiffness(C, cylindrical_axes(s)).reshape(9, 36)
+    coef = np.linalg.solve(harmonics(s), samples)  # (9 harmonics, 36 entries)
+    out = harmonics(phi.ravel()) @ coef  # (points, 36)
+    return np.moveaxis(out.reshape(phi.shape + (6, 6)), (-2, -1), (0, 1))
 
 
 def _strain_matrices(b: Basis, sl: slice) -> np.ndarray:
@@ -213,12 +286,43 @@ def _to_linkfea_upper(K, dof, n_dofs: int) -> sp.csr_matrix:
 
 
 def region_matrix(nodes, elements, law: RegionLaw, *, mesh_and_order=None, subset=None) -> sp.csr_matrix:
-    """Upper triangle (CSR, linkfea numbering) of the stiffness of the elements ``subset`` with ``law``."""
-    b, dof = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order)
+    """Upper triangle (CSR, linkfea numbering) of the stiffness of the elements ``subset`` with ``law``.
+
+    A user's form is assembled by ``skfem.asm``; a material law by :func:`compiled_region_matrix`
+    (the same form on the scalar basis' gradients, compiled), or, without numba, by the batched
+    numpy evaluation :func:`upper_in_linkfea_numbering`.
+    """
     n = 3 * len(nodes)
     if law.form is not None:
+        b, dof = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order)
         return _to_linkfea_upper(asm(law.form, b, **dict(law.form_kwargs or {})), dof, n)
-    return upper_in_linkfea_numbering(b, stiffness_field(b, law), dof, n)
+    try:
+        from . import assembly  # lazy: imports numba (kernels cached on disk)
+    except Exception:  # noqa: BLE001 - numba missing or broken: the numpy evaluation
+        b, dof = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order)
+        return upper_in_linkfea_numbering(b, stiffness_field(b, law), dof, n)
+    return compiled_region_matrix(nodes, elements, law, mesh_and_order=mesh_and_order, subset=subset,
+                                  assembly=assembly)
+
+
+def compiled_region_matrix(nodes, elements, law: RegionLaw, *, mesh_and_order=None, subset=None,
+                           assembly=None) -> sp.csr_matrix:
+    """:data:`anisotropic_elasticity` on the elements ``subset`` by the compiled kernel: scikit-fem's
+    scalar P2 (or P1) basis gives the gradients and weights at its quadrature points,
+    :func:`linkfea.solve.assembly.general_blocks` the element blocks (both cores), and the
+    isotropic kernel's node-block pattern gathers them (no global sort).  Equal to
+    ``skfem.asm(anisotropic_elasticity, ...)`` on the vector basis to 1e-12 (``tests/test_materials.py``)."""
+    if assembly is None:
+        from . import assembly  # lazy: imports numba
+    b, node = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order, vector=False)
+    C = stiffness_field(b, law)  # (6, 6, elements or 1, points or 1)
+    G = np.empty((b.nelems, b.X.shape[1], len(b.basis), 3))
+    for k, phi in enumerate(b.basis):
+        G[:, :, k, :] = np.moveaxis(phi[0].grad, 0, -1)
+    blocks = assembly.general_blocks(G, b.dx, np.moveaxis(C, (0, 1), (-2, -1)))
+    del G
+    K = assembly.blocks_bsr(node[b.element_dofs.T], blocks, len(nodes))
+    return assembly.upper_csr(K)
 
 
 def assemble_regions(nodes, elements, element_law: np.ndarray, laws: Sequence[RegionLaw]) -> sp.csr_matrix:
