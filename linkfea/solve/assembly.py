@@ -4,15 +4,15 @@ Numba kernels, each parallel over elements or nodes (both cores), none sorting g
 
 ``pattern``
     the node graph of the mesh as a block CSR (rows sorted): node → element incidence by counting,
-    then each row's neighbours collected from its elements and sorted (a few dozen each).
+    then each row's distinct neighbours collected from its elements and sorted (a few dozen each).
 ``element_blocks``
     the 3×3 blocks ``K[a·, b·]``, ``a <= b``, of every P1/P2 tetrahedron at the quadrature points:
     the 4-point rule on straight-sided elements (exact: the integrand is of degree 2), the 14-point
     rule on curved P2 ones (as :mod:`linkfea.solve.elasticity`), so a curved element costs the
     rule's 3.5× more flops of a kernel that is not the bottleneck.
 ``gather``
-    each node row sums the blocks of its incident elements into its slots (binary search in the
-    row): rows are independent, so the threads never write the same entry.
+    each node row sums the blocks of its incident elements into its slots (a node → slot map per
+    chunk of rows): rows are independent, so the threads never write the same entry.
 
 :func:`assemble_bsr` returns the full symmetric matrix (BSR 3×3, sorted), :func:`upper_csr` its
 upper triangle as scalar CSR.  :func:`general_blocks` evaluates the elasticity form with any
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 from .tet import (
     _TET_Q1,
@@ -69,30 +69,32 @@ def _incidence(el, nn):  # pragma: no cover - compiled
 
 
 @njit(parallel=True, cache=True)
-def _row_pattern(el, iptr, ielem, nn, nkeep):  # pragma: no cover - compiled
+def _row_pattern(el, iptr, ielem, nn, nkeep, nchunks):  # pragma: no cover - compiled
     """Each kept row's distinct neighbours (kept nodes of its elements), sorted, written into a
     scratch array at the row's upper-bound offset ``iptr[p] * n``; returns (counts, scratch).
-    One sort per row (a count pass and a fill pass sorted every row twice: 0.8 s at 1 M DOF)."""
+
+    Rows in ``nchunks`` chunks (a few per thread), each with a ``seen`` map of the nodes (the last row
+    that listed them), so a row collects its ~30-60 distinct neighbours once and sorts only those:
+    0.34-0.38 s at 1 M DOF against 0.60-0.77 s for sorting the ~200 entries with repeats and
+    removing them (and 0.8 s for the count-and-fill passes before that)."""
     n = el.shape[1]
     cnt = np.zeros(nn, np.int64)
     scratch = np.empty(iptr[nkeep] * n, el.dtype)
-    for p in prange(nkeep):
-        o = iptr[p] * n
-        k = 0
-        for j in range(iptr[p], iptr[p + 1]):
-            e = ielem[j]
-            for b in range(n):
-                q = el[e, b]
-                if q < nkeep:
-                    scratch[o + k] = q
-                    k += 1
-        s = np.sort(scratch[o:o + k])
-        u = 0
-        for i in range(k):
-            if i == 0 or s[i] != s[i - 1]:
-                scratch[o + u] = s[i]
-                u += 1
-        cnt[p] = u
+    for c in prange(nchunks):
+        seen = np.full(nn, -1, np.int64)
+        for p in range(c * nkeep // nchunks, (c + 1) * nkeep // nchunks):
+            o = iptr[p] * n
+            k = 0
+            for j in range(iptr[p], iptr[p + 1]):
+                e = ielem[j]
+                for b in range(n):
+                    q = el[e, b]
+                    if q < nkeep and seen[q] != p:
+                        seen[q] = p
+                        scratch[o + k] = q
+                        k += 1
+            scratch[o:o + k] = np.sort(scratch[o:o + k])
+            cnt[p] = k
     return cnt, scratch
 
 
@@ -208,43 +210,39 @@ def _general_blocks(G, dx, C, out):  # pragma: no cover - compiled
                     t += 1
 
 
-@njit(cache=True)
-def _find(indices, lo, hi, q):  # pragma: no cover - compiled
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if indices[mid] < q:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
 @njit(parallel=True, cache=True)
-def _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data):  # pragma: no cover
+def _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data, nn, nchunks):  # pragma: no cover
+    """Each kept row sums the blocks of its incident elements into its slots.  Rows in ``nchunks``
+    chunks, each with a ``slot`` map (node -> position in the row being summed, written for each row
+    before its sums; a looked-up node is always in the row's pattern, so no stale entry is read):
+    0.60-0.73 s at 1 M DOF against 0.92-0.99 s with a binary search per lookup."""
     n = el.shape[1]
-    for p in prange(nkeep):
-        for s in range(indptr[p], indptr[p + 1]):
-            for i in range(3):
-                for j in range(3):
-                    data[s, i, j] = 0.0
-        for k in range(iptr[p], iptr[p + 1]):
-            e = ielem[k]
-            a = iloc[k]
-            for b in range(n):
-                q = el[e, b]
-                if q >= nkeep:
-                    continue
-                s = _find(indices, indptr[p], indptr[p + 1], q)
-                if a <= b:
-                    t = a * n - a * (a - 1) // 2 + (b - a)
-                    for i in range(3):
-                        for j in range(3):
-                            data[s, i, j] += blocks[e, t, i, j]
-                else:
-                    t = b * n - b * (b - 1) // 2 + (a - b)
-                    for i in range(3):
-                        for j in range(3):
-                            data[s, i, j] += blocks[e, t, j, i]
+    for c in prange(nchunks):
+        slot = np.empty(nn, np.int64)
+        for p in range(c * nkeep // nchunks, (c + 1) * nkeep // nchunks):
+            for s in range(indptr[p], indptr[p + 1]):
+                slot[indices[s]] = s
+                for i in range(3):
+                    for j in range(3):
+                        data[s, i, j] = 0.0
+            for k in range(iptr[p], iptr[p + 1]):
+                e = ielem[k]
+                a = iloc[k]
+                for b in range(n):
+                    q = el[e, b]
+                    if q >= nkeep:
+                        continue
+                    s = slot[q]
+                    if a <= b:
+                        t = a * n - a * (a - 1) // 2 + (b - a)
+                        for i in range(3):
+                            for j in range(3):
+                                data[s, i, j] += blocks[e, t, i, j]
+                    else:
+                        t = b * n - b * (b - 1) // 2 + (a - b)
+                        for i in range(3):
+                            for j in range(3):
+                                data[s, i, j] += blocks[e, t, j, i]
 
 
 @njit(parallel=True, cache=True)
@@ -337,10 +335,15 @@ def general_blocks(G, dx, C) -> np.ndarray:
     return out
 
 
+def _chunks() -> int:
+    """Row chunks of :func:`_row_pattern` and :func:`_gather`: eight per thread (load balance)."""
+    return 8 * get_num_threads()
+
+
 def _pattern(el, nn, nkeep):
     """``(incidence, indptr, indices)``: the node-block pattern of the kept rows (sorted)."""
     iptr, ielem, iloc = _incidence(el, nn)
-    cnt, scratch = _row_pattern(el, iptr, ielem, nn, nkeep)
+    cnt, scratch = _row_pattern(el, iptr, ielem, nn, nkeep, _chunks())
     indptr = np.zeros(nkeep + 1, np.int64)
     np.cumsum(cnt[:nkeep], out=indptr[1:])
     indices = np.empty(indptr[-1], np.int64)
@@ -351,7 +354,7 @@ def _pattern(el, nn, nkeep):
 def _to_bsr(el, blocks, pattern, nkeep) -> sp.bsr_matrix:
     (iptr, ielem, iloc), indptr, indices = pattern
     data = np.empty((indptr[-1], 3, 3))
-    _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data)
+    _gather(el, blocks, iptr, ielem, iloc, nkeep, indptr, indices, data, len(iptr) - 1, _chunks())
     idx = np.int32 if max(3 * nkeep, int(indptr[-1])) < 2**31 - 1 else np.int64
     K = sp.bsr_matrix((data, indices.astype(idx), indptr.astype(idx)), shape=(3 * nkeep, 3 * nkeep))
     K.has_sorted_indices = True
