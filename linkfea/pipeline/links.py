@@ -202,10 +202,15 @@ def _fea_options(fea: Mapping[str, Any]) -> dict[str, Any]:
     return {k: fea[k] for k in ("size", "order", "reference", "stiffness_ratio", "max_dofs", "force") if k in fea}
 
 
+def _fea_settings(study: Study, fea_overrides: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The study's ``[fea]`` with the overrides that are set."""
+    return {**study.fea, **{k: v for k, v in (fea_overrides or {}).items() if v is not None}}
+
+
 def fea_to_compute(study: Study, *, fea_overrides: Mapping[str, Any] | None = None, cache=None) -> int:
     """How many of the study's FEA links the cache does not hold yet (nothing is meshed; a link whose
     mesh follows an error tolerance or estimate counts as one to compute)."""
-    fea = {**study.fea, **{k: v for k, v in (fea_overrides or {}).items() if v is not None}}
+    fea = _fea_settings(study, fea_overrides)
     if fea.get("tolerance") is not None or fea.get("estimate"):
         return sum("fea" in e.models for e in study.links.values())
     opts = {k: v for k, v in _fea_options(fea).items() if k != "force"}
@@ -271,8 +276,7 @@ def resolve_links(study: Study, *, fea_overrides: Mapping[str, Any] | None = Non
     dict
         ``links[link][model]`` -> :class:`LinkModelResult`, in the study's link order.
     """
-    fea = dict(study.fea)
-    fea.update({k: v for k, v in (fea_overrides or {}).items() if v is not None})
+    fea = _fea_settings(study, fea_overrides)
     entries = list(study.links.values())
     if client is None:
         n = sum(len(e.models) for e in entries)
