@@ -449,11 +449,3 @@ def picture_jobs(result) -> list[Plot]:
         jobs.append(Plot(fig, machine_picture, (mn, machine, pp, comp),
                          {"scale": scale, "title": f"{mn} ({st.manipulators[mn].type})", "principal": princ}))
     return jobs
-
-
-def draw_pictures(result, out_dir: Path) -> tuple[list, dict]:
-    """Link and machine pictures of a study, drawn here; ``(figures, drawings)`` (``Figure`` list,
-    ``file -> drawing``)."""
-    out_dir = Path(out_dir)
-    jobs = picture_jobs(result)
-    return [j.figure for j in jobs], {j.figure.file: j(out_dir / j.figure.file) for j in jobs}

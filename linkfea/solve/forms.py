@@ -36,7 +36,7 @@ from skfem.mapping import MappingIsoparametric
 
 from ..errors import InputError, SolverError
 from ..materials import RegionLaw, rotate_stiffness
-from .elasticity import affine_elements, assemble_upper
+from .elasticity import _compiled, affine_elements, assemble_upper
 
 #: Quadrature degree of the scikit-fem basis: 2 is exact for P2 (and P1) stiffness on straight-sided
 #: elements; curved P2 elements get 5 (like the fast kernel's 14-point rule; their integrand is rational).
@@ -296,24 +296,20 @@ def region_matrix(nodes, elements, law: RegionLaw, *, mesh_and_order=None, subse
     if law.form is not None:
         b, dof = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order)
         return _to_linkfea_upper(asm(law.form, b, **dict(law.form_kwargs or {})), dof, n)
-    try:
-        from . import assembly  # lazy: imports numba (kernels cached on disk)
-    except Exception:  # noqa: BLE001 - numba missing or broken: the numpy evaluation
+    if _compiled() is None:  # numba missing or broken: the numpy evaluation
         b, dof = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order)
         return upper_in_linkfea_numbering(b, stiffness_field(b, law), dof, n)
-    return compiled_region_matrix(nodes, elements, law, mesh_and_order=mesh_and_order, subset=subset,
-                                  assembly=assembly)
+    return compiled_region_matrix(nodes, elements, law, mesh_and_order=mesh_and_order, subset=subset)
 
 
-def compiled_region_matrix(nodes, elements, law: RegionLaw, *, mesh_and_order=None, subset=None,
-                           assembly=None) -> sp.csr_matrix:
+def compiled_region_matrix(nodes, elements, law: RegionLaw, *, mesh_and_order=None, subset=None) -> sp.csr_matrix:
     """:data:`anisotropic_elasticity` on the elements ``subset`` by the compiled kernel: scikit-fem's
     scalar P2 (or P1) basis gives the gradients and weights at its quadrature points,
     :func:`linkfea.solve.assembly.general_blocks` the element blocks (both cores), and the
     isotropic kernel's node-block pattern gathers them (no global sort).  Equal to
     ``skfem.asm(anisotropic_elasticity, ...)`` on the vector basis to 1e-12 (``tests/test_materials.py``)."""
-    if assembly is None:
-        from . import assembly  # lazy: imports numba
+    from . import assembly  # lazy: imports numba (kernels cached on disk)
+
     b, node = basis(nodes, elements, subset=subset, mesh_and_order=mesh_and_order, vector=False)
     C = stiffness_field(b, law)  # (6, 6, elements or 1, points or 1)
     G = np.empty((b.nelems, b.X.shape[1], len(b.basis), 3))
